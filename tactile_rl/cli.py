@@ -59,7 +59,11 @@ class AppState:
                     if not path.resolve().parent.is_dir():
                         raise StoreError(f"--db {self.db}: directory {path.resolve().parent} does not exist")
                     return None
-        return Store.open(self.db, create=not must_exist)
+        store = Store.open(self.db, create=not must_exist)
+        if not store.has_schema:  # a server database that trl has not written to yet
+            store.close()
+            return None
+        return store
 
     def runs_root(self) -> Path:
         """Where run folders go: ``--runs-dir`` / ``TRL_RUNS``, else ``runs/`` beside a SQLite store."""

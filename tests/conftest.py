@@ -1,10 +1,13 @@
-"""Shared fixtures: a temporary store and a registry with the runner's synthetic family."""
+"""Shared fixtures: a registry with the runner's synthetic family, and stores on SQLite and PostgreSQL."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+from tests.pg import PostgresServer, PostgresUnavailable
 
 SYNTHETIC_REGISTRY = """
 schema = 1
@@ -47,3 +50,37 @@ def synthetic(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Path:
     monkeypatch.setenv("TRL_DB", f"sqlite:///{tmp_path / 'results.db'}")
     monkeypatch.chdir(tmp_path)
     return registry
+
+
+# ---------------------------------------------------------------- PostgreSQL
+@pytest.fixture(scope="session")
+def pg_server() -> Iterator[PostgresServer]:
+    """One throwaway PostgreSQL server for the whole session (see tests/pg.py).
+
+    Fails, never skips, where the server binaries are missing: CI must test both backends.
+    """
+    try:
+        server = PostgresServer()
+    except PostgresUnavailable as exc:
+        pytest.fail(str(exc), pytrace=False)
+    with server:
+        yield server
+
+
+@pytest.fixture
+def pg_url(pg_server: PostgresServer) -> Iterator[str]:
+    """A fresh, empty PostgreSQL database for one test; dropped afterwards."""
+    url = pg_server.create_database()
+    yield url
+    pg_server.drop_database(url)
+
+
+BACKENDS = ("sqlite", "postgresql")
+
+
+@pytest.fixture(params=BACKENDS)
+def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
+    """A new store URL on each backend: a SQLite file in ``tmp_path``, or a fresh PostgreSQL database."""
+    if request.param == "sqlite":
+        return f"sqlite:///{tmp_path / 'results.db'}"
+    return str(request.getfixturevalue("pg_url"))

@@ -17,7 +17,19 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import Engine, and_, create_engine, delete, event, func, insert, or_, select, update
+from sqlalchemy import (
+    Connection,
+    Engine,
+    and_,
+    create_engine,
+    delete,
+    event,
+    func,
+    insert,
+    or_,
+    select,
+    update,
+)
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import ArgumentError, DatabaseError, OperationalError
 from sqlalchemy.orm import Session
@@ -30,6 +42,12 @@ if TYPE_CHECKING:  # workers write through the store without loading pandas
     import pandas as pd
 
 SQLITE_BUSY_TIMEOUT_S = 60.0
+# PostgreSQL advisory locks (transaction-scoped) that serialise schema creation and enqueueing;
+# SQLite needs none: every transaction there holds the database's write lock.
+SCHEMA_LOCK_KEY = 0x74726C00
+ENQUEUE_LOCK_KEY = 0x74726C01
+CLUSTER_EXTRA = "pip install 'tactile-rl[cluster]'"
+"""What to install for a server database (psycopg 3) and Ray."""
 
 
 class StoreError(RuntimeError):
@@ -109,6 +127,8 @@ class Store:
     def __init__(self, engine: Engine, url: str) -> None:
         self.engine = engine
         self.url = url
+        self.has_schema = False
+        """False for a store opened with ``create=False`` that holds no trl schema yet."""
 
     # ------------------------------------------------------------------ opening
     @classmethod
@@ -136,7 +156,9 @@ class Store:
         else:
             try:
                 engine = create_engine(url, pool_pre_ping=True)
-            except (ArgumentError, ImportError) as exc:
+            except ImportError as exc:
+                raise StoreError(_missing_driver(url, parsed.get_backend_name(), exc)) from None
+            except ArgumentError as exc:
                 raise StoreError(f"--db {url}: cannot use this database URL ({exc})") from None
         store = cls(engine, url)
         try:
@@ -148,6 +170,13 @@ class Store:
         return store
 
     def _ensure_schema(self, create: bool) -> None:
+        """Check the schema version; create the schema in a new store (``create``).
+
+        Creation is one transaction that holds the database's write lock (SQLite's
+        ``BEGIN IMMEDIATE``; a transaction-scoped advisory lock on PostgreSQL), so many
+        processes opening a new store at once queue: the first creates tables and version
+        row together, the others then find both.
+        """
         with self.engine.connect() as conn:
             has_runs = self.engine.dialect.has_table(conn, "runs")
             has_version = self.engine.dialect.has_table(conn, "schema_version")
@@ -156,10 +185,11 @@ class Store:
         if not has_version:
             if not create:
                 return
-            Base.metadata.create_all(self.engine)
-            with Session(self.engine) as s, s.begin():
-                s.add(SchemaVersion(version=SCHEMA_VERSION, applied_at=utcnow()))
-            return
+            with self.engine.begin() as conn:
+                self._lock(conn, SCHEMA_LOCK_KEY)
+                Base.metadata.create_all(conn)  # checkfirst: a process that waited creates nothing
+                if conn.scalar(select(func.count()).select_from(SchemaVersion)) == 0:
+                    conn.execute(insert(SchemaVersion).values(version=SCHEMA_VERSION, applied_at=utcnow()))
         with Session(self.engine) as s:
             version = s.scalar(select(func.max(SchemaVersion.version)))
         if version != SCHEMA_VERSION:
@@ -167,6 +197,12 @@ class Store:
                 f"--db {self.url}: store schema version {version}, this trl reads {SCHEMA_VERSION}; "
                 "use a new store file or the trl version that wrote it"
             )
+        self.has_schema = True
+
+    def _lock(self, conn: Connection | Session, key: int) -> None:
+        """Hold PostgreSQL advisory lock ``key`` until the transaction ends (no-op on SQLite)."""
+        if self.engine.dialect.name == "postgresql":
+            conn.execute(select(func.pg_advisory_xact_lock(key)))
 
     def close(self) -> None:
         self.engine.dispose()
@@ -177,6 +213,8 @@ class Store:
 
         Done runs are skipped unless ``force``; interrupted and failed runs are requeued
         with their attempt counter reset; queued and running runs are left alone.
+        Concurrent enqueues of the same keys are serialised (SQLite's write lock, an
+        advisory lock on PostgreSQL), so each key gets exactly one run.
         """
         queued: list[int] = []
         done: list[int] = []
@@ -184,6 +222,7 @@ class Store:
         now = utcnow()
         revision = git_revision()
         with Session(self.engine) as s, s.begin():
+            self._lock(s, ENQUEUE_LOCK_KEY)
             for key in keys:
                 existing = s.scalar(
                     select(Run).where(
@@ -226,12 +265,17 @@ class Store:
     def claim_next(self, worker: str, run_ids: Sequence[int] | None = None) -> RunInfo | None:
         """Atomically move the oldest queued run (among ``run_ids`` if given) to running.
 
-        A compare-and-set on the status column: two workers can never claim one run,
-        on SQLite or on a server database.
+        ``SELECT … FOR UPDATE SKIP LOCKED`` on PostgreSQL, then a compare-and-set on the
+        status column: two workers can never claim one run, on SQLite or on a server database.
         """
         while True:
             with Session(self.engine) as s, s.begin():
-                query = select(Run.id).where(Run.status == "queued").order_by(Run.id).limit(1)
+                # PostgreSQL: skip rows another worker's claim has locked instead of queueing
+                # behind it; SQLite has no row locks (BEGIN IMMEDIATE serialises claims).
+                query = (
+                    select(Run.id).where(Run.status == "queued").order_by(Run.id).limit(1)
+                    .with_for_update(skip_locked=True)
+                )
                 if run_ids is not None:
                     query = query.where(Run.id.in_(list(run_ids)))
                 run_id = s.scalar(query)
@@ -469,6 +513,16 @@ class Store:
         with Session(self.engine) as s:
             rows = s.execute(query).all()
         return pd.DataFrame([tuple(r) for r in rows], columns=["run_id", "kind", "path", "created_at"])
+
+
+def _missing_driver(url: str, backend: str, exc: ImportError) -> str:
+    module = exc.name or str(exc)
+    if backend != "postgresql":
+        return f"--db {url}: the database driver is not installed (no module {module!r}); install it with pip"
+    if module == "psycopg":
+        return f"--db {url}: the PostgreSQL driver psycopg is not installed; {CLUSTER_EXTRA}"
+    return (f"--db {url}: this URL asks for the driver {module!r}, which is not installed; "
+            f"use postgresql+psycopg://… (psycopg 3, from {CLUSTER_EXTRA})")
 
 
 def _prefix_end(prefix: str) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import sys
 from pathlib import Path
 
 import pytest
@@ -162,3 +163,38 @@ def test_report_on_an_empty_store_says_nothing_to_report(capsys: pytest.CaptureF
     code, out, _ = trl(capsys, "report", "figures", "--out", str(tmp_path / "figs"))
     assert code == 0 and "nothing to report" in out
     assert not (tmp_path / "results.db").exists()
+
+
+def test_every_command_works_on_postgresql(
+    capsys: pytest.CaptureFixture[str], synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, pg_url: str
+) -> None:
+    monkeypatch.setenv("TRL_DB", pg_url)
+    code, out, _ = trl(capsys, "status")
+    assert code == 0 and "holds no runs yet" in out  # a fresh database is no error
+    code, out, _ = trl(capsys, "report", "tables")
+    assert code == 0 and "nothing to report" in out
+    code, out, _ = trl(capsys, "run", "S1", "--seeds", "3", "--budget", "tiny", "--workers", "2")
+    assert code == 0, out
+    code, out, _ = trl(capsys, "queue", "S1", "--seed", "5", "--budget", "tiny")
+    assert code == 0 and "queued 1 run(s)" in out
+    code, out, _ = trl(capsys, "worker")
+    assert code == 0 and "S1/work/seed5/tiny" in out
+    code, out, _ = trl(capsys, "status", "--json")
+    assert json.loads(out)["runs"] == [{"family": "synthetic", "experiment": "S1", "budget": "tiny", "status": "done", "runs": 4}]
+    code, out, _ = trl(capsys, "show", "1")
+    assert code == 0 and "status done" in out
+    code, out, _ = trl(capsys, "export", "--out", str(tmp_path / "exported"))
+    assert code == 0 and "metrics.csv (80 rows)" in out
+    code, out, _ = trl(capsys, "report", "tables")
+    assert code == 0  # the synthetic family has no tables: nothing to report, no error
+    code, out, err = trl(capsys, "run", "nope", "--budget", "tiny")
+    assert code == 2 and err.startswith("error: ") and err.count("\n") == 1
+
+
+def test_a_missing_postgresql_extra_is_one_line_exit_2(
+    capsys: pytest.CaptureFixture[str], synthetic: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(sys.modules, "psycopg", None)  # an install without .[cluster]
+    code, _, err = trl(capsys, "--db", "postgresql+psycopg://trl@127.0.0.1:5432/trl", "status")
+    assert code == 2
+    assert err == "error: --db postgresql+psycopg://trl@127.0.0.1:5432/trl: the PostgreSQL driver psycopg is not installed; pip install 'tactile-rl[cluster]'\n"

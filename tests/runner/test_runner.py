@@ -13,9 +13,9 @@ from tactile_rl.specs import load_registry
 from tactile_rl.store import Store
 
 
-def setup(tmp_path: Path, registry: Path, ids: list[str], seeds: int, budget: str = "tiny"):  # noqa: ANN201
+def setup(tmp_path: Path, registry: Path, ids: list[str], seeds: int, budget: str = "tiny", url: str | None = None):  # noqa: ANN201
     tmp_path.mkdir(parents=True, exist_ok=True)
-    store = Store.open(f"sqlite:///{tmp_path / 'results.db'}")
+    store = Store.open(url or f"sqlite:///{tmp_path / 'results.db'}")
     result = store.enqueue(load_registry(registry).expand(ids, list(range(seeds)), budget))
     config = WorkerConfig(db_url=store.url, runs_root=str(tmp_path / "runs"), lease_s=1.0, flush_s=0.0)
     return store, result.queued, config
@@ -39,8 +39,8 @@ def test_inline_executor_runs_everything_and_records_failures(synthetic: Path, t
     assert any(e[0] == "progress" for e in events)
 
 
-def test_pool_of_workers_claims_each_run_once_without_lock_errors(synthetic: Path, tmp_path: Path) -> None:
-    store, ids, config = setup(tmp_path, synthetic, ["S1"], 24)
+def test_pool_of_workers_claims_each_run_once_without_lock_errors(synthetic: Path, tmp_path: Path, db_url: str) -> None:
+    store, ids, config = setup(tmp_path, synthetic, ["S1"], 24, url=db_url)
     LocalPoolExecutor(3).execute(config, ids, lambda e: None)
     runs = store.list_runs(ids)
     assert all(r.status == "done" and r.attempts == 1 for r in runs)

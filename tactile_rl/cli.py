@@ -238,10 +238,11 @@ def _execute(state: AppState, store, run_ids: list[int] | None, workers: int) ->
     from tactile_rl.runner.executor import make_executor
     from tactile_rl.runner.progress import ProgressDisplay
     from tactile_rl.runner.worker import WorkerConfig
+    from tactile_rl.store import RunStatus
 
     config = WorkerConfig(db_url=store.url, runs_root=str(state.runs_root()))
     store.requeue_stale(config.lease_s, config.max_attempts)
-    pending = [r for r in store.list_runs(run_ids) if r.status == "queued"]
+    pending = [r for r in store.list_runs(run_ids) if r.status == RunStatus.QUEUED]
     if not pending:
         state.console.print("nothing to run: no queued runs.")
         _summary(state, store, run_ids or [])
@@ -257,12 +258,14 @@ def _execute(state: AppState, store, run_ids: list[int] | None, workers: int) ->
     if interrupted:
         state.console.print("interrupted: running runs are marked interrupted; repeat the command to resume them.")
         return EXIT_INTERRUPTED
-    failed = [r for r in store.list_runs(ids) if r.status == "failed"]
+    failed = [r for r in store.list_runs(ids) if r.status == RunStatus.FAILED]
     return EXIT_RUN_FAILED if failed else EXIT_OK
 
 
 def _summary(state: AppState, store, run_ids: list[int], values: dict[int, dict[str, float]] | None = None) -> None:  # noqa: ANN001
     """One line per run: status, attempts, duration, and the key metrics it last showed (or its error)."""
+    from tactile_rl.store import RunStatus
+
     runs = store.list_runs(run_ids) if run_ids else []
     if not runs:
         return
@@ -273,7 +276,7 @@ def _summary(state: AppState, store, run_ids: list[int], values: dict[int, dict[
         seconds = (r.finished_at - r.started_at).total_seconds() if r.finished_at and r.started_at else float("nan")
         shown = (values or {}).get(r.id) or {}
         text = " ".join(f"{k} {v:.3g}" for k, v in list(shown.items())[:3])
-        if r.status == "failed" and r.error:
+        if r.status == RunStatus.FAILED and r.error:
             text = "[red]" + r.error.splitlines()[0][:160] + "[/]"
         table.add_row(str(r.id), r.label, r.status, str(r.attempts), f"{seconds:.1f}", text)
     state.console.print(table)

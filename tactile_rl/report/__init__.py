@@ -21,7 +21,7 @@ from rich.table import Table
 
 from tactile_rl.families import get_family, known_families
 from tactile_rl.families.base import ReportData, ReportTable
-from tactile_rl.store import Store
+from tactile_rl.store import RunStatus, Store
 
 TABLE_FORMATS = ("rich", "markdown", "csv", "latex", "json")
 FIGURE_FORMATS = ("png", "pdf", "svg")
@@ -29,7 +29,7 @@ FIGURE_FORMATS = ("png", "pdf", "svg")
 
 def report_data(store: Store, family: str) -> ReportData | None:
     """Every done run of ``family`` with the metrics its reports read; None if there are none."""
-    runs = store.runs_frame(family=family, statuses=["done"])
+    runs = store.runs_frame(family=family, statuses=[RunStatus.DONE])
     if runs.empty:
         return None
     fam = get_family(family)

@@ -15,7 +15,8 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
-from tactile_rl.runner.worker import EmitFn, Event, WorkerConfig, work_loop
+from tactile_rl.runner.events import EmitFn, Event, WorkerLog
+from tactile_rl.runner.worker import WorkerConfig, work_loop
 
 
 class Executor(Protocol):
@@ -37,7 +38,7 @@ def _child(config: WorkerConfig, run_ids: Sequence[int] | None, events: mp.Queue
     except KeyboardInterrupt:
         pass  # the run was marked interrupted by execute_run
     except Exception as exc:  # noqa: BLE001 — report, don't hang the parent
-        events.put(("log", f"worker failed: {type(exc).__name__}: {exc}"))
+        events.put(WorkerLog(f"worker failed: {type(exc).__name__}: {exc}"))
 
 
 class LocalPoolExecutor:

@@ -15,14 +15,15 @@ from rich.progress import (
     TimeElapsedColumn,
 )
 
-from tactile_rl.runner.worker import Event
+from tactile_rl.runner.events import Event, RunEnded, RunProgress, RunStarted, WorkerLog
+from tactile_rl.store.models import RunStatus
 
 
 @dataclass
 class RunOutcome:
     run_id: int
     label: str = ""
-    status: str = "running"
+    status: RunStatus = RunStatus.RUNNING
     seconds: float = 0.0
     values: dict[str, float] = field(default_factory=dict)
 
@@ -55,29 +56,26 @@ class ProgressDisplay:
         self._progress.stop()
 
     def __call__(self, event: Event) -> None:
-        kind = event[0]
-        if kind == "start":
-            _, run_id, label, total = event
-            self.outcomes[run_id] = RunOutcome(run_id, label)
-            self._tasks[run_id] = self._progress.add_task(label, total=total, text="")
-        elif kind == "progress":
-            _, run_id, step, total, text, values = event
-            if run_id in self._tasks:
-                self._progress.update(self._tasks[run_id], completed=step, total=total, text=text)
-                self.outcomes[run_id].values = dict(values)
-        elif kind == "end":
-            _, run_id, status, seconds, values = event
-            outcome = self.outcomes.setdefault(run_id, RunOutcome(run_id))
-            outcome.status, outcome.seconds = status, seconds
-            outcome.values = dict(values) or outcome.values
-            task = self._tasks.pop(run_id, None)
-            if task is not None:
-                self._progress.remove_task(task)
-            self._progress.advance(self._overall)
-            if not self.live:
-                self.console.print(f"{outcome.label}: {status} in {seconds:.1f} s {_values_text(outcome.values)}")
-        elif kind == "log":
-            self.console.print(event[1])
+        match event:
+            case RunStarted(run_id, label, total):
+                self.outcomes[run_id] = RunOutcome(run_id, label)
+                self._tasks[run_id] = self._progress.add_task(label, total=total, text="")
+            case RunProgress(run_id, step, total, text, values):
+                if run_id in self._tasks:
+                    self._progress.update(self._tasks[run_id], completed=step, total=total, text=text)
+                    self.outcomes[run_id].values = dict(values)
+            case RunEnded(run_id, status, seconds, values):
+                outcome = self.outcomes.setdefault(run_id, RunOutcome(run_id))
+                outcome.status, outcome.seconds = status, seconds
+                outcome.values = dict(values) or outcome.values
+                task = self._tasks.pop(run_id, None)
+                if task is not None:
+                    self._progress.remove_task(task)
+                self._progress.advance(self._overall)
+                if not self.live:
+                    self.console.print(f"{outcome.label}: {status} in {seconds:.1f} s {_values_text(outcome.values)}")
+            case WorkerLog(text):
+                self.console.print(text)
 
 
 def _values_text(values: dict[str, Any]) -> str:

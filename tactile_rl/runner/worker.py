@@ -13,17 +13,11 @@ import traceback
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from tactile_rl.families import get_family
 from tactile_rl.families.base import Job
-from tactile_rl.store import RunInfo, Store, worker_name
-
-Event = tuple[Any, ...]
-"""``("start", run_id, label, total)``, ``("progress", run_id, step, total, text, values)``,
-``("end", run_id, status, seconds, values)``, ``("log", text)``."""
-
-EmitFn = Callable[[Event], None]
+from tactile_rl.runner.events import EmitFn, RunEnded, RunProgress, RunStarted
+from tactile_rl.store import RunInfo, RunStatus, Store, worker_name
 
 
 @dataclass(frozen=True)
@@ -77,7 +71,7 @@ class StoreRecorder:
             return
         self._last_progress = now
         text = " ".join(f"{k} {v:.3g}" for k, v in show.items())
-        self._emit(("progress", self._run.id, int(step), total, f"{label} {text}".strip(), self.last_values))
+        self._emit(RunProgress(self._run.id, int(step), total, f"{label} {text}".strip(), self.last_values))
 
     def flush(self) -> None:
         if self._rows:
@@ -115,7 +109,7 @@ def run_directory(runs_root: Path, run: RunInfo) -> Path:
     return runs_root / run.experiment / run.task / f"seed{run.seed}-{run.budget}-{run.settings_hash}"
 
 
-def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, emit: EmitFn) -> str:
+def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, emit: EmitFn) -> RunStatus:
     """Run one claimed run to completion; returns its final status."""
     from tactile_rl.specs import settings_from_json
 
@@ -134,9 +128,10 @@ def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, e
         run_dir=run_dir, cache_dir=cache_dir, resume_from=resume, run_id=run.id,
     )
     recorder = StoreRecorder(store, run, config, emit)
-    emit(("start", run.id, run.label, None))
+    emit(RunStarted(run.id, run.label))
     t0 = time.perf_counter()
-    status, error = "done", None
+    status: RunStatus = RunStatus.DONE
+    error: str | None = None
     try:
         if family.run is None:
             raise RuntimeError(f"family {run.family} cannot run yet")
@@ -144,15 +139,15 @@ def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, e
             family.run(job, recorder)
         recorder.flush()
     except KeyboardInterrupt:
-        status, error = "interrupted", "interrupted by the user (Ctrl-C); the same command resumes it"
+        status, error = RunStatus.INTERRUPTED, "interrupted by the user (Ctrl-C); the same command resumes it"
         _safe(recorder.flush)
     except Exception as exc:  # noqa: BLE001 — any failure of a run is recorded, not raised
-        status = "failed"
+        status = RunStatus.FAILED
         error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
         _safe(recorder.flush)
     store.finish(run.id, worker, status, error)
-    emit(("end", run.id, status, time.perf_counter() - t0, recorder.last_values))
-    if status == "interrupted":
+    emit(RunEnded(run.id, status, time.perf_counter() - t0, recorder.last_values))
+    if status == RunStatus.INTERRUPTED:
         raise KeyboardInterrupt
     return status
 

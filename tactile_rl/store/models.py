@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
+from enum import StrEnum
 
 from sqlalchemy import (
     JSON,
@@ -19,7 +20,25 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 SCHEMA_VERSION = 1
 
-RUN_STATUSES = ("queued", "running", "done", "failed", "interrupted")
+
+
+class RunStatus(StrEnum):
+    """Where a run is in its life: ``queued → running → done | failed | interrupted``.
+
+    Stored as its string value, so ``RunStatus.DONE == "done"``; a failed or interrupted
+    run is requeued by the next command that asks for it.
+    """
+
+    QUEUED = "queued"
+    """Waiting for a worker to claim it."""
+    RUNNING = "running"
+    """Claimed by a worker that heartbeats it."""
+    DONE = "done"
+    """Finished; a repeat of the command skips it (``--force`` redoes it)."""
+    FAILED = "failed"
+    """The family raised (error stored) or its workers died too often."""
+    INTERRUPTED = "interrupted"
+    """Stopped by Ctrl-C; the same command resumes it from its last checkpoint."""
 
 
 class Base(DeclarativeBase):
@@ -51,7 +70,7 @@ class Run(Base):
     budget: Mapped[str] = mapped_column(String(16))
     settings_hash: Mapped[str] = mapped_column(String(16))
     settings: Mapped[dict] = mapped_column(JSON)
-    status: Mapped[str] = mapped_column(String(16), default="queued")
+    status: Mapped[str] = mapped_column(String(16), default=RunStatus.QUEUED.value)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     worker: Mapped[str | None] = mapped_column(String(128), nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime)

@@ -36,7 +36,15 @@ from sqlalchemy.orm import Session
 from sqlalchemy.sql.elements import ColumnElement
 
 from tactile_rl import __version__
-from tactile_rl.store.models import SCHEMA_VERSION, Artifact, Base, Metric, Run, SchemaVersion
+from tactile_rl.store.models import (
+    SCHEMA_VERSION,
+    Artifact,
+    Base,
+    Metric,
+    Run,
+    RunStatus,
+    SchemaVersion,
+)
 
 if TYPE_CHECKING:  # workers write through the store without loading pandas
     import pandas as pd
@@ -69,7 +77,7 @@ class RunInfo:
     seed: int
     budget: str
     settings: dict[str, Any]
-    status: str
+    status: RunStatus
     attempts: int
     worker: str | None
     created_at: datetime
@@ -83,7 +91,9 @@ class RunInfo:
 
     @classmethod
     def of(cls, run: Run) -> RunInfo:
-        return cls(**{name: getattr(run, name) for name in cls.__dataclass_fields__})
+        values = {name: getattr(run, name) for name in cls.__dataclass_fields__}
+        values["status"] = RunStatus(values["status"])
+        return cls(**values)
 
     @property
     def label(self) -> str:
@@ -237,22 +247,22 @@ class Store:
                     run = Run(
                         experiment=key.experiment, family=key.family, task=key.task, seed=key.seed,
                         budget=key.budget, settings_hash=key.settings_hash, settings=dict(key.settings),
-                        status="queued", attempts=0, created_at=now,
+                        status=RunStatus.QUEUED, attempts=0, created_at=now,
                         package_version=__version__, git_revision=revision,
                     )
                     s.add(run)
                     s.flush()
                     queued.append(run.id)
-                elif existing.status in ("queued", "running"):
+                elif existing.status in (RunStatus.QUEUED, RunStatus.RUNNING):
                     active.append(existing.id)
-                elif existing.status == "done" and not force:
+                elif existing.status == RunStatus.DONE and not force:
                     done.append(existing.id)
                 else:
-                    if force and existing.status == "done":
+                    if force and existing.status == RunStatus.DONE:
                         # A forced redo starts clean: old metrics would mix with new ones.
                         s.execute(delete(Metric).where(Metric.run_id == existing.id))
                         s.execute(delete(Artifact).where(Artifact.run_id == existing.id))
-                    existing.status = "queued"
+                    existing.status = RunStatus.QUEUED
                     existing.attempts = 0
                     existing.error = None
                     existing.worker = None
@@ -273,7 +283,7 @@ class Store:
                 # PostgreSQL: skip rows another worker's claim has locked instead of queueing
                 # behind it; SQLite has no row locks (BEGIN IMMEDIATE serialises claims).
                 query = (
-                    select(Run.id).where(Run.status == "queued").order_by(Run.id).limit(1)
+                    select(Run.id).where(Run.status == RunStatus.QUEUED).order_by(Run.id).limit(1)
                     .with_for_update(skip_locked=True)
                 )
                 if run_ids is not None:
@@ -284,9 +294,9 @@ class Store:
                 now = utcnow()
                 result = s.execute(
                     update(Run)
-                    .where(Run.id == run_id, Run.status == "queued")
+                    .where(Run.id == run_id, Run.status == RunStatus.QUEUED)
                     .values(
-                        status="running", worker=worker, attempts=Run.attempts + 1,
+                        status=RunStatus.RUNNING, worker=worker, attempts=Run.attempts + 1,
                         started_at=now, heartbeat_at=now, finished_at=None, error=None,
                     )
                 )
@@ -301,12 +311,12 @@ class Store:
         with Session(self.engine) as s, s.begin():
             result = s.execute(
                 update(Run)
-                .where(Run.id == run_id, Run.worker == worker, Run.status == "running")
+                .where(Run.id == run_id, Run.worker == worker, Run.status == RunStatus.RUNNING)
                 .values(heartbeat_at=utcnow())
             )
             return bool(result.rowcount)  # type: ignore[attr-defined]
 
-    def finish(self, run_id: int, worker: str, status: str, error: str | None = None) -> None:
+    def finish(self, run_id: int, worker: str, status: RunStatus, error: str | None = None) -> None:
         """Close a run we hold with ``done``, ``failed`` or ``interrupted``."""
         with Session(self.engine) as s, s.begin():
             s.execute(
@@ -325,16 +335,16 @@ class Store:
         failed: list[int] = []
         with Session(self.engine) as s, s.begin():
             stale = s.scalars(
-                select(Run).where(Run.status == "running", Run.heartbeat_at < cutoff)
+                select(Run).where(Run.status == RunStatus.RUNNING, Run.heartbeat_at < cutoff)
             ).all()
             for run in stale:
                 if run.attempts >= max_attempts:
-                    run.status = "failed"
+                    run.status = RunStatus.FAILED
                     run.error = f"worker {run.worker} stopped heartbeating; gave up after {run.attempts} attempts"
                     run.finished_at = utcnow()
                     failed.append(run.id)
                 else:
-                    run.status = "queued"
+                    run.status = RunStatus.QUEUED
                     run.error = f"requeued: worker {run.worker} stopped heartbeating"
                     requeued.append(run.id)
         return requeued, failed
@@ -434,7 +444,7 @@ class Store:
                 query = query.where(Metric.run_id == run_id)
             return int(s.scalar(query) or 0)
 
-    def runs_frame(self, family: str | None = None, statuses: Sequence[str] | None = None) -> pd.DataFrame:
+    def runs_frame(self, family: str | None = None, statuses: Sequence[RunStatus] | None = None) -> pd.DataFrame:
         """One row per run: ``run_id, experiment, family, task, seed, budget, status, settings``."""
         import pandas as pd
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from tactile_rl.runner.events import Event, RunEnded, RunProgress, RunStarted
 from tactile_rl.runner.executor import InlineExecutor, LocalPoolExecutor
 from tactile_rl.runner.worker import WorkerConfig
 from tactile_rl.specs import load_registry
@@ -28,15 +29,18 @@ def final_values(store: Store, run_id: int) -> list[float]:
 
 def test_inline_executor_runs_everything_and_records_failures(synthetic: Path, tmp_path: Path) -> None:
     store, ids, config = setup(tmp_path, synthetic, ["S1", "S2"], 2)
-    events = []
+    events: list[Event] = []
     InlineExecutor().execute(config, ids, events.append)
     runs = {r.id: r for r in store.list_runs(ids)}
     assert [r.status for r in runs.values()] == ["done", "done", "failed", "failed"]
     assert "synthetic failure at step 3" in runs[ids[2]].error
     assert len(final_values(store, ids[0])) == 10
     assert len(final_values(store, ids[2])) == 3  # metrics before the failure are kept
-    assert [e[0] for e in events].count("end") == 4
-    assert any(e[0] == "progress" for e in events)
+    ended = [e for e in events if isinstance(e, RunEnded)]
+    assert [(e.run_id, e.status) for e in ended] == [(i, r.status) for i, r in runs.items()]
+    assert [e.run_id for e in events if isinstance(e, RunStarted)] == ids
+    assert any(isinstance(e, RunProgress) for e in events)
+    assert ended[0].values["value"] == pytest.approx(final_values(store, ids[0])[-1])
 
 
 def test_pool_of_workers_claims_each_run_once_without_lock_errors(synthetic: Path, tmp_path: Path, db_url: str) -> None:

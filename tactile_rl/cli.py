@@ -392,7 +392,8 @@ def report_tables(
 
     Example: trl report tables --family contour --format markdown
     """
-    from tactile_rl.report import TABLE_FORMATS, build_tables, render_tables
+    from tactile_rl.report.build import build_tables
+    from tactile_rl.report.render import TABLE_FORMATS, render_tables
 
     state: AppState = ctx.obj
     store = _report_store(state, family, fmt, TABLE_FORMATS, "table")
@@ -413,7 +414,8 @@ def report_figures(
 
     Example: trl report figures --out figures --format pdf
     """
-    from tactile_rl.report import FIGURE_FORMATS, build_figures
+    from tactile_rl.report.build import build_figures
+    from tactile_rl.report.figures import FIGURE_FORMATS
 
     state: AppState = ctx.obj
     store = _report_store(state, family, fmt, FIGURE_FORMATS, "figure")

@@ -11,15 +11,16 @@ resolved instance is stored whole with each run (``dataclasses.asdict``).
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 if TYPE_CHECKING:  # pandas loads only where frames are built: keeps `trl list` instant
     import pandas as pd
+
+S = TypeVar("S")
 
 
 @dataclass(frozen=True)
@@ -107,6 +108,55 @@ class ReportData:
     artifacts: pd.DataFrame
     source: str
 
+    def by_budget(self, experiments: Iterable[str] | None = None) -> list[tuple[str, ReportData]]:
+        """The data split by budget, in budget order: each table and figure covers one budget.
+
+        ``experiments`` keeps only those experiments' runs (and their metrics and
+        artifacts); a budget left without runs is dropped. Returns ``[(budget, part)]``
+        where ``part`` is a :class:`ReportData` of the same shape as ``self``.
+
+        Example::
+
+            for budget, part in data.by_budget(["Q", "CLUP"]):
+                tables.append(table_trials(part))   # one "Table 5 (tiny)" per budget
+        """
+        runs = self.runs
+        if experiments is not None:
+            runs = runs[runs["experiment"].isin(list(experiments))]
+        out: list[tuple[str, ReportData]] = []
+        for budget in sorted(runs["budget"].unique()):
+            part = runs[runs["budget"] == budget]
+            ids = set(part["run_id"])
+            metrics = self.metrics[self.metrics["run_id"].isin(ids)]
+            # A hand-built ReportData may carry an empty artifacts frame without columns.
+            artifacts = (
+                self.artifacts[self.artifacts["run_id"].isin(ids)]
+                if "run_id" in self.artifacts.columns
+                else self.artifacts
+            )
+            out.append((str(budget), ReportData(part, metrics, artifacts, self.source)))
+        return out
+
+    def joined(self, experiments: Iterable[str] | None = None) -> pd.DataFrame:
+        """The metrics with their run's ``experiment, task, seed, budget`` attached.
+
+        Columns ``run_id, step, key, value, wall_s, experiment, task, seed, budget``, one
+        row per metric row (``key`` as plain ``str``, so filters and groupings see only
+        the keys present). ``experiments`` keeps only those experiments' rows.
+
+        Example::
+
+            joined = data.joined(["E1", "E2"])
+            success = joined[joined["key"] == "test/success_rate"]
+            curve = median_iqr(success, x="step", y="value", group="seed")
+        """
+        runs = self.runs
+        if experiments is not None:
+            runs = runs[runs["experiment"].isin(list(experiments))]
+        metrics = self.metrics.copy()
+        metrics["key"] = metrics["key"].astype(str)
+        return metrics.merge(runs[["run_id", "experiment", "task", "seed", "budget"]], on="run_id", how="inner")
+
     def provenance(self, experiments: Iterable[str] | None = None) -> str:
         """``experiments E1, E2 · budget tiny · seeds 0–4 · store sqlite:///results.db``."""
         runs = self.runs
@@ -192,6 +242,17 @@ def lazy(target: str) -> Callable[..., Any]:
     return call
 
 
-def settings_fields(settings_type: type) -> dict[str, dataclasses.Field[Any]]:
-    """The registry-settable fields of a family's settings dataclass."""
-    return {f.name: f for f in dataclasses.fields(settings_type)}
+def resolve_settings(settings: Any, settings_type: type[S]) -> S:
+    """A run's settings as the family's dataclass ``settings_type``.
+
+    The runner hands families the dataclass itself; a mapping of its fields (a stored
+    run's JSON, a notebook's dict) is accepted too and built into one, so that the
+    dataclass's own checks run. Anything else is a ``TypeError``.
+
+    Example: ``settings = resolve_settings(job.settings, ContourSettings)``.
+    """
+    if isinstance(settings, settings_type):
+        return settings
+    if isinstance(settings, Mapping):
+        return settings_type(**settings)
+    raise TypeError(f"expected {settings_type.__name__}, got {type(settings).__name__}")

@@ -1,6 +1,9 @@
-"""The family contract's shared pieces: provenance lines and the in-memory recorder."""
+"""The family contract's shared pieces: provenance lines, the in-memory recorder, the
+report helpers (by budget, joined, settings, figures)."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import pandas as pd
 
@@ -48,3 +51,90 @@ def test_lazy_calls_the_target_on_demand() -> None:
     join = lazy("os.path:join")
     assert join.__name__ == "join"
     assert join("a", "b") == "a/b"
+
+
+def _two_budget_data() -> ReportData:
+    runs = pd.DataFrame({
+        "run_id": [1, 2, 3, 4],
+        "experiment": ["Q", "CLUP", "Q", "other"],
+        "task": ["bag"] * 4,
+        "seed": [0, 0, 1, 0],
+        "budget": ["tiny", "tiny", "small", "small"],
+    })
+    metrics = pd.DataFrame({
+        "run_id": [1, 1, 2, 3, 4],
+        "step": [0, 1, 0, 0, 0],
+        "key": pd.Categorical(["r", "r", "r", "r", "x"]),
+        "value": [1.0, 2.0, 3.0, 4.0, 5.0],
+        "wall_s": [0.0] * 5,
+    })
+    artifacts = pd.DataFrame({"run_id": [3], "kind": ["checkpoint"], "path": ["c.pt"]})
+    return ReportData(runs=runs, metrics=metrics, artifacts=artifacts, source="sqlite:///r.db")
+
+
+def test_by_budget_splits_runs_metrics_and_artifacts_in_budget_order() -> None:
+    parts = dict(_two_budget_data().by_budget())
+    assert list(parts) == ["small", "tiny"]
+    assert parts["small"].runs["run_id"].tolist() == [3, 4]
+    assert parts["small"].metrics["value"].tolist() == [4.0, 5.0]
+    assert parts["small"].artifacts["path"].tolist() == ["c.pt"]
+    assert parts["tiny"].metrics["value"].tolist() == [1.0, 2.0, 3.0]
+    assert parts["tiny"].artifacts.empty and parts["tiny"].source == "sqlite:///r.db"
+
+
+def test_by_budget_keeps_only_the_named_experiments_and_drops_empty_budgets() -> None:
+    data = _two_budget_data()
+    parts = dict(data.by_budget(["CLUP"]))
+    assert list(parts) == ["tiny"]
+    assert parts["tiny"].runs["experiment"].tolist() == ["CLUP"]
+    # A hand-built ReportData whose artifacts frame has no columns still splits.
+    bare = ReportData(data.runs, data.metrics, pd.DataFrame(), data.source)
+    assert [b for b, _ in bare.by_budget(["Q"])] == ["small", "tiny"]
+
+
+def test_joined_attaches_the_runs_columns_with_plain_string_keys() -> None:
+    joined = _two_budget_data().joined(["Q"])
+    assert joined[["run_id", "step", "value", "experiment", "task", "seed", "budget"]].values.tolist() == [
+        [1, 0, 1.0, "Q", "bag", 0, "tiny"], [1, 1, 2.0, "Q", "bag", 0, "tiny"], [3, 0, 4.0, "Q", "bag", 1, "small"],
+    ]
+    assert not isinstance(joined["key"].dtype, pd.CategoricalDtype) and set(joined["key"]) == {"r"}
+    assert len(_two_budget_data().joined()) == 5
+
+
+def test_resolve_settings_accepts_the_dataclass_or_a_mapping_of_its_fields() -> None:
+    import dataclasses
+
+    import pytest
+
+    from tactile_rl.families.base import resolve_settings
+    from tactile_rl.families.contour.settings import ContourSettings
+    from tactile_rl.families.tactile.settings import TactileSettings
+
+    tactile = TactileSettings(epochs=2, hidden=16)
+    assert resolve_settings(tactile, TactileSettings) is tactile
+    assert resolve_settings(dataclasses.asdict(tactile), TactileSettings) == tactile
+    with pytest.raises(TypeError, match="TactileSettings"):
+        resolve_settings(3, TactileSettings)
+    s = resolve_settings({"learner": "q", "actions": 5}, ContourSettings)
+    assert s == ContourSettings(learner="q", actions=5)
+    with pytest.raises(ValueError, match="learner must be"):
+        ContourSettings(learner="sarsa")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="learner must be"):
+        resolve_settings({"learner": "sarsa"}, ContourSettings)  # the dataclass's own checks run
+
+
+def test_save_figure_stamps_provenance_writes_the_format_and_closes(tmp_path: Path) -> None:
+    from tactile_rl.report.figures import pyplot, save_figure
+
+    plt = pyplot()
+    assert plt.get_backend().lower() == "agg"
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    path = save_figure(fig, tmp_path / "sub" / "f.svg", "experiments Q · budget tiny · seeds 0 · store s")
+    assert path == tmp_path / "sub" / "f.svg"
+    svg = path.read_text()
+    assert "<svg" in svg and "budget tiny" in svg
+    assert not plt.fignum_exists(fig.number)
+    fig, _ = plt.subplots()
+    png = save_figure(fig, tmp_path / "g.png", "p", layout=None)
+    assert png.read_bytes()[:4] == b"\x89PNG"

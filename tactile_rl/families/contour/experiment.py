@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from tactile_rl.analysis.curves import segment_sums
-from tactile_rl.families.base import Job, Recorder
+from tactile_rl.families.base import Job, Recorder, resolve_settings
 from tactile_rl.families.contour.learners import CLUPLearner, QLearner, make_learner
 from tactile_rl.families.contour.settings import ContourSettings
 from tactile_rl.families.contour.trials import (
@@ -90,15 +90,6 @@ class LearningResult:
     """Trials started (the last one may be unfinished)."""
     closures: int
     """Trials that ended with the zipper closed."""
-
-
-def resolve_settings(settings: Any) -> ContourSettings:
-    """The run's settings as :class:`ContourSettings` (a mapping is accepted too)."""
-    if isinstance(settings, ContourSettings):
-        return settings
-    if isinstance(settings, Mapping):
-        return ContourSettings(**settings)
-    raise TypeError(f"expected ContourSettings, got {type(settings).__name__}")
 
 
 def make_classify(classifier: Any) -> Classify:
@@ -261,7 +252,7 @@ def run(job: Job, recorder: Recorder) -> None:
     """One contour run: classifier, online learning, evaluation trials (module docstring)."""
     from tactile_rl.families.contour.classifier import ClassifierSettings, load_or_train
 
-    settings = resolve_settings(job.settings)
+    settings = resolve_settings(job.settings, ContourSettings)
     n = settings.actions
     n_trials = sum(int(getattr(settings, f)) for _, f in TRIAL_CONTOURS)
     total_steps = n + n_trials + 9 * settings.baseline_repeats

@@ -22,6 +22,7 @@ from tactile_rl.analysis.stats import quartiles
 from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.families.contour import paper
 from tactile_rl.families.contour.learners import control_function
+from tactile_rl.report.figures import pyplot, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -49,13 +50,6 @@ TRIAL_ROWS = (
 
 
 # ------------------------------------------------------------------ frames
-def _joined(data: ReportData) -> pd.DataFrame:
-    """Metrics of the Q and CLUP runs with ``experiment, seed, budget`` attached."""
-    runs = data.runs[data.runs["experiment"].isin(EXPERIMENTS)]
-    cols = ["run_id", "experiment", "seed", "budget"]
-    return data.metrics.merge(runs[cols], on="run_id", how="inner")
-
-
 def _final(frame: pd.DataFrame) -> pd.DataFrame:
     """One value per (experiment, seed, key): the last logged step (a resumed run may
     have logged twice)."""
@@ -73,30 +67,10 @@ def _iqr_columns(values: np.ndarray) -> dict[str, float]:
     return {"median": med, "q25": q25, "q75": q75, "seeds": float(np.isfinite(values).sum())}
 
 
-def _by_budget(data: ReportData) -> list[tuple[str, ReportData]]:
-    """The data split by budget (each table/figure covers one budget)."""
-    out = []
-    for budget in sorted(data.runs["budget"].unique()):
-        runs = data.runs[
-            (data.runs["budget"] == budget) & data.runs["experiment"].isin(EXPERIMENTS)
-        ]
-        if runs.empty:
-            continue
-        ids = set(runs["run_id"])
-        metrics = data.metrics[data.metrics["run_id"].isin(ids)]
-        artifacts = (
-            data.artifacts[data.artifacts["run_id"].isin(ids)]
-            if len(data.artifacts)
-            else data.artifacts
-        )
-        out.append((str(budget), ReportData(runs, metrics, artifacts, data.source)))
-    return out
-
-
 # ------------------------------------------------------------------ tables
 def table_rewards_per_quarter(data: ReportData) -> ReportTable:
     """Table 1: sum of rewards per quarter of learning, per learner."""
-    final = _final(_joined(data))
+    final = _final(data.joined(EXPERIMENTS))
     rows = []
     for exp in EXPERIMENTS:
         ref = paper.TABLE1_REWARDS_PER_QUARTER[LEARNER_OF[exp]]
@@ -128,7 +102,7 @@ def table_rewards_per_quarter(data: ReportData) -> ReportTable:
 
 def table_classifier(data: ReportData) -> ReportTable:
     """Classifier accuracy: training, validation, after 84 days of drift, during learning."""
-    final = _final(_joined(data))
+    final = _final(data.joined(EXPERIMENTS))
     # the classifier is one per seed: take each seed's value once, from either learner
     per_seed = final[final["key"].str.startswith("classifier/")]
     shared = per_seed.groupby(["seed", "key"], as_index=False)["value"].first()
@@ -185,7 +159,7 @@ def _policy_votes(final: pd.DataFrame, exp: str, state: str) -> tuple[float, str
 
 def table_policy(data: ReportData) -> ReportTable:
     """The learned policy: best action per state, per learner (most common across seeds)."""
-    final = _final(_joined(data))
+    final = _final(data.joined(EXPERIMENTS))
     rows = []
     for exp in EXPERIMENTS:
         for state in STATES:
@@ -212,7 +186,7 @@ def table_policy(data: ReportData) -> ReportTable:
 
 def table_expected_reward(data: ReportData) -> ReportTable:
     """Fig. 7 as numbers: expected reward and context arrivals per state-action."""
-    final = _final(_joined(data))
+    final = _final(data.joined(EXPERIMENTS))
     rows = []
     for exp in EXPERIMENTS:
         for state in STATES:
@@ -247,7 +221,7 @@ def table_expected_reward(data: ReportData) -> ReportTable:
 
 def table_trials(data: ReportData) -> ReportTable:
     """Task performance of the learned policy with tactile feedback only, and the baseline."""
-    final = _final(_joined(data))
+    final = _final(data.joined(EXPERIMENTS))
     rows = []
     for trial, metric, ref, ref_text in TRIAL_ROWS:
         row: dict[str, object] = {
@@ -324,7 +298,7 @@ def table_cumulative(data: ReportData) -> ReportTable:
 def cumulative_curves(data: ReportData) -> dict[str, pd.DataFrame]:
     """Per experiment: median and IQR across seeds of the cumulative reward per action
     (columns ``action, median, q25, q75, n``; action counted from 1)."""
-    joined = _joined(data)
+    joined = data.joined(EXPERIMENTS)
     frame = joined[joined["key"] == "cumulative_reward"]
     out: dict[str, pd.DataFrame] = {}
     for exp in EXPERIMENTS:
@@ -356,7 +330,7 @@ def crossover(curves: dict[str, pd.DataFrame]) -> float:
 def tables(data: ReportData) -> list[ReportTable]:
     """Every table of the contour study, per budget in the data."""
     out: list[ReportTable] = []
-    for _, part in _by_budget(data):
+    for _, part in data.by_budget(EXPERIMENTS):
         out += [
             table_rewards_per_quarter(part),
             table_cumulative(part),
@@ -490,23 +464,17 @@ def _median_matrix(final: pd.DataFrame, exp: str, prefix: str) -> np.ndarray:
     return out
 
 
-def _stamp(fig: object, text: str) -> None:
-    fig.text(0.01, 0.005, text, fontsize=6, color="0.4", ha="left", va="bottom")  # type: ignore[attr-defined]
-
-
 def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
     """Fig. 2, Fig. 7, Fig. 6 (signals of one simulated action, from the testbed) and
     Fig. 8, per budget in the data; returns the written files."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib as mpl
-    import matplotlib.pyplot as plt
+
+    plt = pyplot()
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    for budget, part in _by_budget(data):
+    for budget, part in data.by_budget(EXPERIMENTS):
         prov = part.provenance(EXPERIMENTS)
         actions = [int(s.get("actions", 758)) for s in part.runs["settings"] if isinstance(s, dict)]
         zs = [
@@ -517,14 +485,9 @@ def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
         fig, ax = plt.subplots(figsize=(5, 3.5))
         plot_control_function(ax, max(actions, default=758), z)
         ax.set_title("Fig. 2 — CLUP control function")
-        _stamp(fig, prov)
-        fig.tight_layout(rect=(0, 0.03, 1, 1))
-        path = out_dir / f"contour_fig2_control_function_{budget}.{fmt}"
-        fig.savefig(path)
-        plt.close(fig)
-        written.append(path)
+        written.append(save_figure(fig, out_dir / f"contour_fig2_control_function_{budget}.{fmt}", prov))
 
-        final = _final(_joined(part))
+        final = _final(part.joined(EXPERIMENTS))
         fig, axes = plt.subplots(2, 3, figsize=(9, 6.5))
         for row, exp in enumerate(EXPERIMENTS):
             expected = _median_matrix(final, exp, "expected_reward")
@@ -544,11 +507,10 @@ def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
         fig.suptitle(
             "Fig. 7 — expected reward per state-action; n = context arrivals (medians)", fontsize=10
         )
-        _stamp(fig, prov + " · paper (§4.3): CLUP low 225° n=130, 270° n=47")
-        path = out_dir / f"contour_fig7_expected_reward_{budget}.{fmt}"
-        fig.savefig(path)
-        plt.close(fig)
-        written.append(path)
+        written.append(save_figure(
+            fig, out_dir / f"contour_fig7_expected_reward_{budget}.{fmt}",
+            prov + " · paper (§4.3): CLUP low 225° n=130, 270° n=47", layout=None,
+        ))
 
         from tactile_rl.families.contour.testbed import ACTIONS_DEG as TESTBED_ACTIONS
         from tactile_rl.families.contour.testbed import pressure_traces
@@ -562,23 +524,14 @@ def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
             f"{float(traces['offset_mm']):.1f} mm: {STATES[int(traces['label'])]})",
             fontsize=10,
         )
-        _stamp(
-            fig,
+        written.append(save_figure(
+            fig, out_dir / f"contour_fig6_tactile_signals_{budget}.{fmt}",
             "testbed.pressure_traces(action=180°, seed=0) · not from the store; report of " + prov,
-        )
-        fig.tight_layout(rect=(0, 0.03, 1, 0.96))
-        path = out_dir / f"contour_fig6_tactile_signals_{budget}.{fmt}"
-        fig.savefig(path)
-        plt.close(fig)
-        written.append(path)
+            layout=(0, 0.03, 1, 0.96),
+        ))
 
         fig, ax = plt.subplots(figsize=(6, 4))
         plot_cumulative(ax, cumulative_curves(part))
         ax.set_title("Fig. 8 — cumulative reward, median and IQR across seeds")
-        _stamp(fig, prov)
-        fig.tight_layout(rect=(0, 0.03, 1, 1))
-        path = out_dir / f"contour_fig8_cumulative_reward_{budget}.{fmt}"
-        fig.savefig(path)
-        plt.close(fig)
-        written.append(path)
+        written.append(save_figure(fig, out_dir / f"contour_fig8_cumulative_reward_{budget}.{fmt}", prov))
     return written

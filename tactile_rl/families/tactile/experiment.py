@@ -33,12 +33,11 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tactile_rl.families.base import Job, Recorder
+from tactile_rl.families.base import Job, Recorder, resolve_settings
 from tactile_rl.families.tactile.settings import TactileSettings
 
 if TYPE_CHECKING:
@@ -48,15 +47,6 @@ PROBE = "E11"
 """The registry's condition of the probe experiment."""
 PROBED_CONDITION = "E2"
 """The condition E11 trains and probes: the paper probed trained E2 agents (§3)."""
-
-
-def resolve_settings(settings: Any) -> TactileSettings:
-    """The run's settings as :class:`TactileSettings` (a mapping is accepted too)."""
-    if isinstance(settings, TactileSettings):
-        return settings
-    if isinstance(settings, Mapping):
-        return TactileSettings(**settings)
-    raise TypeError(f"expected TactileSettings, got {type(settings).__name__}")
 
 
 def training_settings(settings: TactileSettings) -> TactileSettings:
@@ -71,7 +61,7 @@ def run(job: Job, recorder: Recorder) -> None:
     from tactile_rl.families.tactile.agent import train
     from tactile_rl.families.tactile.envs import make_env
 
-    settings = resolve_settings(job.settings)
+    settings = resolve_settings(job.settings, TactileSettings)
     trained = training_settings(settings)
     # functools.partial of importable names: it also travels to subprocess envs.
     env_fn = functools.partial(make_env, job.task, trained.condition,

@@ -31,6 +31,7 @@ from tactile_rl.analysis.convergence import convergence_level, convergence_table
 from tactile_rl.analysis.curves import median_iqr, median_smooth
 from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.families.tactile import paper
+from tactile_rl.report.figures import pyplot, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -55,33 +56,13 @@ green); Fig. 6: black E8, green E9, red E10."""
 
 
 # ------------------------------------------------------------------ frames
-def _joined(data: ReportData) -> pd.DataFrame:
-    """Metrics with ``experiment, task, seed, budget`` of their run attached."""
-    cols = ["run_id", "experiment", "task", "seed", "budget"]
-    metrics = data.metrics.copy()
-    metrics["key"] = metrics["key"].astype(str)
-    return metrics.merge(data.runs[cols], on="run_id", how="inner")
-
-
-def _by_budget(data: ReportData) -> list[tuple[str, ReportData]]:
-    """The data split by budget (each table and figure covers one budget)."""
-    out = []
-    for budget in sorted(data.runs["budget"].unique()):
-        runs = data.runs[data.runs["budget"] == budget]
-        ids = set(runs["run_id"])
-        metrics = data.metrics[data.metrics["run_id"].isin(ids)]
-        artifacts = data.artifacts[data.artifacts["run_id"].isin(ids)] if len(data.artifacts) else data.artifacts
-        out.append((str(budget), ReportData(runs, metrics, artifacts, data.source)))
-    return out
-
-
 def learning_curves(data: ReportData, key: str = "test/success_rate") -> dict[tuple[str, str], pd.DataFrame]:
     """(task, experiment) → median and IQR across seeds of ``key`` per epoch.
 
     Columns ``epoch, median, q25, q75, n`` (epoch counted from 1), cut to the paper's epochs
     of the task. E11's training curves (the E2 condition) are not included.
     """
-    joined = _joined(data)
+    joined = data.joined()
     rows = joined[(joined["key"] == key) & joined["experiment"].isin(TRAINED)]
     out: dict[tuple[str, str], pd.DataFrame] = {}
     for (task, exp), frame in rows.groupby(["task", "experiment"], sort=False):
@@ -227,7 +208,7 @@ def e11_frame(data: ReportData) -> tuple[pd.DataFrame, int]:
     from tactile_rl.families.tactile.activations import ALL, activation_frame, apply_nan_rule
     from tactile_rl.families.tactile.sensors import sensor_map
 
-    joined = _joined(data)
+    joined = data.joined()
     joined = joined[(joined["experiment"] == PROBE) & joined["key"].str.startswith("e11/")]
     names = list(sensor_map().paper_names)
     tasks = [t for t in TASKS if t in set(joined["task"])]
@@ -286,7 +267,7 @@ def table_e11(data: ReportData) -> ReportTable:
 def tables(data: ReportData) -> list[ReportTable]:
     """Tables 4–7 for the experiment groups present, and Table 8 when E11 ran, per budget."""
     out: list[ReportTable] = []
-    for _, part in _by_budget(data):
+    for _, part in data.by_budget():
         present = set(part.runs["experiment"])
         for _, experiments, level_title, epoch_title, _ in GROUPS:
             if not present & (set(experiments) - {REFERENCE}) and not (
@@ -326,14 +307,9 @@ def plot_curves(ax: Axes, curves: dict[str, pd.DataFrame], ylabel: str,
     ax.grid(alpha=0.3)
 
 
-def _stamp(fig: object, text: str) -> None:
-    fig.text(0.01, 0.005, text, fontsize=6, color="0.4", ha="left", va="bottom")  # type: ignore[attr-defined]
-
-
 def _figure(curves: dict[tuple[str, str], pd.DataFrame], experiments: Sequence[str], title: str,
             caption: str, ylabel: str, prov: str, rows: pd.DataFrame | None, path: Path) -> Path | None:
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     tasks = [t for t in TASKS if any((t, e) in curves for e in experiments)]
     if not tasks:
         return None
@@ -351,23 +327,16 @@ def _figure(curves: dict[tuple[str, str], pd.DataFrame], experiments: Sequence[s
     axes[0][0].legend(loc="best", fontsize=6)
     fig.suptitle(title, fontsize=10)
     fig.text(0.5, 0.915, caption, fontsize=7, ha="center", va="top", wrap=True)
-    _stamp(fig, prov)
-    fig.tight_layout(rect=(0, 0.03, 1, 0.88))
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, prov, layout=(0, 0.03, 1, 0.88))
 
 
 def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
     """Fig. 4 (E1–E7) and Fig. 6 (E1, E8–E10): median test success rate per epoch with IQR
     and convergence lines; Fig. 5: mean test Q of E1–E7 (as the paper's); per budget."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    for budget, part in _by_budget(data):
+    for budget, part in data.by_budget():
         success = learning_curves(part)
         mean_q = learning_curves(part, "test/mean_q")
         present = set(part.runs["experiment"])

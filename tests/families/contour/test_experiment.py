@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from tactile_rl.families.base import Job, MemoryRecorder
-from tactile_rl.families.contour import FAMILY, REPORT_KEYS, experiment
+from tactile_rl.families.contour import FAMILY, REPORT_KEYS
 from tactile_rl.families.contour.learners import control_function
 from tactile_rl.families.contour.settings import ContourSettings
 from tactile_rl.specs import PACKAGED_REGISTRY, load_registry
@@ -167,8 +167,3 @@ def test_report_keys_cover_what_is_logged(clup_run: tuple[MemoryRecorder, pd.Dat
     assert "cumulative_reward" in needed and "quarter/1" in needed
 
 
-def test_settings_accepts_a_mapping() -> None:
-    s = experiment.resolve_settings({"learner": "q", "actions": 5})
-    assert s == ContourSettings(learner="q", actions=5)
-    with pytest.raises(ValueError, match="learner must be"):
-        ContourSettings(learner="sarsa")

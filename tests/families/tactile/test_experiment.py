@@ -121,7 +121,3 @@ def test_e11_trains_e2_then_logs_activations_and_q_differences_for_92_sensors(tm
     pd.testing.assert_series_equal(again.set_index("key")["value"], values)
 
 
-def test_settings_arrive_as_a_mapping_too() -> None:
-    assert experiment.resolve_settings(dataclasses.asdict(FAST)) == FAST
-    with pytest.raises(TypeError, match="TactileSettings"):
-        experiment.resolve_settings(3)

@@ -1,0 +1,50 @@
+"""Gathering: each family's finished runs from the store, handed to the family's
+``tables`` and ``figures``. The only report module that reads the store."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from tactile_rl.families import get_family, known_families
+from tactile_rl.families.base import ReportData, ReportTable
+from tactile_rl.store import RunStatus, Store
+
+
+def report_data(store: Store, family: str) -> ReportData | None:
+    """Every done run of ``family`` with the metrics its reports read; None if there are none."""
+    runs = store.runs_frame(family=family, statuses=[RunStatus.DONE])
+    if runs.empty:
+        return None
+    fam = get_family(family)
+    ids = runs["run_id"].tolist()
+    metrics = store.metrics_frame(ids, keys=fam.report_keys)
+    artifacts = store.artifacts_frame(ids)
+    return ReportData(runs=runs, metrics=metrics, artifacts=artifacts, source=store.url)
+
+
+def families_with_reports(family: str | None) -> list[str]:
+    names = [family] if family else list(known_families())
+    return [n for n in names if get_family(n).tables is not None or get_family(n).figures is not None]
+
+
+def build_tables(store: Store, family: str | None = None) -> list[ReportTable]:
+    tables: list[ReportTable] = []
+    for name in families_with_reports(family):
+        fam = get_family(name)
+        data = report_data(store, name)
+        if data is None or fam.tables is None:
+            continue
+        tables.extend(fam.tables(data))
+    return tables
+
+
+def build_figures(store: Store, out_dir: Path, fmt: str, family: str | None = None) -> list[Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+    for name in families_with_reports(family):
+        fam = get_family(name)
+        data = report_data(store, name)
+        if data is None or fam.figures is None:
+            continue
+        paths.extend(fam.figures(data, out_dir, fmt))
+    return paths

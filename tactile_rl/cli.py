@@ -1,7 +1,8 @@
 """``trl`` — the command line. Thin: parse, call the library, print.
 
-Domain errors (:class:`SpecError`, :class:`StoreError`, :class:`UsageError`) become a
-one-line message and exit code 2 in exactly one place, :func:`main`.
+Domain errors (:class:`SpecError`, :class:`StoreError`, :class:`UsageError`,
+:class:`FamilyError`) become a one-line message and exit code 2 in exactly one place,
+:func:`main`.
 Exit codes: 0 ok, 1 some run failed, 2 bad input, 130 interrupted (Ctrl-C).
 """
 
@@ -444,13 +445,14 @@ def version_cmd() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``trl`` and ``python cli.py``; domain errors → one line, exit 2."""
+    from tactile_rl.families.base import FamilyError
     from tactile_rl.specs import SpecError
     from tactile_rl.store import StoreError
 
     debug = "--debug" in (argv if argv is not None else sys.argv[1:])
     try:
         code = app(args=argv, standalone_mode=False)
-    except (SpecError, StoreError, UsageError) as exc:
+    except (SpecError, StoreError, UsageError, FamilyError) as exc:
         if debug:
             raise
         print(f"error: {exc}", file=sys.stderr)

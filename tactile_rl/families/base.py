@@ -11,11 +11,12 @@ resolved instance is stored whole with each run (``dataclasses.asdict``).
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol, TypeVar
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar, runtime_checkable
 
 if TYPE_CHECKING:  # pandas loads only where frames are built: keeps `trl list` instant
     import pandas as pd
@@ -202,17 +203,77 @@ class ReportTable:
     note: str = ""
 
 
+class RunFn(Protocol):
+    """``run(job, recorder)``: execute one run, writing through ``recorder``; raise on failure."""
+
+    def __call__(self, job: Job, recorder: Recorder, /) -> None: ...
+
+
+class TablesFn(Protocol):
+    """``tables(data)``: the family's tables from its finished runs."""
+
+    def __call__(self, data: ReportData, /) -> list[ReportTable]: ...
+
+
+class FiguresFn(Protocol):
+    """``figures(data, out_dir, fmt)``: write the family's figures, return their paths."""
+
+    def __call__(self, data: ReportData, out_dir: Path, fmt: str, /) -> list[Path]: ...
+
+
+@runtime_checkable
+class FamilyContract(Protocol):
+    """What the runner, the registry and the reports need of a study.
+
+    :class:`Family` is the ready-made implementation every built-in family uses; a
+    plug-in may provide any object with these attributes. :func:`check_family` checks an
+    object against it (types, the settings dataclass, task names, entry-point signatures).
+    """
+
+    @property
+    def name(self) -> str:
+        """The family's registry name (``contour``); a safe folder name."""
+
+    @property
+    def settings_type(self) -> type:
+        """Frozen dataclass of the family's settings; every field has a default."""
+
+    @property
+    def run(self) -> RunFn | None:
+        """Execute one run; None while the family cannot run yet."""
+
+    @property
+    def tables(self) -> TablesFn | None:
+        """Build the family's tables; None if it has none."""
+
+    @property
+    def figures(self) -> FiguresFn | None:
+        """Write the family's figures; None if it has none."""
+
+    @property
+    def report_keys(self) -> tuple[str, ...] | None:
+        """Metric keys (or ``prefix*`` patterns) the reports read; None means all."""
+
+    @property
+    def tasks(self) -> tuple[str, ...]:
+        """Every task the family knows; the registry may only name these."""
+
+    @property
+    def runnable(self) -> bool:
+        """Whether ``run`` exists."""
+
+
 @dataclass(frozen=True)
 class Family:
-    """A study, as the runner and the reports see it."""
+    """A study, as the runner and the reports see it (implements :class:`FamilyContract`)."""
 
     name: str
     settings_type: type
     """Frozen dataclass of the family's settings (the registry's keys)."""
-    run: Callable[[Job, Recorder], None] | None
+    run: RunFn | None
     """Execute one run; None while the family cannot run yet (listed as not runnable)."""
-    tables: Callable[[ReportData], list[ReportTable]] | None = None
-    figures: Callable[[ReportData, Path, str], list[Path]] | None = None
+    tables: TablesFn | None = None
+    figures: FiguresFn | None = None
     """``figures(data, out_dir, fmt)`` writes files and returns their paths."""
     report_keys: tuple[str, ...] | None = None
     """Metric keys (or ``prefix*`` patterns) the reports read; None means all."""
@@ -224,22 +285,127 @@ class Family:
         return self.run is not None
 
 
-def lazy(target: str) -> Callable[..., Any]:
-    """``lazy("pkg.module:function")``: a function that imports its module on first call.
+SAFE_NAME = re.compile(r"[A-Za-z0-9_\-][A-Za-z0-9_.\-]*")
+"""Names that become folder names (families, experiment ids, tasks): letters, digits,
+``_``, ``-`` and ``.``, not starting with ``.`` — so no name can climb out of a folder."""
 
-    Family ``__init__`` modules use it so that torch, MuJoCo or PyBullet load only when a
-    run or a report is made, never when the registry is read.
+
+class FamilyError(TypeError):
+    """An object offered as a family does not meet :class:`FamilyContract`."""
+
+
+class Lazy:
+    """``Lazy("pkg.module:function")``: a function that imports its module on first call.
+
+    Family ``__init__`` modules use it (through :func:`lazy`) so that torch, MuJoCo or
+    PyBullet load only when a run or a report is made, never when the registry is read.
+    ``resolve()`` imports and returns the target itself (to inspect its signature).
     """
-    module_name, _, attr = target.partition(":")
 
-    def call(*args: Any, **kwargs: Any) -> Any:
+    def __init__(self, target: str) -> None:
+        module_name, sep, attr = target.partition(":")
+        if not sep or not module_name or not attr:
+            raise ValueError(f"lazy target {target!r} must read 'package.module:function'")
+        self.target = target
+        self.__name__ = attr
+        self.__qualname__ = f"lazy({target})"
+
+    def resolve(self) -> Callable[..., Any]:
         import importlib
 
-        return getattr(importlib.import_module(module_name), attr)(*args, **kwargs)
+        module_name, _, attr = self.target.partition(":")
+        fn: Callable[..., Any] = getattr(importlib.import_module(module_name), attr)
+        return fn
 
-    call.__name__ = attr
-    call.__qualname__ = f"lazy({target})"
-    return call
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self.resolve()(*args, **kwargs)
+
+    def __repr__(self) -> str:
+        return self.__qualname__
+
+
+def lazy(target: str) -> Lazy:
+    """``lazy("pkg.module:function")``: see :class:`Lazy`."""
+    return Lazy(target)
+
+
+_CALLABLES: tuple[tuple[str, int], ...] = (("run", 2), ("tables", 1), ("figures", 3))
+"""Each callable of the contract and how many positional arguments it is called with."""
+
+
+def check_family(family: object, name: str | None = None, *, resolve_lazy: bool = False) -> FamilyContract:
+    """``family`` if it meets :class:`FamilyContract`, else :class:`FamilyError` naming what is wrong.
+
+    Checks the attributes and their types, that ``settings_type`` is a frozen dataclass
+    whose fields all have defaults (the registry starts from them), that ``name`` and
+    every task are safe folder names, and that ``run`` / ``tables`` / ``figures`` accept
+    the contract's positional arguments. ``name``: the name it was registered under,
+    which must equal ``family.name``. ``resolve_lazy`` imports :class:`Lazy` targets to
+    check their signatures too (slow: it loads the family's simulator).
+    """
+    import dataclasses
+    import inspect
+
+    label = f"family {name or getattr(family, 'name', family)!r}"
+    if not isinstance(family, FamilyContract):
+        wanted = ("name", "settings_type", "run", "tables", "figures", "report_keys", "tasks", "runnable")
+        missing = [a for a in wanted if not hasattr(family, a)]
+        raise FamilyError(f"{label}: {type(family).__name__} lacks {', '.join(missing)}; "
+                          "define FAMILY = tactile_rl.families.base.Family(...)")
+    problems: list[str] = []
+    if not isinstance(family.name, str) or not SAFE_NAME.fullmatch(family.name):
+        problems.append(f"name {family.name!r} is not a safe name (letters, digits, _ - .)")
+    elif name is not None and family.name != name:
+        problems.append(f"registered as {name!r} but its name is {family.name!r}")
+    st = family.settings_type
+    if not (isinstance(st, type) and dataclasses.is_dataclass(st)):
+        problems.append(f"settings_type {st!r} is not a dataclass")
+    else:
+        if not st.__dataclass_params__.frozen:  # type: ignore[attr-defined]
+            problems.append(f"settings_type {st.__name__} is not frozen (@dataclass(frozen=True))")
+        no_default = [f.name for f in dataclasses.fields(st)
+                      if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+        if no_default:
+            problems.append(f"settings {', '.join(no_default)} of {st.__name__} have no default")
+    tasks = family.tasks
+    if not isinstance(tasks, tuple) or not tasks:
+        problems.append(f"tasks must be a non-empty tuple of names, got {tasks!r}")
+    else:
+        bad = [t for t in tasks if not isinstance(t, str) or not SAFE_NAME.fullmatch(t)]
+        if bad:
+            problems.append(f"tasks {bad!r} are not safe names (letters, digits, _ - ., not starting with .)")
+    keys = family.report_keys
+    if keys is not None and not (isinstance(keys, tuple) and all(isinstance(k, str) for k in keys)):
+        problems.append(f"report_keys must be None or a tuple of str, got {keys!r}")
+    for attr, n_args in _CALLABLES:
+        fn = getattr(family, attr)
+        if fn is None:
+            continue
+        if not callable(fn):
+            problems.append(f"{attr} is not callable")
+            continue
+        if isinstance(fn, Lazy):
+            if not resolve_lazy:
+                continue
+            try:
+                fn = fn.resolve()
+            except (ImportError, AttributeError) as exc:
+                problems.append(f"{attr} = {fn!r} cannot be loaded ({exc})")
+                continue
+        try:
+            signature = inspect.signature(fn)
+        except ValueError:
+            continue  # no signature to inspect (a builtin): trust it
+        try:
+            signature.bind(*range(n_args))
+        except TypeError:
+            params = ", ".join(signature.parameters)
+            problems.append(f"{attr}({params}) cannot be called with {n_args} positional argument(s)")
+    if family.runnable != (family.run is not None):
+        problems.append("runnable must be true exactly when run is set")
+    if problems:
+        raise FamilyError(f"{label}: " + "; ".join(problems))
+    return family
 
 
 def resolve_settings(settings: Any, settings_type: type[S]) -> S:

@@ -8,16 +8,22 @@ keys (``experiments.toml``, ``[families.contour]``); defaults are the paper's va
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal, get_args
 
-LEARNERS = ("q", "clup")
-REWARD_SOURCES = ("truth", "classifier")
+Learner = Literal["q", "clup"]
+RewardSource = Literal["truth", "classifier"]
+ContourName = Literal[
+    "industrial_bag", "test_bag", "weighted_bag_even", "weighted_bag_end", "thick_wire", "thin_wire", "nylon_rope"
+]
+"""The contours of :data:`~tactile_rl.families.contour.contours.CONTOURS` (a test keeps them equal)."""
+LEARNERS: tuple[Learner, ...] = get_args(Learner)
+REWARD_SOURCES: tuple[RewardSource, ...] = get_args(RewardSource)
 
 
 @dataclass(frozen=True)
 class ContourSettings:
     # --- learner (§2.3)
-    learner: str = "clup"
+    learner: Learner = "clup"
     """``q`` (Q-learning, §2.3.1) or ``clup`` (the CLUP contextual bandit, §2.3.2, Fig. 3)."""
     actions: int = 758
     """Learning actions, continuing across trials (paper: 757 for Q, 758 for CLUP, Fig. 7)."""
@@ -32,7 +38,7 @@ class ContourSettings:
     (the paper's runs; §2.3.1 names the decay as an option)."""
     z: float = 0.086
     """CLUP similarity exponent of the control function D(t) = t^z log t (Eq. 1)."""
-    reward_source: str = "truth"
+    reward_source: RewardSource = "truth"
     """Reward during learning: ``truth`` (ground-truth label, as the paper's vision system)
     or ``classifier`` (+1 when the classifier says center)."""
     max_trial_actions: int = 100
@@ -41,7 +47,7 @@ class ContourSettings:
     learning_day: float = 84.0
     """Day of the sensor-drift model on which learning and trials take place; the
     classifier is trained on day 0 data (paper: learning 84 days after training, §4.2)."""
-    learning_contour: str = "industrial_bag"
+    learning_contour: ContourName = "industrial_bag"
     """Contour used for learning (paper: the 1.7 mm industrial bag)."""
 
     # --- classifier (§2.6); None = engineer A's ClassifierSettings default
@@ -80,7 +86,7 @@ class ContourSettings:
     """Trials on each of thick wire, thin wire and nylon rope (paper: not stated)."""
     baseline_repeats: int = 2
     """Repeats of each of the 3 × 3 straight-line baseline combinations (paper: 2 → 18 trials)."""
-    baseline_contour: str = "industrial_bag"
+    baseline_contour: ContourName = "industrial_bag"
     """Contour of the naive straight-line baseline (paper: the grasp as during learning)."""
 
     def classifier_kwargs(self) -> dict[str, Any]:

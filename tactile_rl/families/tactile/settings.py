@@ -7,13 +7,21 @@ Defaults are the paper's values (which follow OpenAI baselines' HER).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
+
+ConditionId = Literal["E1", "E2", "E3", "E4", "E5", "E6", "E7", "E8", "E9", "E10", "E11"]
+"""The observation conditions of :data:`~tactile_rl.families.tactile.conditions.CONDITIONS`
+and the probe E11 (a test keeps them equal)."""
+EnvVersion = Literal["v1"]
+"""The versions of :data:`~tactile_rl.families.tactile.envs.ENV_VERSIONS`."""
+VecEnvKind = Literal["dummy", "subproc"]
 
 
 @dataclass(frozen=True)
 class TactileSettings:
-    condition: str = "E1"
+    condition: ConditionId = "E1"
     """Observation condition E1–E10 (E11 probes a trained E2 agent)."""
-    env_version: str = "v1"
+    env_version: EnvVersion = "v1"
     """Gymnasium-Robotics id suffix of the touch environments (``-v1``: mujoco bindings)."""
     epochs: int = 1000
     """Training epochs (paper: Egg 1,000, BlockRotateXYZ 300, PenRotate 1,000, Block 2,000)."""
@@ -62,5 +70,5 @@ class TactileSettings:
     pool_worker_batches: bool = True
     """One gradient step on the workers' pooled batches (workers × batch_size), as the average
     of the MPI workers' gradients in baselines; False: one batch of ``batch_size``."""
-    vec_env: str = "dummy"
+    vec_env: VecEnvKind = "dummy"
     """How the workers' environments are stepped: ``dummy`` (in process) or ``subproc``."""

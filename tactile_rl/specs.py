@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from tactile_rl.families import get_family, known_families
+from tactile_rl.families.base import SAFE_NAME
 
 BUDGETS: tuple[str, ...] = ("tiny", "small", "paper")
 PACKAGED_REGISTRY = Path(__file__).with_name("experiments.toml")
@@ -26,6 +27,8 @@ PACKAGED_REGISTRY = Path(__file__).with_name("experiments.toml")
 _EXPERIMENT_KEYS = {"id", "family", "title", "tasks", "settings", "budgets"}
 _FAMILY_KEYS = {"title", "paper", "budgets"}
 _TOP_KEYS = {"schema", "families", "experiments"}
+RESERVED_IDS = {"_cache"}
+"""Names the runs folder uses itself (``<runs>/_cache`` is shared between runs)."""
 
 
 class SpecError(ValueError):
@@ -238,7 +241,7 @@ def load_registry(path: str | Path) -> Registry:
         for required in ("id", "family", "tasks"):
             if required not in raw:
                 raise SpecError(f"{where}: {ctx}: missing key {required!r}")
-        exp_id = _typed(raw["id"], str, where, f"{ctx}.id")
+        exp_id = _safe_name(_typed(raw["id"], str, where, f"{ctx}.id"), where, f"{ctx}.id")
         ctx = f"experiments[{i}] (id {exp_id!r})"
         if exp_id in experiments:
             raise SpecError(f"{where}: {ctx}: duplicate experiment id {exp_id!r}")
@@ -254,6 +257,7 @@ def load_registry(path: str | Path) -> Registry:
             raise SpecError(f"{where}: {ctx}.tasks: expected a non-empty list of strings, got {tasks!r}")
         known_tasks = get_family(family).tasks
         for t in tasks:
+            _safe_name(t, where, f"{ctx}.tasks")
             if known_tasks and t not in known_tasks:
                 raise SpecError(f"{where}: {ctx}.tasks: unknown task {t!r} for family {family}; expected one of {', '.join(known_tasks)}")
         settings = raw.get("settings", {})
@@ -283,7 +287,8 @@ def load_registry(path: str | Path) -> Registry:
             for task in exp.tasks:
                 try:
                     registry.resolve_settings(exp, task, budget)
-                except TypeError as exc:
+                except (TypeError, ValueError) as exc:
+                    # The settings dataclass's own checks (__post_init__) speak for themselves.
                     raise SpecError(f"{where}: experiment {exp.id!r}, budget {budget}, task {task}: {exc}") from None
     return registry
 
@@ -292,6 +297,16 @@ def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str, ctx: st
     for key in table:
         if key not in allowed:
             raise SpecError(f"{where}: {ctx}: unknown key {key!r}; expected one of {', '.join(sorted(allowed))}")
+
+
+def _safe_name(name: str, where: str, ctx: str) -> str:
+    """Ids and tasks become folder names under the runs folder: allow only safe ones."""
+    if not SAFE_NAME.fullmatch(name) or name in RESERVED_IDS:
+        raise SpecError(
+            f"{where}: {ctx}: {name!r} is not a valid name; use letters, digits, '_', '-' and '.', "
+            f"not starting with '.'" + (f" ({name} is reserved)" if name in RESERVED_IDS else "")
+        )
+    return name
 
 
 def _typed(value: Any, kind: type, where: str, ctx: str) -> Any:
@@ -329,11 +344,21 @@ def _check_settings(settings: Mapping[str, Any], family: str, where: str, ctx: s
     settings_type = get_family(family).settings_type
     hints = typing.get_type_hints(settings_type)
     fields = {f.name for f in dataclasses.fields(settings_type)}
+    defaults = settings_type()
     for key, value in settings.items():
         if key not in fields:
             raise SpecError(
                 f"{where}: {ctx}: unknown setting {key!r} for family {family}; expected one of {', '.join(sorted(fields))}"
             )
+        default = getattr(defaults, key)
+        if isinstance(value, dict) and isinstance(default, dict):
+            # A table setting merges into its default entry by entry: a misspelt entry
+            # would otherwise be carried along silently and never read.
+            unknown = [k for k in value if k not in default]
+            if unknown:
+                raise SpecError(
+                    f"{where}: {ctx}.{key}: unknown entry {unknown[0]!r}; expected one of {', '.join(default)}"
+                )
         if not _matches(value, hints[key]):
             raise SpecError(
                 f"{where}: {ctx}.{key}: expected {_type_name(hints[key])}, got {type(value).__name__} {value!r}"

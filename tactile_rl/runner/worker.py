@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from tactile_rl.families import get_family
-from tactile_rl.families.base import Job
+from tactile_rl.families.base import SAFE_NAME, Job
 from tactile_rl.runner.events import EmitFn, RunEnded, RunProgress, RunStarted
 from tactile_rl.store import RunInfo, RunStatus, Store, worker_name
 
@@ -106,7 +106,14 @@ class _Heartbeat:
 
 
 def run_directory(runs_root: Path, run: RunInfo) -> Path:
-    return runs_root / run.experiment / run.task / f"seed{run.seed}-{run.budget}-{run.settings_hash}"
+    """``<runs_root>/<experiment>/<task>/seed<N>-<budget>-<settings hash>``, always inside
+    ``runs_root``: a component that is not a safe name (the registry allows no other, but a
+    store can be written by other code) is a ``ValueError``, not a folder elsewhere."""
+    parts = (run.experiment, run.task, f"seed{run.seed}-{run.budget}-{run.settings_hash}")
+    bad = [p for p in parts if not SAFE_NAME.fullmatch(p)]
+    if bad:  # a safe name has no separator and no leading dot, so the join cannot climb out
+        raise ValueError(f"run {run.id}: {bad[0]!r} cannot name a folder inside {runs_root}")
+    return runs_root.joinpath(*parts)
 
 
 def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, emit: EmitFn) -> RunStatus:
@@ -115,7 +122,12 @@ def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, e
 
     family = get_family(run.family)
     runs_root = Path(config.runs_root)
-    run_dir = run_directory(runs_root, run)
+    try:
+        run_dir = run_directory(runs_root, run)
+    except ValueError as exc:  # written by other code than the registry: fail it, keep working
+        store.finish(run.id, worker, RunStatus.FAILED, str(exc))
+        emit(RunEnded(run.id, RunStatus.FAILED, 0.0))
+        return RunStatus.FAILED
     run_dir.mkdir(parents=True, exist_ok=True)
     cache_dir = runs_root / "_cache"
     cache_dir.mkdir(parents=True, exist_ok=True)

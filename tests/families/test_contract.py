@@ -14,6 +14,7 @@ from tactile_rl.families import FAMILY_NAMES, get_family, known_families
 from tactile_rl.families.base import Family, FamilyContract, FamilyError, check_family
 from tactile_rl.runner.synthetic import SyntheticSettings
 from tactile_rl.runner.synthetic import run as synthetic_run
+from tests.cli.test_cli import snapshot
 
 
 @pytest.mark.parametrize("name", FAMILY_NAMES)
@@ -167,9 +168,9 @@ def test_a_broken_plugin_is_one_line_exit_2_and_the_store_unchanged(
     (plugin_dir / "experiments.toml").write_text(REGISTRY.replace("{family}", "demo"))
     db = plugin_dir / "results.db"
     assert _trl(capsys, "--db", f"sqlite:///{db}", "run", "P1", "--budget", "tiny")[0] == 0
-    before = db.read_bytes()
+    before = snapshot(db)
     (plugin_dir / "experiments.toml").write_text(REGISTRY.format(family=family))
     code, out, err = _trl(capsys, "--db", f"sqlite:///{db}", "run", "P1", "--budget", "tiny")
     assert code == 2
     assert err.startswith(message) and err.count("\n") == 1, err
-    assert db.read_bytes() == before
+    assert snapshot(db) == before

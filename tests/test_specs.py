@@ -18,7 +18,7 @@ def write(tmp_path: Path, text: str) -> Path:
 def test_packaged_registry_holds_every_experiment_of_the_three_studies() -> None:
     registry = load_registry(PACKAGED_REGISTRY)
     groups = registry.groups()
-    assert groups["contour"] == ["Q", "CLUP"]
+    assert groups["contour"] == ["Q", "CLUP", "Q-decay"]
     assert groups["tactile"] == [f"E{i}" for i in range(1, 12)]
     assert groups["curricula"] == ["all", "random", "developed", "scratch"]
     for exp in registry.experiments.values():

@@ -15,7 +15,7 @@ def test_contour_tiny_end_to_end(capsys: pytest.CaptureFixture[str], tmp_path: P
     db = f"sqlite:///{tmp_path / 'results.db'}"
     assert main(["--db", db, "run", "contour", "--budget", "tiny", "--seeds", "2"]) == 0
     out = capsys.readouterr().out
-    assert out.count(": done in") == 4  # Q and CLUP × 2 seeds
+    assert out.count(": done in") == 6  # Q, CLUP and Q-decay × 2 seeds
 
     # One classifier per seed, trained once and shared by Q and CLUP.
     classifiers = sorted((tmp_path / "runs" / "_cache").rglob("*.pt"))
@@ -28,7 +28,15 @@ def test_contour_tiny_end_to_end(capsys: pytest.CaptureFixture[str], tmp_path: P
     for t in tables:
         assert "budget tiny" in t["provenance"] and "seeds 0–1" in t["provenance"] and db in t["provenance"]
     table1 = next(t for t in tables if t["title"].startswith("Table 1"))
-    assert "paper" in table1["columns"] and len(table1["rows"]) >= 8
+    assert "paper" in table1["columns"] and len(table1["rows"]) == 15
+    # every row that compares ours with the paper carries its basis
+    for t in tables:
+        if "basis" in t["columns"]:
+            for row in t["rows"]:
+                record = dict(zip(t["columns"], row, strict=True))
+                compared = any(record[c] is not None for c in t["columns"]
+                               if c.startswith("paper") and c != "paper_text")
+                assert (record["basis"] in ("calibrated", "emergent")) == compared
 
     assert main(["--db", db, "report", "tables", "--format", "markdown", "--family", "contour"]) == 0
     assert "| learner |" in capsys.readouterr().out
@@ -41,4 +49,4 @@ def test_contour_tiny_end_to_end(capsys: pytest.CaptureFixture[str], tmp_path: P
 
     # Repeating the command skips what is done.
     assert main(["--db", db, "run", "contour", "--budget", "tiny", "--seeds", "2"]) == 0
-    assert "4 run(s) already done" in capsys.readouterr().out
+    assert "6 run(s) already done" in capsys.readouterr().out

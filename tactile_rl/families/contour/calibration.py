@@ -1,7 +1,12 @@
-"""Calibration report of the testbed: what fixed policies achieve on each contour.
+"""Calibration of the testbed: what it was tuned on, on which seeds, and what fixed
+policies achieve on each contour.
 
 The testbed's free parameters (``contours.py``, ``testbed.py``, ``sensor.py``) were chosen
-so that the paper's qualitative results are plausible here. This module measures them:
+so that some of the paper's results come out. ``CALIBRATED`` names those results: a
+report row that compares one of them with the paper is marked ``calibrated`` (the testbed
+was tuned so that this value comes out), every other comparison ``emergent``. Tuning
+uses only ``CALIBRATION_SEEDS``, disjoint from the seeds a study reports (``--seeds N``
+runs seeds 0 … N−1). This module measures what the tuning targets:
 
     python -m tactile_rl.families.contour.calibration                 # truth states only
     python -m tactile_rl.families.contour.calibration --classifier    # + classifier states
@@ -10,11 +15,10 @@ so that the paper's qualitative results are plausible here. This module measures
 
 Per contour, the paper's learned policy (high → 155°, center → 180°, low → 225° or 270°)
 acting on the ground-truth label and, with ``--classifier``, on a classifier trained at
-the paper's settings (seed 0, day-0 data) while the sensor is at day 84: closure rate,
-mean actions per trial, center fraction (the learning reward rate), classifier accuracy
-on the visited states. Then a uniformly random policy, and the straight-line baseline as
-repeated 180° moves at trajectory/zipper mismatches of 0°, 5° and 10° (paper §4.3.1; the
-18 trials have 6 at 0°, 8 at 5°, 4 at 10°).
+the paper's settings (calibration seed ``CALIBRATION_SEEDS[0]``, day-0 data) while the
+sensor is at day 84: closure rate, mean actions per trial, center fraction (the learning
+reward rate), classifier accuracy on the visited states. Then a uniformly random policy,
+and the straight-line baseline (paper §4.3.1: trajectories and zippers at 5°, 0°, −5°).
 """
 
 from __future__ import annotations
@@ -29,9 +33,52 @@ from pathlib import Path
 import numpy as np
 
 from tactile_rl.families.contour.contours import CONTOURS
-from tactile_rl.families.contour.testbed import ContourFollowingEnv
 
 Classify = Callable[[np.ndarray], int]
+
+CALIBRATION_SEEDS: tuple[int, ...] = (1000, 1001, 1002)
+"""The only seeds the testbed was tuned on: the classifier of ``CALIBRATION_SEEDS[0]``
+and trial / exploration streams derived from all of them (``calibration_seed``). A study
+reports seeds 0 … N−1 (``trl run contour --seeds N``), so N up to 1000 never overlaps;
+the contour report says so in its notes if a reported seed is one of these."""
+
+CALIBRATED: dict[str, str] = {
+    "classifier/train_accuracy": "classifier training settings (batch 16, rate, L2) picked "
+    "so the paper-setting classifier reaches the paper's 89 % / 86 %",
+    "classifier/val_accuracy": "as the training accuracy",
+    "classifier/drift_accuracy": "sensor drift chosen so a day-0 classifier loses about "
+    "15 points by day 84 (paper 86 % → 71–74 %)",
+    "classifier/learning_accuracy": "the same drift",
+    "trial/test_bag": "test bag compliance 0.55 and slip 1.0 mm set so the paper's policy "
+    "closes it nearly always (paper 10 of 10)",
+    "trial/weighted_bag_even": "the weighted bags' slip, squeeze, slope and sag set from "
+    "§4.4.1 so the weight at the end closes less often",
+    "trial/weighted_bag_end": "as the evenly weighted bag",
+    "trial/thick_wire": "round contours' compliance, friction and steep slope set so they "
+    "are lost within a few actions (paper ≈ 3)",
+    "trial/thin_wire": "as the thick wire",
+    "trial/nylon_rope": "as the thick wire",
+    "trial/baseline_industrial_bag": "industrial bag slip 1.6 mm set so the straight line fails most of "
+    "the time (paper 1 of 18)",
+}
+"""What the testbed was tuned to produce, by metric key or key prefix (``trial/test_bag``
+covers ``trial/test_bag/closures``), and which parameters were tuned for it."""
+
+
+def basis(key: str) -> str:
+    """``calibrated`` if the testbed was tuned so that the metric ``key`` comes out
+    (``CALIBRATED``), else ``emergent``."""
+    for target in CALIBRATED:
+        if key == target or key.startswith(target + "/"):
+            return "calibrated"
+    return "emergent"
+
+
+def calibration_seed(i: int, purpose: int = 3) -> int:
+    """The ``i``-th environment seed of the calibration: drawn from the calibration seeds in
+    turn, never from a reported seed's streams."""
+    base = CALIBRATION_SEEDS[i % len(CALIBRATION_SEEDS)]
+    return int(np.random.SeedSequence([base, purpose, i]).generate_state(1)[0])
 
 
 def policy_stats(
@@ -43,16 +90,19 @@ def policy_stats(
     zipper_angle_deg: float = 0.0,
     classify: Classify | None = None,
     cap: int = 100,
-    seed: int = 10_000,
+    purpose: int = 3,
 ) -> dict[str, float]:
     """Run ``trials`` trials of a state → action ``table`` (None: uniformly random) acting on
-    ``classify(obs)`` or, when None, on the ground-truth label."""
+    ``classify(obs)`` or, when None, on the ground-truth label; trial i is seeded by
+    ``calibration_seed(i, purpose)``."""
+    from tactile_rl.families.contour.testbed import ContourFollowingEnv
+
     env = ContourFollowingEnv(contour, day=day, zipper_angle_deg=zipper_angle_deg)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(calibration_seed(0, purpose + 100))
     closed = actions = steps = correct = 0
     rewards = 0.0
     for i in range(trials):
-        obs, info = env.reset(seed=seed + i)
+        obs, info = env.reset(seed=calibration_seed(i, purpose))
         for _ in range(cap):
             state = classify(obs) if classify is not None else info["label"]
             correct += int(state == info["label"])
@@ -73,16 +123,18 @@ def policy_stats(
 
 
 def reward_table(
-    contour: str = "industrial_bag", steps: int = 20_000, day: float = 84.0, seed: int = 0
+    contour: str = "industrial_bag", steps: int = 20_000, day: float = 84.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """Mean immediate reward ([3, 5]) and counts per (ground-truth state, move) under
     uniformly random moves: the expected-reward structure a bandit estimates (Fig. 7),
-    on the states random exploration visits."""
+    on the states random exploration visits (calibration seeds only)."""
+    from tactile_rl.families.contour.testbed import ContourFollowingEnv
+
     env = ContourFollowingEnv(contour, day=day)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(calibration_seed(0, 4))
     total = np.zeros((3, 5))
     count = np.zeros((3, 5))
-    _, info = env.reset(seed=seed)
+    _, info = env.reset(seed=calibration_seed(0, 5))
     for _ in range(steps):
         label, action = info["label"], int(rng.integers(5))
         _, reward, terminated, _, info = env.step(action)
@@ -96,7 +148,7 @@ def reward_table(
 def speed(repeats: int = 5, steps: int = 3000) -> None:
     """Median over ``repeats`` of env steps/s (random moves, resets included) and of
     ``sample_dataset`` samples/s (8,000 samples)."""
-    from tactile_rl.families.contour.testbed import sample_dataset
+    from tactile_rl.families.contour.testbed import ContourFollowingEnv, sample_dataset
 
     env_rates, data_rates = [], []
     for r in range(repeats):
@@ -150,9 +202,10 @@ def main() -> None:
         from tactile_rl.families.contour.classifier import ClassifierSettings, load_or_train
 
         cache = args.cache or Path(tempfile.mkdtemp(prefix="trl-contour-"))
-        clf, metrics, _ = load_or_train(cache, 0, ClassifierSettings())
+        clf_seed = CALIBRATION_SEEDS[0]
+        clf, metrics, _ = load_or_train(cache, clf_seed, ClassifierSettings())
         print(
-            f"classifier seed 0: train {metrics['train_accuracy']:.3f}, "
+            f"classifier seed {clf_seed}: train {metrics['train_accuracy']:.3f}, "
             f"val {metrics['val_accuracy']:.3f}, day-84 {metrics['drift_accuracy']:.3f}"
         )
         classifiers.append(("classifier", lambda obs: int(clf.predict(obs)[0])))

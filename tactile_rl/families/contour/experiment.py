@@ -5,14 +5,14 @@ One run is one learner (``settings.learner``) on one seed:
 1. ``load_or_train`` the DNN state classifier of this seed (trained once per seed and
    classifier settings, shared by the Q and CLUP runs of the seed through
    ``job.cache_dir``); record its metrics (``classifier/*``) and the artifact.
-2. Learn online for ``settings.actions`` actions on the learning contour, continuing
+2. Learn online for ``settings.learning_actions`` actions on the learning contour, continuing
    across trials: after a closure or a loss of grasp the next trial starts with a new
    grasp and the 180° move (``env.reset``). The learner sees the classifier's state;
    the reward is +1 for the ground-truth center label (``reward_source = "truth"``, the
    paper's vision system) or for the classifier's center (``"classifier"``).
 3. Evaluate the learned greedy policy with tactile feedback only (``trials``).
 
-Metrics (the step is the action index, 0-based, for per-action rows; ``settings.actions``
+Metrics (the step is the action index, 0-based, for per-action rows; ``settings.learning_actions``
 for the rows written once at the end):
 
 - per action: ``reward``, ``cumulative_reward``, ``state`` (classifier state index of the
@@ -22,9 +22,11 @@ for the rows written once at the end):
   ``classifier/learning_accuracy`` (classifier vs truth on the learning contexts),
   ``learning/*`` (trials, closures, explored, cumulative_reward);
 - trials: ``trial/<name>/<trials|closures|closure_rate|actions_before_loss|actions|
-  progress_mm|center_fraction>`` for ``test_bag``, ``weighted_bag_even``,
-  ``weighted_bag_end``, ``thick_wire``, ``thin_wire``, ``nylon_rope``, ``baseline``
-  (plus ``trial/baseline/aligned_closures``: trials whose trajectory matched the zipper).
+  progress_mm|center_fraction>`` for the learned policy on ``test_bag``,
+  ``industrial_bag``, ``weighted_bag_even``, ``weighted_bag_end``, ``thick_wire``,
+  ``thin_wire``, ``nylon_rope``, and for the straight-line baseline on each of
+  ``settings.baseline_contours`` as ``baseline_<contour>`` (plus
+  ``trial/baseline_<contour>/aligned_closures``: trials whose trajectory matched the zipper).
 
 Resume: a run takes seconds, so a resumed attempt starts again from the first action;
 nothing is checkpointed (``job.resume_from`` is ignored). With no checkpoint the runner
@@ -46,9 +48,11 @@ import numpy as np
 from tactile_rl.analysis.curves import segment_sums
 from tactile_rl.families.base import Job, Recorder, resolve_settings
 from tactile_rl.families.contour.learners import CLUPLearner, QLearner, make_learner
+from tactile_rl.families.contour.paper import ACTIONS_DEG, STATES
 from tactile_rl.families.contour.settings import ContourSettings
 from tactile_rl.families.contour.trials import (
     Classify,
+    StraightLine,
     TrialResult,
     baseline_cases,
     policy_chooser,
@@ -57,11 +61,10 @@ from tactile_rl.families.contour.trials import (
     summarize,
 )
 
-STATE_NAMES = ("high", "center", "low")
-ACTIONS_DEG = (135, 155, 180, 225, 270)
-CENTER = 1
+CENTER = STATES.index("center")
 TRIAL_CONTOURS = (
     ("test_bag", "test_bag_trials"),
+    ("industrial_bag", "industrial_bag_trials"),
     ("weighted_bag_even", "weighted_bag_even_trials"),
     ("weighted_bag_end", "weighted_bag_end_trials"),
     ("thick_wire", "contour_trials"),
@@ -116,7 +119,7 @@ def learn(
     log: Log | None = None,
     progress: Callable[[int, float], None] | None = None,
 ) -> LearningResult:
-    """Online learning for ``settings.actions`` actions, continuing across trials (§2.3, §3.2)."""
+    """Online learning for ``settings.learning_actions`` actions, continuing across trials (§2.3, §3.2)."""
     from tactile_rl.families.contour.testbed import ContourFollowingEnv
 
     learner_seq, env_seq = np.random.SeedSequence([seed, 1]).spawn(2)
@@ -127,10 +130,11 @@ def learn(
         gamma=settings.gamma,
         epsilon=settings.epsilon,
         epsilon_decay=settings.epsilon_decay,
+        epsilon_min=settings.epsilon_min,
         z=settings.z,
     )
     env = ContourFollowingEnv(contour=settings.learning_contour, day=settings.learning_day)
-    n = settings.actions
+    n = settings.learning_actions
     rewards = np.zeros(n)
     states = np.zeros(n, dtype=np.int64)
     labels = np.zeros(n, dtype=np.int64)
@@ -174,19 +178,20 @@ def learn(
     return LearningResult(learner, rewards, states, labels, taken, trials, closures)
 
 
-def learning_summary(result: LearningResult) -> dict[str, float]:
-    """The end-of-learning metrics (Table 1 quarters, Fig. 7, policy, learning accuracy)."""
+def learning_summary(result: LearningResult, policy: np.ndarray) -> dict[str, float]:
+    """The end-of-learning metrics (Table 1 quarters, Fig. 7, the greedy ``policy`` [3]
+    (action index per state, from ``learner.policy()``), learning accuracy)."""
     learner = result.learner
     out: dict[str, float] = {}
     for q, value in enumerate(segment_sums(result.rewards, 4), start=1):
         out[f"quarter/{q}"] = float(value)
     expected, counts = learner.expected_reward(), learner.counts()
-    for s, state in enumerate(STATE_NAMES):
+    for s, state in enumerate(STATES):
         for a, angle in enumerate(ACTIONS_DEG):
             out[f"expected_reward/{state}/{angle}"] = float(expected[s, a])
             out[f"count/{state}/{angle}"] = float(counts[s, a])
         out[f"arrivals/{state}"] = float(learner.arrivals()[s])
-        out[f"policy/{state}"] = float(ACTIONS_DEG[int(learner.policy()[s])])
+        out[f"policy/{state}"] = float(ACTIONS_DEG[int(policy[s])])
     out["classifier/learning_accuracy"] = float(np.mean(result.states == result.labels))
     out["learning/trials"] = float(result.trials)
     out["learning/closures"] = float(result.closures)
@@ -228,23 +233,25 @@ def evaluate(
         )
         out.update({f"trial/{contour}/{k}": v for k, v in summarize(results).items()})
 
-    if settings.baseline_repeats > 0:
+    for contour in settings.baseline_contours if settings.baseline_repeats > 0 else ():
+        name = f"baseline_{contour}"
         if progress is not None:
-            progress("baseline", done)
-        straight = ACTIONS_DEG.index(180)
+            progress(name, done)
+        done += 9 * settings.baseline_repeats
         baseline: list[TrialResult] = []
         aligned = 0
         for trajectory, zipper in baseline_cases(settings.baseline_repeats):
-            env = ContourFollowingEnv(
-                contour=settings.baseline_contour, day=day, zipper_angle_deg=zipper - trajectory
-            )
+            env = ContourFollowingEnv(contour=contour, day=day, zipper_angle_deg=zipper)
             result = run_trial(
-                env, lambda _obs: straight, seed=next(seeds), max_actions=settings.max_trial_actions
+                StraightLine(env, trajectory),
+                lambda _obs: 0,
+                seed=next(seeds),
+                max_actions=settings.max_trial_actions,
             )
             baseline.append(result)
             aligned += int(result.closed and trajectory == zipper)
-        out.update({f"trial/baseline/{k}": v for k, v in summarize(baseline).items()})
-        out["trial/baseline/aligned_closures"] = float(aligned)
+        out.update({f"trial/{name}/{k}": v for k, v in summarize(baseline).items()})
+        out[f"trial/{name}/aligned_closures"] = float(aligned)
     return out
 
 
@@ -253,9 +260,9 @@ def run(job: Job, recorder: Recorder) -> None:
     from tactile_rl.families.contour.classifier import ClassifierSettings, load_or_train
 
     settings = resolve_settings(job.settings, ContourSettings)
-    n = settings.actions
+    n = settings.learning_actions
     n_trials = sum(int(getattr(settings, f)) for _, f in TRIAL_CONTOURS)
-    total_steps = n + n_trials + 9 * settings.baseline_repeats
+    total_steps = n + n_trials + 9 * settings.baseline_repeats * len(settings.baseline_contours)
 
     recorder.progress(0, total_steps, "classifier")
     classifier_settings = ClassifierSettings(**settings.classifier_kwargs())
@@ -280,13 +287,15 @@ def run(job: Job, recorder: Recorder) -> None:
         log=recorder.log,
         progress=lambda i, total: recorder.progress(i, total_steps, label, reward=total),
     )
-    summary = learning_summary(result)
+    # drawn once (ties at random, as in select): the policy recorded is the policy tested
+    policy = result.learner.policy()
+    summary = learning_summary(result, policy)
     recorder.log(n, summary)
 
     def trial_progress(name: str, trials_done: int) -> None:
         recorder.progress(n + trials_done, total_steps, f"trials {name}")
 
-    trials = evaluate(settings, result.learner.policy(), classify, job.seed, trial_progress)
+    trials = evaluate(settings, policy, classify, job.seed, trial_progress)
     recorder.log(n, trials)
     recorder.progress(
         total_steps, total_steps, "done", reward=summary["learning/cumulative_reward"]

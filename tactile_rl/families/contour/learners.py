@@ -10,7 +10,8 @@ Both work on 3 states (the classifier's partitions high / center / low, §2.4) �
   (Fig. 7's pie-slice colours);
 - ``counts() -> [3, 5]`` — how often each pair was taken (Fig. 7's numbers by each slice);
 - ``arrivals() -> [3]`` — context arrivals per state (the sum of ``counts`` over arms);
-- ``policy() -> [3]`` — the best action per state (ties go to the lowest index).
+- ``policy() -> [3]`` — the best action per state; ties are drawn uniformly from the
+  learner's generator, as in ``select`` (so call it once and keep the result).
 
 Pure numpy; every random choice draws from the ``np.random.Generator`` passed in.
 """
@@ -18,15 +19,16 @@ Pure numpy; every random choice draws from the ``np.random.Generator`` passed in
 from __future__ import annotations
 
 import math
-from typing import Protocol
 
 import numpy as np
+
+from tactile_rl.families.contour.paper import CONTROL_Z
 
 N_STATES = 3
 N_ACTIONS = 5
 
 
-def control_function(t: float | np.ndarray, z: float = 0.086) -> float | np.ndarray:
+def control_function(t: float | np.ndarray, z: float = CONTROL_Z) -> float | np.ndarray:
     """CLUP's control function D(t) = t^z · ln t (paper Eq. 1, Fig. 2), for t ≥ 1.
 
     ``t`` is the number of context arrivals so far (the time step, counting from 1). The
@@ -36,22 +38,6 @@ def control_function(t: float | np.ndarray, z: float = 0.086) -> float | np.ndar
         tt = t.astype(float)
         return np.power(tt, z) * np.log(tt)
     return float(t) ** z * math.log(float(t))
-
-
-class Learner(Protocol):
-    """The interface both learners implement (see the module docstring)."""
-
-    def select(self, state: int) -> int: ...
-
-    def update(self, state: int, action: int, reward: float, next_state: int | None) -> None: ...
-
-    def expected_reward(self) -> np.ndarray: ...
-
-    def counts(self) -> np.ndarray: ...
-
-    def arrivals(self) -> np.ndarray: ...
-
-    def policy(self) -> np.ndarray: ...
 
 
 def _argmax_random(values: np.ndarray, rng: np.random.Generator) -> int:
@@ -64,8 +50,9 @@ class QLearner:
     """ε-greedy tabular Q-learning (§2.3.1): Q ← Q + α (r + γ max Q(s′) − Q).
 
     With probability ε the action is uniform over all arms, otherwise the greedy arm
-    (uniform among ties). ε decays as ε·exp(−epsilon_decay·t) with t the number of
-    updates so far; ``epsilon_decay=0`` keeps it constant, as in the paper (ε 0.8).
+    (uniform among ties). ε decays toward ``epsilon_min`` as
+    ε_min + (ε − ε_min)·exp(−epsilon_decay·t) with t the number of updates so far;
+    ``epsilon_decay=0`` keeps it constant, as in the paper (ε 0.8).
     A transition that ends a trial (``next_state`` None) does not bootstrap.
     """
 
@@ -76,6 +63,7 @@ class QLearner:
         gamma: float = 1.0,
         epsilon: float = 0.8,
         epsilon_decay: float = 0.0,
+        epsilon_min: float = 0.0,
         n_states: int = N_STATES,
         n_actions: int = N_ACTIONS,
     ) -> None:
@@ -84,6 +72,7 @@ class QLearner:
         self.gamma = gamma
         self.epsilon0 = epsilon
         self.epsilon_decay = epsilon_decay
+        self.epsilon_min = epsilon_min
         self.q = np.zeros((n_states, n_actions))
         self.n = np.zeros((n_states, n_actions), dtype=np.int64)
         self.t = 0
@@ -93,7 +82,8 @@ class QLearner:
     @property
     def epsilon(self) -> float:
         """The exploration rate for the next selection."""
-        return self.epsilon0 * math.exp(-self.epsilon_decay * self.t)
+        floor = self.epsilon_min
+        return floor + (self.epsilon0 - floor) * math.exp(-self.epsilon_decay * self.t)
 
     def select(self, state: int) -> int:
         if self.rng.random() < self.epsilon:
@@ -117,7 +107,7 @@ class QLearner:
         return self.n.sum(axis=1)
 
     def policy(self) -> np.ndarray:
-        return self.q.argmax(axis=1)
+        return np.array([_argmax_random(row, self.rng) for row in self.q], dtype=np.int64)
 
 
 class CLUPLearner:
@@ -134,7 +124,7 @@ class CLUPLearner:
     def __init__(
         self,
         rng: np.random.Generator,
-        z: float = 0.086,
+        z: float = CONTROL_Z,
         n_states: int = N_STATES,
         n_actions: int = N_ACTIONS,
     ) -> None:
@@ -176,7 +166,7 @@ class CLUPLearner:
         return self.n.sum(axis=1)
 
     def policy(self) -> np.ndarray:
-        return self.mean.argmax(axis=1)
+        return np.array([_argmax_random(row, self.rng) for row in self.mean], dtype=np.int64)
 
 
 def make_learner(
@@ -187,11 +177,19 @@ def make_learner(
     gamma: float = 1.0,
     epsilon: float = 0.8,
     epsilon_decay: float = 0.0,
-    z: float = 0.086,
+    epsilon_min: float = 0.0,
+    z: float = CONTROL_Z,
 ) -> QLearner | CLUPLearner:
     """The learner called ``name`` (``q`` or ``clup``) with its parameters."""
     if name == "q":
-        return QLearner(rng, alpha=alpha, gamma=gamma, epsilon=epsilon, epsilon_decay=epsilon_decay)
+        return QLearner(
+            rng,
+            alpha=alpha,
+            gamma=gamma,
+            epsilon=epsilon,
+            epsilon_decay=epsilon_decay,
+            epsilon_min=epsilon_min,
+        )
     if name == "clup":
         return CLUPLearner(rng, z=z)
     raise ValueError(f"unknown learner {name!r}; expected 'q' or 'clup'")

@@ -8,7 +8,10 @@ text states the number.
 from __future__ import annotations
 
 STATES = ("high", "center", "low")
+"""The classifier's states, index order (Fig. 4a, §2.5): the one source; the testbed, the
+learners' metrics and the report import it."""
 ACTIONS_DEG = (135, 155, 180, 225, 270)
+"""The five 0.75 cm fingertip moves, index order of the action space (Fig. 4b, §2.4)."""
 
 TABLE1_REWARDS_PER_QUARTER: dict[str, tuple[int, int, int, int]] = {
     "q": (61, 49, 33, 37),
@@ -67,9 +70,6 @@ ACTIONS_BEFORE_LOSS: dict[str, float] = {
 }
 """§4.4.2: the wires and the rope were tracked for 'approximately three sequential actions
 before loss of contact' (one figure for all three)."""
-
-CLOSE_TIME_MIN = 2.5
-"""§3.4: average time to close the test bag, about 2.5 min (80 % of it motion planning)."""
 
 CONTROL_Z = 0.086
 """§2.3.2: z of D(t) = t^z log t, 'empirically set to 0.086'."""

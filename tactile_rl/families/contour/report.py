@@ -10,6 +10,7 @@ an ``Axes``; only :func:`figures` writes files (matplotlib, Agg backend).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -21,7 +22,9 @@ from tactile_rl.analysis.curves import median_iqr
 from tactile_rl.analysis.stats import quartiles
 from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.families.contour import paper
+from tactile_rl.families.contour.calibration import CALIBRATION_SEEDS, basis
 from tactile_rl.families.contour.learners import control_function
+from tactile_rl.families.contour.settings import ContourSettings
 from tactile_rl.report.figures import pyplot, save_figure
 
 if TYPE_CHECKING:
@@ -29,24 +32,54 @@ if TYPE_CHECKING:
 
 STATES = paper.STATES
 ACTIONS_DEG = paper.ACTIONS_DEG
-EXPERIMENTS = ("Q", "CLUP")
+EXPERIMENTS = ("Q", "Q-decay", "CLUP")
+"""Every experiment of the contour group: Table 1 and Fig. 8 show all three."""
+PAPER_EXPERIMENTS = ("Q", "CLUP")
+"""The paper's two learners: the policy, Fig. 7, classifier and trial tables."""
 LEARNER_OF = {"Q": "q", "CLUP": "clup"}
-TRIAL_ROWS = (
-    # (trial, metric, paper value, what the paper's value is)
-    ("test_bag", "closures", 10.0, "10 of 10 (§3.4)"),
-    (
-        "weighted_bag_even",
-        "closures",
-        2.0,
-        "2 of 2 (inferred: 5 of 7 weighted − 3 of 5 at the end)",
-    ),
-    ("weighted_bag_end", "closures", 3.0, "3 of 5 (§4.4.1)"),
-    ("thick_wire", "actions_before_loss", 3.0, "≈3 actions (§4.4.2)"),
-    ("thin_wire", "actions_before_loss", 3.0, "≈3 actions (§4.4.2)"),
-    ("nylon_rope", "actions_before_loss", 3.0, "≈3 actions (§4.4.2)"),
-    ("baseline", "closures", 1.0, "1 of 18, at 0°/0° (§4.3.1)"),
-    ("baseline", "aligned_closures", 1.0, "the one closure had trajectory = zipper = 0°"),
+"""Experiment → the paper's learner whose values it is compared with (Q-decay: none)."""
+BASIS_LEGEND = (
+    "basis: calibrated = the testbed was tuned so that this value comes out "
+    "(calibration.CALIBRATED); emergent = not tuned on it. Tuning used only the "
+    f"calibration seeds {', '.join(map(str, CALIBRATION_SEEDS))}."
 )
+
+
+_FIELDS = {f.name for f in dataclasses.fields(ContourSettings)}
+
+
+def _trial_rows() -> list[tuple[str, str, float, str]]:
+    """(trial, metric, paper value, what the paper's value is), read from ``paper.py``."""
+    trials, loss = paper.TRIALS, paper.ACTIONS_BEFORE_LOSS
+
+    def of(name: str, where: str) -> tuple[float, str]:
+        closed, n = trials[name]
+        return float(closed), f"{closed} of {n} ({where})"
+
+    rows = [
+        ("test_bag", "closures", *of("test_bag", "§3.4")),
+        (
+            "weighted_bag_even",
+            "closures",
+            *of("weighted_bag_even", "inferred: weighted in all − at the end, §4.4.1"),
+        ),
+        ("weighted_bag_end", "closures", *of("weighted_bag_end", "§4.4.1")),
+    ]
+    rows += [
+        (name, "actions_before_loss", float(v), f"≈{v:g} actions (§4.4.2)")
+        for name, v in loss.items()
+    ]
+    closed, n = trials["baseline"]
+    rows += [
+        ("baseline_industrial_bag", "closures", float(closed), f"{closed} of {n}, at 0°/0° (§4.3.1)"),
+        (
+            "baseline_industrial_bag",
+            "aligned_closures",
+            float(closed),
+            "the closures had trajectory = zipper = 0°",
+        ),
+    ]
+    return rows
 
 
 # ------------------------------------------------------------------ frames
@@ -68,18 +101,37 @@ def _iqr_columns(values: np.ndarray) -> dict[str, float]:
 
 
 # ------------------------------------------------------------------ tables
+def _seed_note(data: ReportData) -> str:
+    """A warning when a reported seed is one the testbed was calibrated on."""
+    overlap = sorted(set(int(x) for x in data.runs["seed"]) & set(CALIBRATION_SEEDS))
+    if not overlap:
+        return ""
+    return (
+        f" WARNING: seed(s) {', '.join(map(str, overlap))} are calibration seeds; "
+        "their values are not evidence."
+    )
+
+
+def _compared(exp: str, key: str) -> str:
+    """The basis of a row of ``exp`` that compares ``key`` with the paper ('' when the
+    experiment has no paper value: Q-decay)."""
+    return basis(key) if exp in LEARNER_OF else ""
+
+
 def table_rewards_per_quarter(data: ReportData) -> ReportTable:
-    """Table 1: sum of rewards per quarter of learning, per learner."""
+    """Table 1: sum of rewards per quarter of learning, per learner (Q-decay beside them)."""
     final = _final(data.joined(EXPERIMENTS))
     rows = []
     for exp in EXPERIMENTS:
-        ref = paper.TABLE1_REWARDS_PER_QUARTER[LEARNER_OF[exp]]
+        learner = LEARNER_OF.get(exp)
+        ref = paper.TABLE1_REWARDS_PER_QUARTER[learner] if learner else None
         for q in range(1, 5):
             rows.append(
                 {
                     "learner": exp,
                     "quarter": str(q),
-                    "paper": float(ref[q - 1]),
+                    "paper": float(ref[q - 1]) if ref else float("nan"),
+                    "basis": _compared(exp, f"quarter/{q}"),
                     **_iqr_columns(_per_seed(final, exp, f"quarter/{q}")),
                 }
             )
@@ -87,7 +139,8 @@ def table_rewards_per_quarter(data: ReportData) -> ReportTable:
             {
                 "learner": exp,
                 "quarter": "total",
-                "paper": float(sum(ref)),
+                "paper": float(sum(ref)) if ref else float("nan"),
+                "basis": _compared(exp, "learning/cumulative_reward"),
                 **_iqr_columns(_per_seed(final, exp, "learning/cumulative_reward")),
             }
         )
@@ -96,7 +149,10 @@ def table_rewards_per_quarter(data: ReportData) -> ReportTable:
         frame=pd.DataFrame(rows),
         provenance=data.provenance(EXPERIMENTS),
         note="ours: median and interquartile range across seeds; paper: one run per learner "
-        f"({paper.ACTIONS_TAKEN['q']} Q / {paper.ACTIONS_TAKEN['clup']} CLUP actions).",
+        f"({paper.ACTIONS_TAKEN['q']} Q / {paper.ACTIONS_TAKEN['clup']} CLUP actions). "
+        "Q-decay (not in the paper): Q-learning with ε decaying from 0.8 toward 0.1. "
+        + BASIS_LEGEND
+        + _seed_note(data),
     )
 
 
@@ -115,35 +171,42 @@ def table_classifier(data: ReportData) -> ReportTable:
         {
             "measure": "training accuracy",
             "paper": acc["train"],
+            "basis": basis("classifier/train_accuracy"),
             **_iqr_columns(seeds_of("classifier/train_accuracy")),
         },
         {
             "measure": "validation accuracy",
             "paper": acc["validation"],
+            "basis": basis("classifier/val_accuracy"),
             **_iqr_columns(seeds_of("classifier/val_accuracy")),
         },
         {
             "measure": "day-84 samples (held out)",
             "paper": (acc["drift_q"] + acc["drift_clup"]) / 2,
+            "basis": basis("classifier/drift_accuracy"),
             **_iqr_columns(seeds_of("classifier/drift_accuracy")),
         },
         {
             "measure": "during Q-learning (day 84)",
             "paper": acc["drift_q"],
+            "basis": basis("classifier/learning_accuracy"),
             **_iqr_columns(_per_seed(final, "Q", "classifier/learning_accuracy")),
         },
         {
             "measure": "during CLUP learning (day 84)",
             "paper": acc["drift_clup"],
+            "basis": basis("classifier/learning_accuracy"),
             **_iqr_columns(_per_seed(final, "CLUP", "classifier/learning_accuracy")),
         },
     ]
     return ReportTable(
         title="Classifier accuracy (train / validation / after 84 days of drift)",
         frame=pd.DataFrame(rows),
-        provenance=data.provenance(EXPERIMENTS),
+        provenance=data.provenance(PAPER_EXPERIMENTS),
         note="paper §3.1 and §4.2; the day-84 held-out paper value is the mean of its two "
-        "during-learning accuracies (the paper measured drift only during learning).",
+        "during-learning accuracies (the paper measured drift only during learning). "
+        + BASIS_LEGEND
+        + _seed_note(data),
     )
 
 
@@ -161,7 +224,7 @@ def table_policy(data: ReportData) -> ReportTable:
     """The learned policy: best action per state, per learner (most common across seeds)."""
     final = _final(data.joined(EXPERIMENTS))
     rows = []
-    for exp in EXPERIMENTS:
+    for exp in PAPER_EXPERIMENTS:
         for state in STATES:
             ref = paper.POLICY[LEARNER_OF[exp]][state]
             mode, spread, share = _policy_votes(final, exp, state)
@@ -170,6 +233,7 @@ def table_policy(data: ReportData) -> ReportTable:
                     "learner": exp,
                     "state": state,
                     "paper_deg": float(ref) if ref is not None else float("nan"),
+                    "basis": basis(f"policy/{state}") if ref is not None else "",
                     "ours_deg": mode,
                     "agreement": share,
                     "per_seed": spread,
@@ -178,9 +242,11 @@ def table_policy(data: ReportData) -> ReportTable:
     return ReportTable(
         title="Learned policy — best action per state",
         frame=pd.DataFrame(rows),
-        provenance=data.provenance(EXPERIMENTS),
+        provenance=data.provenance(PAPER_EXPERIMENTS),
         note="ours: the most common best action across seeds (agreement: its share of seeds). "
-        "paper §3.2; 'center' not stated; §4.4.1 contradicts §3.2 for CLUP 'low' (180°).",
+        "paper §3.2; 'center' not stated; §4.4.1 contradicts §3.2 for CLUP 'low' (180°). "
+        + BASIS_LEGEND
+        + _seed_note(data),
     )
 
 
@@ -188,7 +254,7 @@ def table_expected_reward(data: ReportData) -> ReportTable:
     """Fig. 7 as numbers: expected reward and context arrivals per state-action."""
     final = _final(data.joined(EXPERIMENTS))
     rows = []
-    for exp in EXPERIMENTS:
+    for exp in PAPER_EXPERIMENTS:
         for state in STATES:
             for angle in ACTIONS_DEG:
                 er = quartiles(_per_seed(final, exp, f"expected_reward/{state}/{angle}"))
@@ -208,59 +274,110 @@ def table_expected_reward(data: ReportData) -> ReportTable:
                         "er_q75": er[2],
                         "arrivals": n[1],
                         "paper_arrivals": float(ref) if ref is not None else float("nan"),
+                        "basis": basis(f"count/{state}/{angle}") if ref is not None else "",
                     }
                 )
     return ReportTable(
         title="Fig. 7 — expected reward and context arrivals per state-action",
         frame=pd.DataFrame(rows),
-        provenance=data.provenance(EXPERIMENTS),
+        provenance=data.provenance(PAPER_EXPERIMENTS),
         note="median (IQR) across seeds after the last learning action. The paper states only "
-        "CLUP's low-state counts for 225° (130) and 270° (47) in its text (§4.3).",
+        "CLUP's low-state counts for 225° (130) and 270° (47) in its text (§4.3). "
+        + BASIS_LEGEND
+        + _seed_note(data),
     )
+
+
+def _basis_trial(trial: str) -> str:
+    return "weighted_bag_end" if trial == "weighted_bag (both)" else trial
+
+
+def _trial_row(
+    final: pd.DataFrame, trial: str, metric: str, ref: float, ref_text: str
+) -> dict[str, object]:
+    row: dict[str, object] = {
+        "trial": trial,
+        "measure": metric,
+        "paper": ref,
+        "paper_text": ref_text,
+        "basis": basis(f"trial/{_basis_trial(trial)}/{metric}") if np.isfinite(ref) else "",
+    }
+    for exp in ("CLUP", "Q"):
+        if trial == "weighted_bag (both)":
+            even = _per_seed(final, exp, "trial/weighted_bag_even/closures")
+            end = _per_seed(final, exp, "trial/weighted_bag_end/closures")
+            values = even + end if even.size == end.size else np.array([])
+            counts = _per_seed(final, exp, "trial/weighted_bag_even/trials") + _per_seed(
+                final, exp, "trial/weighted_bag_end/trials"
+            )
+        else:
+            values = _per_seed(final, exp, f"trial/{trial}/{metric}")
+            counts = _per_seed(final, exp, f"trial/{trial}/trials")
+        q25, med, q75 = quartiles(values)
+        row[f"{exp}_median"], row[f"{exp}_q25"], row[f"{exp}_q75"] = med, q25, q75
+        if exp == "CLUP":
+            row["trials"] = float(np.nanmedian(counts)) if counts.size else float("nan")
+    return row
 
 
 def table_trials(data: ReportData) -> ReportTable:
     """Task performance of the learned policy with tactile feedback only, and the baseline."""
     final = _final(data.joined(EXPERIMENTS))
-    rows = []
-    for trial, metric, ref, ref_text in TRIAL_ROWS:
-        row: dict[str, object] = {
-            "trial": trial,
-            "measure": metric,
-            "paper": ref,
-            "paper_text": ref_text,
-        }
-        for exp in ("CLUP", "Q"):
-            values = _per_seed(final, exp, f"trial/{trial}/{metric}")
-            q25, med, q75 = quartiles(values)
-            row[f"{exp}_median"], row[f"{exp}_q25"], row[f"{exp}_q75"] = med, q25, q75
-        trials = _per_seed(final, "CLUP", f"trial/{trial}/trials")
-        row["trials"] = float(np.nanmedian(trials)) if trials.size else float("nan")
-        rows.append(row)
-    weighted = (
-        _per_seed(final, "CLUP", "trial/weighted_bag_even/closures"),
-        _per_seed(final, "CLUP", "trial/weighted_bag_end/closures"),
-    )
-    if weighted[0].size and weighted[0].size == weighted[1].size:
-        both = weighted[0] + weighted[1]
-        q25, med, q75 = quartiles(both)
-        rows.append(
-            {
-                "trial": "weighted_bag (both)",
-                "measure": "closures",
-                "paper": 5.0,
-                "paper_text": "5 of 7 (§4.4.1)",
-                "CLUP_median": med,
-                "CLUP_q25": q25,
-                "CLUP_q75": q75,
-            }
+    rows = [_trial_row(final, *spec) for spec in _trial_rows()]
+    closed, n = paper.TRIALS["weighted_bag"]
+    rows.append(
+        _trial_row(
+            final, "weighted_bag (both)", "closures", float(closed), f"{closed} of {n} (§4.4.1)"
         )
+    )
+    # like with like (not in the paper): the policy on the industrial bag, the baseline on
+    # the test bag
+    nan = float("nan")
+    rows.append(_trial_row(final, "industrial_bag", "closures", nan, "not tested (ours)"))
+    rows.append(_trial_row(final, "baseline_test_bag", "closures", nan, "not tested (ours)"))
+    rows.append(
+        _trial_row(final, "baseline_test_bag", "aligned_closures", nan, "not tested (ours)")
+    )
     return ReportTable(
         title="Task performance of the learned policy (tactile feedback only) and the straight-line baseline",
         frame=pd.DataFrame(rows),
-        provenance=data.provenance(EXPERIMENTS),
+        provenance=data.provenance(PAPER_EXPERIMENTS),
         note="paper: the learned CLUP policy, one robot; ours: each run's own learned policy, "
-        "median (IQR) across seeds of closures / mean actions before loss per seed.",
+        "median (IQR) across seeds of closures / mean actions before loss per seed. "
+        "baseline_<bag>: the straight line (3 trajectories × 3 zipper angles × repeats), the "
+        "same trials in the CLUP and Q columns. "
+        + BASIS_LEGEND
+        + _seed_note(data),
+    )
+
+
+def table_like_with_like(data: ReportData) -> ReportTable:
+    """Closure rate of the learned policies and of the straight line, each on both bags."""
+    final = _final(data.joined(EXPERIMENTS))
+    rows = []
+    policy_ref = paper.TRIALS["test_bag"]
+    baseline_ref = paper.TRIALS["baseline"]
+    for bag in ("industrial_bag", "test_bag"):
+        row: dict[str, object] = {"bag": bag}
+        for exp in PAPER_EXPERIMENTS:
+            row[f"{exp}_policy"] = quartiles(_per_seed(final, exp, f"trial/{bag}/closure_rate"))[1]
+        row["baseline"] = quartiles(
+            _per_seed(final, "CLUP", f"trial/baseline_{bag}/closure_rate")
+        )[1]
+        row["paper_policy"] = (
+            policy_ref[0] / policy_ref[1] if bag == "test_bag" else float("nan")
+        )
+        row["paper_baseline"] = (
+            baseline_ref[0] / baseline_ref[1] if bag == "industrial_bag" else float("nan")
+        )
+        rows.append(row)
+    return ReportTable(
+        title="Like with like — closure rate of the learned policy and of the straight line on both bags",
+        frame=pd.DataFrame(rows),
+        provenance=data.provenance(PAPER_EXPERIMENTS),
+        note="median across seeds of each run's closure rate; the paper tested the policy only "
+        "on the test bag and the straight line only on the industrial bag (nan: not tested)."
+        + _seed_note(data),
     )
 
 
@@ -273,25 +390,33 @@ def table_cumulative(data: ReportData) -> ReportTable:
         final = (
             float(curve["median"].iloc[-1]) if curve is not None and len(curve) else float("nan")
         )
+        learner = LEARNER_OF.get(exp)
         rows.append(
             {
                 "measure": f"{exp} cumulative reward at the last action",
-                "paper": float(paper.CUMULATIVE_REWARD_FINAL[LEARNER_OF[exp]]),
+                "paper": float(paper.CUMULATIVE_REWARD_FINAL[learner]) if learner else float("nan"),
+                "basis": _compared(exp, "cumulative_reward"),
                 "ours": final,
             }
         )
-    rows.append(
-        {
-            "measure": "action after which CLUP's median stays ahead of Q's",
-            "paper": float(paper.CROSSOVER_ACTIONS),
-            "ours": crossover(curves),
-        }
-    )
+    for other in ("Q", "Q-decay"):
+        learner = LEARNER_OF.get(other)
+        rows.append(
+            {
+                "measure": f"action after which CLUP's median stays ahead of {other}'s",
+                "paper": float(paper.CROSSOVER_ACTIONS) if learner else float("nan"),
+                "basis": _compared(other, "cumulative_reward"),
+                "ours": crossover(curves, other),
+            }
+        )
     return ReportTable(
         title="Fig. 8 — cumulative reward (medians across seeds)",
         frame=pd.DataFrame(rows),
         provenance=data.provenance(EXPERIMENTS),
-        note="paper: sum of Table 1; crossover 'approximately 300 actions' (§3.3).",
+        note="paper: sum of Table 1; crossover 'approximately 300 actions' (§3.3); nan: "
+        "CLUP does not stay ahead to the end. "
+        + BASIS_LEGEND
+        + _seed_note(data),
     )
 
 
@@ -311,12 +436,12 @@ def cumulative_curves(data: ReportData) -> dict[str, pd.DataFrame]:
     return out
 
 
-def crossover(curves: dict[str, pd.DataFrame]) -> float:
-    """The first action from which CLUP's median cumulative reward is ≥ Q's to the end
-    (nan when it never is, or a curve is missing)."""
-    if "Q" not in curves or "CLUP" not in curves:
+def crossover(curves: dict[str, pd.DataFrame], other: str = "Q") -> float:
+    """The first action from which CLUP's median cumulative reward is ≥ ``other``'s to the
+    end (nan when it never is, or a curve is missing)."""
+    if other not in curves or "CLUP" not in curves:
         return float("nan")
-    merged = curves["Q"].merge(curves["CLUP"], on="action", suffixes=("_q", "_c"))
+    merged = curves[other].merge(curves["CLUP"], on="action", suffixes=("_q", "_c"))
     if merged.empty:
         return float("nan")
     behind = np.flatnonzero(merged["median_c"].to_numpy() < merged["median_q"].to_numpy())
@@ -338,6 +463,7 @@ def tables(data: ReportData) -> list[ReportTable]:
             table_policy(part),
             table_expected_reward(part),
             table_trials(part),
+            table_like_with_like(part),
         ]
     return out
 
@@ -363,12 +489,18 @@ def plot_control_function(ax: Axes, t_max: int, z: float = paper.CONTROL_Z) -> N
     ax.grid(alpha=0.3)
 
 
+STYLES = {"Q": ("tab:gray", 1.0), "Q-decay": ("tab:blue", 1.2), "CLUP": ("tab:red", 2.5)}
+"""Fig. 8's line colour and width per experiment (the paper: CLUP thick, Q thin)."""
+
+
 def plot_cumulative(ax: Axes, curves: dict[str, pd.DataFrame]) -> None:
     """Fig. 8: cumulative reward per action, median and IQR across seeds, with the
     paper's cumulative sums at the ends of Table 1's quarters."""
-    styles = {"Q": ("tab:gray", 1.0), "CLUP": ("tab:red", 2.5)}
-    for exp, curve in curves.items():
-        color, lw = styles[exp]
+    for exp in EXPERIMENTS:
+        if exp not in curves:
+            continue
+        curve = curves[exp]
+        color, lw = STYLES[exp]
         n = int(curve["n"].max())
         ax.plot(
             curve["action"],
@@ -378,11 +510,10 @@ def plot_cumulative(ax: Axes, curves: dict[str, pd.DataFrame]) -> None:
             label=f"{exp} ours (median of {n})",
         )
         ax.fill_between(curve["action"], curve["q25"], curve["q75"], color=color, alpha=0.2, lw=0)
-    for exp in EXPERIMENTS:
-        learner = LEARNER_OF[exp]
+    for exp, learner in LEARNER_OF.items():
         quarters = np.cumsum(paper.TABLE1_REWARDS_PER_QUARTER[learner])
         ends = [len(s) for s in np.array_split(np.arange(paper.ACTIONS_TAKEN[learner]), 4)]
-        color, _ = styles[exp]
+        color, _ = STYLES[exp]
         ax.plot(
             np.cumsum(ends),
             quarters,
@@ -402,6 +533,37 @@ def plot_cumulative(ax: Axes, curves: dict[str, pd.DataFrame]) -> None:
     ax.set_xlabel("actions")
     ax.set_ylabel("cumulative reward")
     ax.legend(loc="upper left", fontsize=7)
+    ax.grid(alpha=0.3)
+
+
+def exploration_rounds(t_max: int, z: float = paper.CONTROL_Z) -> np.ndarray:
+    """The context arrivals t ≤ ``t_max`` at which ⌊D(t)⌋ steps up: from then on every arm
+    with N = ⌊D(t)⌋ is under-explored again (Eq. 2), so CLUP must try each of them once more
+    — the flat stretches of Fig. 8's inset."""
+    t = np.arange(2, max(int(t_max), 2) + 1)
+    d = np.floor(np.asarray(control_function(t, z)))
+    return t[1:][np.diff(d) > 0]
+
+
+def plot_flat_stretches(ax: Axes, seed_curve: pd.DataFrame, seed: int, z: float) -> None:
+    """Fig. 8's inset: one CLUP run's cumulative reward around the last two steps of
+    ⌊D(t)⌋ in the run (``seed_curve``: columns ``action, value``)."""
+    t_max = int(seed_curve["action"].max())
+    rounds = exploration_rounds(t_max, z)
+    if rounds.size == 0:
+        return
+    marks = rounds[-2:]
+    lo, hi = max(1, int(marks[0]) - 60), min(t_max, int(marks[-1]) + 90)
+    window = seed_curve[(seed_curve["action"] >= lo) & (seed_curve["action"] <= hi)]
+    color, _ = STYLES["CLUP"]
+    ax.plot(window["action"], window["value"], color=color, lw=1.2)
+    for t in marks:
+        ax.axvline(float(t), color="black", ls=":", lw=0.7)
+    ax.set_title(
+        f"CLUP seed {seed}; dotted: ⌊D(t)⌋ steps to {', '.join(str(int(np.floor(control_function(float(t), z)))) for t in marks)}",
+        fontsize=6,
+    )
+    ax.tick_params(labelsize=6)
     ax.grid(alpha=0.3)
 
 
@@ -476,20 +638,25 @@ def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
     written: list[Path] = []
     for budget, part in data.by_budget(EXPERIMENTS):
         prov = part.provenance(EXPERIMENTS)
-        actions = [int(s.get("actions", 758)) for s in part.runs["settings"] if isinstance(s, dict)]
+        actions = [
+            ContourSettings(**{k: v for k, v in st.items() if k in _FIELDS}).learning_actions
+            for st in part.runs["settings"]
+            if isinstance(st, dict)
+        ]
+        t_max = max(actions, default=max(paper.ACTIONS_TAKEN.values()))
         zs = [
             float(s.get("z", paper.CONTROL_Z)) for s in part.runs["settings"] if isinstance(s, dict)
         ]
         z = zs[0] if zs else paper.CONTROL_Z
 
         fig, ax = plt.subplots(figsize=(5, 3.5))
-        plot_control_function(ax, max(actions, default=758), z)
+        plot_control_function(ax, t_max, z)
         ax.set_title("Fig. 2 — CLUP control function")
         written.append(save_figure(fig, out_dir / f"contour_fig2_control_function_{budget}.{fmt}", prov))
 
         final = _final(part.joined(EXPERIMENTS))
         fig, axes = plt.subplots(2, 3, figsize=(9, 6.5))
-        for row, exp in enumerate(EXPERIMENTS):
+        for row, exp in enumerate(PAPER_EXPERIMENTS):
             expected = _median_matrix(final, exp, "expected_reward")
             counts = _median_matrix(final, exp, "count")
             vmax = float(np.nanmax(expected)) if np.isfinite(expected).any() else 1.0
@@ -509,7 +676,7 @@ def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
         )
         written.append(save_figure(
             fig, out_dir / f"contour_fig7_expected_reward_{budget}.{fmt}",
-            prov + " · paper (§4.3): CLUP low 225° n=130, 270° n=47", layout=None,
+            part.provenance(PAPER_EXPERIMENTS) + " · paper (§4.3): CLUP low 225° n=130, 270° n=47", layout=None,
         ))
 
         from tactile_rl.families.contour.testbed import ACTIONS_DEG as TESTBED_ACTIONS
@@ -533,5 +700,13 @@ def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
         fig, ax = plt.subplots(figsize=(6, 4))
         plot_cumulative(ax, cumulative_curves(part))
         ax.set_title("Fig. 8 — cumulative reward, median and IQR across seeds")
+        clup = part.joined(["CLUP"])
+        clup = clup[(clup["experiment"] == "CLUP") & (clup["key"] == "cumulative_reward")]
+        if not clup.empty:
+            first = int(clup["seed"].min())
+            one = clup[clup["seed"] == first].sort_values("step")
+            one = pd.DataFrame({"action": one["step"].to_numpy() + 1, "value": one["value"]})
+            inset = ax.inset_axes((0.62, 0.08, 0.35, 0.32))
+            plot_flat_stretches(inset, one, first, z)
         written.append(save_figure(fig, out_dir / f"contour_fig8_cumulative_reward_{budget}.{fmt}", prov))
     return written

@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Literal, get_args
 
+from tactile_rl.families.contour.paper import ACTIONS_TAKEN, CONTROL_Z
+
 Learner = Literal["q", "clup"]
 RewardSource = Literal["truth", "classifier"]
 ContourName = Literal[
@@ -25,8 +27,9 @@ class ContourSettings:
     # --- learner (§2.3)
     learner: Learner = "clup"
     """``q`` (Q-learning, §2.3.1) or ``clup`` (the CLUP contextual bandit, §2.3.2, Fig. 3)."""
-    actions: int = 758
-    """Learning actions, continuing across trials (paper: 757 for Q, 758 for CLUP, Fig. 7)."""
+    actions: int | None = None
+    """Learning actions, continuing across trials; None = the paper's count for this
+    learner (``paper.ACTIONS_TAKEN``: 757 for Q, 758 for CLUP, Fig. 7)."""
     alpha: float = 0.25
     """Q-learning learning rate α (§2.3.1)."""
     gamma: float = 1.0
@@ -34,9 +37,12 @@ class ContourSettings:
     epsilon: float = 0.8
     """Q-learning exploration rate ε: probability of a uniformly random action (§2.3.1)."""
     epsilon_decay: float = 0.0
-    """Exponential ε decay per action, ε_t = ε·exp(−epsilon_decay·t); 0 keeps ε constant
-    (the paper's runs; §2.3.1 names the decay as an option)."""
-    z: float = 0.086
+    """Exponential ε decay per action toward ``epsilon_min``:
+    ε_t = ε_min + (ε − ε_min)·exp(−epsilon_decay·t), t = updates so far; 0 keeps ε constant
+    (the paper's runs; §2.3.1 names "an exponentially decaying exploration rate" as an option)."""
+    epsilon_min: float = 0.0
+    """Floor that a decaying ε approaches (the ``Q-decay`` experiment: 0.1)."""
+    z: float = CONTROL_Z
     """CLUP similarity exponent of the control function D(t) = t^z log t (Eq. 1)."""
     reward_source: RewardSource = "truth"
     """Reward during learning: ``truth`` (ground-truth label, as the paper's vision system)
@@ -50,7 +56,7 @@ class ContourSettings:
     learning_contour: ContourName = "industrial_bag"
     """Contour used for learning (paper: the 1.7 mm industrial bag)."""
 
-    # --- classifier (§2.6); None = engineer A's ClassifierSettings default
+    # --- classifier (§2.6); None = the default of ``classifier.ClassifierSettings``
     classifier_samples: int = 8000
     """Labelled samples from random exploration (paper: 8,000)."""
     classifier_val_fraction: float = 0.1
@@ -77,6 +83,9 @@ class ContourSettings:
     # --- evaluation trials with the learned policy, tactile feedback only (§3.4, §4.3.1, §4.4)
     test_bag_trials: int = 10
     """Trials on the empty 1.4 mm test bag (paper: 10, all closed)."""
+    industrial_bag_trials: int = 10
+    """Trials on the industrial bag that learning used (not in the paper: the learned policy
+    on the baseline's bag, so that policy and baseline are compared like with like)."""
     weighted_bag_even_trials: int = 2
     """Trials with 10 g spread evenly (paper: 7 weighted trials, 5 closed; 5 of them with the
     weight at the end, so 2 even — inferred, the paper gives only the totals)."""
@@ -86,8 +95,15 @@ class ContourSettings:
     """Trials on each of thick wire, thin wire and nylon rope (paper: not stated)."""
     baseline_repeats: int = 2
     """Repeats of each of the 3 × 3 straight-line baseline combinations (paper: 2 → 18 trials)."""
-    baseline_contour: ContourName = "industrial_bag"
-    """Contour of the naive straight-line baseline (paper: the grasp as during learning)."""
+    baseline_contours: tuple[ContourName, ...] = ("industrial_bag", "test_bag")
+    """Contours the naive straight-line baseline runs on (paper: the industrial bag, the grasp
+    as during learning; the test bag is ours, to compare it with the policy's test-bag
+    trials like with like). Metrics: ``trial/baseline_<contour>/…``."""
+
+    @property
+    def learning_actions(self) -> int:
+        """How many actions learning runs: ``actions``, or the paper's count for the learner."""
+        return self.actions if self.actions is not None else ACTIONS_TAKEN[self.learner]
 
     def classifier_kwargs(self) -> dict[str, Any]:
         """The classifier fields as ``ClassifierSettings`` keyword arguments (None left out;
@@ -116,5 +132,12 @@ class ContourSettings:
             raise ValueError(
                 f"reward_source must be one of {REWARD_SOURCES}, got {self.reward_source!r}"
             )
-        if self.actions < 1:
+        if not 0.0 <= self.epsilon_min <= self.epsilon <= 1.0:
+            raise ValueError(
+                f"need 0 ≤ epsilon_min ≤ epsilon ≤ 1, got epsilon_min {self.epsilon_min}, "
+                f"epsilon {self.epsilon}"
+            )
+        if self.epsilon_decay < 0:
+            raise ValueError(f"epsilon_decay must be ≥ 0, got {self.epsilon_decay}")
+        if self.actions is not None and self.actions < 1:
             raise ValueError(f"actions must be at least 1, got {self.actions}")

@@ -36,6 +36,8 @@ from gymnasium import spaces
 
 from tactile_rl.families.contour import sensor
 from tactile_rl.families.contour.contours import CONTOURS, ContourSpec, get_contour
+from tactile_rl.families.contour.paper import ACTIONS_DEG
+from tactile_rl.families.contour.paper import STATES as STATE_NAMES
 
 __all__ = [
     "ACTIONS_DEG",
@@ -56,10 +58,8 @@ classifiers (``classifier.load_or_train``) are keyed by it."""
 
 # --------------------------------------------------------------------------- states and actions
 
-STATE_NAMES = ("high", "center", "low")
-"""Index order of the classifier's states (paper Fig. 4a)."""
-ACTIONS_DEG = (135, 155, 180, 225, 270)
-"""The five fingertip moves (paper Fig. 4b, §2.4), index order of the action space."""
+# STATE_NAMES (index order of the classifier's states, Fig. 4a) and ACTIONS_DEG (the five
+# moves, Fig. 4b) are the paper's, defined once in ``paper.py``.
 HIGH_ABOVE_MM = 0.0
 """Offsets above this are "high" (§2.6.1)."""
 LOW_AT_OR_BELOW_MM = -2.5
@@ -421,14 +421,20 @@ class ContourFollowingEnv(gymnasium.Env[np.ndarray, np.int64]):
     def step(
         self, action: int | np.integer
     ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        if self._done:
-            raise RuntimeError("step() after the trial ended: call reset() first")
         a = int(action)
         if not 0 <= a < len(ACTIONS_DEG):
             raise ValueError(
                 f"action must be an index 0–{len(ACTIONS_DEG) - 1} into ACTIONS_DEG, got {action!r}"
             )
-        angle = float(ACTIONS_DEG[a])
+        return self.step_angle(float(ACTIONS_DEG[a]))
+
+    def step_angle(self, angle_deg: float) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One 7.5 mm move at any angle (degrees, counter-clockwise from +x; 180° runs along
+        the zipper), outside the five-move action space: the straight-line baseline's
+        fingertip trajectory (§4.3.1). Returns what ``step`` returns."""
+        if self._done:
+            raise RuntimeError("step() after the trial ended: call reset() first")
+        angle = float(angle_deg)
         r = self._trials.move(self._lane, np.array([angle]), self.np_random)
         self._actions += 1
         info = self._info(r, angle)

@@ -7,11 +7,12 @@ the classifier, never from the ground-truth label: the paper tested "without com
 vision, and with tactile and proprioceptive feedback only".
 
 The naive straight-line baseline (§4.3.1) moves the fingertip along a straight line at a
-planned angle, without feedback, on a zipper at its own angle (5°, 0°, −5° each). The
-simulated fingertip can only make the paper's five moves, so a straight trajectory at
-θ_f on a zipper at θ_z is simulated as repeated 180° moves on a zipper at θ_z − θ_f:
-only the angle between the trajectory and the zipper matters to the pinch (the bag is
-rotated with the trajectory; gravity acts only through the weighted bags, not used here).
+planned angle θ_f (5°, 0°, −5° to the horizontal), without feedback, on a zipper placed at
+its own angle θ_z (5°, 0°, −5°). Both angles are absolute: the zipper is placed at θ_z in
+the bag frame (``zipper_angle_deg``) and every move is a 7.5 mm step at 180° − θ_f
+(``ContourFollowingEnv.step_angle``, outside the five-move action space), so a rising
+trajectory also lifts the fingertip 7.5 sin θ_f mm per move, with the drag, force and
+slip that a perpendicular component brings.
 """
 
 from __future__ import annotations
@@ -89,6 +90,23 @@ def run_trial(
         progress_mm=progress,
         center_fraction=centered / max(actions, 1),
     )
+
+
+class StraightLine:
+    """The baseline's fingertip: every step is a 7.5 mm move at 180° − ``trajectory_deg``
+    on ``env`` (a :class:`ContourFollowingEnv`), whatever action is asked for."""
+
+    def __init__(self, env: Any, trajectory_deg: float) -> None:
+        self.env = env
+        self.angle_deg = 180.0 - float(trajectory_deg)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action: int) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        return self.env.step_angle(self.angle_deg)
 
 
 def policy_chooser(policy: np.ndarray, classify: Classify) -> Callable[[np.ndarray], int]:

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from tactile_rl.families.base import Job, MemoryRecorder
-from tactile_rl.families.contour import FAMILY, REPORT_KEYS
+from tactile_rl.families.contour import FAMILY, REPORT_KEYS, experiment
 from tactile_rl.families.contour.learners import control_function
 from tactile_rl.families.contour.settings import ContourSettings
 from tactile_rl.specs import PACKAGED_REGISTRY, load_registry
@@ -20,6 +20,8 @@ _REGISTRY = load_registry(PACKAGED_REGISTRY)
 TINY: ContourSettings = _REGISTRY.resolve_settings(_REGISTRY.experiments["Q"], "bag", "tiny")
 ACTIONS_DEG = (135, 155, 180, 225, 270)
 STATES = ("high", "center", "low")
+assert TINY.actions is not None
+TINY_ACTIONS: int = TINY.actions
 
 
 def make_job(tmp: Path, experiment_id: str, seed: int, **changes: object) -> Job:
@@ -65,14 +67,14 @@ def clup_run(tmp: Path, q_run: tuple[MemoryRecorder, pd.DataFrame]) -> tuple[Mem
 def test_per_action_rows(q_run: tuple[MemoryRecorder, pd.DataFrame]) -> None:
     _, frame = q_run
     reward = values(frame, "reward")
-    assert len(reward) == TINY.actions
+    assert len(reward) == TINY_ACTIONS
     assert set(np.unique(reward)) <= {0.0, 1.0}
     np.testing.assert_allclose(values(frame, "cumulative_reward"), np.cumsum(reward))
     assert set(values(frame, "action")) <= set(ACTIONS_DEG)
     assert set(values(frame, "state")) <= {0.0, 1.0, 2.0}
     assert set(values(frame, "label")) <= {0.0, 1.0, 2.0}
     steps = frame[frame["key"] == "reward"]["step"].to_numpy()
-    assert steps.tolist() == list(range(TINY.actions))
+    assert steps.tolist() == list(range(TINY_ACTIONS))
 
 
 def test_end_of_learning_summary(q_run: tuple[MemoryRecorder, pd.DataFrame]) -> None:
@@ -82,7 +84,7 @@ def test_end_of_learning_summary(q_run: tuple[MemoryRecorder, pd.DataFrame]) -> 
     assert quarters == [float(s.sum()) for s in np.array_split(reward, 4)]
     assert last(frame, "learning/cumulative_reward") == reward.sum()
     counts = np.array([[last(frame, f"count/{s}/{a}") for a in ACTIONS_DEG] for s in STATES])
-    assert counts.sum() == TINY.actions
+    assert counts.sum() == TINY_ACTIONS
     arrivals = [last(frame, f"arrivals/{s}") for s in STATES]
     assert arrivals == counts.sum(axis=1).tolist()
     # arrivals per state are the decision contexts the classifier reported
@@ -119,19 +121,47 @@ def test_both_learners_of_a_seed_share_one_classifier(
 
 def test_clup_explores_throughout_a_tiny_run(clup_run: tuple[MemoryRecorder, pd.DataFrame]) -> None:
     # D(40) ≈ 5.05 and 40 arrivals over 15 arms: no arm can exceed D, every action explores
-    assert control_function(TINY.actions) > TINY.actions / 15
-    assert last(clup_run[1], "learning/explored") == TINY.actions
+    assert control_function(TINY_ACTIONS) > TINY_ACTIONS / 15
+    assert last(clup_run[1], "learning/explored") == TINY_ACTIONS
 
 
 def test_trial_metrics(clup_run: tuple[MemoryRecorder, pd.DataFrame]) -> None:
     _, frame = clup_run
-    for contour, n in (("test_bag", 2), ("weighted_bag_even", 1), ("weighted_bag_end", 1),
-                       ("thick_wire", 1), ("thin_wire", 1), ("nylon_rope", 1), ("baseline", 9)):
+    for contour, n in (("test_bag", 2), ("industrial_bag", 1), ("weighted_bag_even", 1),
+                       ("weighted_bag_end", 1), ("thick_wire", 1), ("thin_wire", 1),
+                       ("nylon_rope", 1), ("baseline_industrial_bag", 9), ("baseline_test_bag", 9)):
         assert last(frame, f"trial/{contour}/trials") == n
         closures = last(frame, f"trial/{contour}/closures")
         assert 0 <= closures <= n
         assert 1 <= last(frame, f"trial/{contour}/actions") <= TINY.max_trial_actions
-    assert 0 <= last(frame, "trial/baseline/aligned_closures") <= 3
+    for bag in TINY.baseline_contours:
+        aligned = last(frame, f"trial/baseline_{bag}/aligned_closures")
+        assert 0 <= aligned <= min(3, last(frame, f"trial/baseline_{bag}/closures"))
+
+
+def test_policy_recorded_is_the_policy_tested(tmp: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    tested: list[np.ndarray] = []
+    evaluate = experiment.evaluate
+
+    def spy(settings: ContourSettings, policy: np.ndarray, *args: object, **kw: object) -> dict[str, float]:
+        tested.append(np.asarray(policy).copy())
+        return evaluate(settings, policy, *args, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(experiment, "evaluate", spy)
+    _, frame = run(make_job(tmp, "Q", 1))
+    recorded = [last(frame, f"policy/{s}") for s in STATES]
+    assert recorded == [float(ACTIONS_DEG[a]) for a in tested[0]]
+
+
+def test_q_decay_runs_its_own_schedule(tmp: Path) -> None:
+    spec = _REGISTRY.experiments["Q-decay"]
+    settings = _REGISTRY.resolve_settings(spec, "bag", "paper")
+    assert (settings.learner, settings.epsilon, settings.epsilon_min) == ("q", 0.8, 0.1)
+    assert settings.epsilon_decay > 0 and settings.learning_actions == 757
+    # fewer random moves than constant ε over the same actions and seed
+    _, constant = run(make_job(tmp, "Q", 2, actions=200))
+    _, decaying = run(make_job(tmp, "Q", 2, actions=200, epsilon_decay=0.01, epsilon_min=0.1))
+    assert last(decaying, "learning/explored") < last(constant, "learning/explored")
 
 
 def test_progress_reports_the_end(clup_run: tuple[MemoryRecorder, pd.DataFrame]) -> None:

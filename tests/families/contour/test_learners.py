@@ -153,6 +153,26 @@ def test_q_epsilon_decay_option() -> None:
     assert constant.epsilon == pytest.approx(0.8)
 
 
+def test_q_epsilon_decays_toward_its_floor() -> None:
+    q = QLearner(np.random.default_rng(0), epsilon=0.8, epsilon_decay=0.005, epsilon_min=0.1)
+    for _ in range(379):
+        q.update(0, 0, 0.0, None)
+    assert q.epsilon == pytest.approx(0.1 + 0.7 * math.exp(-0.005 * 379))
+    for _ in range(10_000):
+        q.update(0, 0, 0.0, None)
+    assert q.epsilon == pytest.approx(0.1, abs=1e-9)
+
+
+def test_policy_breaks_ties_at_random_as_select_does() -> None:
+    # all values equal: every arm is a best arm, so the policy must not always say 135°
+    q_picks = {int(QLearner(np.random.default_rng(i)).policy()[0]) for i in range(40)}
+    c_picks = {int(CLUPLearner(np.random.default_rng(i)).policy()[0]) for i in range(40)}
+    assert q_picks == c_picks == set(range(5))
+    q = QLearner(np.random.default_rng(0))
+    q.q[1, 3] = 0.5
+    assert q.policy()[1] == 3  # no tie: the best arm
+
+
 def test_make_learner() -> None:
     rng = np.random.default_rng(0)
     assert isinstance(make_learner("q", rng), QLearner)

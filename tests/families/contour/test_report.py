@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,8 @@ from tactile_rl.specs import PACKAGED_REGISTRY, load_registry
 # The tiny budget exactly as the registry defines it (what `trl run contour --budget tiny` runs).
 _REGISTRY = load_registry(PACKAGED_REGISTRY)
 TINY: ContourSettings = _REGISTRY.resolve_settings(_REGISTRY.experiments["Q"], "bag", "tiny")
+assert TINY.actions is not None
+TINY_ACTIONS: int = TINY.actions
 SOURCE = "sqlite:///test.db"
 
 
@@ -30,9 +33,9 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
     runs, metrics = [], []
     run_id = 0
     for seed in (0, 1):
-        for exp in ("Q", "CLUP"):
+        for exp in ("Q", "CLUP", "Q-decay"):
             run_id += 1
-            settings = dataclasses.replace(TINY, learner=exp.lower())
+            settings = _REGISTRY.resolve_settings(_REGISTRY.experiments[exp], "bag", "tiny")
             job = Job(exp, "contour", "bag", seed, "tiny", settings, tmp / str(run_id), tmp / "cache")
             job.run_dir.mkdir()
             recorder = MemoryRecorder()
@@ -59,15 +62,21 @@ def per_seed(data: ReportData, exp: str, key: str) -> np.ndarray:
 
 def test_every_table_carries_provenance_and_paper_values(data: ReportData) -> None:
     tables = FAMILY.tables(data)  # type: ignore[misc]
-    assert len(tables) == 6
+    assert len(tables) == 7
+    with_decay = {"Table 1 — sum of rewards for each quarter of learning",
+                  "Fig. 8 — cumulative reward (medians across seeds)"}
     for t in tables:
-        assert t.provenance == "experiments CLUP, Q · budget tiny · seeds 0–1 · store " + SOURCE
+        exps = "CLUP, Q, Q-decay" if t.title in with_decay else "CLUP, Q"
+        assert t.provenance == f"experiments {exps} · budget tiny · seeds 0–1 · store " + SOURCE
         assert any(c.startswith("paper") for c in t.frame.columns), t.title
         assert len(t.frame) > 0
 
 
 def test_table1_medians_and_paper_values(data: ReportData) -> None:
     frame = report.table_rewards_per_quarter(data).frame
+    decay = frame[frame["learner"] == "Q-decay"]
+    assert len(decay) == 5 and decay["paper"].isna().all() and (decay["basis"] == "").all()
+    assert (frame[frame["learner"] != "Q-decay"]["basis"] == "emergent").all()
     for exp, learner in (("Q", "q"), ("CLUP", "clup")):
         rows = frame[frame["learner"] == exp]
         assert rows["paper"].tolist()[:4] == list(map(float, paper.TABLE1_REWARDS_PER_QUARTER[learner]))
@@ -117,15 +126,81 @@ def test_trials_table(data: ReportData) -> None:
     test_bag = frame[frame["trial"] == "test_bag"].iloc[0]
     assert test_bag["paper"] == 10 and test_bag["trials"] == 2
     assert test_bag["CLUP_median"] == pytest.approx(np.median(per_seed(data, "CLUP", "trial/test_bag/closures")))
-    baseline = frame[(frame["trial"] == "baseline") & (frame["measure"] == "closures")].iloc[0]
+    baseline = frame[(frame["trial"] == "baseline_industrial_bag") & (frame["measure"] == "closures")].iloc[0]
     assert baseline["paper"] == 1 and baseline["trials"] == 9
+    assert (frame[frame["paper"].notna()]["basis"] == "calibrated").all()
+    assert (frame[frame["paper"].isna()]["basis"] == "").all()
+    both = frame[frame["trial"] == "weighted_bag (both)"].iloc[0]
+    for exp in ("CLUP", "Q"):
+        even = per_seed(data, exp, "trial/weighted_bag_even/closures")
+        end = per_seed(data, exp, "trial/weighted_bag_end/closures")
+        assert both[f"{exp}_median"] == pytest.approx(np.median(even + end))
+    assert both["trials"] == 2
+
+
+def test_like_with_like_has_all_four_cells(data: ReportData) -> None:
+    frame = report.table_like_with_like(data).frame.set_index("bag")
+    for bag in ("industrial_bag", "test_bag"):
+        for col, exp, key in (("CLUP_policy", "CLUP", f"trial/{bag}/closure_rate"),
+                              ("Q_policy", "Q", f"trial/{bag}/closure_rate"),
+                              ("baseline", "CLUP", f"trial/baseline_{bag}/closure_rate")):
+            assert frame.loc[bag, col] == pytest.approx(np.median(per_seed(data, exp, key)))
+    assert frame.loc["test_bag", "paper_policy"] == 1.0
+    assert frame.loc["industrial_bag", "paper_baseline"] == pytest.approx(1 / 18)
+
+
+def test_editing_a_paper_value_changes_the_tables(data: ReportData, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(paper.TRIALS, "test_bag", (7, 10))
+    monkeypatch.setitem(paper.TRIALS, "baseline", (4, 18))
+    monkeypatch.setitem(paper.ACTIONS_BEFORE_LOSS, "thin_wire", 5.5)
+    monkeypatch.setitem(paper.TABLE1_REWARDS_PER_QUARTER, "q", (1, 2, 3, 4))
+    frame = report.table_trials(data).frame
+    row = frame[frame["trial"] == "test_bag"].iloc[0]
+    assert row["paper"] == 7 and row["paper_text"].startswith("7 of 10")
+    base = frame[(frame["trial"] == "baseline_industrial_bag") & (frame["measure"] == "closures")]
+    assert base["paper"].iloc[0] == 4 and "4 of 18" in base["paper_text"].iloc[0]
+    assert frame[frame["trial"] == "thin_wire"]["paper"].iloc[0] == 5.5
+    like = report.table_like_with_like(data).frame.set_index("bag")
+    assert like.loc["test_bag", "paper_policy"] == pytest.approx(0.7)
+    table1 = report.table_rewards_per_quarter(data).frame
+    q = table1[table1["learner"] == "Q"]["paper"].tolist()
+    assert q == [1.0, 2.0, 3.0, 4.0, 10.0]
+
+
+def test_every_paper_comparison_says_its_basis(data: ReportData) -> None:
+    for t in FAMILY.tables(data):  # type: ignore[misc]
+        paper_cols = [c for c in t.frame.columns if c.startswith("paper") and c != "paper_text"]
+        if "basis" not in t.frame.columns:
+            assert t.title.startswith("Like with like")
+            continue
+        assert "calibrated" in t.note and "emergent" in t.note
+        for _, row in t.frame.iterrows():
+            compared = any(pd.notna(row[c]) for c in paper_cols)
+            assert (row["basis"] in ("calibrated", "emergent")) == compared, (t.title, dict(row))
+
+
+def test_calibration_seeds_are_not_reported_seeds(data: ReportData) -> None:
+    from tactile_rl.cli import _seeds
+    from tactile_rl.families.contour.calibration import CALIBRATION_SEEDS
+
+    # the docs report `trl run contour --seeds 5` (the quickstart): seeds 0–4
+    assert _seeds(5, None) == [0, 1, 2, 3, 4]
+    assert set(CALIBRATION_SEEDS).isdisjoint(_seeds(5, None))
+    # no `--seeds N` up to 1000 reaches them
+    assert set(CALIBRATION_SEEDS).isdisjoint(_seeds(1000, None))
+    assert "WARNING" not in report.table_rewards_per_quarter(data).note
+    # a report over a calibration seed says so
+    runs = data.runs.copy()
+    runs.loc[runs["seed"] == 1, "seed"] = CALIBRATION_SEEDS[0]
+    flagged = report.table_rewards_per_quarter(ReportData(runs, data.metrics, data.artifacts, data.source))
+    assert f"seed(s) {CALIBRATION_SEEDS[0]} are calibration seeds" in flagged.note
 
 
 def test_cumulative_curves_and_crossover(data: ReportData) -> None:
     curves = report.cumulative_curves(data)
-    assert set(curves) == {"Q", "CLUP"}
+    assert set(curves) == {"Q", "CLUP", "Q-decay"}
     q = curves["Q"]
-    assert q["action"].tolist() == list(range(1, TINY.actions + 1))
+    assert q["action"].tolist() == list(range(1, TINY_ACTIONS + 1))
     assert (q["n"] == 2).all()
     final = per_seed(data, "Q", "learning/cumulative_reward")
     assert q["median"].iloc[-1] == pytest.approx(np.median(final))
@@ -136,8 +211,19 @@ def test_cumulative_curves_and_crossover(data: ReportData) -> None:
         "CLUP": pd.DataFrame({"action": a, "median": [0, 1, 2, 3, 4, 5.0]}),
     }
     assert report.crossover(hand) == 4
+    hand["Q-decay"] = hand["Q"].assign(median=[0, 0, 0, 0, 0, 6.0])
+    assert np.isnan(report.crossover(hand, "Q-decay"))  # CLUP falls behind at the end
     hand["CLUP"]["median"] = 0.0
     assert np.isnan(report.crossover(hand))
+
+
+def test_exploration_rounds_are_where_d_steps_up() -> None:
+    from tactile_rl.families.contour.learners import control_function
+
+    rounds = report.exploration_rounds(758)
+    d = [math.floor(float(control_function(float(t)))) for t in range(1, 759)]
+    assert rounds.tolist() == [t for t in range(2, 759) if d[t - 1] > d[t - 2]]
+    assert math.floor(float(control_function(float(rounds[-1])))) == 11
 
 
 def test_figures_are_written_with_provenance(data: ReportData, tmp_path: Path) -> None:
@@ -155,6 +241,8 @@ def test_figures_are_written_with_provenance(data: ReportData, tmp_path: Path) -
     for p in paths:
         text = p.read_text()
         assert "seeds 0–1" in text and SOURCE in text, p.name
+    fig8 = next(p for p in paths if "fig8" in p.name).read_text()
+    assert "Q-decay ours" in fig8 and "steps to" in fig8  # Q-decay's curve and the inset
 
 
 def test_budgets_are_reported_apart(data: ReportData) -> None:
@@ -162,5 +250,5 @@ def test_budgets_are_reported_apart(data: ReportData) -> None:
     runs.loc[runs["seed"] == 1, "budget"] = "small"
     split = ReportData(runs, data.metrics, data.artifacts, data.source)
     tables = report.tables(split)
-    assert len(tables) == 12
+    assert len(tables) == 14
     assert {t.provenance.split(" · ")[1] for t in tables} == {"budget tiny", "budget small"}

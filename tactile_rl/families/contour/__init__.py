@@ -3,7 +3,8 @@
 Paper: ``shared/papers/contour-following-cmab.txt``. A simulated haptic testbed
 (``testbed``), a DNN state classifier (``classifier``), the learners (``learners``), the
 experiment entry point (``experiment``), evaluation trials (``trials``) and the report
-(``report``, reference values in ``paper``). Import-light: torch and the testbed load only
+(``report`` for the tables, ``figures``; reference values in ``paper``, what the testbed
+was tuned on in ``calibration``). Import-light: torch and the testbed load only
 when a run or a report is made.
 """
 
@@ -31,7 +32,7 @@ FAMILY = Family(
     settings_type=ContourSettings,
     run=lazy("tactile_rl.families.contour.experiment:run"),
     tables=lazy("tactile_rl.families.contour.report:tables"),
-    figures=lazy("tactile_rl.families.contour.report:figures"),
+    figures=lazy("tactile_rl.families.contour.figures:figures"),
     report_keys=REPORT_KEYS,
     tasks=("bag",),
 )

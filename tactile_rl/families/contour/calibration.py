@@ -12,6 +12,8 @@ runs seeds 0 … N−1). This module measures what the tuning targets:
     python -m tactile_rl.families.contour.calibration --classifier    # + classifier states
     python -m tactile_rl.families.contour.calibration --speed         # env steps per second
     python -m tactile_rl.families.contour.calibration --reward-table  # E[reward | state, move]
+    python -m tactile_rl.families.contour.calibration --high-state    # 135° vs 155° in high
+    python -m tactile_rl.families.contour.calibration --baseline      # the straight line
 
 Per contour, the paper's learned policy (high → 155°, center → 180°, low → 225° or 270°)
 acting on the ground-truth label and, with ``--classifier``, on a classifier trained at
@@ -145,6 +147,87 @@ def reward_table(
     return total / np.maximum(count, 1), count
 
 
+def baseline_stats(contour: str, trials: int, day: float = 84.0) -> dict[tuple[float, float], float]:
+    """Closure rate of the straight-line baseline (§4.3.1) per (trajectory°, zipper°), over
+    ``trials`` trials each, as the study runs it (``trials.StraightLine``: absolute angles)."""
+    from tactile_rl.families.contour.testbed import ContourFollowingEnv
+    from tactile_rl.families.contour.trials import StraightLine, baseline_cases, run_trial
+
+    rates: dict[tuple[float, float], float] = {}
+    for k, (trajectory, zipper) in enumerate(baseline_cases(1)):
+        env = StraightLine(
+            ContourFollowingEnv(contour, day=day, zipper_angle_deg=zipper), trajectory
+        )
+        closed = sum(
+            run_trial(env, lambda _obs: 0, seed=calibration_seed(i, 8 + k), max_actions=100).closed
+            for i in range(trials)
+        )
+        rates[(trajectory, zipper)] = closed / trials
+    return rates
+
+
+def print_baseline(trials: int) -> None:
+    """The baseline's closure rates on both bags and the expected closures in 18 trials."""
+    for contour in ("industrial_bag", "test_bag"):
+        rates = baseline_stats(contour, trials)
+        print(f"straight line on {contour} ({trials} trials per cell): closure rate")
+        zippers = sorted({z for _, z in rates}, reverse=True)
+        print("trajectory \\ zipper " + "".join(f"{z:>8.0f}°" for z in zippers))
+        for traj in sorted({t for t, _ in rates}, reverse=True):
+            print(f"{traj:>18.0f}° " + "".join(f"{rates[(traj, z)]:9.2f}" for z in zippers))
+        aligned = sum(rates[(t, t)] for t in zippers)
+        print(
+            f"  expected closures in the paper's 18 trials (2 per cell): {2 * sum(rates.values()):.1f}"
+            f", of them aligned (trajectory = zipper): {2 * aligned:.1f}"
+        )
+
+
+HIGH_BINS_MM = (0.0, 1.0, 2.0, 3.0, 5.0, 7.0)
+"""Edges of the offset bins of ``high_state_table`` (high: offset > 0; the pad ends at 7)."""
+
+
+def high_state_table(
+    contour: str = "industrial_bag", steps: int = 40_000, day: float = 84.0
+) -> list[dict[str, float]]:
+    """Why a bandit prefers 135° or 155° in "high": under uniformly random moves, per bin of
+    the high offset (``HIGH_BINS_MM``), the share of high contexts in the bin and the mean
+    immediate reward of 135° and of 155° there (ground-truth states, calibration seeds)."""
+    from tactile_rl.families.contour.testbed import ContourFollowingEnv
+
+    env = ContourFollowingEnv(contour, day=day)
+    rng = np.random.default_rng(calibration_seed(0, 6))
+    edges = np.asarray(HIGH_BINS_MM)
+    n_bins = len(edges) - 1
+    seen = np.zeros(n_bins)
+    total = np.zeros((n_bins, 2))
+    count = np.zeros((n_bins, 2))
+    _, info = env.reset(seed=calibration_seed(0, 7))
+    for _ in range(steps):
+        offset, action = float(info["offset_mm"]), int(rng.integers(5))
+        b = int(np.searchsorted(edges, offset, side="left")) - 1
+        _, reward, terminated, _, info = env.step(action)
+        if 0 <= b < n_bins and offset > 0:
+            seen[b] += 1
+            if action in (0, 1):
+                total[b, action] += reward
+                count[b, action] += 1
+        if terminated:
+            _, info = env.reset()
+    mean = total / np.maximum(count, 1)
+    return [
+        {
+            "lo_mm": float(edges[b]),
+            "hi_mm": float(edges[b + 1]),
+            "share": float(seen[b] / max(seen.sum(), 1)),
+            "reward_135": float(mean[b, 0]),
+            "reward_155": float(mean[b, 1]),
+            "moves_135": float(count[b, 0]),
+            "moves_155": float(count[b, 1]),
+        }
+        for b in range(n_bins)
+    ]
+
+
 def speed(repeats: int = 5, steps: int = 3000) -> None:
     """Median over ``repeats`` of env steps/s (random moves, resets included) and of
     ``sample_dataset`` samples/s (8,000 samples)."""
@@ -182,7 +265,28 @@ def main() -> None:
     parser.add_argument(
         "--reward-table", action="store_true", help="only E[reward | state, move], random moves"
     )
+    parser.add_argument(
+        "--high-state",
+        action="store_true",
+        help="only 135° vs 155° in 'high', by how high the contour sits (random moves)",
+    )
+    parser.add_argument(
+        "--baseline", action="store_true", help="only the straight-line baseline, both bags"
+    )
     args = parser.parse_args()
+    if args.baseline:
+        print_baseline(args.trials)
+        return
+    if args.high_state:
+        print("industrial bag, day 84, 40,000 random moves: high contexts by offset")
+        print("offset (mm)   share   reward 135°   reward 155°   (moves 135° / 155°)")
+        for row in high_state_table():
+            print(
+                f"({row['lo_mm']:.0f}, {row['hi_mm']:.0f}]    {row['share']:6.3f}   "
+                f"{row['reward_135']:10.3f}   {row['reward_155']:10.3f}   "
+                f"({row['moves_135']:.0f} / {row['moves_155']:.0f})"
+            )
+        return
     if args.speed:
         speed()
         return
@@ -190,7 +294,9 @@ def main() -> None:
         from tactile_rl.families.contour.testbed import ACTIONS_DEG, STATE_NAMES
 
         mean, count = reward_table()
-        print("industrial bag, day 84, 20,000 random moves: mean reward (count)")
+        print(
+            "industrial bag, day 84, 20,000 random moves (calibration seeds): mean reward (count)"
+        )
         print("state   " + "".join(f"{a:>14d}°" for a in ACTIONS_DEG))
         for i, name in enumerate(STATE_NAMES):
             cells = "".join(f"{mean[i, a]:8.3f} ({int(count[i, a]):4d})" for a in range(5))
@@ -222,13 +328,7 @@ def main() -> None:
                 )
     s = policy_stats("industrial_bag", None, trials=args.trials)
     print(f"random policy, industrial bag: center fraction {s['center_fraction']:.3f}")
-    rates = {}
-    for mismatch in (0.0, 5.0, 10.0):
-        s = policy_stats("industrial_bag", (2, 2, 2), trials=args.trials, zipper_angle_deg=mismatch)
-        rates[mismatch] = s["closure_rate"]
-        print(f"straight line, mismatch {mismatch:4.1f}°: closure rate {s['closure_rate']:.2f}")
-    expected = 6 * rates[0.0] + 8 * rates[5.0] + 4 * rates[10.0]
-    print(f"straight-line baseline: expected closures in the paper's 18 trials {expected:.1f}")
+    print_baseline(args.trials)
 
 
 if __name__ == "__main__":

@@ -169,6 +169,21 @@ class CLUPLearner:
         return np.array([_argmax_random(row, self.rng) for row in self.mean], dtype=np.int64)
 
 
+def clup_explored(
+    states: np.ndarray, actions: np.ndarray, z: float = CONTROL_Z, n_actions: int = N_ACTIONS
+) -> np.ndarray:
+    """Which of a CLUP run's selections explored, replayed from its log: bool [T] for the
+    context ``states`` [T] and arm indices ``actions`` [T] it logged. Selection t (1-based)
+    explored iff some arm of its partition had N ≤ D(t) (Eq. 2), exactly as
+    :meth:`CLUPLearner.select` decides (its ``explored`` count is this array's sum)."""
+    n = np.zeros((int(np.max(states, initial=0)) + 1, n_actions), dtype=np.int64)
+    out = np.zeros(len(states), dtype=bool)
+    for t, (s, a) in enumerate(zip(states, actions, strict=True), start=1):
+        out[t - 1] = bool((n[int(s)] <= control_function(t, z)).any())
+        n[int(s), int(a)] += 1
+    return out
+
+
 def make_learner(
     name: str,
     rng: np.random.Generator,

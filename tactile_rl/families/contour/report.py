@@ -1,19 +1,16 @@
-"""Tables and figures of the contour study, our numbers beside the paper's.
+"""Tables of the contour study, our numbers beside the paper's (figures: ``figures.py``).
 
-``tables(data)`` and ``figures(data, out_dir, fmt)`` read the finished runs of the
-``Q`` and ``CLUP`` experiments from a :class:`ReportData` (metric keys as written by
-``experiment.run``). Across seeds every value is the median with the interquartile
-range; the paper ran one robot once per learner, so its column is a single number.
-Each budget in the data gets its own tables and figures. Plot functions take data and
-an ``Axes``; only :func:`figures` writes files (matplotlib, Agg backend).
+``tables(data)`` reads the finished runs of the ``Q``, ``Q-decay`` and ``CLUP``
+experiments from a :class:`ReportData` (metric keys as written by ``experiment.run``).
+Across seeds every value is the median with the interquartile range; the paper ran one
+robot once per learner, so its column is a single number. Each budget in the data gets
+its own tables. Every row that compares ours with the paper says its ``basis``:
+``calibrated`` (the testbed was tuned so the value comes out, ``calibration.CALIBRATED``)
+or ``emergent``. The frame helpers here (``final_values``, ``per_seed``,
+``cumulative_curves``) are shared with the figures.
 """
 
 from __future__ import annotations
-
-import dataclasses
-from collections.abc import Sequence
-from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -23,12 +20,6 @@ from tactile_rl.analysis.stats import quartiles
 from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.families.contour import paper
 from tactile_rl.families.contour.calibration import CALIBRATION_SEEDS, basis
-from tactile_rl.families.contour.learners import control_function
-from tactile_rl.families.contour.settings import ContourSettings
-from tactile_rl.report.figures import pyplot, save_figure
-
-if TYPE_CHECKING:
-    from matplotlib.axes import Axes
 
 STATES = paper.STATES
 ACTIONS_DEG = paper.ACTIONS_DEG
@@ -43,9 +34,6 @@ BASIS_LEGEND = (
     "(calibration.CALIBRATED); emergent = not tuned on it. Tuning used only the "
     f"calibration seeds {', '.join(map(str, CALIBRATION_SEEDS))}."
 )
-
-
-_FIELDS = {f.name for f in dataclasses.fields(ContourSettings)}
 
 
 def _trial_rows() -> list[tuple[str, str, float, str]]:
@@ -83,14 +71,15 @@ def _trial_rows() -> list[tuple[str, str, float, str]]:
 
 
 # ------------------------------------------------------------------ frames
-def _final(frame: pd.DataFrame) -> pd.DataFrame:
+def final_values(frame: pd.DataFrame) -> pd.DataFrame:
     """One value per (experiment, seed, key): the last logged step (a resumed run may
     have logged twice)."""
     frame = frame.sort_values("step", kind="stable")
     return frame.groupby(["experiment", "seed", "key"], as_index=False).last()
 
 
-def _per_seed(final: pd.DataFrame, experiment: str, key: str) -> np.ndarray:
+def per_seed(final: pd.DataFrame, experiment: str, key: str) -> np.ndarray:
+    """The values of ``key`` of ``experiment``, one per seed, from ``final_values``."""
     sel = final[(final["experiment"] == experiment) & (final["key"] == key)]
     return sel["value"].to_numpy(dtype=float)
 
@@ -120,7 +109,7 @@ def _compared(exp: str, key: str) -> str:
 
 def table_rewards_per_quarter(data: ReportData) -> ReportTable:
     """Table 1: sum of rewards per quarter of learning, per learner (Q-decay beside them)."""
-    final = _final(data.joined(EXPERIMENTS))
+    final = final_values(data.joined(EXPERIMENTS))
     rows = []
     for exp in EXPERIMENTS:
         learner = LEARNER_OF.get(exp)
@@ -132,7 +121,7 @@ def table_rewards_per_quarter(data: ReportData) -> ReportTable:
                     "quarter": str(q),
                     "paper": float(ref[q - 1]) if ref else float("nan"),
                     "basis": _compared(exp, f"quarter/{q}"),
-                    **_iqr_columns(_per_seed(final, exp, f"quarter/{q}")),
+                    **_iqr_columns(per_seed(final, exp, f"quarter/{q}")),
                 }
             )
         rows.append(
@@ -141,7 +130,7 @@ def table_rewards_per_quarter(data: ReportData) -> ReportTable:
                 "quarter": "total",
                 "paper": float(sum(ref)) if ref else float("nan"),
                 "basis": _compared(exp, "learning/cumulative_reward"),
-                **_iqr_columns(_per_seed(final, exp, "learning/cumulative_reward")),
+                **_iqr_columns(per_seed(final, exp, "learning/cumulative_reward")),
             }
         )
     return ReportTable(
@@ -158,10 +147,10 @@ def table_rewards_per_quarter(data: ReportData) -> ReportTable:
 
 def table_classifier(data: ReportData) -> ReportTable:
     """Classifier accuracy: training, validation, after 84 days of drift, during learning."""
-    final = _final(data.joined(EXPERIMENTS))
+    final = final_values(data.joined(EXPERIMENTS))
     # the classifier is one per seed: take each seed's value once, from either learner
-    per_seed = final[final["key"].str.startswith("classifier/")]
-    shared = per_seed.groupby(["seed", "key"], as_index=False)["value"].first()
+    classifier_rows = final[final["key"].str.startswith("classifier/")]
+    shared = classifier_rows.groupby(["seed", "key"], as_index=False)["value"].first()
 
     def seeds_of(key: str) -> np.ndarray:
         return shared[shared["key"] == key]["value"].to_numpy(dtype=float)
@@ -190,13 +179,13 @@ def table_classifier(data: ReportData) -> ReportTable:
             "measure": "during Q-learning (day 84)",
             "paper": acc["drift_q"],
             "basis": basis("classifier/learning_accuracy"),
-            **_iqr_columns(_per_seed(final, "Q", "classifier/learning_accuracy")),
+            **_iqr_columns(per_seed(final, "Q", "classifier/learning_accuracy")),
         },
         {
             "measure": "during CLUP learning (day 84)",
             "paper": acc["drift_clup"],
             "basis": basis("classifier/learning_accuracy"),
-            **_iqr_columns(_per_seed(final, "CLUP", "classifier/learning_accuracy")),
+            **_iqr_columns(per_seed(final, "CLUP", "classifier/learning_accuracy")),
         },
     ]
     return ReportTable(
@@ -211,7 +200,7 @@ def table_classifier(data: ReportData) -> ReportTable:
 
 
 def _policy_votes(final: pd.DataFrame, exp: str, state: str) -> tuple[float, str, float]:
-    values = _per_seed(final, exp, f"policy/{state}")
+    values = per_seed(final, exp, f"policy/{state}")
     if values.size == 0:
         return float("nan"), "", 0.0
     angles, counts = np.unique(values.astype(int), return_counts=True)
@@ -222,7 +211,7 @@ def _policy_votes(final: pd.DataFrame, exp: str, state: str) -> tuple[float, str
 
 def table_policy(data: ReportData) -> ReportTable:
     """The learned policy: best action per state, per learner (most common across seeds)."""
-    final = _final(data.joined(EXPERIMENTS))
+    final = final_values(data.joined(EXPERIMENTS))
     rows = []
     for exp in PAPER_EXPERIMENTS:
         for state in STATES:
@@ -252,13 +241,13 @@ def table_policy(data: ReportData) -> ReportTable:
 
 def table_expected_reward(data: ReportData) -> ReportTable:
     """Fig. 7 as numbers: expected reward and context arrivals per state-action."""
-    final = _final(data.joined(EXPERIMENTS))
+    final = final_values(data.joined(EXPERIMENTS))
     rows = []
     for exp in PAPER_EXPERIMENTS:
         for state in STATES:
             for angle in ACTIONS_DEG:
-                er = quartiles(_per_seed(final, exp, f"expected_reward/{state}/{angle}"))
-                n = quartiles(_per_seed(final, exp, f"count/{state}/{angle}"))
+                er = quartiles(per_seed(final, exp, f"expected_reward/{state}/{angle}"))
+                n = quartiles(per_seed(final, exp, f"count/{state}/{angle}"))
                 ref = (
                     paper.CLUP_LOW_STATE_COUNTS.get(angle)
                     if exp == "CLUP" and state == "low"
@@ -304,15 +293,15 @@ def _trial_row(
     }
     for exp in ("CLUP", "Q"):
         if trial == "weighted_bag (both)":
-            even = _per_seed(final, exp, "trial/weighted_bag_even/closures")
-            end = _per_seed(final, exp, "trial/weighted_bag_end/closures")
+            even = per_seed(final, exp, "trial/weighted_bag_even/closures")
+            end = per_seed(final, exp, "trial/weighted_bag_end/closures")
             values = even + end if even.size == end.size else np.array([])
-            counts = _per_seed(final, exp, "trial/weighted_bag_even/trials") + _per_seed(
+            counts = per_seed(final, exp, "trial/weighted_bag_even/trials") + per_seed(
                 final, exp, "trial/weighted_bag_end/trials"
             )
         else:
-            values = _per_seed(final, exp, f"trial/{trial}/{metric}")
-            counts = _per_seed(final, exp, f"trial/{trial}/trials")
+            values = per_seed(final, exp, f"trial/{trial}/{metric}")
+            counts = per_seed(final, exp, f"trial/{trial}/trials")
         q25, med, q75 = quartiles(values)
         row[f"{exp}_median"], row[f"{exp}_q25"], row[f"{exp}_q75"] = med, q25, q75
         if exp == "CLUP":
@@ -322,7 +311,7 @@ def _trial_row(
 
 def table_trials(data: ReportData) -> ReportTable:
     """Task performance of the learned policy with tactile feedback only, and the baseline."""
-    final = _final(data.joined(EXPERIMENTS))
+    final = final_values(data.joined(EXPERIMENTS))
     rows = [_trial_row(final, *spec) for spec in _trial_rows()]
     closed, n = paper.TRIALS["weighted_bag"]
     rows.append(
@@ -353,16 +342,16 @@ def table_trials(data: ReportData) -> ReportTable:
 
 def table_like_with_like(data: ReportData) -> ReportTable:
     """Closure rate of the learned policies and of the straight line, each on both bags."""
-    final = _final(data.joined(EXPERIMENTS))
+    final = final_values(data.joined(EXPERIMENTS))
     rows = []
     policy_ref = paper.TRIALS["test_bag"]
     baseline_ref = paper.TRIALS["baseline"]
     for bag in ("industrial_bag", "test_bag"):
         row: dict[str, object] = {"bag": bag}
         for exp in PAPER_EXPERIMENTS:
-            row[f"{exp}_policy"] = quartiles(_per_seed(final, exp, f"trial/{bag}/closure_rate"))[1]
+            row[f"{exp}_policy"] = quartiles(per_seed(final, exp, f"trial/{bag}/closure_rate"))[1]
         row["baseline"] = quartiles(
-            _per_seed(final, "CLUP", f"trial/baseline_{bag}/closure_rate")
+            per_seed(final, "CLUP", f"trial/baseline_{bag}/closure_rate")
         )[1]
         row["paper_policy"] = (
             policy_ref[0] / policy_ref[1] if bag == "test_bag" else float("nan")
@@ -466,247 +455,3 @@ def tables(data: ReportData) -> list[ReportTable]:
             table_like_with_like(part),
         ]
     return out
-
-
-# ------------------------------------------------------------------ plots
-def plot_control_function(ax: Axes, t_max: int, z: float = paper.CONTROL_Z) -> None:
-    """Fig. 2: D(t) = t^z ln t against the context arrivals t."""
-    t = np.arange(1, max(int(t_max), 2) + 1)
-    d = np.asarray(control_function(t, z))
-    ax.plot(t, d, color="black", lw=1.5, label=f"D(t) = t^{z:g} ln t")
-    ax.step(
-        t,
-        np.floor(d),
-        where="post",
-        color="tab:blue",
-        lw=0.8,
-        alpha=0.7,
-        label="⌊D(t)⌋: an arm with N ≤ this is still explored",
-    )
-    ax.set_xlabel("context arrivals t")
-    ax.set_ylabel("control function D(t)")
-    ax.legend(loc="lower right", fontsize=8)
-    ax.grid(alpha=0.3)
-
-
-STYLES = {"Q": ("tab:gray", 1.0), "Q-decay": ("tab:blue", 1.2), "CLUP": ("tab:red", 2.5)}
-"""Fig. 8's line colour and width per experiment (the paper: CLUP thick, Q thin)."""
-
-
-def plot_cumulative(ax: Axes, curves: dict[str, pd.DataFrame]) -> None:
-    """Fig. 8: cumulative reward per action, median and IQR across seeds, with the
-    paper's cumulative sums at the ends of Table 1's quarters."""
-    for exp in EXPERIMENTS:
-        if exp not in curves:
-            continue
-        curve = curves[exp]
-        color, lw = STYLES[exp]
-        n = int(curve["n"].max())
-        ax.plot(
-            curve["action"],
-            curve["median"],
-            color=color,
-            lw=lw,
-            label=f"{exp} ours (median of {n})",
-        )
-        ax.fill_between(curve["action"], curve["q25"], curve["q75"], color=color, alpha=0.2, lw=0)
-    for exp, learner in LEARNER_OF.items():
-        quarters = np.cumsum(paper.TABLE1_REWARDS_PER_QUARTER[learner])
-        ends = [len(s) for s in np.array_split(np.arange(paper.ACTIONS_TAKEN[learner]), 4)]
-        color, _ = STYLES[exp]
-        ax.plot(
-            np.cumsum(ends),
-            quarters,
-            ls="none",
-            marker="o",
-            mfc="white",
-            color=color,
-            label=f"{exp} paper (Table 1, quarter ends)",
-        )
-    ax.axvline(
-        paper.CROSSOVER_ACTIONS,
-        color="black",
-        ls=":",
-        lw=0.8,
-        label="paper: CLUP overtakes Q (≈300 actions)",
-    )
-    ax.set_xlabel("actions")
-    ax.set_ylabel("cumulative reward")
-    ax.legend(loc="upper left", fontsize=7)
-    ax.grid(alpha=0.3)
-
-
-def exploration_rounds(t_max: int, z: float = paper.CONTROL_Z) -> np.ndarray:
-    """The context arrivals t ≤ ``t_max`` at which ⌊D(t)⌋ steps up: from then on every arm
-    with N = ⌊D(t)⌋ is under-explored again (Eq. 2), so CLUP must try each of them once more
-    — the flat stretches of Fig. 8's inset."""
-    t = np.arange(2, max(int(t_max), 2) + 1)
-    d = np.floor(np.asarray(control_function(t, z)))
-    return t[1:][np.diff(d) > 0]
-
-
-def plot_flat_stretches(ax: Axes, seed_curve: pd.DataFrame, seed: int, z: float) -> None:
-    """Fig. 8's inset: one CLUP run's cumulative reward around the last two steps of
-    ⌊D(t)⌋ in the run (``seed_curve``: columns ``action, value``)."""
-    t_max = int(seed_curve["action"].max())
-    rounds = exploration_rounds(t_max, z)
-    if rounds.size == 0:
-        return
-    marks = rounds[-2:]
-    lo, hi = max(1, int(marks[0]) - 60), min(t_max, int(marks[-1]) + 90)
-    window = seed_curve[(seed_curve["action"] >= lo) & (seed_curve["action"] <= hi)]
-    color, _ = STYLES["CLUP"]
-    ax.plot(window["action"], window["value"], color=color, lw=1.2)
-    for t in marks:
-        ax.axvline(float(t), color="black", ls=":", lw=0.7)
-    ax.set_title(
-        f"CLUP seed {seed}; dotted: ⌊D(t)⌋ steps to {', '.join(str(int(np.floor(control_function(float(t), z)))) for t in marks)}",
-        fontsize=6,
-    )
-    ax.tick_params(labelsize=6)
-    ax.grid(alpha=0.3)
-
-
-def plot_state_pie(
-    ax: Axes,
-    expected: Sequence[float],
-    counts: Sequence[float],
-    state: str,
-    vmax: float,
-    cmap_name: str = "viridis",
-) -> None:
-    """One pie of Fig. 7: a state; one slice per action coloured by its expected reward,
-    the context-arrival count by the slice."""
-    import matplotlib as mpl
-
-    cmap = mpl.colormaps[cmap_name]
-    norm = mpl.colors.Normalize(vmin=0.0, vmax=max(vmax, 1e-9))
-    colors = [cmap(norm(v)) if np.isfinite(v) else (0.8, 0.8, 0.8, 1) for v in expected]
-    labels = [
-        f"{a}°\nn={c:.0f}" if np.isfinite(c) else f"{a}°"
-        for a, c in zip(ACTIONS_DEG, counts, strict=True)
-    ]
-    ax.pie(
-        np.ones(len(ACTIONS_DEG)),
-        colors=colors,
-        labels=labels,
-        startangle=90,
-        counterclock=False,
-        wedgeprops={"edgecolor": "white"},
-        textprops={"fontsize": 7},
-    )
-    ax.set_title(state, fontsize=9)
-
-
-def plot_pressure_traces(axes: Sequence[Axes], traces: dict[str, np.ndarray]) -> None:
-    """Fig. 6 on four axes: a) the classifier input (19 normalised electrode values),
-    b) electrode impedance at 100 Hz, c) fluid pressure at 100 Hz, d) at 2,200 Hz."""
-    features = np.asarray(traces["features"])
-    axes[0].bar(np.arange(1, features.size + 1), features, color="tab:blue")
-    axes[0].set_xlabel("electrode")
-    axes[0].set_ylabel("normalised input")
-    axes[0].set_title("a) DNN input vector", fontsize=9)
-    axes[1].plot(traces["t_100hz_s"], traces["electrodes"], lw=0.7)
-    axes[1].set_title("b) electrode impedance (100 Hz)", fontsize=9)
-    axes[2].plot(traces["t_100hz_s"], traces["pressure_dc"], color="black", lw=0.8)
-    axes[2].set_title("c) fluid pressure (100 Hz)", fontsize=9)
-    axes[3].plot(traces["t_2200hz_s"], traces["pressure_ac"], color="black", lw=0.4)
-    axes[3].set_title("d) fluid pressure (2,200 Hz)", fontsize=9)
-    for ax in axes[1:]:
-        ax.set_xlabel("time (s)")
-
-
-def _median_matrix(final: pd.DataFrame, exp: str, prefix: str) -> np.ndarray:
-    out = np.full((len(STATES), len(ACTIONS_DEG)), np.nan)
-    for s, state in enumerate(STATES):
-        for a, angle in enumerate(ACTIONS_DEG):
-            values = _per_seed(final, exp, f"{prefix}/{state}/{angle}")
-            if values.size:
-                out[s, a] = float(np.median(values))
-    return out
-
-
-def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
-    """Fig. 2, Fig. 7, Fig. 6 (signals of one simulated action, from the testbed) and
-    Fig. 8, per budget in the data; returns the written files."""
-    import matplotlib as mpl
-
-    plt = pyplot()
-
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written: list[Path] = []
-    for budget, part in data.by_budget(EXPERIMENTS):
-        prov = part.provenance(EXPERIMENTS)
-        actions = [
-            ContourSettings(**{k: v for k, v in st.items() if k in _FIELDS}).learning_actions
-            for st in part.runs["settings"]
-            if isinstance(st, dict)
-        ]
-        t_max = max(actions, default=max(paper.ACTIONS_TAKEN.values()))
-        zs = [
-            float(s.get("z", paper.CONTROL_Z)) for s in part.runs["settings"] if isinstance(s, dict)
-        ]
-        z = zs[0] if zs else paper.CONTROL_Z
-
-        fig, ax = plt.subplots(figsize=(5, 3.5))
-        plot_control_function(ax, t_max, z)
-        ax.set_title("Fig. 2 — CLUP control function")
-        written.append(save_figure(fig, out_dir / f"contour_fig2_control_function_{budget}.{fmt}", prov))
-
-        final = _final(part.joined(EXPERIMENTS))
-        fig, axes = plt.subplots(2, 3, figsize=(9, 6.5))
-        for row, exp in enumerate(PAPER_EXPERIMENTS):
-            expected = _median_matrix(final, exp, "expected_reward")
-            counts = _median_matrix(final, exp, "count")
-            vmax = float(np.nanmax(expected)) if np.isfinite(expected).any() else 1.0
-            vmax = max(vmax, 1e-9)
-            for s, state in enumerate(STATES):
-                plot_state_pie(axes[row, s], expected[s], counts[s], f"{exp} — {state}", vmax)
-            sm = mpl.cm.ScalarMappable(norm=mpl.colors.Normalize(0, vmax), cmap="viridis")
-            fig.colorbar(
-                sm,
-                ax=list(axes[row]),
-                orientation="vertical",
-                fraction=0.03,
-                label="expected reward (median)",
-            )
-        fig.suptitle(
-            "Fig. 7 — expected reward per state-action; n = context arrivals (medians)", fontsize=10
-        )
-        written.append(save_figure(
-            fig, out_dir / f"contour_fig7_expected_reward_{budget}.{fmt}",
-            part.provenance(PAPER_EXPERIMENTS) + " · paper (§4.3): CLUP low 225° n=130, 270° n=47", layout=None,
-        ))
-
-        from tactile_rl.families.contour.testbed import ACTIONS_DEG as TESTBED_ACTIONS
-        from tactile_rl.families.contour.testbed import pressure_traces
-
-        action = TESTBED_ACTIONS.index(180)
-        traces = pressure_traces(action, seed=0)
-        fig, axes = plt.subplots(2, 2, figsize=(8, 5.5))
-        plot_pressure_traces(list(axes.flat), traces)
-        fig.suptitle(
-            f"Fig. 6 — one simulated 180° action (industrial bag, day 0, offset "
-            f"{float(traces['offset_mm']):.1f} mm: {STATES[int(traces['label'])]})",
-            fontsize=10,
-        )
-        written.append(save_figure(
-            fig, out_dir / f"contour_fig6_tactile_signals_{budget}.{fmt}",
-            "testbed.pressure_traces(action=180°, seed=0) · not from the store; report of " + prov,
-            layout=(0, 0.03, 1, 0.96),
-        ))
-
-        fig, ax = plt.subplots(figsize=(6, 4))
-        plot_cumulative(ax, cumulative_curves(part))
-        ax.set_title("Fig. 8 — cumulative reward, median and IQR across seeds")
-        clup = part.joined(["CLUP"])
-        clup = clup[(clup["experiment"] == "CLUP") & (clup["key"] == "cumulative_reward")]
-        if not clup.empty:
-            first = int(clup["seed"].min())
-            one = clup[clup["seed"] == first].sort_values("step")
-            one = pd.DataFrame({"action": one["step"].to_numpy() + 1, "value": one["value"]})
-            inset = ax.inset_axes((0.62, 0.08, 0.35, 0.32))
-            plot_flat_stretches(inset, one, first, z)
-        written.append(save_figure(fig, out_dir / f"contour_fig8_cumulative_reward_{budget}.{fmt}", prov))
-    return written

@@ -73,6 +73,17 @@ PAD_DISTAL_MM = -9.5
 DISTAL_FORCE_GAIN = 0.8
 """Normal force of a move, relative to grip force, is 1 + this × its downward (distal)
 component: the round fingertip wedges into the contour on distal moves (§2.4)."""
+PROXIMAL_SLIP_GAIN = 0.0
+"""Extra slip of proximally directed moves (up, away from the fingertip): the relative slip's
+σ is × (1 + this × max(0, sin θ)²), the hypothesis that a steep pull up unloads the pinch
+and slips more at 135° than at 155° (issue 10, gap 1). 0: not part of the model —
+``scripts/contour_proximal_sweep.py`` measured it and it did not make 155° win (see
+``docs/contour.md``, "Calibration")."""
+PROXIMAL_LIFT = 0.0
+"""Extra drag of proximally directed moves: the mean drag fraction κ is × (1 + this ×
+max(0, sin θ)²), the hypothesis that a steep pull up lifts the limp zipper with the pad, so
+135° corrects less than its 5.3 mm rise. 0: not part of the model, measured like
+``PROXIMAL_SLIP_GAIN``."""
 REFERENCE_FRICTION = 0.8
 """Friction at which ``ContourSpec.compliance`` is stated (silicone skin on PE film)."""
 DRAG_NOISE = 0.15
@@ -272,14 +283,21 @@ class _Trials:
         distal = np.maximum(0.0, -sn)
         force = 1.0 + DISTAL_FORCE_GAIN * distal
         mu_rel = spec.friction / REFERENCE_FRICTION
+        proximal = np.maximum(0.0, sn)
         kappa = np.clip(
-            spec.compliance * np.sqrt(mu_rel * force) + DRAG_NOISE * rng.standard_normal(k),
+            spec.compliance * np.sqrt(mu_rel * force) * (1.0 + PROXIMAL_LIFT * proximal**2)
+            + DRAG_NOISE * rng.standard_normal(k),
             0.0,
             0.95,
         )
         dy = MOVE_MM * sn
         ds = np.maximum(0.0, -MOVE_MM * c) * rng.uniform(*ALONG_SLIP, size=k)
-        slip = spec.slip_noise_mm * np.sqrt(force) * rng.standard_normal(k)
+        slip = (
+            spec.slip_noise_mm
+            * np.sqrt(force)
+            * (1.0 + PROXIMAL_SLIP_GAIN * proximal**2)
+            * rng.standard_normal(k)
+        )
 
         old_offset = self.offset[idx]
         drag = (1.0 - spec.spring_back) * self.drag[idx] + kappa * dy

@@ -194,3 +194,22 @@ def test_clup_learns_best_arm_of_a_known_bandit() -> None:
     assert learner.policy().tolist() == [1, 3, 4]
     # exploration stops being the rule once N > D(t) for every arm
     assert learner.explored < 1500 * 0.5
+
+
+def test_clup_explored_replays_the_learners_own_decisions() -> None:
+    from tactile_rl.families.contour.learners import clup_explored
+
+    rng = np.random.default_rng(3)
+    clup = CLUPLearner(np.random.default_rng(4))
+    states, actions, flags = [], [], []
+    for _ in range(600):
+        s = int(rng.integers(3))
+        a = clup.select(s)
+        flags.append(clup.last_explored)
+        clup.update(s, a, float(rng.random() < 0.2 * (a + 1)), None)
+        states.append(s)
+        actions.append(a)
+    replay = clup_explored(np.array(states), np.array(actions))
+    assert replay.tolist() == flags and replay.sum() == clup.explored
+    assert 0 < replay[300:].sum() < 300  # exploits by then, and still explores now and then
+

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from tactile_rl.families.base import Job, MemoryRecorder, ReportData
-from tactile_rl.families.contour import FAMILY, REPORT_KEYS, paper, report
+from tactile_rl.families.contour import FAMILY, REPORT_KEYS, figures, paper, report
 from tactile_rl.families.contour.settings import ContourSettings
 from tactile_rl.specs import PACKAGED_REGISTRY, load_registry
 
@@ -220,7 +220,7 @@ def test_cumulative_curves_and_crossover(data: ReportData) -> None:
 def test_exploration_rounds_are_where_d_steps_up() -> None:
     from tactile_rl.families.contour.learners import control_function
 
-    rounds = report.exploration_rounds(758)
+    rounds = figures.exploration_rounds(758)
     d = [math.floor(float(control_function(float(t)))) for t in range(1, 759)]
     assert rounds.tolist() == [t for t in range(2, 759) if d[t - 1] > d[t - 2]]
     assert math.floor(float(control_function(float(rounds[-1])))) == 11

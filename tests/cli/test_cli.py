@@ -53,11 +53,11 @@ def test_python_cli_py_is_the_same_app() -> None:
     assert app.info.name == "trl"
 
 
-def test_list_shows_runnable_and_not_yet(capsys: pytest.CaptureFixture[str]) -> None:
+def test_list_shows_every_family_runnable(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = trl(capsys, "list")
     assert code == 0
-    assert "CLUP" in out and "E11" in out and "developed" in out
-    assert "not yet" in out and "yes" in out
+    assert "CLUP" in out and "E11" in out and "developed" in out and "scratch" in out
+    assert "not yet" not in out and "yes" in out
 
 
 def test_run_status_show_export(capsys: pytest.CaptureFixture[str], synthetic: Path, tmp_path: Path) -> None:
@@ -123,9 +123,33 @@ def test_bad_input_is_one_line_exit_2_and_leaves_the_store_unchanged(
     assert snapshot(tmp_path / "results.db") == before
 
 
+NOT_YET = """
+schema = 1
+[families.later]
+[families.later.budgets.tiny]
+[families.later.budgets.small]
+[families.later.budgets.paper]
+[[experiments]]
+id = "L1"
+family = "later"
+tasks = ["work"]
+"""
+
+
 def test_not_yet_runnable_family_exits_2(capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    module = tmp_path / "later_family.py"
+    module.write_text(
+        "from dataclasses import dataclass\n"
+        "from tactile_rl.families.base import Family\n"
+        "@dataclass(frozen=True)\nclass S:\n    pass\n"
+        "FAMILY = Family(name='later', settings_type=S, run=None, tasks=('work',))\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("TRL_FAMILY_MODULES", "later=later_family")
+    (tmp_path / "later.toml").write_text(NOT_YET)
     monkeypatch.chdir(tmp_path)
-    code, _, err = trl(capsys, "--db", f"sqlite:///{tmp_path / 'r.db'}", "run", "developed", "--budget", "tiny")
+    code, _, err = trl(capsys, "--experiments", str(tmp_path / "later.toml"),
+                       "--db", f"sqlite:///{tmp_path / 'r.db'}", "run", "L1", "--budget", "tiny")
     assert code == 2 and "cannot run yet" in err
     assert not (tmp_path / "r.db").exists()
 

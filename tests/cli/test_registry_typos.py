@@ -24,7 +24,7 @@ BAD_ENTRIES = {
     "tactile vec_env": ('family = "tactile"\ntasks = ["Egg"]\nsettings = { vec_env = "mpi" }',
                         "settings.vec_env: expected Literal['dummy', 'subproc'], got str 'mpi'"),
     "curricula curriculum": ('family = "curricula"\ntasks = ["chain"]\nsettings = { curriculum = "bogus" }',
-                             "settings.curriculum: expected Literal['all', 'random', 'developed', 'scratch']"),
+                             "settings.curriculum: expected Literal['all', 'random', 'developed']"),
     "curricula phases": ('family = "curricula"\ntasks = ["chain"]\nsettings = { phases = ["fly"] }',
                          "settings.phases: expected tuple[Literal['reach', 'reach_hold', 'grasp', 'pick_place']"),
     "curricula per-phase key": ('family = "curricula"\ntasks = ["chain"]\nsettings = { timesteps = { rech_hold = 5 } }',

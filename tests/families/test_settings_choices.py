@@ -36,7 +36,7 @@ def test_curricula_choices_match_the_sensor_curricula_and_phases() -> None:
     from tactile_rl.families.curricula.rewards import PHASE_TABLE
     from tactile_rl.families.curricula.sensors import CURRICULA
 
-    assert typing.get_args(settings.Curriculum) == (*CURRICULA, "scratch")
+    assert typing.get_args(settings.Curriculum) == CURRICULA
     assert settings.PHASES == tuple(PHASE_TABLE) == tuple(GYM_IDS)
 
 

@@ -1,31 +1,42 @@
 """Settings of the sensor-curricula study (PPO on a 4-DoF PyBullet arm), paper Methods, Table 4.
 
 Per-phase values are tables keyed by phase id: ``reach``, ``reach_hold``, ``grasp``,
-``pick_place``. Defaults are the paper's values.
+``pick_place``. Defaults are the paper's values; where the paper leaves a choice open the
+default is ours and its docstring says so (``docs/curricula.md``, "Open choices").
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal, get_args
+from typing import Literal
 
 Phase = Literal["reach", "reach_hold", "grasp", "pick_place"]
-PHASES: tuple[Phase, ...] = get_args(Phase)
-Curriculum = Literal["all", "random", "developed", "scratch"]
-"""The sensor curricula of :data:`~tactile_rl.families.curricula.sensors.CURRICULA` and
-``scratch`` (a test keeps them equal)."""
+PHASES: tuple[Phase, ...] = ("reach", "reach_hold", "grasp", "pick_place")
+"""The transfer chain's order: π_reach → π_reach-hold → π_grasp → π_pick-place."""
+
+Curriculum = Literal["all", "random", "developed"]
+"""The sensor curricula of :data:`~tactile_rl.families.curricula.sensors.CURRICULA` (a test
+keeps them equal). Scratch is not a curriculum: it is ``all`` with ``phases = ["pick_place"]``."""
+HeadReset = Literal["none", "value", "both"]
+"""What a phase resets on entry: nothing, the value head, or both heads (and log σ := 0)."""
 
 
 @dataclass(frozen=True)
 class CurriculaSettings:
     curriculum: Curriculum = "all"
-    """Sensor curriculum: ``all``, ``random``, ``developed``; ``scratch`` trains pick-and-place alone."""
+    """Sensor curriculum: ``all``, ``random``, ``developed`` (scratch is ``all`` on ``phases = [pick_place]``)."""
     phases: tuple[Phase, ...] = PHASES
-    """Phases trained in order, each fine-tuning from the previous checkpoint."""
+    """Phases trained in order, each fine-tuning from the previous one (a subsequence of the chain)."""
     n_envs: int = 96
     """Parallel training environments (paper: 96 SubprocVecEnv workers)."""
+    vec_env: Literal["subproc", "dummy"] = "subproc"
+    """``subproc``: one process per env (paper); ``dummy``: all envs in the run's process."""
     n_eval_envs: int = 30
-    """Evaluation environments."""
+    """Evaluation environments (paper: 30)."""
+    eval_episodes: int = 30
+    """Deterministic evaluation episodes per evaluation (not in the paper: one per eval env)."""
+    evals_per_phase: int = 25
+    """Evaluations per phase, evenly spaced; each is followed by a checkpoint (not in the paper)."""
     n_steps: int = 512
     """PPO rollout length per environment."""
     batch_size: int = 256
@@ -40,20 +51,37 @@ class CurriculaSettings:
     """Gradient-norm clip."""
     dropout_p: float = 0.15
     """Random curriculum: per-episode probability that a sensor is off."""
+    vector_features: int = 64
+    """Vector branch width: Linear(27 → 64) + ReLU (random mode: 33 → 64, status flags included)."""
+    image_features: int = 32
+    """NatureCNN output features on the 64 × 64 × 4 RGB-D image."""
+    head_width: int = 256
+    """Width of each of the two tanh layers of the policy and the value head."""
     timesteps: dict[Phase, int] = field(
         default_factory=lambda: {
             "reach": 500_000, "reach_hold": 1_000_000, "grasp": 5_000_000, "pick_place": 10_000_000
         }
     )
-    """Training timesteps per phase (Table 4, 'Default timesteps')."""
+    """Training timesteps per phase (Table 4, 'Default timesteps'); rounded up to whole rollouts."""
     learning_rate: dict[Phase, float] = field(
         default_factory=lambda: {"reach": 3e-4, "reach_hold": 1e-4, "grasp": 5e-5, "pick_place": 1e-4}
     )
-    """Initial learning rate η0 per phase; grasp and pick-and-place warm up from η0/20 over 10 %."""
+    """Initial learning rate η0 per phase."""
+    lr_warmup: dict[Phase, float] = field(
+        default_factory=lambda: {"reach": 0.0, "reach_hold": 0.0, "grasp": 0.1, "pick_place": 0.1}
+    )
+    """Fraction of the phase over which the learning rate rises linearly from η0/20 to η0 (Table 4)."""
     ent_coef: dict[Phase, float] = field(
         default_factory=lambda: {"reach": 0.0, "reach_hold": 0.0, "grasp": 0.005, "pick_place": 0.03}
     )
-    """Entropy coefficient per phase (random: grasp 0.015, pick-and-place 0.02, decayed to 0)."""
+    """Entropy coefficient per phase (random: grasp 0.015, pick-and-place 0.02)."""
+    ent_decay_phase: Phase | None = "pick_place"
+    """The phase whose entropy coefficient decays linearly to 0 over ``ent_decay_steps`` (Table 4)."""
+    ent_decay_steps: tuple[int, int] = (7_500_000, 12_500_000)
+    """Start and end (timesteps) of the entropy decay (Table 4: 7.5M → 12.5M)."""
+    ent_decay_clock: Literal["phase", "chain"] = "phase"
+    """Whether ``ent_decay_steps`` count the phase's own timesteps or the chain's cumulative ones
+    (the paper does not say; default: the phase's, SB3's counter in a fresh phase model)."""
     vf_coef: dict[Phase, float] = field(
         default_factory=lambda: {"reach": 1.0, "reach_hold": 0.5, "grasp": 0.5, "pick_place": 0.5}
     )
@@ -65,4 +93,68 @@ class CurriculaSettings:
     target_kl: dict[Phase, float] = field(
         default_factory=lambda: {"reach": 0.05, "reach_hold": 0.15, "grasp": 0.15, "pick_place": 0.15}
     )
-    """Target KL per phase (random pick-and-place: 0.05)."""
+    """Target KL per phase (random pick-and-place: 0.05); SB3 stops an update's epochs at 1.5 × this."""
+    normalize: dict[Phase, Literal["none", "new", "seed_obs"]] = field(
+        default_factory=lambda: {"reach": "none", "reach_hold": "none", "grasp": "new", "pick_place": "seed_obs"}
+    )
+    """VecNormalize per phase (Table 4): ``none``; ``new`` (fresh obs + reward statistics);
+    ``seed_obs`` (observation statistics carried from the previous phase, reward statistics reset)."""
+    normalize_keys: tuple[Literal["vector", "image"], ...] = ("vector",)
+    """Observation keys VecNormalize touches (not in the paper). Normalising maps a dropped
+    sensor's zeros to −mean/std, no longer zero; the image is scaled to [0, 1] by the CNN instead."""
+    normalize_clip: float = 10.0
+    """VecNormalize clip for observations and rewards (Table 4: 10)."""
+    cnn_trainable: dict[Phase, bool] = field(
+        default_factory=lambda: {"reach": False, "reach_hold": False, "grasp": True, "pick_place": True}
+    )
+    """Whether the CNN trains in a phase (Table 4; the developed curriculum keeps it frozen
+    until the phase that switches the camera on)."""
+    head_reset: dict[Phase, HeadReset] = field(
+        default_factory=lambda: {"reach": "none", "reach_hold": "value", "grasp": "both", "pick_place": "value"}
+    )
+    """What entering a phase resets. Reach-Hold: the text says the value head resets at every
+    transfer, Table 4 says N/A; default ``value`` (the text)."""
+    zero_init_new_inputs: bool = True
+    """Developed: zero the weights that read inputs the phase switches on (vector 19:27 at
+    Grasp; the heads' image-feature columns at Pick-and-Place, bias-compensated)."""
+    carry_optimizer: bool = False
+    """Whether Adam's moments carry across phases (not in the paper; default: a fresh
+    optimiser per phase, as a new SB3 model per phase has)."""
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+def validate(s: CurriculaSettings) -> None:
+    """Raise ``ValueError`` naming the fault: phases out of the chain's order, an unknown
+    phase, a trained phase with timesteps ≤ 0, or a non-positive size."""
+    if not s.phases:
+        raise ValueError("phases is empty; name at least one of " + ", ".join(PHASES))
+    unknown = [p for p in s.phases if p not in PHASES]
+    if unknown:
+        raise ValueError(f"unknown phase {unknown[0]!r} in phases; valid phases: {', '.join(PHASES)}")
+    order = [PHASES.index(p) for p in s.phases]
+    if any(b <= a for a, b in zip(order, order[1:], strict=False)):
+        raise ValueError(
+            f"phases {list(s.phases)} are out of the chain's order; list them in the order "
+            f"{', '.join(PHASES)} (each phase at most once)"
+        )
+    for table_name in ("timesteps", "learning_rate", "ent_coef", "vf_coef", "n_epochs", "target_kl",
+                       "lr_warmup", "normalize", "cnn_trainable", "head_reset"):
+        table = getattr(s, table_name)
+        bad = [k for k in table if k not in PHASES]
+        if bad:
+            raise ValueError(f"{table_name}: unknown phase {bad[0]!r}; valid phases: {', '.join(PHASES)}")
+        missing = [p for p in s.phases if p not in table]
+        if missing:
+            raise ValueError(f"{table_name}: no value for phase {missing[0]!r}")
+    for p in s.phases:
+        if s.timesteps[p] <= 0:
+            raise ValueError(f"timesteps.{p} = {s.timesteps[p]}: a trained phase needs timesteps > 0")
+    for name in ("n_envs", "n_eval_envs", "eval_episodes", "evals_per_phase", "n_steps", "batch_size"):
+        if getattr(s, name) <= 0:
+            raise ValueError(f"{name} = {getattr(s, name)}: must be > 0")
+    lo, hi = s.ent_decay_steps
+    if not 0 <= lo <= hi:
+        raise ValueError(f"ent_decay_steps = {s.ent_decay_steps}: need 0 ≤ start ≤ end")
+

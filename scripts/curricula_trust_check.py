@@ -1,0 +1,83 @@
+"""Trust check of the curricula study's PPO: the developed Phase-1A mask learns Reach (issue #7).
+
+PPO with the paper's Reach (1A) settings (Table 4: lr 3e-4 constant, no entropy bonus,
+vf coef 1.0, 5 epochs, target KL 0.05; n_steps 512, batch 256, γ 0.99, λ 0.95, clip 0.2,
+grad-norm 0.5; the paper's network) on the developed curriculum's Phase-1A sensors
+(proprioception, EE position, target position, distance; no camera, so the frozen CNN's
+constant output on a blank image stands in for the image branch), for the paper's 5·10⁵
+timesteps. The scale is this machine's: 8 envs in one process instead of 96, and
+``--evals`` evaluations of ``--episodes`` deterministic episodes on 10 eval envs.
+
+    python scripts/curricula_trust_check.py                       # seeds 0 1 2
+    python scripts/curricula_trust_check.py --seeds 0 --out docs/results/curricula-trust.csv
+
+Prints one row per evaluation and a verdict; exits 1 when a seed's final success is < 0.9.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from tactile_rl.families.base import MemoryRecorder
+from tactile_rl.families.curricula.ppo import train_chain
+from tactile_rl.families.curricula.settings import CurriculaSettings
+
+THRESHOLD = 0.9
+TIMESTEPS = 500_000
+
+
+def settings(evals: int, episodes: int) -> CurriculaSettings:
+    return CurriculaSettings(
+        curriculum="developed", phases=("reach",), n_envs=8, vec_env="dummy", n_eval_envs=10,
+        eval_episodes=episodes, evals_per_phase=evals,
+        timesteps={"reach": TIMESTEPS, "reach_hold": 1, "grasp": 1, "pick_place": 1},
+    )
+
+
+def run(seed: int, evals: int, episodes: int) -> pd.DataFrame:
+    """Train one seed; one row per evaluation: ``timesteps, success_rate, mean_reward, train_s``."""
+    recorder = MemoryRecorder()
+    with tempfile.TemporaryDirectory() as run_dir:
+        train_chain(settings(evals, episodes), seed, recorder, Path(run_dir))
+    frame = recorder.frame()
+    frame = frame[frame["key"].isin(["reach/timesteps", "reach/success_rate", "reach/mean_reward",
+                                     "reach/train_s", "reach/fps"])]
+    wide = frame.pivot(index="step", columns="key", values="value").reset_index(drop=True)
+    wide.columns = [c.split("/", 1)[1] for c in wide.columns]
+    wide.insert(0, "seed", seed)
+    return wide[["seed", "timesteps", "success_rate", "mean_reward", "train_s", "fps"]]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--evals", type=int, default=10, help="evaluations over the 5e5 timesteps")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes per evaluation")
+    parser.add_argument("--out", type=Path, default=None, help="also write every row to this CSV")
+    args = parser.parse_args(argv)
+    frames, ok = [], True
+    for seed in args.seeds:
+        t0 = time.perf_counter()
+        frame = run(seed, args.evals, args.episodes)
+        frames.append(frame)
+        print(frame.to_string(index=False), flush=True)
+        final = float(frame["success_rate"].iloc[-1])
+        verdict = "ok" if final >= THRESHOLD else "FAIL"
+        print(f"seed {seed}: final success {final:.2f} after {int(frame['timesteps'].iloc[-1])} "
+              f"timesteps, {time.perf_counter() - t0:.0f} s wall-clock -> {verdict}", flush=True)
+        ok &= final >= THRESHOLD
+        if args.out is not None:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            pd.concat(frames).to_csv(args.out, index=False)
+    print("trust check passed" if ok else "trust check FAILED")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,39 @@
+"""The curricula study's run: the whole transfer chain of one curriculum, or scratch.
+
+One run is one experiment (``all``, ``random``, ``developed`` on task ``chain``, or
+``scratch`` on task ``pick_place``) and one seed; :func:`~.ppo.train_chain` trains
+``settings.phases`` in order and logs what its docstring lists. Resume: ``job.resume_from``
+(the last checkpoint artifact) continues mid-phase or at the next phase; the runner has
+already dropped the metrics logged after that checkpoint. Torch, SB3 and PyBullet load
+only in here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from tactile_rl.families.base import Job, Recorder
+from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings
+
+
+def resolve_settings(settings: Any) -> CurriculaSettings:
+    """The run's settings as :class:`CurriculaSettings` (a mapping is accepted too)."""
+    if isinstance(settings, CurriculaSettings):
+        return settings
+    if isinstance(settings, Mapping):
+        return CurriculaSettings(**settings)
+    raise TypeError(f"expected CurriculaSettings, got {type(settings).__name__}")
+
+
+def run(job: Job, recorder: Recorder) -> None:
+    """Train the run's chain (see :mod:`.ppo`)."""
+    from tactile_rl.families.curricula.ppo import train_chain
+
+    settings = resolve_settings(job.settings)
+    if job.task != "chain" and tuple(settings.phases) != (job.task,):
+        raise ValueError(
+            f"task {job.task!r} trains that phase alone, but phases = {list(settings.phases)}; "
+            f"set phases = [{job.task!r}] or use task 'chain' (phases: {', '.join(PHASES)})"
+        )
+    train_chain(settings, job.seed, recorder, job.run_dir, resume_from=job.resume_from)

@@ -1,0 +1,502 @@
+"""PPO on the transfer chain: one phase after another, checkpointed, resumable.
+
+Paper: Methods → PPO Hyperparameters and Transfer Chain (Table 4), Sensor Curricula.
+
+:class:`CurriculaPPO` is SB3's PPO with two overrides: the learning-rate schedule reads
+the phase's own progress even when ``learn`` is called in chunks, and ``train`` sets the
+entropy coefficient from the phase's schedule before each update. :func:`train_chain`
+runs the phases of one run in order:
+
+1. **Entry.** A fresh model for the phase (Table 4's values, seeded from the run's seed
+   and the phase), then :func:`.policy.transfer` from the previous phase (its head resets),
+   log σ := 0 with the policy head, the developed curriculum's zero-init of inputs just
+   switched on, the CNN frozen or not, VecNormalize new / obs-seeded / none.
+2. **Chunks.** The phase's rollouts are split into ``evals_per_phase`` chunks. Before each
+   chunk every training env is reseeded from (seed, phase, chunk) and reset, so a chunk
+   depends only on the learner's state — which is what makes a resumed run continue
+   bit-identically. (An episode in flight at a chunk boundary is cut there; GAE
+   bootstraps it from the value of its last observation, as at any rollout's end.)
+3. **After each chunk**: a deterministic evaluation, metrics, and a checkpoint (model,
+   Adam, VecNormalize statistics, RNG states, counters, settings), recorded as artifact
+   ``checkpoint``. A phase's last checkpoint is also kept as ``phase_<name>`` (artifact
+   ``model``).
+
+Metrics (step = the chain's cumulative training timesteps), per phase ``P``:
+``P/success_rate``, ``P/mean_reward``, ``P/mean_length`` (evaluation episodes),
+``P/terms/<term>`` (mean per-episode sum of each reward term of ``info["reward_terms"]``,
+they add up to ``P/mean_reward``), ``P/timesteps`` (phase-local), ``P/train_s`` (phase-
+local training wall-clock: collection + updates, no evaluation), ``P/fps`` (the chunk's
+training steps per second), ``P/learning_rate``, ``P/ent_coef``, and SB3's update
+statistics ``P/approx_kl``, ``P/clip_fraction``, ``P/entropy_loss``, ``P/policy_loss``,
+``P/value_loss``, ``P/std``, ``P/n_epochs_run``; chain-wide ``chain/timesteps``,
+``chain/train_s`` (cumulative training wall-clock: the x axis of Figures 4–5) and
+``chain/phase_index``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import os
+import random
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
+
+from tactile_rl.families.base import Recorder
+from tactile_rl.families.curricula import policy as net
+from tactile_rl.families.curricula.sensors import DEVELOPED_MASKS
+from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings, Phase
+
+CHECKPOINT_FORMAT = 1
+"""Version of the checkpoint layout written by :func:`save_checkpoint`."""
+
+
+# --- schedules ---------------------------------------------------------------------------
+
+
+def warmup_lr(eta0: float, warmup_fraction: float) -> Callable[[float], float]:
+    """Table 4's schedule as SB3 wants it (a function of progress remaining, 1 → 0): linear
+    from η0/20 to η0 over the first ``warmup_fraction`` of the phase, then η0."""
+    def schedule(progress_remaining: float) -> float:
+        if warmup_fraction <= 0.0:
+            return eta0
+        done = min(1.0, (1.0 - progress_remaining) / warmup_fraction)
+        return eta0 * (1.0 / 20.0 + (1.0 - 1.0 / 20.0) * done)
+    return schedule
+
+
+def entropy_coef(c0: float, timesteps: int, window: tuple[int, int] | None) -> float:
+    """c0 before ``window[0]`` timesteps, linearly to 0 at ``window[1]``, 0 after (Table 4)."""
+    if window is None:
+        return c0
+    lo, hi = window
+    if timesteps <= lo:
+        return c0
+    if timesteps >= hi:
+        return 0.0
+    return c0 * (1.0 - (timesteps - lo) / (hi - lo))
+
+
+class CurriculaPPO(PPO):
+    """SB3 PPO that knows its phase: progress against the phase's length, entropy schedule."""
+
+    def __init__(self, *args: Any, phase_timesteps: int, ent_coef0: float,
+                 ent_window: tuple[int, int] | None, ent_clock_offset: int = 0, **kwargs: Any) -> None:
+        self.phase_timesteps = int(phase_timesteps)
+        self.ent_coef0 = float(ent_coef0)
+        self.ent_window = ent_window
+        self.ent_clock_offset = int(ent_clock_offset)
+        kwargs["ent_coef"] = ent_coef0
+        super().__init__(*args, **kwargs)
+
+    def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
+        # ``learn`` runs in chunks; the schedules follow the whole phase.
+        self._current_progress_remaining = 1.0 - float(num_timesteps) / float(self.phase_timesteps)
+
+    def train(self) -> None:
+        self.ent_coef = entropy_coef(self.ent_coef0, self.num_timesteps + self.ent_clock_offset,
+                                     self.ent_window)
+        super().train()
+
+
+# --- environments ------------------------------------------------------------------------
+
+
+def make_env(phase: str, curriculum: str, dropout_p: float) -> gym.Env:
+    """One training or evaluation env of ``phase`` with the curriculum's sensors."""
+    from tactile_rl.families.curricula.env import CurriculaEnv
+
+    return CurriculaEnv(phase, sensors=curriculum, dropout_p=dropout_p)
+
+
+def make_vec_env(phase: str, settings: CurriculaSettings, n: int, kind: str) -> VecEnv:
+    fn = functools.partial(make_env, phase, settings.curriculum, settings.dropout_p)
+    if kind == "dummy" or n == 1:
+        return DummyVecEnv([fn] * n)
+    if kind == "subproc":
+        return SubprocVecEnv([fn] * n)
+    raise ValueError(f"unknown vec_env {kind!r}; valid: subproc, dummy")
+
+
+def camera_always_off(curriculum: str, phase: str) -> bool:
+    """No episode of this phase renders: the developed curriculum before Pick-and-Place."""
+    return curriculum == "developed" and "rgbd" not in DEVELOPED_MASKS[phase]
+
+
+def stream_seed(*parts: int) -> int:
+    """A 31-bit seed of its own stream (run seed, phase, chunk, purpose)."""
+    return int(np.random.SeedSequence(list(parts)).generate_state(1)[0] % (2**31 - 1000))
+
+
+# --- evaluation --------------------------------------------------------------------------
+
+
+def evaluate(model: PPO, env: VecEnv, episodes: int, normalizer: VecNormalize | None) -> dict[str, float]:
+    """``episodes`` deterministic episodes spread evenly over ``env``'s envs (a raw VecEnv;
+    observations go through ``normalizer``'s statistics without updating them).
+
+    Returns ``success_rate`` (the phase's ``info["is_success"]`` at the episode's end),
+    ``mean_reward`` and ``mean_length`` (raw rewards), and ``terms/<name>``: each reward
+    term's per-episode sum, averaged over episodes.
+    """
+    n = env.num_envs
+    targets = np.array([(episodes + i) // n for i in range(n)])
+    counts = np.zeros(n, dtype=int)
+    ret = np.zeros(n)
+    length = np.zeros(n, dtype=int)
+    term_sums: list[dict[str, float]] = [{} for _ in range(n)]
+    successes: list[float] = []
+    returns: list[float] = []
+    lengths: list[int] = []
+    terms_total: dict[str, float] = {}
+    obs = env.reset()
+    while (counts < targets).any():
+        assert isinstance(obs, dict)
+        net_obs = normalizer.normalize_obs(obs) if normalizer is not None else obs
+        actions, _ = model.predict(net_obs, deterministic=True)
+        obs, rewards, dones, infos = env.step(actions)
+        for i in range(n):
+            if counts[i] >= targets[i]:
+                continue
+            ret[i] += rewards[i]
+            length[i] += 1
+            sums = term_sums[i]
+            for k, v in infos[i].get("reward_terms", {}).items():
+                sums[k] = sums.get(k, 0.0) + float(v)
+            if dones[i]:
+                successes.append(float(infos[i].get("is_success", False)))
+                returns.append(float(ret[i]))
+                lengths.append(int(length[i]))
+                for k, v in sums.items():
+                    terms_total[k] = terms_total.get(k, 0.0) + v
+                counts[i] += 1
+                ret[i], length[i], term_sums[i] = 0.0, 0, {}
+    out = {"success_rate": float(np.mean(successes)), "mean_reward": float(np.mean(returns)),
+           "mean_length": float(np.mean(lengths))}
+    for k, v in terms_total.items():
+        out[f"terms/{k}"] = v / len(returns)
+    return out
+
+
+# --- checkpoints -------------------------------------------------------------------------
+
+
+@dataclass
+class ChainState:
+    """Where the chain stands: what a checkpoint holds besides the model."""
+
+    phase_index: int = 0
+    """Index into ``settings.phases`` of the phase in progress (or just finished)."""
+    chunks_done: int = 0
+    """Chunks of that phase trained."""
+    chain_timesteps_before: int = 0
+    """Training timesteps of the earlier phases."""
+    train_s_before: float = 0.0
+    """Training wall-clock of the earlier phases (s)."""
+    phase_train_s: float = 0.0
+    """Training wall-clock of this phase so far (s)."""
+
+
+def _vecnorm_state(venv: VecNormalize | None) -> dict[str, Any] | None:
+    if venv is None:
+        return None
+    return {"obs_rms": venv.obs_rms, "ret_rms": venv.ret_rms}
+
+
+def save_checkpoint(directory: Path, model: PPO, venv: VecNormalize | None, state: ChainState,
+                    settings: CurriculaSettings, seed: int) -> Path:
+    """Write ``directory/state.pt`` (swapped in by renames: a crash leaves the old or the new)."""
+    directory = Path(directory)
+    tmp = directory.with_name(directory.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "settings": dataclasses.asdict(settings),
+        "seed": int(seed),
+        "chain": dataclasses.asdict(state),
+        "phase": settings.phases[state.phase_index],
+        "num_timesteps": int(model.num_timesteps),
+        "n_updates": int(model._n_updates),
+        "policy": model.policy.state_dict(),
+        "optimizer": model.policy.optimizer.state_dict(),
+        "vecnorm": _vecnorm_state(venv),
+        "rng": {"python": random.getstate(), "numpy": np.random.get_state(),
+                "torch": th.get_rng_state()},
+    }
+    th.save(payload, tmp / "state.pt")
+    old = directory.with_name(directory.name + ".old")
+    shutil.rmtree(old, ignore_errors=True)
+    if directory.exists():
+        os.replace(directory, old)
+    os.replace(tmp, directory)
+    shutil.rmtree(old, ignore_errors=True)
+    return directory
+
+
+def read_checkpoint(directory: Path, settings: CurriculaSettings, seed: int) -> dict[str, Any]:
+    """Load a checkpoint and check it belongs to these settings and seed (``ValueError``
+    naming the first difference otherwise)."""
+    directory = Path(directory)
+    previous = directory.with_name(directory.name + ".old")
+    if not (directory / "state.pt").is_file() and (previous / "state.pt").is_file():
+        directory = previous
+    if not (directory / "state.pt").is_file():
+        raise FileNotFoundError(f"{directory} is not a curricula checkpoint (no state.pt)")
+    payload = th.load(directory / "state.pt", weights_only=False)
+    if payload.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"checkpoint {directory}: format {payload.get('format')!r}, expected {CHECKPOINT_FORMAT}")
+    ours = _jsonish(dataclasses.asdict(settings))
+    theirs = _jsonish(payload["settings"])
+    for key in sorted(set(ours) | set(theirs)):
+        if ours.get(key) != theirs.get(key):
+            raise ValueError(
+                f"checkpoint {directory} was written with {key} = {theirs.get(key)!r}, this run has "
+                f"{ours.get(key)!r}; run with the checkpoint's settings or start afresh (--force)"
+            )
+    if int(payload["seed"]) != int(seed):
+        raise ValueError(f"checkpoint {directory} belongs to seed {payload['seed']}, this run is seed {seed}")
+    return payload
+
+
+def _jsonish(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _jsonish(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonish(v) for v in value]
+    return value
+
+
+# --- the chain ---------------------------------------------------------------------------
+
+
+@dataclass
+class PhaseResult:
+    """What the next phase inherits."""
+
+    phase: str
+    policy_state: dict[str, th.Tensor]
+    optimizer_state: dict[str, Any] | None
+    vecnorm: dict[str, Any] | None
+
+
+def rollout_size(settings: CurriculaSettings) -> int:
+    return settings.n_steps * settings.n_envs
+
+
+def chunk_rollouts(settings: CurriculaSettings, phase: Phase) -> list[int]:
+    """Rollouts of each chunk of ``phase``: its timesteps rounded up to whole rollouts,
+    split as evenly as possible into at most ``evals_per_phase`` chunks."""
+    total = max(1, math.ceil(settings.timesteps[phase] / rollout_size(settings)))
+    n = min(settings.evals_per_phase, total)
+    edges = [round(k * total / n) for k in range(n + 1)]
+    return [b - a for a, b in zip(edges, edges[1:], strict=False)]
+
+
+def phase_timesteps(settings: CurriculaSettings, phase: Phase) -> int:
+    """Timesteps the phase actually trains: whole rollouts."""
+    return sum(chunk_rollouts(settings, phase)) * rollout_size(settings)
+
+
+def build_model(settings: CurriculaSettings, phase: Phase, venv: VecEnv, seed: int,
+                chain_timesteps_before: int, device: str = "cpu") -> CurriculaPPO:
+    s = settings
+    window = tuple(s.ent_decay_steps) if s.ent_decay_phase == phase else None
+    offset = chain_timesteps_before if s.ent_decay_clock == "chain" else 0
+    return CurriculaPPO(
+        net.CurriculaPolicy, venv,
+        phase_timesteps=phase_timesteps(s, phase),
+        ent_coef0=s.ent_coef[phase], ent_window=window, ent_clock_offset=offset,  # type: ignore[arg-type]
+        learning_rate=warmup_lr(s.learning_rate[phase], s.lr_warmup[phase]),
+        n_steps=s.n_steps, batch_size=s.batch_size, n_epochs=s.n_epochs[phase],
+        gamma=s.gamma, gae_lambda=s.gae_lambda, clip_range=s.clip_range,
+        vf_coef=s.vf_coef[phase], max_grad_norm=s.max_grad_norm, target_kl=s.target_kl[phase],
+        policy_kwargs=net.policy_kwargs(s.vector_features, s.image_features, s.head_width,
+                                        image_off=camera_always_off(s.curriculum, phase)),
+        seed=seed, device=device, verbose=0,
+    )
+
+
+def _wrap_normalize(venv: VecEnv, settings: CurriculaSettings, phase: Phase,
+                    previous: PhaseResult | None) -> VecNormalize | None:
+    mode = settings.normalize[phase]
+    if mode == "none":
+        return None
+    if mode not in ("new", "seed_obs"):
+        raise ValueError(f"normalize.{phase} = {mode!r}; valid: none, new, seed_obs")
+    vn = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=settings.normalize_clip,
+                      clip_reward=settings.normalize_clip, gamma=settings.gamma,
+                      norm_obs_keys=list(settings.normalize_keys))
+    if mode == "seed_obs" and previous is not None and previous.vecnorm is not None:
+        vn.obs_rms = _copy_rms(previous.vecnorm["obs_rms"])
+    return vn
+
+
+def _copy_rms(rms: Any) -> Any:
+    import copy
+
+    return copy.deepcopy(rms)
+
+
+def _restore_rng(rng: dict[str, Any]) -> None:
+    random.setstate(rng["python"])
+    np.random.set_state(rng["numpy"])
+    th.set_rng_state(rng["torch"])
+
+
+def _update_stats(model: PPO) -> dict[str, float]:
+    values = model.logger.name_to_value
+    out = {}
+    for key in ("approx_kl", "clip_fraction", "entropy_loss", "policy_loss", "value_loss", "std",
+                "learning_rate"):
+        if f"train/{key}" in values:
+            out[key] = float(values[f"train/{key}"])
+    return out
+
+
+def train_chain(
+    settings: CurriculaSettings,
+    seed: int,
+    recorder: Recorder,
+    run_dir: Path,
+    resume_from: Path | None = None,
+    *,
+    device: str = "cpu",
+    stop_after_chunks: int | None = None,
+) -> PPO | None:
+    """Train every phase of ``settings.phases`` in order; returns the last phase's model.
+
+    ``resume_from``: a checkpoint of this run (same settings and seed, else ``ValueError``);
+    training continues after it — mid-phase or at the next phase — and reproduces the
+    uninterrupted run's weights and metrics. ``stop_after_chunks``: return after that many
+    chunks of this call (tests); the model is then None if none ran.
+    """
+    s = settings
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    state = ChainState()
+    previous: PhaseResult | None = None
+    payload: dict[str, Any] | None = None
+    if resume_from is not None:
+        payload = read_checkpoint(Path(resume_from), s, seed)
+        state = ChainState(**payload["chain"])
+        phase = s.phases[state.phase_index]
+        if state.chunks_done >= len(chunk_rollouts(s, phase)):  # the checkpoint ends a phase
+            previous = PhaseResult(phase, payload["policy"], payload["optimizer"], payload["vecnorm"])
+            state = ChainState(state.phase_index + 1, 0,
+                               state.chain_timesteps_before + int(payload["num_timesteps"]),
+                               state.train_s_before + state.phase_train_s, 0.0)
+            _restore_rng(payload["rng"])
+            payload = None
+    chain_total = sum(phase_timesteps(s, p) for p in s.phases)
+    model: PPO | None = None
+    chunks_run = 0
+    for index in range(state.phase_index, len(s.phases)):
+        phase = s.phases[index]
+        chunks = chunk_rollouts(s, phase)
+        resuming = payload is not None
+        if not resuming:
+            state = ChainState(index, 0, state.chain_timesteps_before, state.train_s_before, 0.0)
+        train_raw = make_vec_env(phase, s, s.n_envs, s.vec_env)
+        eval_env = make_vec_env(phase, s, s.n_eval_envs, "dummy")
+        venv = _wrap_normalize(train_raw, s, phase, previous)
+        try:
+            model = build_model(s, phase, venv if venv is not None else train_raw,
+                                stream_seed(seed, index, 0), state.chain_timesteps_before, device)
+            if resuming:
+                assert payload is not None
+                model.policy.load_state_dict(payload["policy"])
+                model.policy.optimizer.load_state_dict(payload["optimizer"])
+                if venv is not None and payload["vecnorm"] is not None:
+                    venv.obs_rms = payload["vecnorm"]["obs_rms"]
+                    venv.ret_rms = payload["vecnorm"]["ret_rms"]
+                model.num_timesteps = int(payload["num_timesteps"])
+                model._n_updates = int(payload["n_updates"])
+                _restore_rng(payload["rng"])
+                payload = None
+            else:
+                _enter_phase(model, s, phase, previous, recorder, state.chain_timesteps_before)
+            net.set_cnn_trainable(model.policy, _cnn_trains(s, phase))
+            for k in range(state.chunks_done, len(chunks)):
+                steps = chunks[k] * rollout_size(s)
+                venv_for_seed = venv if venv is not None else train_raw
+                venv_for_seed.seed(stream_seed(seed, index, k, 1))
+                model._last_obs = None  # learn() resets with the seeds above
+                t0 = time.perf_counter()
+                model.learn(total_timesteps=steps, reset_num_timesteps=False, progress_bar=False)
+                dt = time.perf_counter() - t0
+                state.phase_train_s += dt
+                state.chunks_done = k + 1
+                eval_env.seed(stream_seed(seed, index, k, 2))
+                t1 = time.perf_counter()
+                ev = evaluate(model, eval_env, s.eval_episodes, venv)
+                eval_s = time.perf_counter() - t1
+                chain_steps = state.chain_timesteps_before + model.num_timesteps
+                values = {f"{phase}/{key}": v for key, v in ev.items()}
+                values.update({f"{phase}/{key}": v for key, v in _update_stats(model).items()})
+                values.update({
+                    f"{phase}/timesteps": float(model.num_timesteps),
+                    f"{phase}/train_s": state.phase_train_s,
+                    f"{phase}/fps": steps / dt,
+                    f"{phase}/eval_s": eval_s,
+                    f"{phase}/ent_coef": float(model.ent_coef),
+                    "chain/timesteps": float(chain_steps),
+                    "chain/train_s": state.train_s_before + state.phase_train_s,
+                    "chain/phase_index": float(index),
+                })
+                recorder.log(chain_steps, values)
+                path = save_checkpoint(run_dir / "checkpoint", model, venv, state, s, seed)
+                recorder.artifact("checkpoint", path)
+                recorder.progress(chain_steps, chain_total, phase, success=ev["success_rate"])
+                if k == len(chunks) - 1:  # the phase is done: keep its final model
+                    final = run_dir / f"phase_{phase}"
+                    shutil.rmtree(final, ignore_errors=True)
+                    shutil.copytree(path, final)
+                    recorder.artifact("model", final)
+                chunks_run += 1
+                if stop_after_chunks is not None and chunks_run >= stop_after_chunks:
+                    return model
+            previous = PhaseResult(
+                phase, {k: v.clone() for k, v in model.policy.state_dict().items()},
+                model.policy.optimizer.state_dict(), _vecnorm_state(venv),
+            )
+            state = ChainState(index + 1, 0, state.chain_timesteps_before + model.num_timesteps,
+                               state.train_s_before + state.phase_train_s, 0.0)
+        finally:
+            (venv if venv is not None else train_raw).close()
+            eval_env.close()
+    return model
+
+
+def _cnn_trains(s: CurriculaSettings, phase: Phase) -> bool:
+    if s.curriculum == "developed":
+        # Table 4: the CNN stays frozen until the phase that switches the camera on.
+        return s.cnn_trainable[phase] and "rgbd" in DEVELOPED_MASKS[phase]
+    return s.cnn_trainable[phase]
+
+
+def _enter_phase(model: PPO, s: CurriculaSettings, phase: Phase, previous: PhaseResult | None,
+                 recorder: Recorder, chain_steps: int) -> None:
+    """Transfer from the previous phase: head resets, zero-init, optimiser (Table 4)."""
+    if previous is None:
+        return
+    net.transfer(model.policy, previous.policy_state, s.head_reset[phase])
+    if s.carry_optimizer and previous.optimizer_state is not None:
+        model.policy.optimizer.load_state_dict(previous.optimizer_state)
+    if s.curriculum == "developed" and s.zero_init_new_inputs:
+        net.zero_init_new_inputs(model.policy, net.newly_on(previous.phase, phase))
+    recorder.log(chain_steps, {f"{phase}/entered": 1.0})
+
+
+__all__ = ["PHASES", "CurriculaPPO", "evaluate", "train_chain"]

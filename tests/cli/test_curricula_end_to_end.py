@@ -1,0 +1,35 @@
+"""`trl run curricula --budget tiny` through the CLI: the whole chain of every experiment."""
+
+from __future__ import annotations
+
+import sqlite3
+from pathlib import Path
+
+import pytest
+
+from tactile_rl.cli import main
+
+
+def test_scratch_tiny_end_to_end_and_again_skips(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    db = f"sqlite:///{tmp_path / 'results.db'}"
+    assert main(["--db", db, "run", "scratch", "--budget", "tiny", "--seeds", "1"]) == 0
+    assert "scratch/pick_place/seed0/tiny: done" in capsys.readouterr().out
+    con = sqlite3.connect(tmp_path / "results.db")
+    keys = {k for (k,) in con.execute("SELECT DISTINCT key FROM metrics")}
+    kinds = [k for (k,) in con.execute("SELECT kind FROM artifacts")]
+    con.close()
+    assert "pick_place/success_rate" in keys and not any(k.startswith("reach") for k in keys)
+    assert kinds.count("checkpoint") == 1 and kinds.count("model") == 1
+    assert main(["--db", db, "run", "scratch", "--budget", "tiny", "--seeds", "1"]) == 0
+    assert "already done" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_every_curricula_experiment_tiny_end_to_end(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    db = f"sqlite:///{tmp_path / 'results.db'}"
+    assert main(["--db", db, "run", "curricula", "--budget", "tiny", "--seeds", "1"]) == 0
+    assert capsys.readouterr().out.count(": done in") == 4

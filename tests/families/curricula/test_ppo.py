@@ -1,0 +1,171 @@
+"""PPO on the transfer chain: Table 4's per-phase settings, the chain's metrics and
+checkpoints, bit-identical resume mid-phase and at a phase boundary, mismatch errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import torch as th
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from tactile_rl.families.base import MemoryRecorder
+from tactile_rl.families.curricula.ppo import (
+    ChainState,
+    PhaseResult,
+    _wrap_normalize,
+    build_model,
+    chunk_rollouts,
+    entropy_coef,
+    make_env,
+    read_checkpoint,
+    save_checkpoint,
+    train_chain,
+    warmup_lr,
+)
+from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings
+from tactile_rl.specs import PACKAGED_REGISTRY, load_registry
+
+
+def tiny(**changes: object) -> CurriculaSettings:
+    registry = load_registry(PACKAGED_REGISTRY)
+    base = registry.resolve_settings(registry.experiments["developed"], "chain", "tiny")
+    return dataclasses.replace(base, **changes)  # type: ignore[arg-type]
+
+
+TIME_KEYS = ("/train_s", "/fps", "/eval_s")
+
+
+def comparable(frame: pd.DataFrame) -> pd.DataFrame:
+    """Metrics without the wall-clock ones, in logging order."""
+    keep = ~frame["key"].str.endswith(TIME_KEYS)
+    return frame.loc[keep, ["step", "key", "value"]].reset_index(drop=True)
+
+
+def test_table_4_learning_rate_warm_up_and_entropy_decay() -> None:
+    lr = warmup_lr(5e-5, 0.1)
+    assert lr(1.0) == pytest.approx(5e-5 / 20)
+    assert lr(0.95) == pytest.approx(5e-5 * (1 / 20 + 19 / 20 * 0.5))
+    assert lr(0.9) == pytest.approx(5e-5) and lr(0.0) == pytest.approx(5e-5)
+    assert warmup_lr(3e-4, 0.0)(1.0) == 3e-4
+    window = (7_500_000, 12_500_000)
+    assert entropy_coef(0.03, 7_000_000, window) == 0.03
+    assert entropy_coef(0.03, 10_000_000, window) == pytest.approx(0.015)
+    assert entropy_coef(0.03, 13_000_000, window) == 0.0
+    assert entropy_coef(0.005, 10**9, None) == 0.005
+
+
+def test_phases_split_into_whole_rollouts_and_evaluation_chunks() -> None:
+    s = CurriculaSettings()
+    reach = chunk_rollouts(s, "reach")  # 5e5 / (96 · 512) → 11 rollouts in 11 chunks ≤ 25
+    assert sum(reach) == math.ceil(500_000 / (96 * 512)) == 11 and reach == [1] * 11
+    place = chunk_rollouts(s, "pick_place")
+    assert sum(place) == math.ceil(10_000_000 / (96 * 512)) and len(place) == 25
+    assert max(place) - min(place) <= 1
+    assert chunk_rollouts(tiny(), "grasp") == [1]
+
+
+@pytest.mark.parametrize("phase", PHASES)
+def test_each_phase_model_has_table_4_values(phase: str) -> None:
+    s = CurriculaSettings(n_steps=16, batch_size=16)
+    venv = DummyVecEnv([lambda: make_env(phase, "all", 0.15)])
+    m = build_model(s, phase, venv, seed=0, chain_timesteps_before=0)
+    assert m.n_epochs == s.n_epochs[phase] and m.target_kl == s.target_kl[phase]
+    assert m.vf_coef == s.vf_coef[phase] and m.ent_coef == s.ent_coef[phase]
+    eta0 = s.learning_rate[phase]
+    assert m.lr_schedule(1.0) == pytest.approx(eta0 / 20 if phase in ("grasp", "pick_place") else eta0)
+    assert m.ent_window == ((7_500_000, 12_500_000) if phase == "pick_place" else None)
+    venv.close()
+
+
+def test_vecnormalize_is_new_in_grasp_and_obs_seeded_in_pick_and_place() -> None:
+    s = CurriculaSettings()
+    raw = DummyVecEnv([lambda: make_env("grasp", "all", 0.15)])
+    assert _wrap_normalize(raw, s, "reach", None) is None
+    grasp = _wrap_normalize(raw, s, "grasp", None)
+    assert grasp is not None and grasp.norm_obs_keys == ["vector"] and grasp.clip_obs == 10.0
+    grasp.reset()
+    for _ in range(5):
+        grasp.step([grasp.action_space.sample()])
+    grasp.ret_rms.update(th.ones(3).numpy())
+    previous = PhaseResult("grasp", {}, None, {"obs_rms": grasp.obs_rms, "ret_rms": grasp.ret_rms})
+    place = _wrap_normalize(raw, s, "pick_place", previous)
+    assert place is not None
+    assert (place.obs_rms["vector"].mean == grasp.obs_rms["vector"].mean).all()
+    assert place.obs_rms["vector"] is not grasp.obs_rms["vector"]
+    assert place.ret_rms.count < 1e-3  # reward statistics reset
+    raw.close()
+
+
+def test_the_whole_chain_logs_every_phase_and_checkpoints(tmp_path: Path) -> None:
+    rec = MemoryRecorder()
+    train_chain(tiny(), 0, rec, tmp_path)
+    frame = rec.frame()
+    keys = set(frame["key"])
+    for phase in PHASES:
+        for key in ("success_rate", "mean_reward", "mean_length", "timesteps", "train_s", "fps",
+                    "learning_rate", "ent_coef", "approx_kl"):
+            assert f"{phase}/{key}" in keys, (phase, key)
+        assert any(k.startswith(f"{phase}/terms/") for k in keys)
+        assert (tmp_path / f"phase_{phase}" / "state.pt").is_file()
+    # the reward terms' per-episode sums add up to the mean episode reward
+    last = frame.drop_duplicates("key", keep="last").set_index("key")["value"]
+    terms = sum(v for k, v in last.items() if str(k).startswith("pick_place/terms/"))
+    assert terms == pytest.approx(last["pick_place/mean_reward"], rel=1e-4, abs=1e-3)
+    # developed: entering grasp and pick-and-place is logged; chain time only grows
+    assert {"reach_hold/entered", "grasp/entered", "pick_place/entered"} <= keys
+    chain = frame[frame["key"] == "chain/timesteps"]["value"].tolist()
+    assert chain == [32.0, 64.0, 96.0, 128.0]
+    assert [k for k, _ in rec.artifacts].count("checkpoint") == 4
+    assert [k for k, _ in rec.artifacts].count("model") == 4
+    # developed: the CNN stays frozen through grasp; grasp's new inputs start from zero
+    reach = th.load(tmp_path / "phase_reach" / "state.pt", weights_only=False)["policy"]
+    grasp = th.load(tmp_path / "phase_grasp" / "state.pt", weights_only=False)["policy"]
+    cnn = [k for k in reach if k.startswith("features_extractor.cnn.")]
+    assert cnn and all(th.equal(reach[k], grasp[k]) for k in cnn)
+    new_cols = grasp["features_extractor.vector.0.weight"][:, 19:27].abs().max()
+    assert float(new_cols) < 0.01 < float(reach["features_extractor.vector.0.weight"][:, 19:27].abs().max())
+
+
+def _split_run(s: CurriculaSettings, tmp: Path, stops: list[int | None]) -> tuple[pd.DataFrame, Path]:
+    frames = []
+    resume = None
+    for stop in stops:
+        rec = MemoryRecorder()
+        train_chain(s, 5, rec, tmp, resume_from=resume, stop_after_chunks=stop)
+        frames.append(rec.frame())
+        resume = [p for kind, p in rec.artifacts if kind == "checkpoint"][-1]
+    return pd.concat(frames, ignore_index=True), tmp / "checkpoint"
+
+
+def test_a_killed_chain_resumes_mid_phase_and_at_a_boundary_bit_identically(tmp_path: Path) -> None:
+    s = tiny(phases=("reach_hold", "grasp"), n_steps=16, batch_size=16, evals_per_phase=2,
+             timesteps={"reach": 1, "reach_hold": 32, "grasp": 32, "pick_place": 1})
+    whole, whole_ckpt = _split_run(s, tmp_path / "whole", [None])
+    # stop after chunk 1 (mid reach-hold), after chunk 2 (the phase boundary), then finish
+    parts, parts_ckpt = _split_run(s, tmp_path / "parts", [1, 1, None])
+    pd.testing.assert_frame_equal(comparable(whole), comparable(parts))
+    assert comparable(parts).duplicated(["step", "key"]).sum() == 0
+    a = th.load(whole_ckpt / "state.pt", weights_only=False)
+    b = th.load(parts_ckpt / "state.pt", weights_only=False)
+    assert a["policy"].keys() == b["policy"].keys()
+    assert all(th.equal(a["policy"][k], b["policy"][k]) for k in a["policy"])
+    assert (a["vecnorm"]["obs_rms"]["vector"].mean == b["vecnorm"]["obs_rms"]["vector"].mean).all()
+
+
+def test_a_checkpoint_of_other_settings_or_seed_is_refused(tmp_path: Path) -> None:
+    s = tiny(phases=("reach",))
+    venv = DummyVecEnv([lambda: make_env("reach", "developed", 0.15)])
+    model = build_model(s, "reach", venv, seed=0, chain_timesteps_before=0)
+    save_checkpoint(tmp_path / "checkpoint", model, None, ChainState(), s, seed=0)
+    venv.close()
+    assert read_checkpoint(tmp_path / "checkpoint", s, 0)["phase"] == "reach"
+    with pytest.raises(ValueError, match="n_envs = 1, this run has 4"):
+        read_checkpoint(tmp_path / "checkpoint", dataclasses.replace(s, n_envs=4), 0)
+    with pytest.raises(ValueError, match="seed 0, this run is seed 1"):
+        train_chain(s, 1, MemoryRecorder(), tmp_path, resume_from=tmp_path / "checkpoint")
+    with pytest.raises(FileNotFoundError, match="not a curricula checkpoint"):
+        read_checkpoint(tmp_path / "nothing", s, 0)

@@ -1,0 +1,95 @@
+"""Curricula settings: Table 4's defaults, the registry's budgets, and bad input refused at load."""
+
+from __future__ import annotations
+
+import sqlite3
+from pathlib import Path
+
+import pytest
+
+from tactile_rl.cli import main
+from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings
+from tactile_rl.specs import PACKAGED_REGISTRY, SpecError, load_registry
+
+
+def test_defaults_are_table_4() -> None:
+    s = CurriculaSettings()
+    assert (s.n_envs, s.n_eval_envs, s.n_steps, s.batch_size) == (96, 30, 512, 256)
+    assert (s.gamma, s.gae_lambda, s.clip_range, s.max_grad_norm) == (0.99, 0.95, 0.2, 0.5)
+    assert s.normalize == {"reach": "none", "reach_hold": "none", "grasp": "new", "pick_place": "seed_obs"}
+    assert s.cnn_trainable == {"reach": False, "reach_hold": False, "grasp": True, "pick_place": True}
+    assert s.head_reset == {"reach": "none", "reach_hold": "value", "grasp": "both", "pick_place": "value"}
+    assert s.lr_warmup == {"reach": 0.0, "reach_hold": 0.0, "grasp": 0.1, "pick_place": 0.1}
+    assert s.ent_decay_phase == "pick_place" and s.ent_decay_steps == (7_500_000, 12_500_000)
+    assert sum(s.timesteps.values()) == 16_500_000
+
+
+def test_budgets_and_scratch_match_the_chains_length() -> None:
+    registry = load_registry(PACKAGED_REGISTRY)
+    for budget in ("tiny", "small", "paper"):
+        chain = registry.resolve_settings(registry.experiments["all"], "chain", budget)
+        scratch = registry.resolve_settings(registry.experiments["scratch"], "pick_place", budget)
+        assert scratch.phases == ("pick_place",)
+        assert scratch.timesteps["pick_place"] == sum(chain.timesteps[p] for p in chain.phases)
+    small = registry.resolve_settings(registry.experiments["developed"], "chain", "small")
+    assert small.timesteps["reach"] == 500_000
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"phases": ("grasp", "reach")}, "out of the chain's order"),
+        ({"phases": ("reach", "reach")}, "out of the chain's order"),
+        ({"phases": ("reach", "lift")}, "unknown phase 'lift'"),
+        ({"phases": ()}, "phases is empty"),
+        ({"timesteps": {"reach": 0, "reach_hold": 1, "grasp": 1, "pick_place": 1}}, "timesteps.reach = 0"),
+        ({"timesteps": {"reach": 5, "reach_hold": 1, "grasp": -3, "pick_place": 1}}, "timesteps.grasp = -3"),
+        ({"n_envs": 0}, "n_envs = 0"),
+    ],
+)
+def test_bad_settings_name_what_is_wrong(changes: dict[str, object], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        CurriculaSettings(**changes)  # type: ignore[arg-type]
+
+
+def test_a_phase_left_out_of_the_chain_may_have_zero_timesteps() -> None:
+    s = CurriculaSettings(phases=("pick_place",), timesteps={p: 0 for p in PHASES[:3]} | {"pick_place": 5})
+    assert s.phases == ("pick_place",)
+
+
+REGISTRY = (Path(PACKAGED_REGISTRY).read_text())
+
+
+@pytest.mark.parametrize(
+    ("replace", "message"),
+    [
+        ('settings = { curriculum = "developed" }',
+         'settings = { curriculum = "developed", phases = ["grasp", "reach"] }'),
+        ('settings = { curriculum = "developed" }',
+         'settings = { curriculum = "developed", phases = ["reach", "carry"] }'),
+        ('settings = { curriculum = "developed" }',
+         'settings = { curriculum = "developed", timesteps = { grasp = 0 } }'),
+        ('settings = { curriculum = "developed" }', 'settings = { curriculum = "evolved" }'),
+    ],
+    ids=["order", "unknown-phase", "zero-timesteps", "unknown-curriculum"],
+)
+def test_registry_faults_exit_2_at_load_and_leave_the_store(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, replace: str, message: str) -> None:
+    assert replace in REGISTRY
+    bad = tmp_path / "bad.toml"
+    bad.write_text(REGISTRY.replace(replace, message))
+    db = tmp_path / "results.db"
+    con = sqlite3.connect(db)
+    con.execute("CREATE TABLE keep (x)")
+    con.execute("INSERT INTO keep VALUES (1)")
+    con.commit()
+    con.close()
+    before = db.read_bytes()
+    with pytest.raises(SpecError):
+        load_registry(bad)
+    code = main(["--experiments", str(bad), "--db", f"sqlite:///{db}", "run", "developed",
+                 "--budget", "tiny"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("error: ") and err.count("\n") == 1
+    assert "developed" in err
+    assert db.read_bytes() == before

@@ -10,27 +10,15 @@ only in here.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
-
-from tactile_rl.families.base import Job, Recorder
+from tactile_rl.families.base import Job, Recorder, resolve_settings
 from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings
-
-
-def resolve_settings(settings: Any) -> CurriculaSettings:
-    """The run's settings as :class:`CurriculaSettings` (a mapping is accepted too)."""
-    if isinstance(settings, CurriculaSettings):
-        return settings
-    if isinstance(settings, Mapping):
-        return CurriculaSettings(**settings)
-    raise TypeError(f"expected CurriculaSettings, got {type(settings).__name__}")
 
 
 def run(job: Job, recorder: Recorder) -> None:
     """Train the run's chain (see :mod:`.ppo`)."""
     from tactile_rl.families.curricula.ppo import train_chain
 
-    settings = resolve_settings(job.settings)
+    settings = resolve_settings(job.settings, CurriculaSettings)
     if job.task != "chain" and tuple(settings.phases) != (job.task,):
         raise ValueError(
             f"task {job.task!r} trains that phase alone, but phases = {list(settings.phases)}; "

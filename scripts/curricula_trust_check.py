@@ -11,7 +11,8 @@ timesteps. The scale is this machine's: 8 envs in one process instead of 96, and
     python scripts/curricula_trust_check.py                       # seeds 0 1 2
     python scripts/curricula_trust_check.py --seeds 0 --out docs/results/curricula-trust.csv
 
-Prints one row per evaluation and a verdict; exits 1 when a seed's final success is < 0.9.
+Stops a seed at its first evaluation with success ≥ 0.9 (``--full`` trains all 5·10⁵).
+Prints one row per evaluation and a verdict; exits 1 when a seed's last success is < 0.9.
 """
 
 from __future__ import annotations
@@ -40,11 +41,17 @@ def settings(evals: int, episodes: int) -> CurriculaSettings:
     )
 
 
-def run(seed: int, evals: int, episodes: int) -> pd.DataFrame:
-    """Train one seed; one row per evaluation: ``timesteps, success_rate, mean_reward, train_s``."""
+def run(seed: int, evals: int, episodes: int, stop_early: bool = True) -> pd.DataFrame:
+    """Train one seed; one row per evaluation: ``timesteps, success_rate, mean_reward, train_s``.
+    ``stop_early``: stop at the first evaluation with success ≥ 0.9 (the check asks for
+    ≥ 90 % *within* 5·10⁵ timesteps)."""
     recorder = MemoryRecorder()
+
+    def reached(values: dict[str, float]) -> bool:
+        return stop_early and values["reach/success_rate"] >= THRESHOLD
+
     with tempfile.TemporaryDirectory() as run_dir:
-        train_chain(settings(evals, episodes), seed, recorder, Path(run_dir))
+        train_chain(settings(evals, episodes), seed, recorder, Path(run_dir), stop_when=reached)
     frame = recorder.frame()
     frame = frame[frame["key"].isin(["reach/timesteps", "reach/success_rate", "reach/mean_reward",
                                      "reach/train_s", "reach/fps"])]
@@ -60,17 +67,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--evals", type=int, default=10, help="evaluations over the 5e5 timesteps")
     parser.add_argument("--episodes", type=int, default=20, help="episodes per evaluation")
     parser.add_argument("--out", type=Path, default=None, help="also write every row to this CSV")
+    parser.add_argument("--full", action="store_true",
+                        help="train all 5e5 timesteps instead of stopping at the first evaluation ≥ 0.9")
     args = parser.parse_args(argv)
     frames, ok = [], True
     for seed in args.seeds:
         t0 = time.perf_counter()
-        frame = run(seed, args.evals, args.episodes)
+        frame = run(seed, args.evals, args.episodes, stop_early=not args.full)
         frames.append(frame)
         print(frame.to_string(index=False), flush=True)
         final = float(frame["success_rate"].iloc[-1])
         verdict = "ok" if final >= THRESHOLD else "FAIL"
-        print(f"seed {seed}: final success {final:.2f} after {int(frame['timesteps'].iloc[-1])} "
-              f"timesteps, {time.perf_counter() - t0:.0f} s wall-clock -> {verdict}", flush=True)
+        print(f"seed {seed}: success {final:.2f} at {int(frame['timesteps'].iloc[-1])} timesteps "
+              f"(training {frame['train_s'].iloc[-1]:.0f} s, {time.perf_counter() - t0:.0f} s with "
+              f"evaluations) -> {verdict}", flush=True)
         ok &= final >= THRESHOLD
         if args.out is not None:
             args.out.parent.mkdir(parents=True, exist_ok=True)

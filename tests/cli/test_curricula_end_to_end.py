@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sqlite3
 from pathlib import Path
 
@@ -24,6 +25,15 @@ def test_scratch_tiny_end_to_end_and_again_skips(capsys: pytest.CaptureFixture[s
     assert kinds.count("checkpoint") == 1 and kinds.count("model") == 1
     assert main(["--db", db, "run", "scratch", "--budget", "tiny", "--seeds", "1"]) == 0
     assert "already done" in capsys.readouterr().out
+
+    assert main(["--db", db, "report", "tables", "--family", "curricula", "--format", "json"]) == 0
+    tables = json.loads(capsys.readouterr().out)
+    assert tables[0]["title"] == "Curricula — final success per curriculum and phase (tiny)"
+    assert tables[0]["provenance"] == f"experiments scratch · budget tiny · seeds 0 · store {db}"
+    figures = tmp_path / "figures"
+    assert main(["--db", db, "report", "figures", "--family", "curricula", "--out", str(figures),
+                 "--format", "svg"]) == 0
+    assert [p.name for p in figures.glob("*.svg")] == ["curricula_fig6_scratch_tiny.svg"]
 
 
 @pytest.mark.slow

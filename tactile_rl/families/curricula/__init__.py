@@ -8,10 +8,18 @@ from tactile_rl.families.base import Family, lazy
 from tactile_rl.families.curricula import registration  # noqa: F401  registers the Gymnasium ids
 from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings
 
+REPORT_KEYS: tuple[str, ...] = tuple(
+    f"{phase}/{key}" for phase in PHASES for key in ("success_rate", "mean_reward", "timesteps", "train_s")
+) + ("chain/timesteps", "chain/train_s")
+"""What the tables and figures read (``report.py``)."""
+
 # A run trains the whole transfer chain ("chain") or one phase alone (scratch: pick_place).
 FAMILY = Family(
     name="curricula",
     settings_type=CurriculaSettings,
     run=lazy("tactile_rl.families.curricula.experiment:run"),
+    tables=lazy("tactile_rl.families.curricula.report:tables"),
+    figures=lazy("tactile_rl.families.curricula.report:figures"),
+    report_keys=REPORT_KEYS,
     tasks=("chain", *PHASES),
 )

@@ -374,13 +374,15 @@ def train_chain(
     *,
     device: str = "cpu",
     stop_after_chunks: int | None = None,
+    stop_when: Callable[[dict[str, float]], bool] | None = None,
 ) -> PPO | None:
     """Train every phase of ``settings.phases`` in order; returns the last phase's model.
 
     ``resume_from``: a checkpoint of this run (same settings and seed, else ``ValueError``);
     training continues after it — mid-phase or at the next phase — and reproduces the
     uninterrupted run's weights and metrics. ``stop_after_chunks``: return after that many
-    chunks of this call (tests); the model is then None if none ran.
+    chunks of this call (tests); the model is then None if none ran. ``stop_when``: called
+    with each evaluation's logged values; True ends training there (scripts).
     """
     s = settings
     run_dir = Path(run_dir)
@@ -466,6 +468,8 @@ def train_chain(
                     recorder.artifact("model", final)
                 chunks_run += 1
                 if stop_after_chunks is not None and chunks_run >= stop_after_chunks:
+                    return model
+                if stop_when is not None and stop_when(values):
                     return model
             previous = PhaseResult(
                 phase, {k: v.clone() for k, v in model.policy.state_dict().items()},

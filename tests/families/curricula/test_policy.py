@@ -144,4 +144,4 @@ def test_zero_init_of_the_camera_keeps_every_output_on_a_blank_image() -> None:
     # the image no longer moves the action at all until the new weights grow
     assert th.allclose(dist_real, dist1, atol=1e-6)
     for head in (m.policy.mlp_extractor.policy_net, m.policy.mlp_extractor.value_net):
-        assert float(head[0].weight[:, 64:].abs().sum()) == 0.0
+        assert float(head[0].weight[:, 64:].detach().abs().sum()) == 0.0

@@ -37,9 +37,14 @@ How baselines' 19 MPI workers map onto one process (there is no MPI here):
   that gradient (``pool_worker_batches=True``, the default); ``False`` uses ``batch_size``.
 - **Normaliser.** MPI summed the workers' statistics: one pooled normaliser is the same.
 - **Replay buffer.** Each worker held ``buffer_size`` transitions of its own episodes and
-  sampled only those; we hold one pooled buffer of ``buffer_size`` transitions (the paper's
-  10⁶ × 19 would need ~25 GB as float32 here), so old episodes leave it 19× sooner and a
-  batch mixes all workers' episodes.
+  sampled its batch from those only. ``replay = "per_worker"`` (the paper budget) keeps
+  ``workers × buffer_size`` transitions and draws ``batch_size`` of every batch from each
+  worker's episodes; ``replay = "pooled"`` holds ``buffer_size`` in all, for small
+  machines (:mod:`.her`: compact episode storage and what each costs).
+- **Test rollouts.** Baselines' evaluator runs ``rollout_batch_size`` (2) envs per worker
+  for ``n_test_rollouts`` (10) rounds: 20 episodes per worker, 380 per epoch at 19 workers
+  (the paper's text says 10 per worker). We do the same: ``test_rollouts`` rounds on
+  ``workers × rollouts_per_worker`` envs.
 """
 
 from __future__ import annotations
@@ -69,11 +74,11 @@ from torch import nn
 
 from tactile_rl.families.base import Recorder
 from tactile_rl.families.tactile.callbacks import CycleCallback
-from tactile_rl.families.tactile.her import PaperHerReplayBuffer
+from tactile_rl.families.tactile.her import EpisodeReplayBuffer
 from tactile_rl.families.tactile.normalizer import RunningNormalizer
 from tactile_rl.families.tactile.settings import TactileSettings
 
-CHECKPOINT_FORMAT = 1
+CHECKPOINT_FORMAT = 2
 """Version of the checkpoint layout written by :func:`save_checkpoint`."""
 
 
@@ -114,7 +119,7 @@ class PaperDDPG(DDPG):
     vectorised env) so that every ``train`` call is one cycle.
     """
 
-    replay_buffer: PaperHerReplayBuffer
+    replay_buffer: EpisodeReplayBuffer
 
     def __init__(self, *args: Any, action_l2: float = 1.0, random_eps: float = 0.3,
                  noise_eps: float = 0.2, lr_actor: float = 1e-3, lr_critic: float = 1e-3,
@@ -143,9 +148,8 @@ class PaperDDPG(DDPG):
         for group in self.critic.optimizer.param_groups:
             group["lr"] = self.lr_critic
         self.explore_rng = np.random.default_rng(self.seed)
-        # Where the normaliser last read the buffer (row, and timesteps collected by then).
-        self.norm_pos = 0
-        self.norm_timesteps = 0
+        # Rows of episodes the buffer had written when the normaliser last read it.
+        self.norm_rows = 0
         self.cycle_losses: list[tuple[float, float]] = []
         """(critic, actor) loss, mean over each cycle's batches, since the last epoch."""
 
@@ -179,26 +183,26 @@ class PaperDDPG(DDPG):
 
     def update_normalizer(self) -> None:
         """Feed the normaliser HER-relabelled transitions of the episodes added since the
-        last call (``T × episodes`` of them, as baselines' ``store_episode`` does)."""
+        last call (``T × episodes`` of them, ``T × rollouts_per_worker`` from each worker,
+        as baselines' ``store_episode`` does on every worker before MPI sums them)."""
         buffer = self.replay_buffer
-        rows_written = (self.num_timesteps - self.norm_timesteps) // self.n_envs
-        if rows_written <= 0:
+        new_rows = buffer.rows_written - self.norm_rows
+        if new_rows <= 0:
             return
-        if np.any(buffer._current_ep_start != buffer.pos):
+        if buffer.t != 0:
             raise RuntimeError(
                 "a cycle ended inside an episode: the environment's time limit must equal "
                 "settings.max_episode_steps (every env must truncate after exactly T steps)"
             )
-        rows = (self.norm_pos + np.arange(rows_written)) % buffer.buffer_size
-        batch = buffer.sample_recent(rows, rows_written * self.n_envs)
+        new_rows = min(new_rows, buffer.filled)
+        batch = buffer.sample_recent(new_rows, new_rows * buffer.T * self.n_envs)
         extractor = self.actor.features_extractor
         assert isinstance(extractor, GoalObsExtractor)
         extractor.obs_norm.update(batch.observations["observation"].cpu().numpy())
         extractor.goal_norm.update(batch.observations["desired_goal"].cpu().numpy())
         # Target networks use the same statistics (baselines shares o_stats / g_stats).
         self.actor_target.features_extractor.load_state_dict(extractor.state_dict())
-        self.norm_pos = int(buffer.pos)
-        self.norm_timesteps = int(self.num_timesteps)
+        self.norm_rows = int(buffer.rows_written)
 
     def critic_target_values(self, data: DictReplayBufferSamples) -> th.Tensor:
         """``clip(r + γ (1 − done) Q'(s', π'(s')), −clip_return, 0)``, shape ``(batch, 1)``.
@@ -272,8 +276,9 @@ def make_agent(env: VecEnv, settings: TactileSettings, seed: int, *,
         train_freq=(s.max_episode_steps, "step"),
         gradient_steps=s.batches_per_cycle,
         action_noise=None,
-        replay_buffer_class=PaperHerReplayBuffer,
-        replay_buffer_kwargs={"future_p": s.her_future_p},
+        replay_buffer_class=EpisodeReplayBuffer,
+        replay_buffer_kwargs={"future_p": s.her_future_p, "episode_length": s.max_episode_steps,
+                              "workers": s.workers, "replay": s.replay, "env": env},
         policy_kwargs={
             "net_arch": [s.hidden] * s.layers,
             "activation_fn": nn.ReLU,
@@ -347,8 +352,7 @@ def save_checkpoint(model: PaperDDPG, directory: Path, epochs_done: int, extra: 
         "num_timesteps": int(model.num_timesteps),
         "n_updates": int(model._n_updates),
         "episode_num": int(model._episode_num),
-        "norm_pos": int(model.norm_pos),
-        "norm_timesteps": int(model.norm_timesteps),
+        "norm_rows": int(model.norm_rows),
         "params": model.get_parameters(),
         "rng": _rng_state(model),
         "extra": extra,
@@ -381,16 +385,16 @@ def load_checkpoint(model: PaperDDPG, directory: Path) -> dict[str, Any]:
     model.set_parameters(state["params"], exact_match=True, device=model.device)
     with open(directory / "replay_buffer.pkl", "rb") as f:
         buffer = pickle.load(f)
-    if buffer.observations["observation"].shape != model.replay_buffer.observations["observation"].shape:
-        raise ValueError("checkpoint replay buffer does not match these settings (buffer size, envs or obs dim)")
+    mine = model.replay_buffer
+    if (buffer.obs.shape, buffer.replay) != (mine.obs.shape, mine.replay):
+        raise ValueError("checkpoint replay buffer does not match these settings (buffer size, replay, envs or obs dim)")
     buffer.set_env(model.env)
     buffer.device = model.device
     model.replay_buffer = buffer
     model.num_timesteps = state["num_timesteps"]
     model._n_updates = state["n_updates"]
     model._episode_num = state["episode_num"]
-    model.norm_pos = state["norm_pos"]
-    model.norm_timesteps = state["norm_timesteps"]
+    model.norm_rows = state["norm_rows"]
     rng = state["rng"]
     random.setstate(rng["python"])
     np.random.set_state(rng["numpy"])
@@ -436,8 +440,6 @@ def train(
     run_dir: Path,
     resume_from: Path | None = None,
     *,
-    pool_worker_batches: bool = True,
-    vec_env: str = "dummy",
     device: str = "cpu",
     stop_after_epochs: int | None = None,
 ) -> PaperDDPG:
@@ -445,10 +447,13 @@ def train(
 
     ``env_fn``: builds one goal-dict env that truncates after ``settings.max_episode_steps``
     steps (e.g. ``lambda: make_env(task, condition, max_episode_steps=T)``); it is called
-    ``workers × rollouts_per_worker`` times for training and ``workers`` times for testing.
+    ``workers × rollouts_per_worker`` times for training and as often again for testing.
+    How gradients pool (``pool_worker_batches``), the replay layout (``replay``) and how the
+    envs are stepped (``vec_env``) come from ``settings``.
     After every epoch ``e`` (0-based) it logs at step ``e``: ``test/success_rate``,
     ``test/mean_q``, ``train/success_rate``, ``train/critic_loss``, ``train/actor_loss``,
-    ``train/episodes`` and ``train/timesteps`` (cumulative), ``time/epoch_s``; writes the
+    ``train/episodes`` and ``train/timesteps`` (cumulative), ``time/epoch_s`` (wall) and
+    ``time/epoch_cpu_s`` (CPU seconds of this process, all its threads); writes the
     checkpoint ``run_dir/checkpoint`` and records it as artifact ``checkpoint``.
     ``resume_from``: such a checkpoint; training continues after its last epoch and, with
     the same settings and seed, reproduces the uninterrupted run bit for bit.
@@ -459,9 +464,10 @@ def train(
     T = s.max_episode_steps
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    train_env = _vec_env(env_fn, n_envs, vec_env)
-    test_env = _vec_env(env_fn, s.workers, vec_env)
-    model = make_agent(train_env, s, seed, pool_worker_batches=pool_worker_batches, device=device)
+    train_env = _vec_env(env_fn, n_envs, s.vec_env)
+    # Baselines' evaluator: the same number of envs per worker as its rollout worker.
+    test_env = _vec_env(env_fn, n_envs, s.vec_env)
+    model = make_agent(train_env, s, seed, pool_worker_batches=s.pool_worker_batches, device=device)
     start_epoch = 0
     if resume_from is not None:
         start_epoch = int(load_checkpoint(model, Path(resume_from))["epochs_done"])
@@ -474,7 +480,7 @@ def train(
     gc.freeze()
     try:
         for epoch in range(start_epoch, end_epoch):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             train_env.seed(_epoch_seed(seed, epoch, 0))
             model._last_obs = None  # reset (with the seeds above) at the start of learn()
             callback = CycleCallback(recorder, epoch * s.cycles, s.epochs * s.cycles)
@@ -494,6 +500,7 @@ def train(
                 "train/episodes": float(model.num_timesteps // T),
                 "train/timesteps": float(model.num_timesteps),
                 "time/epoch_s": time.perf_counter() - t0,
+                "time/epoch_cpu_s": time.process_time() - c0,
             }
             recorder.log(epoch, values)
             path = save_checkpoint(model, run_dir / "checkpoint", epoch + 1,

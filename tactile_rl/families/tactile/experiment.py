@@ -67,8 +67,7 @@ def run(job: Job, recorder: Recorder) -> None:
     env_fn = functools.partial(make_env, job.task, trained.condition,
                                env_version=trained.env_version,
                                max_episode_steps=trained.max_episode_steps)
-    model = train(env_fn, trained, job.seed, recorder, job.run_dir, resume_from=job.resume_from,
-                  pool_worker_batches=trained.pool_worker_batches, vec_env=trained.vec_env)
+    model = train(env_fn, trained, job.seed, recorder, job.run_dir, resume_from=job.resume_from)
     if settings.condition == PROBE:
         probe(model, job.task, trained, job.seed, recorder)
 

@@ -1,55 +1,83 @@
-"""HER replay as baselines samples it, on top of Stable-Baselines3's ``HerReplayBuffer``.
+"""HER replay as baselines stores and samples it: whole episodes, per worker or pooled.
 
-Paper §2.3 (Andrychowicz et al. 2017; baselines ``her/her_sampler.py``), ``future``
-strategy: a transition ``t`` of an episode of length ``T`` is drawn uniformly; with
-probability ``future_p`` (0.8 = baselines' ``replay_k = 4``) its desired goal is replaced
-by the achieved goal after a uniformly drawn step ``t' ∈ {t+1, …, T}`` of the same episode,
-and the reward is recomputed with the environment's ``compute_reward``.
+Paper §2.3 (Andrychowicz et al. 2017; baselines ``her/replay_buffer.py`` and
+``her/her_sampler.py``), ``future`` strategy: a stored episode and a step ``t`` of it are
+drawn uniformly; with probability ``future_p`` (0.8 = baselines' ``replay_k = 4``) the
+desired goal is replaced by the achieved goal after a uniformly drawn step
+``t' ∈ {t+1, …, T}`` of the same episode, and the reward of every sampled transition is
+recomputed with the environment's ``compute_reward(ag[t+1], g)``.
 
-What this subclass changes in SB3's buffer, and why:
+**Compact episode storage.** Baselines keeps, per episode, ``o`` and ``ag`` for the
+``T + 1`` states and ``g`` and ``u`` for the ``T`` steps; the next state of step ``t`` is
+state ``t + 1`` of the same arrays, so an observation is stored once, not twice as in
+SB3's transition buffers. We store the same arrays, as float32 (the touch envs declare
+float64; the networks are float32 anyway). Per transition that is
+``4 · (obs_dim · (T+1)/T + goal_dim · ((T+1)/T + 1) + action_dim)`` bytes
+(:func:`bytes_per_transition`): 380 B for E1 on the hand (observation 61, goals 7,
+actions 20), 754 B for E2 (observation 153).
 
-- **Bernoulli relabelling.** SB3 relabels exactly ``int(0.8 · batch)`` transitions of every
-  batch; baselines decides per transition with probability ``future_p``. We do the latter.
-  SB3's ``future`` goal (``next_achieved_goal`` of a step ``j ∈ [t, T)``) is already the
-  same distribution as baselines' ``ag[t']``, ``t' ∈ [t+1, T]``; we reuse it.
-- **float32 storage.** The touch envs declare float64 observations; the paper's buffer of
-  10⁶ transitions is stored as float32 (half the memory; the networks are float32 anyway).
-- **Normaliser batches.** :meth:`sample_recent` draws HER-relabelled transitions from the
-  episodes just added, which baselines feeds to the observation/goal normaliser after every
-  rollout (``ddpg.store_episode``).
+**Per worker or pooled** (``replay`` setting). Baselines' 19 MPI workers each held
+``buffer_size`` transitions of their own two envs' episodes and each sampled its
+``batch_size`` from its own buffer (``replay = "per_worker"``): 19 × 10⁶ transitions in
+all, about 100 paper epochs of data, 14.3 GB for E2 and 7.2 GB for E1 in this layout. With
+``replay = "pooled"`` one buffer of ``buffer_size`` transitions holds every env's episodes
+(about 5 paper epochs at 10⁶) and batches are drawn from all of them: the setting for
+small machines. Both layouts are one ring of *rows*, a row being one episode on every env
+(one cycle); the oldest row leaves first, as each worker's FIFO ring in baselines (all
+workers write at the same rate). Per worker, sample ``i`` of a batch comes from worker
+``i mod workers``, so a batch of ``workers × batch_size`` is exactly baselines' 19 batches.
+
+Storage is allocated with ``np.zeros``, whose pages the OS maps only when first written:
+resident memory grows with the episodes stored, up to the full size above. Checkpoints
+(pickle) hold only the rows written.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3 import HerReplayBuffer
+from stable_baselines3.common.buffers import BaseBuffer
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
-from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+from stable_baselines3.common.vec_env import VecEnv
+
+Replay = Literal["per_worker", "pooled"]
+REPLAYS: tuple[str, ...] = ("per_worker", "pooled")
 
 
-def float32_dict_space(space: spaces.Dict) -> spaces.Dict:
-    """The same Dict of Boxes with float32 dtype (bounds clipped to float32's range)."""
-    boxes: dict[str, spaces.Space[Any]] = {}
-    for key, sub in space.spaces.items():
-        assert isinstance(sub, spaces.Box), f"HER needs Box entries, {key} is {sub}"
-        finfo = np.finfo(np.float32)
-        low = np.clip(sub.low, finfo.min, finfo.max).astype(np.float32)
-        high = np.clip(sub.high, finfo.min, finfo.max).astype(np.float32)
-        boxes[key] = spaces.Box(low=low, high=high, shape=sub.shape, dtype=np.float32)
-    return spaces.Dict(boxes)
+def bytes_per_transition(obs_dim: int, goal_dim: int, action_dim: int, T: int) -> float:
+    """Bytes one stored transition costs in :class:`EpisodeReplayBuffer` (float32)."""
+    per_episode = (T + 1) * (obs_dim + goal_dim) + T * (goal_dim + action_dim)
+    return 4.0 * per_episode / T
 
 
-class PaperHerReplayBuffer(HerReplayBuffer):
-    """SB3's HER buffer with baselines' per-transition relabelling and float32 storage.
+def capacity_rows(buffer_size: int, replay: str, n_envs: int, workers: int, T: int) -> int:
+    """Rows (one episode on every env) a buffer of ``buffer_size`` transitions holds:
+    ``buffer_size`` per worker (``per_worker``) or in all (``pooled``)."""
+    if replay not in REPLAYS:
+        raise ValueError(f"unknown replay {replay!r}; valid: {', '.join(REPLAYS)}")
+    if workers < 1 or n_envs % workers:
+        raise ValueError(f"{n_envs} envs cannot be split evenly over {workers} workers")
+    envs_per_group = n_envs // workers if replay == "per_worker" else n_envs
+    rows = buffer_size // (T * envs_per_group)
+    if rows < 1:
+        raise ValueError(
+            f"buffer_size {buffer_size} holds less than one episode of {T} steps on each of "
+            f"{envs_per_group} envs; raise buffer_size to at least {T * envs_per_group}"
+        )
+    return int(rows)
 
-    ``future_p``: probability that a sampled transition gets a future achieved goal.
-    Other arguments as :class:`stable_baselines3.HerReplayBuffer` (``buffer_size`` counts
-    transitions over all ``n_envs`` together).
+
+class EpisodeReplayBuffer(BaseBuffer):
+    """Baselines' HER replay buffer behind SB3's ``add``/``sample`` interface.
+
+    ``buffer_size``: transitions, per worker or in all (``replay``); ``episode_length``: T,
+    every episode must last exactly T steps on every env (the hand envs truncate at T and
+    never terminate); ``workers``: how the ``n_envs`` envs group into baselines' workers
+    (``n_envs / workers`` consecutive envs each); ``env``: the VecEnv whose first env's
+    ``compute_reward`` rewards relabelled goals (not pickled; see :meth:`set_env`).
     """
 
     def __init__(
@@ -57,78 +85,180 @@ class PaperHerReplayBuffer(HerReplayBuffer):
         buffer_size: int,
         observation_space: spaces.Dict,
         action_space: spaces.Space[Any],
-        env: VecEnv,
         device: th.device | str = "auto",
         n_envs: int = 1,
         optimize_memory_usage: bool = False,
-        handle_timeout_termination: bool = True,
+        *,
+        episode_length: int,
+        workers: int = 1,
+        replay: str = "pooled",
         future_p: float = 0.8,
+        env: VecEnv | None = None,
     ) -> None:
         if not 0.0 <= future_p <= 1.0:
             raise ValueError(f"future_p must be a probability in [0, 1], got {future_p}")
-        super().__init__(
-            buffer_size,
-            float32_dict_space(observation_space),
-            action_space,
-            env,
-            device=device,
-            n_envs=n_envs,
-            optimize_memory_usage=optimize_memory_usage,
-            handle_timeout_termination=handle_timeout_termination,
-            goal_selection_strategy="future",
-        )
+        if optimize_memory_usage:
+            raise ValueError("EpisodeReplayBuffer is already compact; optimize_memory_usage is not supported")
+        super().__init__(buffer_size, observation_space, action_space, device=device, n_envs=n_envs)
+        T = int(episode_length)
+        self.T = T
+        self.workers = int(workers)
+        self.replay = replay
+        self.rows = capacity_rows(buffer_size, replay, n_envs, self.workers, T)
         self.future_p = float(future_p)
-        self.her_ratio = self.future_p
+        sub = observation_space.spaces
+        for key in ("observation", "achieved_goal", "desired_goal"):
+            if key not in sub or not isinstance(sub[key], spaces.Box):
+                raise ValueError(f"HER needs a goal Dict observation space with a Box {key!r}")
+        self.obs_dim = int(np.prod(sub["observation"].shape))
+        self.goal_dim = int(np.prod(sub["desired_goal"].shape))
+        self._allocate()
+        self.t = 0
+        """Step of the episode being written into row ``pos``."""
+        self.filled = 0
+        """Rows holding complete episodes (≤ ``rows``)."""
+        self.rows_written = 0
+        """Rows completed since the buffer was made (normaliser bookkeeping)."""
+        self.env = env
 
-    def _sample_at(
-        self, batch_indices: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None
-    ) -> tuple[DictReplayBufferSamples, np.ndarray]:
-        """Samples at the given (row, env) slots, each relabelled with probability ``future_p``.
+    def _allocate(self) -> None:
+        n, T, rows = self.n_envs, self.T, self.rows
+        self.obs = np.zeros((rows, n, T + 1, self.obs_dim), dtype=np.float32)
+        self.ag = np.zeros((rows, n, T + 1, self.goal_dim), dtype=np.float32)
+        self.g = np.zeros((rows, n, T, self.goal_dim), dtype=np.float32)
+        self.actions = np.zeros((rows, n, T, self.action_dim), dtype=np.float32)
 
-        Returns the samples in the order of the indices, and the boolean relabel mask.
-        """
-        relabel = np.random.random_sample(len(batch_indices)) < self.future_p
-        parts = []
-        if (~relabel).any():
-            parts.append(self._get_real_samples(batch_indices[~relabel], env_indices[~relabel], env))
-        if relabel.any():
-            parts.append(self._get_virtual_samples(batch_indices[relabel], env_indices[relabel], env))
-        # Put every sample back at its draw position, so that a batch does not depend on
-        # how many of its transitions were relabelled (as in baselines).
-        order = np.concatenate([np.flatnonzero(~relabel), np.flatnonzero(relabel)])
-        inverse = th.as_tensor(np.argsort(order, kind="stable"), device=self.device)
+    # -- what it costs ---------------------------------------------------------------------
 
-        def join(pick: Callable[[DictReplayBufferSamples], th.Tensor]) -> th.Tensor:
-            return th.cat([pick(part) for part in parts])[inverse]
+    @property
+    def capacity(self) -> int:
+        """Transitions it can hold (all envs)."""
+        return self.rows * self.n_envs * self.T
 
-        keys = list(parts[0].observations)
+    @property
+    def nbytes(self) -> int:
+        """Bytes of storage when full."""
+        return int(self.obs.nbytes + self.ag.nbytes + self.g.nbytes + self.actions.nbytes)
+
+    def size(self) -> int:
+        """Transitions of complete episodes stored."""
+        return self.filled * self.n_envs * self.T
+
+    def set_env(self, env: VecEnv) -> None:
+        self.env = env
+
+    # -- writing ---------------------------------------------------------------------------
+
+    def add(  # type: ignore[override]
+        self,
+        obs: dict[str, np.ndarray],
+        next_obs: dict[str, np.ndarray],
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """One step on every env (SB3's call). Rewards are recomputed when sampled."""
+        p, t = self.pos, self.t
+        n = self.n_envs
+        self.obs[p, :, t] = np.asarray(obs["observation"]).reshape(n, -1)
+        self.ag[p, :, t] = np.asarray(obs["achieved_goal"]).reshape(n, -1)
+        self.g[p, :, t] = np.asarray(obs["desired_goal"]).reshape(n, -1)
+        self.actions[p, :, t] = np.asarray(action).reshape(n, -1)
+        done = np.asarray(done, dtype=bool)
+        last = t == self.T - 1
+        if done.any() != last or (last and not done.all()):
+            raise RuntimeError(
+                f"an episode ended at step {t + 1} on some env, not after T = {self.T} steps on "
+                "every env: the environment's time limit must equal settings.max_episode_steps"
+            )
+        if not last:
+            self.t += 1
+            return
+        self.obs[p, :, self.T] = np.asarray(next_obs["observation"]).reshape(n, -1)
+        self.ag[p, :, self.T] = np.asarray(next_obs["achieved_goal"]).reshape(n, -1)
+        self.t = 0
+        self.pos = (p + 1) % self.rows
+        self.full = self.full or self.pos == 0
+        self.filled = min(self.filled + 1, self.rows)
+        self.rows_written += 1
+
+    # -- sampling --------------------------------------------------------------------------
+
+    def _envs_for(self, n: int) -> np.ndarray:
+        """The env of each of ``n`` samples: uniform, or per worker ``i mod workers``."""
+        if self.replay == "per_worker":
+            per = self.n_envs // self.workers
+            group = np.arange(n) % self.workers
+            return group * per + np.random.randint(0, per, size=n)
+        return np.random.randint(0, self.n_envs, size=n)
+
+    def _transitions(self, rows: np.ndarray, envs: np.ndarray) -> tuple[DictReplayBufferSamples, np.ndarray]:
+        """HER transitions of (row, env) episodes at uniform steps; returns the relabel mask too."""
+        n = len(rows)
+        t = np.random.randint(0, self.T, size=n)
+        relabel = np.random.random_sample(n) < self.future_p
+        future_t = t + 1 + (np.random.random_sample(n) * (self.T - t)).astype(np.int64)
+        goal = self.g[rows, envs, t]
+        goal[relabel] = self.ag[rows[relabel], envs[relabel], future_t[relabel]]
+        ag, ag_next = self.ag[rows, envs, t], self.ag[rows, envs, t + 1]
+        if self.env is None:
+            raise RuntimeError("the replay buffer has no env to compute rewards with; call set_env(env)")
+        reward = np.asarray(self.env.env_method("compute_reward", ag_next, goal, {}, indices=[0])[0],
+                            dtype=np.float32).reshape(n, 1)
+
+        def tensor(a: np.ndarray) -> th.Tensor:
+            return th.as_tensor(a, device=self.device)
+
+        goal_t = tensor(goal)
         samples = DictReplayBufferSamples(
-            observations={k: join(lambda p, k=k: p.observations[k]) for k in keys},  # type: ignore[misc]
-            actions=join(lambda p: p.actions),
-            next_observations={k: join(lambda p, k=k: p.next_observations[k]) for k in keys},  # type: ignore[misc]
-            dones=join(lambda p: p.dones),
-            rewards=join(lambda p: p.rewards),
+            observations={"observation": tensor(self.obs[rows, envs, t]), "achieved_goal": tensor(ag),
+                          "desired_goal": goal_t},
+            actions=tensor(self.actions[rows, envs, t]),
+            next_observations={"observation": tensor(self.obs[rows, envs, t + 1]),
+                               "achieved_goal": tensor(ag_next), "desired_goal": goal_t},
+            # Baselines' target has no done mask: the hand envs only ever end by time limit.
+            dones=th.zeros((n, 1), device=self.device),
+            rewards=tensor(reward),
         )
         return samples, relabel
 
-    def sample(self, batch_size: int, env: VecNormalize | None = None) -> DictReplayBufferSamples:  # type: ignore[override]
-        """``batch_size`` transitions drawn uniformly from complete episodes, HER-relabelled."""
-        valid = np.flatnonzero(self.ep_length > 0)
-        if valid.size == 0:
+    def sample(self, batch_size: int, env: Any = None) -> DictReplayBufferSamples:  # type: ignore[override]
+        """``batch_size`` HER transitions from the stored episodes (see the module docstring)."""
+        return self.sample_with_mask(batch_size)[0]
+
+    def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> DictReplayBufferSamples:
+        """SB3's abstract hook; this buffer samples through :meth:`sample` only."""
+        raise NotImplementedError("EpisodeReplayBuffer samples episodes: use sample()")
+
+    def sample_with_mask(self, batch_size: int) -> tuple[DictReplayBufferSamples, np.ndarray]:
+        """:meth:`sample` and which samples were relabelled (tests)."""
+        if self.filled == 0:
             raise RuntimeError("the replay buffer holds no complete episode yet: collect one before sampling")
-        drawn = np.random.choice(valid, size=batch_size, replace=True)
-        batch_indices, env_indices = np.unravel_index(drawn, self.ep_length.shape)
-        return self._sample_at(batch_indices, env_indices, env)[0]
+        rows = np.random.randint(0, self.filled, size=batch_size)
+        return self._transitions(rows, self._envs_for(batch_size))
 
-    def sample_recent(self, rows: np.ndarray, n: int) -> DictReplayBufferSamples:
-        """``n`` HER-relabelled transitions drawn uniformly from buffer ``rows`` (every env).
+    def sample_recent(self, n_rows: int, n: int) -> DictReplayBufferSamples:
+        """``n`` HER transitions from the ``n_rows`` rows written last (every env; per worker
+        ``n / workers`` each), as baselines feeds its normaliser after every rollout."""
+        if not 1 <= n_rows <= self.filled:
+            raise RuntimeError(f"sample_recent needs 1 … {self.filled} complete rows, got {n_rows}")
+        recent = (self.pos - 1 - np.arange(n_rows)) % self.rows
+        rows = recent[np.random.randint(0, n_rows, size=n)]
+        return self._transitions(rows, self._envs_for(n))[0]
 
-        ``rows``: the buffer rows written since the last call (complete episodes only), as
-        baselines samples its normaliser batch from the episode batch just stored.
-        """
-        rows = np.asarray(rows, dtype=np.int64)
-        if rows.size == 0 or np.any(self.ep_length[rows] == 0):
-            raise RuntimeError("sample_recent needs rows of complete episodes")
-        batch_indices = rows[np.random.randint(0, rows.size, size=n)]
-        env_indices = np.random.randint(0, self.n_envs, size=n)
-        return self._sample_at(batch_indices, env_indices, None)[0]
+    # -- pickling (checkpoints) ------------------------------------------------------------
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["env"] = None
+        for key in ("obs", "ag", "g", "actions"):
+            state[key] = state[key][: self.filled]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        stored = {key: state.pop(key) for key in ("obs", "ag", "g", "actions")}
+        self.__dict__.update(state)
+        self._allocate()
+        for key, value in stored.items():
+            getattr(self, key)[: len(value)] = value

@@ -15,12 +15,14 @@ and the probe E11 (a test keeps them equal)."""
 EnvVersion = Literal["v1"]
 """The versions of :data:`~tactile_rl.families.tactile.envs.ENV_VERSIONS`."""
 VecEnvKind = Literal["dummy", "subproc"]
+ReplayKind = Literal["per_worker", "pooled"]
+"""The replay layouts of :data:`~tactile_rl.families.tactile.her.REPLAYS`."""
 
 
 @dataclass(frozen=True)
 class TactileSettings:
     condition: ConditionId = "E1"
-    """Observation condition E1–E10 (E11 probes a trained E2 agent)."""
+    """Observation condition E1–E10; ``E11`` probes trained agents of the experiment it needs."""
     env_version: EnvVersion = "v1"
     """Gymnasium-Robotics id suffix of the touch environments (``-v1``: mujoco bindings)."""
     epochs: int = 1000
@@ -34,13 +36,20 @@ class TactileSettings:
     batches_per_cycle: int = 40
     """Gradient batches per cycle."""
     test_rollouts: int = 10
-    """Deterministic test episodes per worker after every epoch."""
+    """Rounds of deterministic test episodes after every epoch, each one episode on every one
+    of the ``workers × rollouts_per_worker`` test envs (baselines' evaluator: 10 rounds × 2
+    envs per worker = 380 episodes at 19 workers; the paper's text says 10 per worker)."""
     max_episode_steps: int = 100
     """Episode length T (timesteps at 25 Hz)."""
     batch_size: int = 256
     """Transitions per gradient batch."""
     buffer_size: int = 1_000_000
-    """Replay buffer capacity (transitions, float32)."""
+    """Replay buffer capacity in transitions: per worker (``replay = "per_worker"``, as
+    baselines) or in all (``pooled``). Stored as whole episodes in float32."""
+    replay: ReplayKind = "per_worker"
+    """Replay layout: ``per_worker`` keeps ``workers × buffer_size`` transitions and draws
+    each worker's ``batch_size`` from its own episodes (baselines; 14.3 GB for E2 at the
+    paper's 19 × 10⁶); ``pooled`` keeps ``buffer_size`` in all (small machines)."""
     hidden: int = 256
     """Units per hidden layer of actor and critic."""
     layers: int = 3
@@ -65,8 +74,10 @@ class TactileSettings:
     """Scale of additive Gaussian action noise."""
     her_future_p: float = 0.8
     """Probability that a sampled transition's goal is relabelled with a future achieved goal."""
-    probe_episodes: int = 100
-    """E11: episodes over which sensor activations are counted per task."""
+    probe_episodes: int = 20
+    """E11: probe episodes per trained agent (one run = one seed's agent); the paper ran 100
+    episodes per task spread over its five trained agents, 20 each. The activation counts
+    and the Q-difference probe come from the same episodes."""
     pool_worker_batches: bool = True
     """One gradient step on the workers' pooled batches (workers × batch_size), as the average
     of the MPI workers' gradients in baselines; False: one batch of ``batch_size``."""

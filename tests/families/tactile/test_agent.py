@@ -65,7 +65,7 @@ def test_networks_are_the_papers():
     assert [g["lr"] for g in model.actor.optimizer.param_groups] == [1e-3]
     assert [g["lr"] for g in model.critic.optimizer.param_groups] == [1e-3]
     assert model.tau == pytest.approx(0.05) and model.clip_return == pytest.approx(100.0)
-    assert model.replay_buffer.observations["observation"].dtype == np.float32
+    assert model.replay_buffer.obs.dtype == np.float32 and model.replay_buffer.replay == "per_worker"
     assert model.replay_buffer.future_p == 0.8
 
 
@@ -163,8 +163,8 @@ def test_resume_after_an_epoch_is_bit_identical(tmp_path: Path):
     for a, b in zip(full.actor.optimizer.state_dict()["state"].values(),
                     resumed.actor.optimizer.state_dict()["state"].values(), strict=True):
         assert th.equal(a["exp_avg"], b["exp_avg"])
-    assert np.array_equal(full.replay_buffer.observations["observation"],
-                          resumed.replay_buffer.observations["observation"])
+    assert np.array_equal(full.replay_buffer.obs,
+                          resumed.replay_buffer.obs)
     assert whole.frame().query("key == 'train/timesteps'")["value"].tolist() == [40.0, 80.0, 120.0]
     # The last checkpoint's weights alone, into an agent with a small buffer (E11's use).
     probe = tiny_agent(dataclasses.replace(TINY, buffer_size=100))
@@ -216,6 +216,6 @@ def test_subprocess_envs_give_the_same_run(tmp_path: Path):
     runs = {}
     for kind in ("dummy", "subproc"):
         rec = MemoryRecorder()
-        train(env_fn, settings, 5, rec, tmp_path / kind, vec_env=kind)
+        train(env_fn, dataclasses.replace(settings, vec_env=kind), 5, rec, tmp_path / kind)
         runs[kind] = _metrics(rec)
     assert runs["dummy"].equals(runs["subproc"])

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from tactile_rl.families.tactile.her import PaperHerReplayBuffer
+from tactile_rl.families.tactile.her import EpisodeReplayBuffer, bytes_per_transition, capacity_rows
 
 T, N_ENVS, EPISODES = 5, 2, 4
 FAR = 99.0  # the stored desired goal, far from every achieved goal
@@ -20,12 +20,14 @@ def fetch_reach() -> gym.Env:
     return gym.make("FetchReach-v4")
 
 
-def filled_buffer(future_p: float = 0.8, episodes: int = EPISODES) -> PaperHerReplayBuffer:
+def filled_buffer(future_p: float = 0.8, episodes: int = EPISODES, *, buffer_size: int = 200,
+                  replay: str = "pooled", workers: int = 1) -> EpisodeReplayBuffer:
     """Episodes whose achieved goal at step t of episode k on env e is ``[t, k, e]``."""
     env = DummyVecEnv([fetch_reach] * N_ENVS)
     assert isinstance(env.observation_space, gym.spaces.Dict)
-    buffer = PaperHerReplayBuffer(200, env.observation_space, env.action_space, env,
-                                  device="cpu", n_envs=N_ENVS, future_p=future_p)
+    buffer = EpisodeReplayBuffer(buffer_size, env.observation_space, env.action_space,
+                                 device="cpu", n_envs=N_ENVS, episode_length=T, workers=workers,
+                                 replay=replay, future_p=future_p, env=env)
     e = np.arange(N_ENVS, dtype=np.float64)
 
     def obs_at(step: int, k: int) -> dict[str, np.ndarray]:
@@ -45,17 +47,56 @@ def filled_buffer(future_p: float = 0.8, episodes: int = EPISODES) -> PaperHerRe
     return buffer
 
 
-def draw(buffer: PaperHerReplayBuffer, n: int = 4000):
-    batch = buffer.sample(n)
+def draw(buffer: EpisodeReplayBuffer, n: int = 4000):
+    batch, relabelled = buffer.sample_with_mask(n)
     obs = batch.observations["observation"].numpy()
     goal = batch.observations["desired_goal"].numpy()
-    return batch, obs, goal, goal[:, 0] != FAR
+    assert np.array_equal(relabelled, goal[:, 0] != FAR)
+    return batch, obs, goal, relabelled
 
 
-def test_storage_is_float32():
+def test_storage_is_compact_float32_episodes():
     buffer = filled_buffer()
-    assert all(v.dtype == np.float32 for v in buffer.observations.values())
-    assert buffer.observations["observation"].shape == (100, N_ENVS, 10)
+    assert all(a.dtype == np.float32 for a in (buffer.obs, buffer.ag, buffer.g, buffer.actions))
+    # 200 transitions pooled over 2 envs of T = 5: 20 rows; each stores T + 1 states once.
+    assert buffer.obs.shape == (20, N_ENVS, T + 1, 10) and buffer.actions.shape == (20, N_ENVS, T, 4)
+    assert buffer.size() == EPISODES * N_ENVS * T
+    assert buffer.nbytes == pytest.approx(buffer.capacity * bytes_per_transition(10, 3, 4, T))
+
+
+def test_per_worker_capacity_is_buffer_size_per_worker():
+    # The paper: 19 workers × 2 envs, 10⁶ transitions each, T = 100 → 5,000 rows (cycles).
+    assert capacity_rows(1_000_000, "per_worker", 38, 19, 100) == 5_000
+    assert capacity_rows(1_000_000, "pooled", 38, 19, 100) == 263
+    # E2 on the hand: observation 153, goals 7, actions 20 → 754.4 B per transition.
+    assert bytes_per_transition(153, 7, 20, 100) == pytest.approx(754.4)
+    with pytest.raises(ValueError, match="at least 200"):
+        capacity_rows(199, "per_worker", 38, 19, 100)
+    with pytest.raises(ValueError, match="unknown replay"):
+        capacity_rows(10**6, "mpi", 38, 19, 100)
+
+
+def test_per_worker_batches_take_each_workers_share():
+    np.random.seed(4)
+    buffer = filled_buffer(workers=2, replay="per_worker", buffer_size=100)
+    obs = buffer.sample(400).observations["observation"].numpy()
+    # Env e is worker e here; sample i comes from worker i mod 2.
+    np.testing.assert_array_equal(obs[:, 2], np.arange(400) % 2)
+
+
+def test_old_rows_leave_first_and_pickles_keep_only_what_was_written():
+    import pickle
+
+    buffer = filled_buffer(episodes=6, buffer_size=40)  # 4 rows: episodes 2–5 remain
+    assert buffer.filled == 4 and buffer.full
+    np.random.seed(5)
+    seen = set(buffer.sample(2000).observations["observation"].numpy()[:, 1])
+    assert seen == {2.0, 3.0, 4.0, 5.0}
+    partial = filled_buffer(episodes=2)  # 2 of 20 rows written
+    clone = pickle.loads(pickle.dumps(partial))
+    assert len(pickle.dumps(partial)) < partial.nbytes / 4
+    np.testing.assert_array_equal(clone.obs, partial.obs)
+    assert clone.env is None and clone.filled == 2
 
 
 def test_relabel_probability_and_future_goals():
@@ -100,8 +141,7 @@ def test_relabel_extremes(future_p: float, share: float):
 def test_sample_recent_draws_only_those_rows():
     np.random.seed(3)
     buffer = filled_buffer()
-    rows = np.arange(3 * T, 4 * T)  # the last episode of every env
-    batch = buffer.sample_recent(rows, 300)
+    batch = buffer.sample_recent(1, 300)  # the last episode of every env
     assert (batch.observations["observation"].numpy()[:, 1] == 3).all()
     assert set(batch.observations["observation"].numpy()[:, 2]) == {0.0, 1.0}
 
@@ -111,3 +151,8 @@ def test_bad_input():
         filled_buffer(future_p=1.5)
     with pytest.raises(RuntimeError, match="complete episode"):
         filled_buffer(episodes=0).sample(4)
+    buffer = filled_buffer(episodes=0)
+    obs = {"observation": np.zeros((N_ENVS, 10)), "achieved_goal": np.zeros((N_ENVS, 3)),
+           "desired_goal": np.zeros((N_ENVS, 3))}
+    with pytest.raises(RuntimeError, match="time limit"):
+        buffer.add(obs, obs, np.zeros((N_ENVS, 4)), np.zeros(N_ENVS), np.array([True, False]), [{}, {}])

@@ -38,9 +38,9 @@ THRESHOLD = 0.9
 
 
 def fetch_reach() -> gym.Env:
-    import gymnasium_robotics
+    from tactile_rl.families.tactile.envs import import_robotics
 
-    gym.register_envs(gymnasium_robotics)
+    gym.register_envs(import_robotics())
     return gym.make("FetchReach-v4", max_episode_steps=FETCH_REACH.max_episode_steps)
 
 

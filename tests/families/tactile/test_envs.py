@@ -175,3 +175,19 @@ def test_a_failing_build_names_the_pinned_pair(monkeypatch: pytest.MonkeyPatch) 
     with pytest.raises(RuntimeError, match=r"HandManipulateEgg_ContinuousTouchSensors-v1.*"
                                            r"AssertionError.*mujoco==3\.3\.7"):
         envs.make_upstream("Egg")
+
+
+def test_the_adroit_notice_is_silenced_and_only_it():
+    import subprocess
+    import sys
+
+    from tactile_rl.families.tactile.envs import ADROIT_NOTICE, drop_adroit_notice
+
+    code = ("from tactile_rl.families.tactile.envs import make_env; "
+            "make_env('BlockRotateXYZ', 'E1').close(); print('built')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "built" in out.stdout and ADROIT_NOTICE not in out.stderr
+    notices = {"gymnasium_robotics": {"1.4.2": ADROIT_NOTICE + " … were updated", "9.9": "other"},
+               "gymnasium": {"1.2.0": ADROIT_NOTICE}}
+    drop_adroit_notice(notices)
+    assert notices == {"gymnasium_robotics": {"9.9": "other"}, "gymnasium": {"1.2.0": ADROIT_NOTICE}}

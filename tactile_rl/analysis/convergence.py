@@ -7,8 +7,15 @@ Definitions (tactile-ddpg-her §2.5, discussion in §4):
   columns 2–8 / 2–5). The paper used the first 1,000 / 300 / 1,000 / 2,000 epochs of
   Egg / BlockRotateXYZ / PenRotate / Block: slice the curve before calling.
 * **Convergence epoch** — the first epoch at which the median curve, median-smoothed over
-  five epochs "to avoid early single-epoch spikes", reaches the convergence level of the
-  reference experiment E1 "No sensors" (Table 5/7 columns 2–8 / 2–5); nan if never.
+  five epochs "to avoid early single-epoch spikes", first *intersects* the convergence
+  level of the reference experiment E1 "No sensors" (Table 5/7 columns 2–8 / 2–5): the
+  first smoothed value ``>=`` the level (curves rise from 0); nan if never. The earlier
+  rule of this project, reaching E1's fullest *bin* (half a bin below the level), is kept
+  as ``reach="bin"``.
+* **No learning** — a curve that never leaves 0 (every ``tiny`` run) has no level to
+  compare: :func:`convergence_table` gives it nan level, epoch and ratios and
+  ``learned = False``; when the reference never learned, every epoch and ratio is nan
+  (not 0 / 0 levels and a ratio of 1).
 * **Performance ratio** = level / E1's level (Table 4 columns 9–15, Table 6 columns 6–9).
   Checked against the paper: Block E2 0.43 / 0.30 = 1.43 (printed 1.42 from unrounded
   levels), Egg E7 0.05 / 0.82 = 0.06.
@@ -32,10 +39,12 @@ from numpy.typing import ArrayLike
 from tactile_rl.analysis.curves import median_smooth
 
 __all__ = [
+    "REACH_RULES",
     "convergence_bin",
     "convergence_epoch",
     "convergence_level",
     "convergence_table",
+    "learned",
     "mean_over_tasks",
     "performance_ratio",
     "sample_efficiency_ratio",
@@ -44,6 +53,17 @@ __all__ = [
 # Relative slack when comparing a curve with a level: a level is a bin centre computed
 # from bin edges, so a curve sitting exactly on it may differ in the last bits.
 _REACH_RTOL = 1e-9
+
+REACH_RULES: tuple[str, ...] = ("intersect", "bin")
+"""How a curve reaches the reference level: the paper's first intersection (default), or
+entering the reference's fullest histogram bin."""
+
+
+def learned(values: ArrayLike) -> bool:
+    """Whether a curve ever leaves 0: some finite value above 0."""
+    arr = np.asarray(values, dtype=float).ravel()
+    arr = arr[np.isfinite(arr)]
+    return bool(arr.size and arr.max() > 0.0)
 
 
 def convergence_bin(
@@ -179,7 +199,7 @@ def convergence_table(
     window: int = 5,
     smooth: bool = True,
     ties: Literal["highest", "lowest"] = "highest",
-    reach: Literal["bin", "level"] = "bin",
+    reach: Literal["intersect", "bin"] = "intersect",
 ) -> pd.DataFrame:
     """One task's row of Tables 4/5 (or 6/7), turned into one row per experiment.
 
@@ -190,21 +210,22 @@ def convergence_table(
     :func:`convergence_epoch`).
 
     Returns columns ``experiment, level, epoch, performance_ratio,
-    sample_efficiency_ratio`` in the order of ``curves``:
+    sample_efficiency_ratio, learned`` in the order of ``curves``:
 
     * ``level`` — :func:`convergence_level` of the raw curve (``bins``, ``ties``);
     * ``epoch`` — :func:`convergence_epoch` of the curve against the *reference's* level
       (the reference against its own level, as E1's 355 for Egg in Table 5). With
-      ``reach="bin"`` (default) a curve reaches the level once its smoothed value enters
-      the reference's fullest bin (``>=`` the bin's lower edge, half a bin below the
-      level); ``reach="level"`` demands ``>=`` the bin centre itself. Why "bin": success
-      rates are often coarse (means of 10 test episodes are multiples of 0.1), and a
-      plateau at 0.8 on a curve spanning 0 … 0.9 has the fullest bin ``[0.792, 0.81)``,
-      and its median-smoothed curve never touches the centre 0.801, although the
-      plateau *is* the level;
-      the paper does not say which of the two it used;
+      ``reach="intersect"`` (default, the paper's §2.5) the smoothed curve must reach the
+      level itself (``>=`` the bin centre); ``reach="bin"`` counts it once it enters the
+      reference's fullest bin (``>=`` the bin's lower edge, half a bin below the level),
+      which puts every epoch earlier: on coarse success rates (means of 10 test episodes)
+      a plateau at 0.8 on a curve spanning 0 … 0.9 has the fullest bin ``[0.792, 0.81)``
+      and its smoothed curve never touches the centre 0.801, so ``intersect`` gives nan
+      where ``bin`` gives the plateau's first epoch;
     * ``performance_ratio`` = level / reference level, ``sample_efficiency_ratio`` =
-      reference epoch / epoch (1.0 on the reference row unless its epoch is nan).
+      reference epoch / epoch (1.0 on the reference row unless its epoch is nan);
+    * ``learned`` — :func:`learned`; a curve that never leaves 0 has nan level, epoch and
+      ratios, and a reference that never learned makes every epoch and ratio nan.
     """
     if reference not in curves:
         raise ValueError(
@@ -217,9 +238,11 @@ def convergence_table(
             return steps.get(name)
         return steps
 
-    if reach not in ("bin", "level"):
-        raise ValueError(f"reach must be 'bin' or 'level', got {reach!r}")
-    levels = {name: convergence_level(curve, bins, ties) for name, curve in curves.items()}
+    if reach not in REACH_RULES:
+        raise ValueError(f"reach must be one of {', '.join(map(repr, REACH_RULES))}, got {reach!r}")
+    moved = {name: learned(curve) for name, curve in curves.items()}
+    levels = {name: convergence_level(curve, bins, ties) if moved[name] else float("nan")
+              for name, curve in curves.items()}
     reference_level = levels[reference]
     reference_low, _ = convergence_bin(curves[reference], bins, ties)
     tolerance = reference_level - reference_low if reach == "bin" else 0.0
@@ -227,6 +250,7 @@ def convergence_table(
         tolerance = 0.0  # reference curve empty: its level is nan and every epoch nan
     epochs = {
         name: convergence_epoch(curve, reference_level, steps_of(name), window, smooth, tolerance)
+        if moved[name] else float("nan")
         for name, curve in curves.items()
     }
     reference_epoch = epochs[reference]
@@ -237,10 +261,12 @@ def convergence_table(
             "epoch": epochs[name],
             "performance_ratio": performance_ratio(levels[name], reference_level),
             "sample_efficiency_ratio": sample_efficiency_ratio(epochs[name], reference_epoch),
+            "learned": moved[name],
         }
         for name in curves
     ]
-    columns = ["experiment", "level", "epoch", "performance_ratio", "sample_efficiency_ratio"]
+    columns = ["experiment", "level", "epoch", "performance_ratio", "sample_efficiency_ratio",
+               "learned"]
     return pd.DataFrame(rows, columns=columns)
 
 

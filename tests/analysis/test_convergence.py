@@ -194,12 +194,37 @@ def test_convergence_table_rows_and_ratios() -> None:
         "epoch",
         "performance_ratio",
         "sample_efficiency_ratio",
+        "learned",
     ]
     assert table["experiment"].tolist() == ["E1", "E2", "E7"]
-    np.testing.assert_allclose(table["level"], [0.495, 0.792, 0.0])
+    # E7 never leaves 0: no learning, so nan rather than a level of 0 and a ratio.
+    np.testing.assert_allclose(table["level"], [0.495, 0.792, nan])
     np.testing.assert_array_equal(table["epoch"], [6.0, 2.0, nan])
-    np.testing.assert_allclose(table["performance_ratio"], [1.0, 0.792 / 0.495, 0.0])
+    np.testing.assert_allclose(table["performance_ratio"], [1.0, 0.792 / 0.495, nan])
     np.testing.assert_array_equal(table["sample_efficiency_ratio"], [1.0, 3.0, nan])
+    assert table["learned"].tolist() == [True, True, False]
+
+
+def test_a_reference_that_never_learned_gives_no_epochs_or_ratios() -> None:
+    # Every tiny run: all curves flat at 0. Before, levels 0, epochs 1 and ratios 1.
+    flat = {"E1": [0.0] * 10, "E2": [0.0] * 10, "E4": [0.0] * 9 + [0.1]}
+    table = convergence_table(flat, "E1")
+    assert table["learned"].tolist() == [False, False, True]
+    assert table[["epoch", "performance_ratio", "sample_efficiency_ratio"]].isna().all().all()
+    assert math.isnan(table["level"][0]) and table["level"][2] == pytest.approx(0.001)
+
+
+def test_intersect_is_the_default_and_bin_comes_earlier() -> None:
+    # 0 … 0.9 in bins of 0.018: E1's plateau fills the last bin [0.882, 0.9], level 0.891.
+    e1 = [0.0, 0.3, 0.6, 0.89] + [0.9] * 10
+    e2 = [0.0, 0.5, 0.885, 0.895, 0.9]
+    paper = convergence_table({"E1": e1, "E2": e2}, "E1", smooth=False)
+    old = convergence_table({"E1": e1, "E2": e2}, "E1", smooth=False, reach="bin")
+    assert paper["level"][0] == pytest.approx(0.891)
+    # 0.89 and 0.885 are inside the bin but below the level: the bin rule counts them.
+    assert paper["epoch"].tolist() == [4.0, 3.0] and old["epoch"].tolist() == [3.0, 2.0]
+    with pytest.raises(ValueError, match="reach must be one of 'intersect', 'bin'"):
+        convergence_table({"E1": e1}, "E1", reach="level")  # type: ignore[arg-type]
 
 
 def test_convergence_table_takes_steps_per_experiment_or_from_series() -> None:
@@ -215,10 +240,11 @@ def test_convergence_table_reaches_the_reference_bin_on_coarse_success_rates() -
     # Means of 10 test episodes: multiples of 0.1. 0 … 0.9 in bins of 0.018: the plateau
     # at 0.8 fills [0.792, 0.81), centre 0.801, which the smoothed plateau (0.8) never touches.
     curve = [i / 10 for i in range(8)] + [0.8, 0.8, 0.9, 0.8, 0.7] * 6
-    by_bin = convergence_table({"E1": curve}, "E1")
+    by_bin = convergence_table({"E1": curve}, "E1", reach="bin")
     assert by_bin["level"].item() == pytest.approx(0.801)
     assert by_bin["epoch"].item() == 8.0
-    assert math.isnan(convergence_table({"E1": curve}, "E1", reach="level")["epoch"].item())
+    # The paper's intersection never happens here: the known weak spot of its rule.
+    assert math.isnan(convergence_table({"E1": curve}, "E1")["epoch"].item())
 
 
 def test_convergence_table_explains_a_missing_reference() -> None:

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from tactile_rl.analysis.convergence import convergence_level, convergence_table, mean_over_tasks
+from tactile_rl.analysis.convergence import convergence_level, convergence_table, learned, mean_over_tasks
 from tactile_rl.analysis.curves import median_iqr, median_smooth
 from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.families.tactile import paper
@@ -83,7 +83,8 @@ def convergence_rows(data: ReportData, experiments: Sequence[str]) -> pd.DataFra
     """Per task (paper order) and experiment: level, epoch and both ratios against E1.
 
     Columns ``task, experiment, seeds, epochs, level, epoch, performance_ratio,
-    sample_efficiency_ratio``. Where a task has no E1 runs the ratios and epochs are nan.
+    sample_efficiency_ratio, learned``. Where a task has no E1 runs the ratios and epochs
+    are nan; a curve that never leaves 0 has ``learned`` False and nan values.
     """
     curves = learning_curves(data)
     seeds = _seed_counts(data)
@@ -97,18 +98,21 @@ def convergence_rows(data: ReportData, experiments: Sequence[str]) -> pd.DataFra
         if REFERENCE in series:
             table = convergence_table(series, REFERENCE, window=SMOOTHING_WINDOW).set_index("experiment")
         else:
-            table = pd.DataFrame({"level": {e: convergence_level(s) for e, s in series.items()}})
+            table = pd.DataFrame({"level": {e: convergence_level(s) if learned(s) else np.nan
+                                            for e, s in series.items()}})
             for col in ("epoch", "performance_ratio", "sample_efficiency_ratio"):
                 table[col] = np.nan
+            table["learned"] = [learned(s) for s in series.values()]
         for exp in present:
             rows.append({
                 "task": task, "experiment": exp, "seeds": seeds.get((task, exp), 0),
                 "epochs": len(series[exp]),
                 **{col: float(table.loc[exp, col]) for col in
                    ("level", "epoch", "performance_ratio", "sample_efficiency_ratio")},
+                "learned": bool(table.loc[exp, "learned"]),
             })
     columns = ["task", "experiment", "seeds", "epochs", "level", "epoch", "performance_ratio",
-               "sample_efficiency_ratio"]
+               "sample_efficiency_ratio", "learned"]
     return pd.DataFrame(rows, columns=columns)
 
 
@@ -158,11 +162,16 @@ def _convergence_table(
                     f"paper_{m.ratio}": m.paper_mean_ratios[exp]})
     columns = ["task", "experiment", "legend", "seeds", "epochs", m.value, f"paper_{m.value}",
                m.ratio, f"paper_{m.ratio}"]
+    flat = [f"{r.experiment}/{r.task}" for r in rows.itertuples(index=False) if not r.learned]
+    note = m.note
+    if flat:
+        note += (f" No learning (test success never left 0; nan, not a level or a ratio): "
+                 f"{', '.join(flat)}.")
     return ReportTable(
         title=f"{title} — {m.heading}",
         frame=pd.DataFrame(out, columns=columns),
         provenance=data.provenance(experiments),
-        note=m.note,
+        note=note,
     )
 
 
@@ -181,8 +190,8 @@ EPOCHS = _ConvergenceMeasure(
     paper_mean_ratios=paper.MEAN_SAMPLE_EFFICIENCY_RATIOS,
     heading="convergence epoch and sample-efficiency ratio (E1's epoch / epoch)",
     note="ours: first epoch (counted from 1) at which the median curve, median-smoothed "
-    "over 5 epochs, enters the fullest histogram bin of E1's curve (§2.5); nan: never "
-    "reached, or no E1 runs for the task. Mean over the tasks present, nan if any is nan.",
+    "over 5 epochs, intersects E1's convergence level (§2.5); nan: never reached, or no E1 "
+    "runs for the task. Mean over the tasks present, nan if any is nan.",
 )
 
 

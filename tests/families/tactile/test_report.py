@@ -79,7 +79,7 @@ def test_tables_of_tiny_runs_carry_ours_the_papers_and_provenance(data: ReportDa
         curves[exp] = pd.Series(median["median"].to_numpy(), index=median["step"].to_numpy() + 1)
     expected = convergence_table(curves, "E1").set_index("experiment")
     for exp in ("E1", "E2"):
-        assert levels.loc[("Egg", exp), "level"] == pytest.approx(expected.loc[exp, "level"])
+        assert levels.loc[("Egg", exp), "level"] == pytest.approx(expected.loc[exp, "level"], nan_ok=True)
         ratio = levels.loc[("Egg", exp), "performance_ratio"]
         assert ratio == pytest.approx(expected.loc[exp, "performance_ratio"], nan_ok=True)
 
@@ -88,6 +88,12 @@ def test_tables_of_tiny_runs_carry_ours_the_papers_and_provenance(data: ReportDa
     assert epochs.loc[("Egg", "E2"), "paper_sample_efficiency_ratio"] == 3.09
     for exp in ("E1", "E2"):
         assert epochs.loc[("Egg", exp), "epoch"] == pytest.approx(expected.loc[exp, "epoch"], nan_ok=True)
+    # Tiny runs do not learn: no level of 0 and ratio of 1, but nan and a note naming them.
+    for exp in ("E1", "E2"):
+        if not expected.loc[exp, "learned"]:
+            assert np.isnan(levels.loc[("Egg", exp), "level"])
+            assert np.isnan(epochs.loc[("Egg", exp), "sample_efficiency_ratio"])
+            assert f"{exp}/Egg" in tables["Table 5"].note and "No learning" in tables["Table 5"].note
 
 
 def test_table_8_pools_the_probe_and_applies_the_nan_rule(data: ReportData) -> None:

@@ -27,7 +27,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from tactile_rl.analysis.convergence import convergence_level, convergence_table, learned, mean_over_tasks
+from tactile_rl.analysis.convergence import (
+    convergence_level,
+    convergence_table,
+    learned,
+    mean_over_tasks,
+)
 from tactile_rl.analysis.curves import median_iqr, median_smooth
 from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.families.tactile import paper

@@ -14,6 +14,7 @@ E1 68 · E2 160 · E3 160 · E4 160 · E5 84 · E6 68 + dense sensors · E7 112 
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -69,6 +70,16 @@ NOISE_SPREAD = 0.2
 """E3: fraction of an active sensor's value shared equally among its neighbours (§3)."""
 NOISE_SIGMA = 0.01
 """E3: Gaussian noise σ as a fraction of the median non-zero amplitude (§3)."""
+NOISE_SIGMA_N: dict[str, float] = {
+    "Egg": 0.03246507381833782,
+    "BlockRotateXYZ": 0.023353975907382602,
+    "PenRotate": 0.03208243503540892,
+    "Block": 0.023353975907382602,
+}
+"""E3's σ per task, in newtons: ``NOISE_SIGMA`` × the median of the non-zero raw readings
+of every sensor over the calibration episodes of :func:`~.envs.calibrate_noise_sigma`
+(``python scripts/tactile_calibrate_e3.py`` prints this table). Fixed per task and
+applied at every step, contact or not."""
 
 
 def spread_to_neighbours(touch: np.ndarray, spread: float = NOISE_SPREAD) -> np.ndarray:
@@ -80,22 +91,14 @@ def spread_to_neighbours(touch: np.ndarray, spread: float = NOISE_SPREAD) -> np.
                                       minlength=touch.shape[0])
 
 
-def _median(values: np.ndarray) -> float:
-    """Median of a small 1-D array (``np.median``'s overhead is ~20× a 92-value sort)."""
-    ordered = np.sort(values)
-    mid = ordered.size // 2
-    return float(ordered[mid] if ordered.size % 2 else 0.5 * (ordered[mid - 1] + ordered[mid]))
-
-
-def noisy(touch: np.ndarray, proprio: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """E3: neighbour smoothing, then Gaussian noise on every sensor with
-    σ = 1 % of the median of this step's non-zero raw readings (no noise on a step without
-    contact), clipped at 0 since forces are non-negative, then ``log(V + 1)`` (§3)."""
-    active = touch[touch > 0.0]
-    if not active.size:
-        return np.zeros_like(touch)  # log(0 + 1): no contact, nothing to smooth, no noise
+def noisy(touch: np.ndarray, proprio: np.ndarray, rng: np.random.Generator,
+          sigma: float = float("nan")) -> np.ndarray:
+    """E3: neighbour smoothing, then Gaussian noise of the task's fixed σ (newtons,
+    :data:`NOISE_SIGMA_N`) on every sensor at every step, clipped at 0 since forces are
+    non-negative, then ``log(V + 1)`` (§3)."""
+    if not sigma >= 0.0:
+        raise ValueError(f"E3 needs a noise sigma >= 0 (newtons), got {sigma!r}")
     smoothed = spread_to_neighbours(touch)
-    sigma = NOISE_SIGMA * _median(active)
     return np.log1p(np.maximum(smoothed + rng.normal(0.0, sigma, size=smoothed.shape), 0.0))
 
 
@@ -135,6 +138,8 @@ class Condition:
     """Built on the dense-sensor hand (E6, ``dense.py``) instead of the 92-sensor one."""
     paper_dim: int = 160
     """Observation + desired goal, as the paper counts it (Table 1, §2.2)."""
+    noise: bool = False
+    """Its transform takes the task's noise ``sigma`` (E3)."""
 
 
 CONDITIONS: dict[str, Condition] = {
@@ -142,7 +147,7 @@ CONDITIONS: dict[str, Condition] = {
     for c in (
         Condition("E1", "No sensors", no_touch, paper_dim=68),
         Condition("E2", "92 sensors continuous", continuous),
-        Condition("E3", "92 sensors continuous + noise", noisy),
+        Condition("E3", "92 sensors continuous + noise", noisy, noise=True),
         Condition("E4", "92 sensors Boolean", boolean),
         Condition("E5", "16 sensors Boolean", groups_boolean, paper_dim=84),
         Condition("E6", "927 sensors continuous", continuous, dense=True, paper_dim=995),
@@ -184,12 +189,18 @@ class TouchCondition(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     poses — is the same in every condition for the same seed).
     """
 
-    def __init__(self, env: gym.Env, condition: str) -> None:
-        """``condition``: an id of :data:`CONDITIONS` (recorded in the env's spec, so
-        ``env.spec.make()`` rebuilds the same env)."""
-        gym.utils.RecordConstructorArgs.__init__(self, condition=condition)
+    def __init__(self, env: gym.Env, condition: str, noise_sigma: float | None = None) -> None:
+        """``condition``: an id of :data:`CONDITIONS`; ``noise_sigma``: E3's σ in newtons
+        (:data:`NOISE_SIGMA_N` of the task; required for E3, unused otherwise). Both are
+        recorded in the env's spec, so ``env.spec.make()`` rebuilds the same env."""
+        gym.utils.RecordConstructorArgs.__init__(self, condition=condition, noise_sigma=noise_sigma)
         gym.ObservationWrapper.__init__(self, env)
         self.condition = get_condition(condition)
+        self._touch: TouchTransform = self.condition.touch
+        if self.condition.noise:
+            if noise_sigma is None:
+                raise ValueError(f"{condition} needs the task's noise_sigma (conditions.NOISE_SIGMA_N)")
+            self._touch = functools.partial(self.condition.touch, sigma=float(noise_sigma))
         self._rng = np.random.default_rng()
         upstream = env.observation_space
         assert isinstance(upstream, gym.spaces.Dict)
@@ -215,7 +226,7 @@ class TouchCondition(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
 
     def _transform(self, upstream_obs: np.ndarray) -> np.ndarray:
         proprio = upstream_obs[: JOINT_VELOCITIES.stop]
-        touch = self.condition.touch(upstream_obs[TOUCH_START:], proprio, self._rng)
+        touch = self._touch(upstream_obs[TOUCH_START:], proprio, self._rng)
         head = upstream_obs[:TOUCH_START] if self.condition.proprioception \
             else upstream_obs[OBJECT_STATE]
         return np.concatenate([head, touch])

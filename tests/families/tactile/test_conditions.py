@@ -13,6 +13,7 @@ from tactile_rl.families.tactile import sensors
 from tactile_rl.families.tactile.conditions import (
     CONDITIONS,
     NOISE_SIGMA,
+    NOISE_SIGMA_N,
     NOISE_SPREAD,
     TouchCondition,
     get_condition,
@@ -40,7 +41,8 @@ def raw_trajectory(task: str = "Block") -> list[dict[str, np.ndarray]]:
 def wrapper(condition: str, seed: int = 0) -> TouchCondition:
     """A condition wrapper over a raw env, its noise stream seeded; applied to the recorded
     trajectory through ``observation()`` so every condition sees the same states."""
-    env = TouchCondition(make_upstream("Block"), condition)
+    env = TouchCondition(make_upstream("Block"), condition,
+                         noise_sigma=NOISE_SIGMA_N["Block"] if condition == "E3" else None)
     env.reset(seed=seed)
     return env
 
@@ -173,24 +175,34 @@ def test_e3_spread_rule_on_one_sensor() -> None:
     assert np.count_nonzero(out) == 1 + len(neighbours)
 
 
-def test_e3_is_log_of_smoothed_plus_small_noise() -> None:
+def test_e3_is_log_of_smoothed_plus_fixed_noise_at_every_step() -> None:
     e3, touch = seen("E3")[:, 61:], raw()[:, 61:]
     assert (e3 >= 0).all()
+    sigma = NOISE_SIGMA_N["Block"]
     values = np.expm1(e3)  # back to V
+    residuals = []
     for v, t in zip(values, touch, strict=True):
         smoothed = spread_to_neighbours(t)
-        active = t[t > 0]
-        if not active.size:
-            np.testing.assert_array_equal(v, 0.0)  # no contact, no noise
-            continue
-        sigma = NOISE_SIGMA * np.median(active)
         residual = v - smoothed
         # noise is clipped where the smoothed value is near zero; elsewhere it is N(0, σ)
         assert np.abs(residual).max() <= 6 * sigma + 1e-12
-        free = smoothed > 6 * sigma
-        if free.sum() >= 5:
-            assert np.abs(residual[free]).max() > 0
+        residuals.append(residual[smoothed > 6 * sigma])
+        if not (t > 0).any():
+            # a contact-free step gets noise too: the same σ, clipped at 0 (half the sensors)
+            assert 20 <= np.count_nonzero(v) <= 72
+    free = np.concatenate(residuals)
+    assert free.std() == pytest.approx(sigma, rel=0.15)
     assert not np.allclose(e3, np.log1p(np.stack([spread_to_neighbours(t) for t in touch])))
+
+
+def test_e3_sigma_is_calibrated_per_task_from_non_zero_readings() -> None:
+    from tactile_rl.families.tactile.envs import calibrate_noise_sigma, make_env
+
+    c = calibrate_noise_sigma("PenRotate", episodes=20)
+    assert c["sigma"] == pytest.approx(NOISE_SIGMA_N["PenRotate"]) == NOISE_SIGMA * c["median"]
+    assert make_env("Egg", "E3").get_wrapper_attr("_touch").keywords == {"sigma": NOISE_SIGMA_N["Egg"]}
+    with pytest.raises(ValueError, match="noise_sigma"):
+        TouchCondition(make_upstream("Egg"), "E3")
 
 
 def test_e3_spread_equals_the_matrix_form() -> None:

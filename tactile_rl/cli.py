@@ -292,6 +292,11 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
     state: AppState = ctx.obj
     store = state.store(must_exist=True)
     rows = store.status_counts() if store else []
+    links = store.waiting_counts() if store else {}
+    for row in rows:
+        waiting, needs = links.get((row["experiment"], row["budget"]), (0, []))
+        row["needs"] = needs
+        row["waiting"] = waiting if row["status"] == "queued" else 0
     if as_json:
         print(json.dumps({"store": state.db, "runs": rows}, indent=2))
         return
@@ -299,10 +304,13 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
         state.console.print(f"the store {state.db} holds no runs yet.")
         return
     table = Table(title=f"Runs in {state.db}")
-    for col in ("family", "experiment", "budget", "status", "runs"):
+    for col in ("family", "experiment", "budget", "status", "runs", "needs"):
         table.add_column(col)
     for row in rows:
-        table.add_row(*(str(row[c]) for c in ("family", "experiment", "budget", "status", "runs")))
+        needs = ", ".join(row["needs"])
+        if needs and row["waiting"]:
+            needs += f" ({row['waiting']} waiting)"
+        table.add_row(*(str(row[c]) for c in ("family", "experiment", "budget", "status", "runs")), needs)
     state.console.print(table)
 
 
@@ -322,6 +330,12 @@ def show_cmd(ctx: typer.Context, run: Annotated[int, typer.Argument(help="Run id
     c.print(f"worker {info.worker}  created {info.created_at}  started {info.started_at}  finished {info.finished_at}  heartbeat {info.heartbeat_at}")
     c.print(f"trl {info.package_version}  git {info.git_revision}  settings hash {info.settings_hash}")
     c.print("settings: " + json.dumps(info.settings, sort_keys=True), markup=False, highlight=False)
+    for dep in store.needs_of(info.id):
+        checkpoint = store.last_checkpoint(dep.id)
+        c.print(f"needs run {dep.id} {dep.label} ({dep.status})"
+                + (f", checkpoint {checkpoint}" if checkpoint else ""), markup=False, highlight=False)
+    for dep in store.needed_by(info.id):
+        c.print(f"needed by run {dep.id} {dep.label} ({dep.status})", markup=False, highlight=False)
     if info.error:
         c.print("error: " + info.error, markup=False, highlight=False)
     last = store.last_metrics(info.id)

@@ -24,7 +24,7 @@ from tactile_rl.families.base import SAFE_NAME
 BUDGETS: tuple[str, ...] = ("tiny", "small", "paper")
 PACKAGED_REGISTRY = Path(__file__).with_name("experiments.toml")
 
-_EXPERIMENT_KEYS = {"id", "family", "title", "tasks", "settings", "budgets"}
+_EXPERIMENT_KEYS = {"id", "family", "title", "tasks", "settings", "budgets", "needs"}
 _FAMILY_KEYS = {"title", "paper", "budgets"}
 _TOP_KEYS = {"schema", "families", "experiments"}
 RESERVED_IDS = {"_cache"}
@@ -47,6 +47,10 @@ class ExperimentSpec:
     """Experiment-wide overrides."""
     budget_settings: Mapping[str, Mapping[str, Any]]
     """Per-budget overrides of this experiment."""
+    needs: tuple[str, ...] = ()
+    """Experiments whose run with the same task, seed and budget must be done before a run
+    of this one starts (``needs = "E4"`` in the registry); their final checkpoints reach the
+    run as ``Job.needs``."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +73,8 @@ class RunKey:
     budget: str
     settings: Mapping[str, Any]
     """Resolved settings, JSON-ready."""
+    needs: tuple[RunKey, ...] = ()
+    """The runs this one needs (the registry's ``needs``, same task, seed and budget)."""
 
     @property
     def settings_hash(self) -> str:
@@ -158,11 +164,15 @@ class Registry:
             for task in exp.tasks:
                 if tasks and task not in tasks:
                     continue
-                settings = self.resolve_settings(exp, task, budget)
-                plain = settings_to_json(settings)
                 for seed in seeds:
-                    keys.append(RunKey(exp.id, exp.family, task, int(seed), budget, plain))
+                    keys.append(self.run_key(exp, task, int(seed), budget))
         return keys
+
+    def run_key(self, exp: ExperimentSpec, task: str, seed: int, budget: str) -> RunKey:
+        """The run key of one experiment, task, seed and budget, with the keys it needs."""
+        plain = settings_to_json(self.resolve_settings(exp, task, budget))
+        needs = tuple(self.run_key(self.experiments[n], task, seed, budget) for n in exp.needs)
+        return RunKey(exp.id, exp.family, task, seed, budget, plain, needs)
 
 
 # -------------------------------------------------------------------- helpers
@@ -272,6 +282,10 @@ def load_registry(path: str | Path) -> Registry:
                 f"{where}: {ctx}: no settings for budget {missing[0]!r}; add [families.{family}.budgets.{missing[0]}] "
                 f"or a budgets.{missing[0]} table to the experiment (budgets: {', '.join(BUDGETS)})"
             )
+        needs = raw.get("needs", [])
+        needs = [needs] if isinstance(needs, str) else needs
+        if not (isinstance(needs, list) and all(isinstance(n, str) for n in needs)):
+            raise SpecError(f"{where}: {ctx}.needs: expected an experiment id or a list of them, got {needs!r}")
         experiments[exp_id] = ExperimentSpec(
             id=exp_id,
             family=family,
@@ -279,7 +293,9 @@ def load_registry(path: str | Path) -> Registry:
             tasks=tuple(tasks),
             settings=settings,
             budget_settings=budget_settings,
+            needs=tuple(needs),
         )
+    _check_needs(experiments, where)
     registry = Registry(path=path, families=families, experiments=experiments)
     # Build every settings object once so that a bad combination fails at load, not at run.
     for exp in experiments.values():
@@ -291,6 +307,41 @@ def load_registry(path: str | Path) -> Registry:
                     # The settings dataclass's own checks (__post_init__) speak for themselves.
                     raise SpecError(f"{where}: experiment {exp.id!r}, budget {budget}, task {task}: {exc}") from None
     return registry
+
+
+def _check_needs(experiments: Mapping[str, ExperimentSpec], where: str) -> None:
+    """Every ``needs`` names a known experiment that has each of the dependant's tasks, and
+    no experiment needs itself through a chain."""
+    for exp in experiments.values():
+        for name in exp.needs:
+            if name not in experiments:
+                raise SpecError(
+                    f"{where}: experiment {exp.id!r}: needs unknown experiment {name!r}; "
+                    f"expected one of {', '.join(e for e in experiments if e != exp.id)}"
+                )
+            missing = [t for t in exp.tasks if t not in experiments[name].tasks]
+            if missing:
+                raise SpecError(
+                    f"{where}: experiment {exp.id!r}: needs {name!r}, which has no task "
+                    f"{missing[0]!r} (its tasks: {', '.join(experiments[name].tasks)}); a "
+                    "dependency must have every task of the experiment that needs it"
+                )
+    state: dict[str, int] = {}  # 1: on the current path, 2: checked
+
+    def visit(name: str, path: list[str]) -> None:
+        if state.get(name) == 2:
+            return
+        if state.get(name) == 1:
+            cycle = path[path.index(name):] + [name]
+            raise SpecError(f"{where}: experiment {name!r}: dependency cycle {' → '.join(cycle)}; "
+                            "remove one of these needs")
+        state[name] = 1
+        for needed in experiments[name].needs:
+            visit(needed, [*path, name])
+        state[name] = 2
+
+    for name in experiments:
+        visit(name, [])
 
 
 def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str, ctx: str) -> None:

@@ -19,11 +19,13 @@ def test_packaged_registry_holds_every_experiment_of_the_three_studies() -> None
     registry = load_registry(PACKAGED_REGISTRY)
     groups = registry.groups()
     assert groups["contour"] == ["Q", "CLUP", "Q-decay"]
-    assert groups["tactile"] == [f"E{i}" for i in range(1, 12)]
+    assert groups["tactile"] == [f"E{i}" for i in range(1, 12)] + ["E1-curve", "E2-curve"]
     assert groups["curricula"] == ["all", "random", "developed", "scratch"]
     for exp in registry.experiments.values():
         if exp.family == "tactile":
-            assert exp.tasks == ("Egg", "BlockRotateXYZ", "PenRotate", "Block")
+            curve = exp.id.endswith("-curve")  # the learning-curve evidence: one task
+            assert exp.tasks == (("BlockRotateXYZ",) if curve else ("Egg", "BlockRotateXYZ", "PenRotate", "Block"))
+    assert registry.experiments["E11"].needs == ("E4",)
 
 
 def test_tactile_paper_budget_has_the_papers_epochs_per_task() -> None:
@@ -96,6 +98,19 @@ BASE = """
         (BASE + '[[experiments]]\nid = "A"\nfamily = "synthetic"\ntasks = "work"\n', "expected a non-empty list of strings"),
         (BASE + '[[experiments]]\nid = "A"\nfamily = "synthetic"\ntasks = ["chess"]\n', "unknown task 'chess'"),
         ("this is = = not toml", "not valid TOML"),
+        (BASE + '[[experiments]]\nid = "A"\nfamily = "synthetic"\ntasks = ["work"]\nneeds = "Z"\n',
+         "experiment 'A': needs unknown experiment 'Z'"),
+        (BASE + '[[experiments]]\nid = "A"\nfamily = "synthetic"\ntasks = ["work"]\nneeds = "B"\n'
+         '[[experiments]]\nid = "B"\nfamily = "synthetic"\ntasks = ["work"]\nneeds = ["C"]\n'
+         '[[experiments]]\nid = "C"\nfamily = "synthetic"\ntasks = ["work"]\nneeds = "A"\n',
+         "dependency cycle A → B → C → A"),
+        (BASE + '[[experiments]]\nid = "A"\nfamily = "synthetic"\ntasks = ["work"]\nneeds = "A"\n',
+         "dependency cycle A → A"),
+        (BASE + '[[experiments]]\nid = "A"\nfamily = "synthetic"\ntasks = ["work", "rest"]\nneeds = "B"\n'
+         '[[experiments]]\nid = "B"\nfamily = "synthetic"\ntasks = ["work"]\n',
+         "needs 'B', which has no task 'rest'"),
+        (BASE + '[[experiments]]\nid = "A"\nfamily = "synthetic"\ntasks = ["work"]\nneeds = 3\n',
+         "needs: expected an experiment id or a list of them"),
     ],
 )
 def test_invalid_registries_name_the_file_key_and_expectation(
@@ -110,3 +125,15 @@ def test_invalid_registries_name_the_file_key_and_expectation(
 def test_missing_registry_file(tmp_path: Path) -> None:
     with pytest.raises(SpecError, match="registry file not found"):
         load_registry(tmp_path / "missing.toml")
+
+
+def test_needs_expand_into_the_dependency_keys_of_the_same_task_seed_and_budget(
+        synthetic: Path, tmp_path: Path) -> None:
+    path = write(tmp_path, BASE + '[[experiments]]\nid = "A"\nfamily = "synthetic"\ntasks = ["work", "rest"]\n'
+                 'settings = { steps = 4 }\n'
+                 '[[experiments]]\nid = "B"\nfamily = "synthetic"\ntasks = ["rest"]\nneeds = "A"\n')
+    registry = load_registry(path)
+    [key] = registry.expand(["B"], [3], "tiny")
+    [needed] = key.needs
+    assert (needed.experiment, needed.task, needed.seed, needed.budget) == ("A", "rest", 3, "tiny")
+    assert needed.settings["steps"] == 4 and needed.needs == ()

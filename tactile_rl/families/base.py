@@ -49,6 +49,9 @@ class Job:
     """The last checkpoint an earlier attempt of this run recorded, or None."""
     run_id: int = 0
     """The store's id of the run (for display only)."""
+    needs: Mapping[str, Path | None] = field(default_factory=dict)
+    """The runs this one needs (the registry's ``needs``), done before it started:
+    experiment id → that run's final checkpoint (None if it recorded none)."""
 
 
 class Recorder(Protocol):

@@ -42,6 +42,10 @@ def run(job: Job, recorder: Recorder) -> None:
         state = json.loads(Path(job.resume_from).read_text())
         start, total = int(state["step"]), float(state["total"])
         recorder.log(start, {"resumed_from": float(start)})
+    for name, checkpoint in sorted(job.needs.items()):
+        # What a run that needs another receives: that run's final checkpoint.
+        step = json.loads(Path(checkpoint).read_text())["step"] if checkpoint else -1
+        recorder.log(start, {f"needs/{name}/checkpoint_step": float(step)})
     rng = np.random.default_rng([job.seed, start])
     matrix = np.eye(64) * 0.5
     for step in range(start, s.steps):
@@ -60,4 +64,4 @@ def run(job: Job, recorder: Recorder) -> None:
             recorder.artifact("checkpoint", path)
 
 
-FAMILY = Family(name="synthetic", settings_type=SyntheticSettings, run=run, tasks=("work",))
+FAMILY = Family(name="synthetic", settings_type=SyntheticSettings, run=run, tasks=("work", "rest"))

@@ -134,10 +134,13 @@ def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, e
     # Any earlier attempt's checkpoint (dead worker, Ctrl-C, failure); --force clears them.
     resume = store.last_checkpoint(run.id)
     store.rewind_metrics(run.id, resume)
+    # The runs this one needs are done (claim_next waits for them): hand over their final
+    # checkpoints, by experiment id.
+    needs = {dep.experiment: store.last_checkpoint(dep.id) for dep in store.needs_of(run.id)}
     job = Job(
         experiment=run.experiment, family=run.family, task=run.task, seed=run.seed,
         budget=run.budget, settings=settings_from_json(run.family, run.settings),
-        run_dir=run_dir, cache_dir=cache_dir, resume_from=resume, run_id=run.id,
+        run_dir=run_dir, cache_dir=cache_dir, resume_from=resume, run_id=run.id, needs=needs,
     )
     recorder = StoreRecorder(store, run, config, emit)
     emit(RunStarted(run.id, run.label))

@@ -82,6 +82,21 @@ class Run(Base):
     git_revision: Mapped[str | None] = mapped_column(String(64), nullable=True)
 
 
+class RunNeed(Base):
+    """A dependency between runs: ``run_id`` may start only once ``needs_id`` is done
+    (the registry's ``needs``). Added to stores of schema 1 when they are next opened."""
+
+    __tablename__ = "run_needs"
+    __table_args__ = (
+        UniqueConstraint("run_id", "needs_id", name="uq_run_need"),
+        Index("ix_run_needs_needs", "needs_id"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
+    needs_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
+
+
 class Metric(Base):
     """One named scalar of a run at a step; ``wall_s`` is seconds since the run started."""
 

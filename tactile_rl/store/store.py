@@ -32,7 +32,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import ArgumentError, DatabaseError, OperationalError
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, aliased
 from sqlalchemy.sql.elements import ColumnElement
 
 from tactile_rl import __version__
@@ -42,12 +42,16 @@ from tactile_rl.store.models import (
     Base,
     Metric,
     Run,
+    RunNeed,
     RunStatus,
     SchemaVersion,
 )
 
 if TYPE_CHECKING:  # workers write through the store without loading pandas
     import pandas as pd
+
+Needed = aliased(Run, name="needed")
+"""The runs table again, as the needed side of :class:`RunNeed`."""
 
 SQLITE_BUSY_TIMEOUT_S = 60.0
 # PostgreSQL advisory locks (transaction-scoped) that serialise schema creation and enqueueing;
@@ -139,6 +143,9 @@ class Store:
         self.url = url
         self.has_schema = False
         """False for a store opened with ``create=False`` that holds no trl schema yet."""
+        self.has_needs = False
+        """Whether it holds the run-dependency table (a store of schema 1 written before
+        dependencies existed, opened read-only, does not)."""
 
     # ------------------------------------------------------------------ opening
     @classmethod
@@ -207,6 +214,13 @@ class Store:
                 f"--db {self.url}: store schema version {version}, this trl reads {SCHEMA_VERSION}; "
                 "use a new store file or the trl version that wrote it"
             )
+        if create:
+            # Stores written before run dependencies existed get their (empty) table.
+            with self.engine.begin() as conn:
+                self._lock(conn, SCHEMA_LOCK_KEY)
+                Base.metadata.create_all(conn, tables=[RunNeed.__table__])  # type: ignore[list-item]
+        with self.engine.connect() as conn:
+            self.has_needs = self.engine.dialect.has_table(conn, RunNeed.__tablename__)
         self.has_schema = True
 
     def _lock(self, conn: Connection | Session, key: int) -> None:
@@ -222,7 +236,9 @@ class Store:
         """Insert runs for ``keys`` (``specs.RunKey``) or requeue existing ones.
 
         Done runs are skipped unless ``force``; interrupted and failed runs are requeued
-        with their attempt counter reset; queued and running runs are left alone.
+        with their attempt counter reset; queued and running runs are left alone. The runs
+        a key needs (``key.needs``) are enqueued first the same way, never forced, and
+        linked to it (:class:`RunNeed`); their ids are in the result too.
         Concurrent enqueues of the same keys are serialised (SQLite's write lock, an
         advisory lock on PostgreSQL), so each key gets exactly one run.
         """
@@ -231,44 +247,63 @@ class Store:
         active: list[int] = []
         now = utcnow()
         revision = git_revision()
+        seen: dict[tuple[Any, ...], int] = {}
+
+        def one(s: Session, key: Any, force: bool) -> int:
+            existing = s.scalar(
+                select(Run).where(
+                    Run.experiment == key.experiment,
+                    Run.task == key.task,
+                    Run.seed == key.seed,
+                    Run.budget == key.budget,
+                    Run.settings_hash == key.settings_hash,
+                )
+            )
+            if existing is None:
+                run = Run(
+                    experiment=key.experiment, family=key.family, task=key.task, seed=key.seed,
+                    budget=key.budget, settings_hash=key.settings_hash, settings=dict(key.settings),
+                    status=RunStatus.QUEUED, attempts=0, created_at=now,
+                    package_version=__version__, git_revision=revision,
+                )
+                s.add(run)
+                s.flush()
+                queued.append(run.id)
+                return run.id
+            if existing.status in (RunStatus.QUEUED, RunStatus.RUNNING):
+                active.append(existing.id)
+            elif existing.status == RunStatus.DONE and not force:
+                done.append(existing.id)
+            else:
+                if force and existing.status == RunStatus.DONE:
+                    # A forced redo starts clean: old metrics would mix with new ones.
+                    s.execute(delete(Metric).where(Metric.run_id == existing.id))
+                    s.execute(delete(Artifact).where(Artifact.run_id == existing.id))
+                existing.status = RunStatus.QUEUED
+                existing.attempts = 0
+                existing.error = None
+                existing.worker = None
+                existing.package_version = __version__
+                existing.git_revision = revision
+                queued.append(existing.id)
+            return existing.id
+
+        def put(s: Session, key: Any, force: bool) -> int:
+            ident = (key.experiment, key.task, key.seed, key.budget, key.settings_hash)
+            if ident in seen:
+                return seen[ident]
+            needed = [put(s, n, False) for n in getattr(key, "needs", ())]
+            run_id = seen[ident] = one(s, key, force)
+            for needs_id in needed:
+                if s.scalar(select(RunNeed.id).where(RunNeed.run_id == run_id,
+                                                     RunNeed.needs_id == needs_id)) is None:
+                    s.add(RunNeed(run_id=run_id, needs_id=needs_id))
+            return run_id
+
         with Session(self.engine) as s, s.begin():
             self._lock(s, ENQUEUE_LOCK_KEY)
             for key in keys:
-                existing = s.scalar(
-                    select(Run).where(
-                        Run.experiment == key.experiment,
-                        Run.task == key.task,
-                        Run.seed == key.seed,
-                        Run.budget == key.budget,
-                        Run.settings_hash == key.settings_hash,
-                    )
-                )
-                if existing is None:
-                    run = Run(
-                        experiment=key.experiment, family=key.family, task=key.task, seed=key.seed,
-                        budget=key.budget, settings_hash=key.settings_hash, settings=dict(key.settings),
-                        status=RunStatus.QUEUED, attempts=0, created_at=now,
-                        package_version=__version__, git_revision=revision,
-                    )
-                    s.add(run)
-                    s.flush()
-                    queued.append(run.id)
-                elif existing.status in (RunStatus.QUEUED, RunStatus.RUNNING):
-                    active.append(existing.id)
-                elif existing.status == RunStatus.DONE and not force:
-                    done.append(existing.id)
-                else:
-                    if force and existing.status == RunStatus.DONE:
-                        # A forced redo starts clean: old metrics would mix with new ones.
-                        s.execute(delete(Metric).where(Metric.run_id == existing.id))
-                        s.execute(delete(Artifact).where(Artifact.run_id == existing.id))
-                    existing.status = RunStatus.QUEUED
-                    existing.attempts = 0
-                    existing.error = None
-                    existing.worker = None
-                    existing.package_version = __version__
-                    existing.git_revision = revision
-                    queued.append(existing.id)
+                put(s, key, force)
         return EnqueueResult(queued, done, active)
 
     # ------------------------------------------------------------------- claiming
@@ -278,13 +313,21 @@ class Store:
         ``SELECT … FOR UPDATE SKIP LOCKED`` on PostgreSQL, then a compare-and-set on the
         status column: two workers can never claim one run, on SQLite or on a server database.
         """
+        self.fail_blocked()
         while True:
             with Session(self.engine) as s, s.begin():
+                # A run waits while a run it needs is not done (RunNeed); the waiting query
+                # correlates on the outer runs row.
+                waiting = (
+                    select(RunNeed.id).join(Needed, Needed.id == RunNeed.needs_id)
+                    .where(RunNeed.run_id == Run.id, Needed.status != RunStatus.DONE)
+                    .exists()
+                )
                 # PostgreSQL: skip rows another worker's claim has locked instead of queueing
                 # behind it; SQLite has no row locks (BEGIN IMMEDIATE serialises claims).
                 query = (
-                    select(Run.id).where(Run.status == RunStatus.QUEUED).order_by(Run.id).limit(1)
-                    .with_for_update(skip_locked=True)
+                    select(Run.id).where(Run.status == RunStatus.QUEUED, ~waiting).order_by(Run.id)
+                    .limit(1).with_for_update(skip_locked=True, of=Run)
                 )
                 if run_ids is not None:
                     query = query.where(Run.id.in_(list(run_ids)))
@@ -324,6 +367,75 @@ class Store:
                 .where(Run.id == run_id, Run.worker == worker)
                 .values(status=status, finished_at=utcnow(), heartbeat_at=utcnow(), error=error)
             )
+        if status == RunStatus.FAILED:
+            self.fail_blocked()
+
+    # ---------------------------------------------------------------- dependencies
+    def fail_blocked(self) -> list[int]:
+        """Fail every queued run that needs a failed run, naming it (transitively: a run
+        that needs such a run fails next). Returns the ids failed."""
+        failed: list[int] = []
+        while True:
+            with Session(self.engine) as s, s.begin():
+                rows = s.execute(
+                    select(RunNeed.run_id, Needed)
+                    .join(Needed, Needed.id == RunNeed.needs_id)
+                    .join(Run, Run.id == RunNeed.run_id)
+                    .where(Run.status == RunStatus.QUEUED, Needed.status == RunStatus.FAILED)
+                    .order_by(RunNeed.run_id, Needed.id)
+                ).all()
+                if not rows:
+                    return failed
+                first: dict[int, Run] = {}
+                for run_id, dependency in rows:
+                    first.setdefault(run_id, dependency)
+                for run_id, dependency in first.items():
+                    reason = (dependency.error or "").splitlines()[0][:200] if dependency.error else "no error recorded"
+                    s.execute(
+                        update(Run).where(Run.id == run_id, Run.status == RunStatus.QUEUED).values(
+                            status=RunStatus.FAILED, finished_at=utcnow(),
+                            error=f"needs run {dependency.id} ({dependency.experiment}/{dependency.task}/"
+                                  f"seed{dependency.seed}/{dependency.budget}), which failed: {reason}",
+                        )
+                    )
+                    failed.append(run_id)
+
+    def needs_of(self, run_id: int) -> list[RunInfo]:
+        """The runs ``run_id`` needs, by id."""
+        if not self.has_needs:
+            return []
+        with Session(self.engine) as s:
+            rows = s.scalars(select(Needed).join(RunNeed, RunNeed.needs_id == Needed.id)
+                             .where(RunNeed.run_id == run_id).order_by(Needed.id)).all()
+            return [RunInfo.of(r) for r in rows]
+
+    def needed_by(self, run_id: int) -> list[RunInfo]:
+        """The runs that need ``run_id``, by id."""
+        if not self.has_needs:
+            return []
+        with Session(self.engine) as s:
+            rows = s.scalars(select(Run).join(RunNeed, RunNeed.run_id == Run.id)
+                             .where(RunNeed.needs_id == run_id).order_by(Run.id)).all()
+            return [RunInfo.of(r) for r in rows]
+
+    def waiting_counts(self) -> dict[tuple[str, str], tuple[int, list[str]]]:
+        """(experiment, budget) → (queued runs waiting on a run they need, the experiments
+        they need): what ``trl status`` shows beside the counts."""
+        if not self.has_needs:
+            return {}
+        with Session(self.engine) as s:
+            rows = s.execute(
+                select(Run.experiment, Run.budget, Run.id, Needed.experiment, Needed.status)
+                .join(RunNeed, RunNeed.run_id == Run.id).join(Needed, Needed.id == RunNeed.needs_id)
+            ).all()
+        waiting: dict[tuple[str, str], set[int]] = {}
+        needs: dict[tuple[str, str], set[str]] = {}
+        for experiment, budget, run_id, needed, status in rows:
+            needs.setdefault((experiment, budget), set()).add(needed)
+            if status != RunStatus.DONE:
+                waiting.setdefault((experiment, budget), set())
+                waiting[(experiment, budget)].add(run_id)
+        return {k: (len(waiting.get(k, set())), sorted(v)) for k, v in needs.items()}
 
     def requeue_stale(self, lease_s: float, max_attempts: int) -> tuple[list[int], list[int]]:
         """Runs whose worker stopped heartbeating: requeue them, or fail them past ``max_attempts``.

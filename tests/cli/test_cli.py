@@ -68,7 +68,8 @@ def test_run_status_show_export(capsys: pytest.CaptureFixture[str], synthetic: P
     assert code == 0 and "2 run(s) already done" in out
     code, out, _ = trl(capsys, "status", "--json")
     payload = json.loads(out)
-    assert payload["runs"] == [{"family": "synthetic", "experiment": "S1", "budget": "tiny", "status": "done", "runs": 2}]
+    assert payload["runs"] == [{"family": "synthetic", "experiment": "S1", "budget": "tiny", "status": "done", "runs": 2,
+                                "needs": [], "waiting": 0}]
     code, out, _ = trl(capsys, "show", "1")
     assert code == 0 and "status done" in out and '"steps": 10' in out and "value" in out
     for fmt in ("csv", "parquet"):
@@ -204,7 +205,8 @@ def test_every_command_works_on_postgresql(
     code, out, _ = trl(capsys, "worker")
     assert code == 0 and "S1/work/seed5/tiny" in out
     code, out, _ = trl(capsys, "status", "--json")
-    assert json.loads(out)["runs"] == [{"family": "synthetic", "experiment": "S1", "budget": "tiny", "status": "done", "runs": 4}]
+    assert json.loads(out)["runs"] == [{"family": "synthetic", "experiment": "S1", "budget": "tiny", "status": "done",
+                                        "runs": 4, "needs": [], "waiting": 0}]
     code, out, _ = trl(capsys, "show", "1")
     assert code == 0 and "status done" in out
     code, out, _ = trl(capsys, "export", "--out", str(tmp_path / "exported"))
@@ -222,3 +224,28 @@ def test_a_missing_postgresql_extra_is_one_line_exit_2(
     code, _, err = trl(capsys, "--db", "postgresql+psycopg://trl@127.0.0.1:5432/trl", "status")
     assert code == 2
     assert err == "error: --db postgresql+psycopg://trl@127.0.0.1:5432/trl: the PostgreSQL driver psycopg is not installed; pip install 'tactile-rl[cluster]'\n"
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        ('[[experiments]]\nid = "N"\nfamily = "synthetic"\ntasks = ["work"]\nneeds = "E99"\n',
+         "experiment 'N': needs unknown experiment 'E99'"),
+        ('[[experiments]]\nid = "N"\nfamily = "synthetic"\ntasks = ["work"]\nneeds = "M"\n'
+         '[[experiments]]\nid = "M"\nfamily = "synthetic"\ntasks = ["work"]\nneeds = "N"\n',
+         "dependency cycle N → M → N"),
+        ('[[experiments]]\nid = "N"\nfamily = "synthetic"\ntasks = ["work", "rest"]\nneeds = "S1"\n',
+         "needs 'S1', which has no task 'rest'"),
+    ],
+)
+def test_bad_needs_are_one_line_registry_errors_exit_2_store_unchanged(
+    capsys: pytest.CaptureFixture[str], synthetic: Path, tmp_path: Path, extra: str, message: str
+) -> None:
+    assert trl(capsys, "run", "S1", "--budget", "tiny")[0] == 0
+    before = snapshot(tmp_path / "results.db")
+    synthetic.write_text(synthetic.read_text() + extra)
+    for args in (["run", "S1", "--budget", "tiny", "--force"], ["list"]):
+        code, _, err = trl(capsys, *args)
+        assert code == 2 and message in err and str(synthetic) in err
+        assert err.startswith("error: ") and err.count("\n") == 1
+    assert snapshot(tmp_path / "results.db") == before

@@ -403,6 +403,12 @@ def load_checkpoint(model: PaperDDPG, directory: Path) -> dict[str, Any]:
     return state
 
 
+def checkpoint_settings(directory: Path) -> dict[str, Any]:
+    """The settings a checkpoint's agent was trained with (as :func:`train` saved them)."""
+    state = th.load(Path(directory) / "state.pt", weights_only=False, map_location="cpu")
+    return dict(state["extra"]["settings"])
+
+
 def load_weights(model: PaperDDPG, directory: Path) -> dict[str, Any]:
     """Only the networks, normaliser statistics and optimiser states of a checkpoint: for
     probing or testing a trained agent (E11) without its replay buffer. ``model`` may be

@@ -158,7 +158,7 @@ CONDITIONS: dict[str, Condition] = {
         Condition("E10", "92 sensors noise", uniform),
     )
 }
-"""Every observation condition, by id. E11 probes a trained E2/E4 agent and has no
+"""Every observation condition, by id. E11 probes the trained E4 agent it needs and has no
 observation of its own (``activations.py``)."""
 
 

@@ -6,27 +6,28 @@ One run is one experiment on one task and one seed:
   ``settings.epochs`` epochs. After every epoch ``e`` (0-based) it logs at step ``e``
   ``test/success_rate`` (Fig. 4/6, Tables 4–7), ``test/mean_q`` (Fig. 5),
   ``train/success_rate``, ``train/critic_loss``, ``train/actor_loss``, ``train/episodes``,
-  ``train/timesteps``, ``time/epoch_s``, and records the checkpoint ``run_dir/checkpoint``.
-- **E11** (registry condition ``E11``): the paper probed trained E2 agents, so the run
-  first trains the E2 condition with the same settings (the same metrics as above), then
-  probes the trained agent on E2 envs of the task (§3, Table 8) and logs at step
-  ``settings.epochs``, for every one of the 92 sensors under its paper name ``<name>``
-  (Table 8's, e.g. ``IF DP Tip``):
+  ``train/timesteps``, ``time/epoch_s``, ``time/epoch_cpu_s``, and records the checkpoint
+  ``run_dir/checkpoint``.
+- **E11** (registry condition ``E11``): trains nothing. The registry's ``needs = "E4"``
+  makes the runner finish the E4 run with the same task, seed and budget first and hand
+  over its final checkpoint (``Job.needs``); the paper probed the Boolean ``-v0`` agents
+  (Table 3's caption, "from 1 to 0"), i.e. E4. The run loads that agent and its settings
+  from the checkpoint, runs ``settings.probe_episodes`` deterministic episodes of it on
+  the dependency's condition (the paper: 20 per agent, 100 per task over five) and logs at
+  step 0, for every one of the 92 sensors under its paper name ``<name>`` (Table 8's,
+  e.g. ``IF DP Tip``), all from those same episodes:
 
-  - ``e11/activations/<name>`` — steps at which the sensor read > 0 over
-    ``settings.probe_episodes`` deterministic episodes of the trained policy
-    (:func:`~.activations.count_activations`);
+  - ``e11/activations/<name>`` — states at which the sensor was active (> 0);
   - ``e11/q_difference/<name>`` — mean ``|Q(s, a) − Q(s with the sensor set to 0, a)|``
-    over the state–action pairs of ``probe_episodes`` policy episodes in which it was
-    active (nan where never active; :func:`~.probes.probe_agent`);
+    over those states (nan where never active; :func:`~.probes.probe_agent`);
   - ``e11/q_active_steps/<name>`` and ``e11/q_total_abs_dq/<name>`` — the probe's sums,
     so that several seeds pool exactly as the paper's five trained weights;
   - ``e11/probe_episodes`` and ``e11/probe_states`` (state–action pairs probed).
 
 Resume: ``job.resume_from`` (the last checkpoint artifact) continues training bit-identically
 after its last epoch (:func:`~.agent.train`); the runner has already dropped the metrics
-logged after that checkpoint. An E11 run that died while probing resumes from the final
-checkpoint, trains nothing and probes again. Torch, MuJoCo and SB3 load only in here.
+logged after that checkpoint. An E11 run that died probes again (same weights, same
+episodes). Torch, MuJoCo and SB3 load only in here.
 """
 
 from __future__ import annotations
@@ -41,35 +42,57 @@ from tactile_rl.families.base import Job, Recorder, resolve_settings
 from tactile_rl.families.tactile.settings import TactileSettings
 
 if TYPE_CHECKING:
+    from stable_baselines3.common.vec_env import VecEnv
+
     from tactile_rl.families.tactile.agent import PaperDDPG
 
 PROBE = "E11"
 """The registry's condition of the probe experiment."""
-PROBED_CONDITION = "E2"
-"""The condition E11 trains and probes: the paper probed trained E2 agents (§3)."""
-
-
-def training_settings(settings: TactileSettings) -> TactileSettings:
-    """The settings the agent trains with: E11 trains the E2 condition."""
-    if settings.condition == PROBE:
-        return dataclasses.replace(settings, condition=PROBED_CONDITION)
-    return settings
 
 
 def run(job: Job, recorder: Recorder) -> None:
-    """Train (and for E11 probe) one run; see the module docstring for what is logged."""
+    """Train one run, or for E11 probe the trained agent it needs; see the module docstring."""
     from tactile_rl.families.tactile.agent import train
     from tactile_rl.families.tactile.envs import make_env
 
     settings = resolve_settings(job.settings, TactileSettings)
-    trained = training_settings(settings)
+    if settings.condition == PROBE:
+        probe_needed(job, settings, recorder)
+        return
     # functools.partial of importable names: it also travels to subprocess envs.
+    env_fn = functools.partial(make_env, job.task, settings.condition,
+                               env_version=settings.env_version,
+                               max_episode_steps=settings.max_episode_steps)
+    train(env_fn, settings, job.seed, recorder, job.run_dir, resume_from=job.resume_from)
+
+
+def probe_needed(job: Job, settings: TactileSettings, recorder: Recorder) -> dict[str, np.ndarray]:
+    """E11: load the agent of the run this one needs (its final checkpoint) and probe it."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from tactile_rl.families.tactile.agent import checkpoint_settings, load_weights, make_agent
+    from tactile_rl.families.tactile.envs import make_env
+
+    trained_runs = {name: path for name, path in job.needs.items() if path is not None}
+    if len(trained_runs) != 1:
+        raise ValueError(
+            f"{job.experiment} probes the trained agent of the one experiment it needs "
+            f"(registry: needs = \"E4\"); this run was handed {dict(job.needs) or 'none'}"
+        )
+    (needed, checkpoint), = trained_runs.items()
+    trained = dataclasses.replace(TactileSettings(**checkpoint_settings(checkpoint)),
+                                  workers=1, rollouts_per_worker=1, replay="pooled")
+    trained = dataclasses.replace(trained, buffer_size=trained.max_episode_steps)
     env_fn = functools.partial(make_env, job.task, trained.condition,
                                env_version=trained.env_version,
                                max_episode_steps=trained.max_episode_steps)
-    model = train(env_fn, trained, job.seed, recorder, job.run_dir, resume_from=job.resume_from)
-    if settings.condition == PROBE:
-        probe(model, job.task, trained, job.seed, recorder)
+    vec = DummyVecEnv([env_fn])
+    try:
+        model = make_agent(vec, trained, job.seed)
+        load_weights(model, checkpoint)
+        return probe(model, vec, trained, settings.probe_episodes, job.seed, recorder)
+    finally:
+        vec.close()
 
 
 def probe_seed(seed: int) -> int:
@@ -77,48 +100,27 @@ def probe_seed(seed: int) -> int:
     return int(np.random.SeedSequence([seed, 11]).generate_state(1)[0] % (2**31 - 1000))
 
 
-def probe(model: PaperDDPG, task: str, settings: TactileSettings, seed: int,
+def probe(model: PaperDDPG, vec: VecEnv, trained: TactileSettings, episodes: int, seed: int,
           recorder: Recorder) -> dict[str, np.ndarray]:
-    """E11 on a trained agent: activation counts and the Q-difference probe, logged at step
-    ``settings.epochs``. Returns the per-sensor arrays (92 each, the asset's order)."""
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
+    """E11 on a trained agent: ``episodes`` deterministic episodes of its policy on ``vec``
+    (one env of its own condition); activation counts and the Q-difference probe from the
+    same states, logged at step 0. Returns the per-sensor arrays (92 each, the asset's order)."""
     from tactile_rl.families.tactile import sensors
-    from tactile_rl.families.tactile.activations import count_activations
-    from tactile_rl.families.tactile.envs import make_env
     from tactile_rl.families.tactile.probes import probe_agent
 
-    episodes, T = settings.probe_episodes, settings.max_episode_steps
-    recorder.progress(0, 2, "probe")
-    # Both tools start from the same seeded reset, so their first episode is the same one;
-    # later ones differ (the probe's VecEnv draws a goal at its auto-reset and another at
-    # the next round's reset, count_activations one per episode).
-    env = make_env(task, settings.condition, env_version=settings.env_version,
-                   max_episode_steps=T)
-    try:
-        counts = count_activations(env, lambda obs: model.predict(obs, deterministic=True)[0],
-                                   episodes, seed=probe_seed(seed))
-    finally:
-        env.close()
-    recorder.progress(1, 2, "probe")
-    vec = DummyVecEnv([functools.partial(make_env, task, settings.condition,
-                                         env_version=settings.env_version,
-                                         max_episode_steps=T)])
-    try:
-        vec.seed(probe_seed(seed))
-        dq = probe_agent(model, vec, episodes, T)
-    finally:
-        vec.close()
+    recorder.progress(0, 1, "probe")
+    vec.seed(probe_seed(seed))
+    dq = probe_agent(model, vec, episodes, trained.max_episode_steps)
     names = sensors.sensor_map().paper_names
     values: dict[str, float] = {"e11/probe_episodes": float(episodes),
                                 "e11/probe_states": float(dq.states)}
     mean = dq.mean_abs_dq
     for i, name in enumerate(names):
-        values[f"e11/activations/{name}"] = float(counts[i])
+        values[f"e11/activations/{name}"] = float(dq.active_steps[i])
         values[f"e11/q_difference/{name}"] = float(mean[i])
         values[f"e11/q_active_steps/{name}"] = float(dq.active_steps[i])
         values[f"e11/q_total_abs_dq/{name}"] = float(dq.total_abs_dq[i])
-    recorder.log(settings.epochs, values)
-    recorder.progress(2, 2, "probe")
-    return {"activations": counts, "q_difference": mean, "q_active_steps": dq.active_steps,
+    recorder.log(0, values)
+    recorder.progress(1, 1, "probe")
+    return {"activations": dq.active_steps, "q_difference": mean, "q_active_steps": dq.active_steps,
             "q_total_abs_dq": dq.total_abs_dq}

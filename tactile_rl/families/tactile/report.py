@@ -263,14 +263,15 @@ def e11_frame(data: ReportData) -> tuple[pd.DataFrame, int]:
 
 
 def table_e11(data: ReportData) -> ReportTable:
-    """Table 8: E11 activations and Q differences of the trained E2 agents."""
+    """Table 8: E11 activations and Q differences of the trained E4 agents."""
     frame, per_task = e11_frame(data)
     return ReportTable(
         title="Table 8 — E11: sensor activations and mean |ΔQ| when an active sensor is set to 0",
         frame=frame,
         provenance=data.provenance([PROBE]),
-        note=f"ours: trained E2 agents, {per_task} probe episodes per task pooled over seeds "
-        "(paper: 100 per task over five trained weights, Boolean -v0 envs); nan where a "
+        note=f"ours: the trained E4 agents (Boolean touch, as the paper's -v0 envs) that E11 "
+        f"needs, {per_task} probe episodes per task pooled over seeds, activations counted in "
+        "the probe's own states (paper: 100 per task over five trained weights); nan where a "
         "sensor had fewer than 25 activations per 100 episodes of a task (50 per 400 over "
         "the tasks in 'all'), thresholds scaled to our episodes. Our 'all' covers the tasks "
         "present, the paper's all four; paper columns: nan for the 16 rows our copy does not "

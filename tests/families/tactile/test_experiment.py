@@ -1,5 +1,5 @@
-"""The tactile run entry point: E1–E10 train and checkpoint, E11 trains E2 and probes it,
-a run resumes from its checkpoint at the next epoch (tiny settings, short episodes)."""
+"""The tactile run entry point: E1–E10 train and checkpoint, E11 probes the E4 agent it
+needs, a run resumes from its checkpoint at the next epoch (tiny settings, short episodes)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from tactile_rl.families.base import Job, MemoryRecorder
-from tactile_rl.families.tactile import FAMILY, experiment, sensors
+from tactile_rl.families.tactile import FAMILY, sensors
 from tactile_rl.families.tactile.settings import TactileSettings
 from tactile_rl.specs import default_registry_path, load_registry
 
@@ -20,15 +20,17 @@ FAST = TactileSettings(epochs=2, workers=1, rollouts_per_worker=1, cycles=2, bat
                        max_episode_steps=20, probe_episodes=2)
 """The registry's tiny budget with 20-step episodes: every code path in about a second."""
 EPOCH_KEYS = {"test/success_rate", "test/mean_q", "train/success_rate", "train/critic_loss",
-              "train/actor_loss", "train/episodes", "train/timesteps", "time/epoch_s"}
+              "train/actor_loss", "train/episodes", "train/timesteps", "time/epoch_s",
+              "time/epoch_cpu_s"}
 
 
 def _job(tmp: Path, experiment_id: str, settings: TactileSettings, seed: int = 0,
-         resume_from: Path | None = None, name: str | None = None) -> Job:
+         resume_from: Path | None = None, name: str | None = None,
+         needs: dict[str, Path | None] | None = None) -> Job:
     run_dir = tmp / (name or experiment_id)
     run_dir.mkdir(parents=True, exist_ok=True)
     return Job(experiment_id, "tactile", "Egg", seed, "tiny", settings, run_dir, tmp / "_cache",
-               resume_from=resume_from)
+               resume_from=resume_from, needs=needs or {})
 
 
 def _run(job: Job) -> tuple[pd.DataFrame, MemoryRecorder]:
@@ -43,8 +45,11 @@ def test_the_registry_tiny_budget_is_what_these_tests_shorten() -> None:
     tiny = registry.resolve_settings(registry.experiments["E4"], "Egg", "tiny")
     assert isinstance(tiny, TactileSettings) and tiny.condition == "E4"
     assert dataclasses.replace(tiny, condition="E1", max_episode_steps=20) == FAST
+    assert registry.experiments["E11"].needs == ("E4",)
     e11 = registry.resolve_settings(registry.experiments["E11"], "Egg", "tiny")
-    assert experiment.training_settings(e11).condition == "E2"
+    assert e11.condition == "E11" and e11.probe_episodes == 2
+    paper = registry.resolve_settings(registry.experiments["E11"], "Egg", "paper")
+    assert paper.probe_episodes == 20  # 100 episodes per task over the paper's 5 agents
 
 
 @pytest.fixture(scope="module")
@@ -81,23 +86,23 @@ def test_resume_from_the_checkpoint_continues_at_the_next_epoch(
     assert sorted(set(rest["step"])) == [2]
     # exactly the uninterrupted run's third epoch (wall time aside)
     def epoch(frame: pd.DataFrame, step: int) -> pd.Series:
-        rows = frame[(frame["step"] == step) & (frame["key"] != "time/epoch_s")]
+        rows = frame[(frame["step"] == step) & ~frame["key"].str.startswith("time/")]
         return rows.set_index("key")["value"].sort_index()
 
     pd.testing.assert_series_equal(epoch(rest, 2), epoch(full, 2))
     pd.testing.assert_series_equal(epoch(first, 1), epoch(full, 1))
 
 
-def test_e11_trains_e2_then_logs_activations_and_q_differences_for_92_sensors(tmp_path: Path) -> None:
+def test_e11_probes_the_e4_agent_it_needs_for_92_sensors(tmp_path: Path) -> None:
+    _, trained = _run(_job(tmp_path, "E4", dataclasses.replace(FAST, condition="E4")))
+    checkpoint = trained.artifacts[-1][1]
     settings = dataclasses.replace(FAST, condition="E11")
-    frame, recorder = _run(_job(tmp_path, "E11", settings))
-    training = frame[~frame["key"].str.startswith("e11/")]
-    assert sorted(set(training["step"])) == [0, 1] and set(training["key"]) == EPOCH_KEYS
-    probe = frame[frame["key"].str.startswith("e11/")]
-    assert set(probe["step"]) == {settings.epochs}
+    frame, recorder = _run(_job(tmp_path, "E11", settings, needs={"E4": checkpoint}))
+    assert frame["key"].str.startswith("e11/").all() and set(frame["step"]) == {0}
+    assert recorder.artifacts == []  # nothing trained, nothing to checkpoint
     names = sensors.sensor_map().paper_names
     assert len(names) == 92
-    values = probe.set_index("key")["value"]
+    values = frame.set_index("key")["value"]
     for metric in ("activations", "q_difference", "q_active_steps", "q_total_abs_dq"):
         keys = [f"e11/{metric}/{name}" for name in names]
         assert all(k in values.index for k in keys), metric
@@ -107,17 +112,19 @@ def test_e11_trains_e2_then_logs_activations_and_q_differences_for_92_sensors(tm
     mean = np.array([values[f"e11/q_difference/{n}"] for n in names])
     steps = settings.probe_episodes * settings.max_episode_steps
     assert values["e11/probe_episodes"] == 2 and values["e11/probe_states"] == steps
-    assert (activations >= 0).all() and activations.max() <= steps and activations.sum() > 0
+    # Activations are counted in the very states the Q-difference probe uses.
+    np.testing.assert_array_equal(activations, active)
     assert active.max() <= steps and active.sum() > 0
     # the mean is total / active where the sensor was active, nan where it never was
     np.testing.assert_allclose(mean[active > 0], total[active > 0] / active[active > 0])
     assert np.isnan(mean[active == 0]).all() and (total[active == 0] == 0).all()
-    assert [k for k, _ in recorder.artifacts] == ["checkpoint", "checkpoint"]
 
-    # Died while probing: the attempt resumes from the last checkpoint, trains nothing and
-    # probes the same weights on the same episodes again.
-    again, _ = _run(_job(tmp_path, "E11", settings, resume_from=recorder.artifacts[-1][1]))
-    assert set(again["step"]) == {settings.epochs}
+    # Died while probing: the next attempt probes the same weights on the same episodes.
+    again, _ = _run(_job(tmp_path, "E11", settings, needs={"E4": checkpoint}, name="E11-again"))
     pd.testing.assert_series_equal(again.set_index("key")["value"], values)
 
 
+def test_e11_without_its_trained_agent_says_what_it_needs(tmp_path: Path) -> None:
+    settings = dataclasses.replace(FAST, condition="E11")
+    with pytest.raises(ValueError, match='needs = "E4"'):
+        _run(_job(tmp_path, "E11", settings))

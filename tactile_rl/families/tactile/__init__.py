@@ -10,10 +10,8 @@ when a run or a report is made.
 from __future__ import annotations
 
 from tactile_rl.families.base import Family, lazy
+from tactile_rl.families.tactile.paper import TASKS
 from tactile_rl.families.tactile.settings import TactileSettings
-
-TASKS = ("Egg", "BlockRotateXYZ", "PenRotate", "Block")
-
 
 REPORT_KEYS: tuple[str, ...] = ("test/success_rate", "test/mean_q", "e11/*")
 """What the tables and figures read: per epoch the test success rate (Tables 4–7,

@@ -23,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from tactile_rl.families.tactile import sensors
+from tactile_rl.families.tactile.paper import LEGEND
 
 # Layout of the upstream touch environment's ``observation`` (manipulate_touch_sensors.py).
 JOINT_ANGLES = slice(0, 24)
@@ -129,7 +130,7 @@ class Condition:
     id: str
     """``E1`` … ``E10``."""
     label: str
-    """The paper's legend (Figures 4 and 6)."""
+    """The paper's legend (Figures 4 and 6): ``paper.LEGEND``, the one source."""
     touch: TouchTransform
     """What replaces the 92 raw touch values."""
     proprioception: bool = True
@@ -145,17 +146,17 @@ class Condition:
 CONDITIONS: dict[str, Condition] = {
     c.id: c
     for c in (
-        Condition("E1", "No sensors", no_touch, paper_dim=68),
-        Condition("E2", "92 sensors continuous", continuous),
-        Condition("E3", "92 sensors continuous + noise", noisy, noise=True),
-        Condition("E4", "92 sensors Boolean", boolean),
-        Condition("E5", "16 sensors Boolean", groups_boolean, paper_dim=84),
-        Condition("E6", "927 sensors continuous", continuous, dense=True, paper_dim=995),
-        Condition("E7", "92 sensors continuous + no proprio", continuous, proprioception=False,
+        Condition("E1", LEGEND["E1"], no_touch, paper_dim=68),
+        Condition("E2", LEGEND["E2"], continuous),
+        Condition("E3", LEGEND["E3"], noisy, noise=True),
+        Condition("E4", LEGEND["E4"], boolean),
+        Condition("E5", LEGEND["E5"], groups_boolean, paper_dim=84),
+        Condition("E6", LEGEND["E6"], continuous, dense=True, paper_dim=995),
+        Condition("E7", LEGEND["E7"], continuous, proprioception=False,
                   paper_dim=112),
-        Condition("E8", "92 sensors zero", zeros),
-        Condition("E9", "92 sensors copy", copies),
-        Condition("E10", "92 sensors noise", uniform),
+        Condition("E8", LEGEND["E8"], zeros),
+        Condition("E9", LEGEND["E9"], copies),
+        Condition("E10", LEGEND["E10"], uniform),
     )
 }
 """Every observation condition, by id. E11 probes the trained E4 agent it needs and has no

@@ -26,16 +26,10 @@ from tactile_rl.families.tactile.conditions import (
     TouchCondition,
     get_condition,
 )
+from tactile_rl.families.tactile.paper import TASKS
 
-UPSTREAM_TASKS: dict[str, str] = {
-    "Egg": "HandManipulateEgg",
-    "BlockRotateXYZ": "HandManipulateBlockRotateXYZ",
-    "PenRotate": "HandManipulatePenRotate",
-    "Block": "HandManipulateBlock",
-}
-"""The paper's four tasks (§2.4) → the stem of their Gymnasium-Robotics ids."""
-TASKS: tuple[str, ...] = tuple(UPSTREAM_TASKS)
-"""Egg, BlockRotateXYZ, PenRotate, Block."""
+UPSTREAM_TASKS: dict[str, str] = {task: f"HandManipulate{task}" for task in TASKS}
+"""The paper's four tasks (§2.4, ``paper.TASKS``) → the stem of their Gymnasium-Robotics ids."""
 ENV_VERSIONS: tuple[str, ...] = ("v1",)
 """Versions this project builds: ``-v1`` runs on the maintained ``mujoco`` bindings; ``-v0``
 needs the unmaintained ``mujoco_py`` and is not installed."""

@@ -211,3 +211,12 @@ def test_e3_spread_equals_the_matrix_form() -> None:
     for _ in range(20):
         v = np.where(rng.random(92) < 0.1, rng.random(92) * 5.0, 0.0)
         np.testing.assert_allclose(spread_to_neighbours(v), matrix @ v, rtol=1e-12, atol=1e-15)
+
+
+def test_condition_titles_and_tasks_have_one_source() -> None:
+    from tactile_rl.families.tactile import TASKS, envs, paper
+
+    assert {c.id: c.label for c in CONDITIONS.values()} == paper.LEGEND
+    assert TASKS is paper.TASKS and envs.TASKS is paper.TASKS
+    assert list(envs.UPSTREAM_TASKS.values()) == [
+        "HandManipulateEgg", "HandManipulateBlockRotateXYZ", "HandManipulatePenRotate", "HandManipulateBlock"]

@@ -1,0 +1,130 @@
+"""Where one paper epoch of the tactile agent spends its time, per CPU-second of one core.
+
+The paper's per-epoch work (§2.3, baselines' HER): 19 workers × 2 rollouts = 38 envs, 50
+cycles of one episode (T = 100) on every env followed by one normaliser update and 40
+gradient batches of 19 × 256 transitions, then 10 rounds of deterministic test episodes on
+38 envs (380 episodes). This script runs that layout in one process with one torch thread
+for ``--cycles`` cycles (default 4 of the 50) and ``--test-rounds`` test rounds (default 1
+of 10), times every part with the process's CPU clock, and scales each part to a full
+epoch (× 50 / cycles, × 10 / test rounds):
+
+- ``env stepping``: inside the VecEnv's ``step`` (MuJoCo, the upstream env's Python, the
+  condition wrapper) during training and test rollouts;
+- ``rollout policy``: the rest of a training rollout (actor forward, exploration, buffer
+  writes) and of a test rollout (actor and critic forward);
+- ``normaliser``: the per-cycle update, its HER draw included;
+- ``HER sampling``: drawing and relabelling the gradient batches (rewards recomputed);
+- ``gradient steps``: losses, backward passes, Adam steps, target updates.
+
+    python benchmarks/tactile_epoch_profile.py                       # E2 on BlockRotateXYZ
+    python benchmarks/tactile_epoch_profile.py --condition E1 --cycles 2
+
+One paper epoch in the baselines run took 3 minutes on 19 cores (57 core-minutes, §2.4).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import gc
+import os
+import platform
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from typing import Any
+
+import torch as th
+
+from tactile_rl.families.tactile.agent import _vec_env, evaluate, gradient_batch_size, make_agent
+from tactile_rl.families.tactile.envs import TASKS, make_env
+from tactile_rl.families.tactile.settings import TactileSettings
+
+BASELINES_EPOCH_CORE_MIN = 3.0 * 19
+"""One paper epoch of the baselines run: 3 minutes on 19 cores (paper §2.4)."""
+
+TOTALS: dict[str, float] = defaultdict(float)
+
+
+def timed(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``fn`` that adds its CPU seconds to ``TOTALS[name]``."""
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        t0 = time.process_time()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            TOTALS[name] += time.process_time() - t0
+    return wrapper
+
+
+def profile(task: str, condition: str, cycles: int, test_rounds: int) -> dict[str, float]:
+    """CPU seconds of each part, scaled to one paper epoch."""
+    s = dataclasses.replace(TactileSettings(condition=condition), cycles=cycles,
+                            buffer_size=10**6)
+    n_envs, T = s.workers * s.rollouts_per_worker, s.max_episode_steps
+
+    def env_fn() -> Any:
+        return make_env(task, condition, max_episode_steps=T)
+
+    train_env, test_env = _vec_env(env_fn, n_envs, "dummy"), _vec_env(env_fn, n_envs, "dummy")
+    model = make_agent(train_env, s, seed=0)
+    # Instrument: env steps inside both VecEnvs; the normaliser; HER sampling; a cycle's train().
+    for env, name in ((train_env, "env: train"), (test_env, "env: test")):
+        env.step_wait = timed(name, env.step_wait)  # type: ignore[method-assign]
+    model.update_normalizer = timed("normaliser", model.update_normalizer)  # type: ignore[method-assign]
+    model.replay_buffer.sample = timed("HER sampling", model.replay_buffer.sample)  # type: ignore[method-assign]
+    model.train = timed("train()", model.train)  # type: ignore[method-assign]
+    gc.collect()
+    gc.freeze()  # as agent.train does
+    t0 = time.process_time()
+    model.learn(total_timesteps=cycles * n_envs * T, reset_num_timesteps=False,
+                log_interval=None)  # type: ignore[arg-type]
+    learn_s = time.process_time() - t0
+    t0 = time.process_time()
+    evaluate(model, test_env, test_rounds, T)
+    test_s = time.process_time() - t0
+    gc.unfreeze()
+    train_env.close()
+    test_env.close()
+    scale, test_scale = s.cycles and 50 / cycles, 10 / test_rounds
+    train_s = TOTALS["train()"]
+    grad_s = train_s - TOTALS["normaliser"] - TOTALS["HER sampling"]
+    collect_s = learn_s - train_s
+    return {
+        "env stepping (training rollouts)": TOTALS["env: train"] * scale,
+        "rollout policy, exploration, buffer writes": (collect_s - TOTALS["env: train"]) * scale,
+        "env stepping (test rollouts)": TOTALS["env: test"] * test_scale,
+        "test policy and critic": (test_s - TOTALS["env: test"]) * test_scale,
+        "normaliser (with its HER draw)": TOTALS["normaliser"] * scale,
+        "HER sampling (40 batches of 4,864 per cycle)": TOTALS["HER sampling"] * scale,
+        "gradient steps (40 per cycle) and target updates": grad_s * scale,
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="BlockRotateXYZ", choices=TASKS)
+    parser.add_argument("--condition", default="E2")
+    parser.add_argument("--cycles", type=int, default=4, help="cycles timed (of the epoch's 50)")
+    parser.add_argument("--test-rounds", type=int, default=1, help="test rounds timed (of 10)")
+    args = parser.parse_args(argv)
+    th.set_num_threads(1)
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, torch "
+          f"{th.__version__}, 1 thread; {args.condition} on {args.task}; {args.cycles} cycles and "
+          f"{args.test_rounds} test round(s) timed on the CPU clock, scaled to one paper epoch "
+          f"(gradient batch {gradient_batch_size(TactileSettings())}); load average at start "
+          f"{os.getloadavg()[0]:.1f}\n")
+    parts = profile(args.task, args.condition, args.cycles, args.test_rounds)
+    total = sum(parts.values())
+    print("| part of one paper epoch | CPU min | share |")
+    print("|---|---|---|")
+    for name, seconds in sorted(parts.items(), key=lambda kv: -kv[1]):
+        print(f"| {name} | {seconds / 60:.2f} | {100 * seconds / total:.0f} % |")
+    print(f"| **one paper epoch, one core** | **{total / 60:.1f}** | |")
+    print(f"\nbaselines: {BASELINES_EPOCH_CORE_MIN:.0f} core-minutes per epoch (3 min on 19 cores); "
+          f"ours {total / 60:.1f} core-minutes: {BASELINES_EPOCH_CORE_MIN / (total / 60):.1f}× less CPU per epoch")
+    print(f"load average at end {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -12,8 +12,9 @@ For each task in the E2 condition (92 continuous sensors, the paper's 160-dim in
 Each figure is the median of ``--repeats`` rounds in this one process, a round timing the
 four in turn; ``collect / raw`` (the median of the rounds' ratios) is the agent's cost per
 env step relative to the simulator alone. The projection of one paper epoch
-is ``190,000 / collect + 19,000 / test + 2,000 / grad`` seconds (1,900 training episodes,
-190 test episodes of 100 steps, 50 cycles × 40 batches), one process as here; a paper run is
+is ``190,000 / collect + 38,000 / test + 2,000 / grad`` seconds (1,900 training episodes,
+380 test episodes of 100 steps as baselines' evaluator runs, 50 cycles × 40 batches), one
+process as here; a paper run is
 epochs × that (Egg 1,000, BlockRotateXYZ 300, PenRotate 1,000, Block 2,000).
 
     python benchmarks/tactile_agent_throughput.py                 # all four tasks, 3 repeats
@@ -44,7 +45,7 @@ PAPER = TactileSettings(condition="E2")
 PAPER_EPOCHS = {"Egg": 1000, "BlockRotateXYZ": 300, "PenRotate": 1000, "Block": 2000}
 T = PAPER.max_episode_steps
 EPOCH_TRAIN_STEPS = PAPER.cycles * PAPER.workers * PAPER.rollouts_per_worker * T  # 190,000
-EPOCH_TEST_STEPS = PAPER.workers * PAPER.test_rollouts * T  # 19,000
+EPOCH_TEST_STEPS = PAPER.workers * PAPER.rollouts_per_worker * PAPER.test_rollouts * T  # 38,000
 EPOCH_GRAD_STEPS = PAPER.cycles * PAPER.batches_per_cycle  # 2,000
 
 

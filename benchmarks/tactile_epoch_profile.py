@@ -44,6 +44,32 @@ BASELINES_EPOCH_CORE_MIN = 3.0 * 19
 """One paper epoch of the baselines run: 3 minutes on 19 cores (paper §2.4)."""
 
 TOTALS: dict[str, float] = defaultdict(float)
+FLOPS: dict[str, float] = {}
+
+
+def gradient_step_flops(model: Any) -> float:
+    """Floating-point operations of one gradient step (forward and backward passes, counted
+    by torch's FlopCounterMode)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    data = model.replay_buffer.sample(model.batch_size)
+    counter = FlopCounterMode(display=False)
+    with counter:
+        critic_loss, actor_loss = model.losses(data)
+        th.autograd.grad(actor_loss, list(model.actor.parameters()))
+        critic_loss.backward()
+    model.critic.optimizer.zero_grad()
+    return float(counter.get_total_flops())
+
+
+def matmul_gflops(rows: int = 4864, size: int = 256, repeats: int = 50) -> float:
+    """What one core does on the gradient step's largest product alone (float32)."""
+    a, b = th.randn(rows, size), th.randn(size, size)
+    a @ b
+    t0 = time.process_time()
+    for _ in range(repeats):
+        a @ b
+    return 2.0 * rows * size * size * repeats / (time.process_time() - t0) / 1e9
 
 
 def timed(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -83,10 +109,11 @@ def profile(task: str, condition: str, cycles: int, test_rounds: int) -> dict[st
     t0 = time.process_time()
     evaluate(model, test_env, test_rounds, T)
     test_s = time.process_time() - t0
+    FLOPS["per gradient step"] = gradient_step_flops(model)
     gc.unfreeze()
     train_env.close()
     test_env.close()
-    scale, test_scale = s.cycles and 50 / cycles, 10 / test_rounds
+    scale, test_scale = 50 / cycles, 10 / test_rounds
     train_s = TOTALS["train()"]
     grad_s = train_s - TOTALS["normaliser"] - TOTALS["HER sampling"]
     collect_s = learn_s - train_s
@@ -107,12 +134,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--condition", default="E2")
     parser.add_argument("--cycles", type=int, default=4, help="cycles timed (of the epoch's 50)")
     parser.add_argument("--test-rounds", type=int, default=1, help="test rounds timed (of 10)")
+    parser.add_argument("--upstream-obs", action="store_true",
+                        help="read joints with Gymnasium-Robotics' own robot_get_obs (before envs.FastRobotObs)")
     args = parser.parse_args(argv)
     th.set_num_threads(1)
+    if args.upstream_obs:
+        from tactile_rl.families.tactile import envs
+
+        envs.FastRobotObs.install = classmethod(lambda cls, env: None)  # type: ignore[method-assign,assignment]
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, torch "
           f"{th.__version__}, 1 thread; {args.condition} on {args.task}; {args.cycles} cycles and "
           f"{args.test_rounds} test round(s) timed on the CPU clock, scaled to one paper epoch "
-          f"(gradient batch {gradient_batch_size(TactileSettings())}); load average at start "
+          f"(gradient batch {gradient_batch_size(TactileSettings())}); joint reader "
+          f"{'upstream' if args.upstream_obs else 'envs.FastRobotObs'}; load average at start "
           f"{os.getloadavg()[0]:.1f}\n")
     parts = profile(args.task, args.condition, args.cycles, args.test_rounds)
     total = sum(parts.values())
@@ -123,6 +157,11 @@ def main(argv: list[str] | None = None) -> None:
     print(f"| **one paper epoch, one core** | **{total / 60:.1f}** | |")
     print(f"\nbaselines: {BASELINES_EPOCH_CORE_MIN:.0f} core-minutes per epoch (3 min on 19 cores); "
           f"ours {total / 60:.1f} core-minutes: {BASELINES_EPOCH_CORE_MIN / (total / 60):.1f}× less CPU per epoch")
+    grad_s = parts["gradient steps (40 per cycle) and target updates"] / 2000
+    flops = FLOPS["per gradient step"]
+    print(f"gradient step: {flops / 1e9:.1f} GFLOP (torch FlopCounterMode) in {grad_s:.3f} CPU-s = "
+          f"{flops / grad_s / 1e9:.0f} GFLOP/s; a bare 4864 × 256 × 256 float32 matmul on this core: "
+          f"{matmul_gflops():.0f} GFLOP/s")
     print(f"load average at end {os.getloadavg()[0]:.1f}")
 
 

@@ -191,3 +191,28 @@ def test_the_adroit_notice_is_silenced_and_only_it():
                "gymnasium": {"1.2.0": ADROIT_NOTICE}}
     drop_adroit_notice(notices)
     assert notices == {"gymnasium_robotics": {"9.9": "other"}, "gymnasium": {"1.2.0": ADROIT_NOTICE}}
+
+
+@pytest.mark.parametrize("dense", [False, True])
+def test_the_fast_joint_reader_gives_the_upstream_observations_bit_for_bit(dense: bool) -> None:
+    from tactile_rl.families.tactile.envs import FastRobotObs, make_upstream
+
+    fast = make_upstream("Egg", dense=dense)
+    slow = make_upstream("Egg", dense=dense, fast_obs=False)
+    assert isinstance(fast.unwrapped._utils, FastRobotObs)
+    assert not isinstance(slow.unwrapped._utils, FastRobotObs)
+    actions = np.random.default_rng(3).uniform(-1, 1, size=(60, 20))
+    for env_obs in zip(*(run_obs(env, actions) for env in (fast, slow)), strict=True):
+        a, b = env_obs
+        for key in ("observation", "achieved_goal", "desired_goal"):
+            assert a[key].dtype == b[key].dtype and a[key].shape == b[key].shape
+            np.testing.assert_array_equal(a[key], b[key])
+
+
+def run_obs(env, actions):  # noqa: ANN001, ANN201
+    obs, _ = env.reset(seed=11)
+    out = [obs]
+    for action in actions:
+        obs, *_ = env.step(action)
+        out.append(obs)
+    return out

@@ -28,6 +28,9 @@ def test_tactile_choices_match_the_conditions_and_env_versions() -> None:
 
     assert typing.get_args(settings.ConditionId) == (*CONDITIONS, PROBE)
     assert typing.get_args(settings.EnvVersion) == ENV_VERSIONS
+    from tactile_rl.families.tactile.her import REPLAYS
+
+    assert typing.get_args(settings.ReplayKind) == REPLAYS
 
 
 def test_curricula_choices_match_the_sensor_curricula_and_phases() -> None:

@@ -119,7 +119,7 @@ class PaperDDPG(DDPG):
     vectorised env) so that every ``train`` call is one cycle.
     """
 
-    replay_buffer: EpisodeReplayBuffer
+    replay_buffer: EpisodeReplayBuffer  # type: ignore[assignment]  # SB3 types it ReplayBuffer
 
     def __init__(self, *args: Any, action_l2: float = 1.0, random_eps: float = 0.3,
                  noise_eps: float = 0.2, lr_actor: float = 1e-3, lr_critic: float = 1e-3,

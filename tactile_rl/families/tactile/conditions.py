@@ -201,7 +201,8 @@ class TouchCondition(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         if self.condition.noise:
             if noise_sigma is None:
                 raise ValueError(f"{condition} needs the task's noise_sigma (conditions.NOISE_SIGMA_N)")
-            self._touch = functools.partial(self.condition.touch, sigma=float(noise_sigma))
+            noise: Callable[..., np.ndarray] = self.condition.touch
+            self._touch = functools.partial(noise, sigma=float(noise_sigma))
         self._rng = np.random.default_rng()
         upstream = env.observation_space
         assert isinstance(upstream, gym.spaces.Dict)

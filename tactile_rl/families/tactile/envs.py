@@ -180,7 +180,7 @@ class FastRobotObs:
 
     def robot_get_obs(self, model: Any, data: Any, joint_names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
         if list(joint_names) != self._names or data.qpos is None:
-            return self._utils.robot_get_obs(model, data, joint_names)  # type: ignore[no-any-return]
+            return self._utils.robot_get_obs(model, data, joint_names)
         return data.qpos[self._qpos], data.qvel[self._qvel]
 
     def __getattr__(self, name: str) -> Any:

@@ -40,7 +40,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer
-from stable_baselines3.common.type_aliases import DictReplayBufferSamples
+from stable_baselines3.common.type_aliases import DictReplayBufferSamples, ReplayBufferSamples
 from stable_baselines3.common.vec_env import VecEnv
 
 Replay = Literal["per_worker", "pooled"]
@@ -110,8 +110,9 @@ class EpisodeReplayBuffer(BaseBuffer):
         for key in ("observation", "achieved_goal", "desired_goal"):
             if key not in sub or not isinstance(sub[key], spaces.Box):
                 raise ValueError(f"HER needs a goal Dict observation space with a Box {key!r}")
-        self.obs_dim = int(np.prod(sub["observation"].shape))
-        self.goal_dim = int(np.prod(sub["desired_goal"].shape))
+        obs_shape, goal_shape = sub["observation"].shape, sub["desired_goal"].shape
+        assert obs_shape is not None and goal_shape is not None, "goal envs have Box entries"
+        self.obs_dim, self.goal_dim = int(np.prod(obs_shape)), int(np.prod(goal_shape))
         self._allocate()
         self.t = 0
         """Step of the episode being written into row ``pos``."""
@@ -149,7 +150,7 @@ class EpisodeReplayBuffer(BaseBuffer):
 
     # -- writing ---------------------------------------------------------------------------
 
-    def add(  # type: ignore[override]
+    def add(
         self,
         obs: dict[str, np.ndarray],
         next_obs: dict[str, np.ndarray],
@@ -223,11 +224,11 @@ class EpisodeReplayBuffer(BaseBuffer):
         )
         return samples, relabel
 
-    def sample(self, batch_size: int, env: Any = None) -> DictReplayBufferSamples:  # type: ignore[override]
+    def sample(self, batch_size: int, env: Any = None) -> DictReplayBufferSamples:
         """``batch_size`` HER transitions from the stored episodes (see the module docstring)."""
         return self.sample_with_mask(batch_size)[0]
 
-    def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> DictReplayBufferSamples:
+    def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> ReplayBufferSamples:
         """SB3's abstract hook; this buffer samples through :meth:`sample` only."""
         raise NotImplementedError("EpisodeReplayBuffer samples episodes: use sample()")
 

@@ -219,3 +219,29 @@ def test_subprocess_envs_give_the_same_run(tmp_path: Path):
         train(env_fn, dataclasses.replace(settings, vec_env=kind), 5, rec, tmp_path / kind)
         runs[kind] = _metrics(rec)
     assert runs["dummy"].equals(runs["subproc"])
+
+
+def test_train_takes_vec_env_and_pooling_from_the_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    import functools
+
+    from tactile_rl.families.tactile import agent
+
+    kinds, batches = [], []
+    real_vec_env, real_make_agent = agent._vec_env, agent.make_agent
+
+    def spy_vec_env(env_fn, n, kind):  # noqa: ANN001, ANN202
+        kinds.append(kind)
+        return real_vec_env(env_fn, n, kind)
+
+    def spy_make_agent(env, settings, seed, **kwargs):  # noqa: ANN001, ANN202
+        model = real_make_agent(env, settings, seed, **kwargs)
+        batches.append(model.batch_size)
+        return model
+
+    monkeypatch.setattr(agent, "_vec_env", spy_vec_env)
+    monkeypatch.setattr(agent, "make_agent", spy_make_agent)
+    env_fn = functools.partial(gym.make, "gymnasium_robotics:FetchReach-v4", max_episode_steps=T)
+    settings = dataclasses.replace(TINY, epochs=1, workers=2, rollouts_per_worker=1,
+                                   vec_env="subproc", pool_worker_batches=False)
+    train(env_fn, settings, 0, MemoryRecorder(), tmp_path)
+    assert kinds == ["subproc", "subproc"] and batches == [settings.batch_size]

@@ -13,13 +13,17 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, Literal, overload
 
 import typer
 from rich.console import Console
 from rich.table import Table
 
 from tactile_rl import __version__
+
+if TYPE_CHECKING:  # the CLI imports these on use, so that `trl --help` stays instant
+    from tactile_rl.specs import Registry, RunKey
+    from tactile_rl.store import EnqueueResult, RunInfo, Store
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -38,12 +42,17 @@ class AppState:
     debug: bool
     console: Console
 
-    def registry(self):  # noqa: ANN201 — returns specs.Registry; import kept lazy
+    def registry(self) -> Registry:
         from tactile_rl.specs import default_registry_path, load_registry
 
         return load_registry(default_registry_path(self.experiments))
 
-    def store(self, *, must_exist: bool = False):  # noqa: ANN201 — returns Store | None
+    @overload
+    def store(self, *, must_exist: Literal[False] = False) -> Store: ...
+    @overload
+    def store(self, *, must_exist: bool) -> Store | None: ...
+
+    def store(self, *, must_exist: bool = False) -> Store | None:
         """Open the store; with ``must_exist`` a missing SQLite file gives None (nothing stored yet)."""
         from sqlalchemy.engine import make_url
 
@@ -52,7 +61,7 @@ class AppState:
         if must_exist:
             try:
                 url = make_url(self.db)
-            except Exception:  # noqa: BLE001 — Store.open words the error
+            except Exception:  # Store.open words the error
                 url = None
             if url is not None and url.get_backend_name() == "sqlite" and url.database not in (None, "", ":memory:"):
                 path = Path(url.database).expanduser()
@@ -133,7 +142,9 @@ def _check_workers(workers: int) -> None:
         raise UsageError(f"--workers must be at least 1, got {workers}")
 
 
-def _queue(state: AppState, ids: list[str], seeds: list[int], budget: str, tasks: list[str] | None, force: bool):  # noqa: ANN202
+def _queue(
+    state: AppState, ids: list[str], seeds: list[int], budget: str, tasks: list[str] | None, force: bool
+) -> tuple[Store, EnqueueResult, list[RunKey]]:
     """Validate everything, then enqueue: a bad request leaves the store untouched."""
     from tactile_rl.families import get_family
     from tactile_rl.specs import SpecError
@@ -234,7 +245,7 @@ def worker_cmd(ctx: typer.Context, workers: WorkersOpt = 1) -> None:
     raise typer.Exit(_execute(state, store, None, workers))
 
 
-def _execute(state: AppState, store, run_ids: list[int] | None, workers: int) -> int:  # noqa: ANN001
+def _execute(state: AppState, store: Store, run_ids: list[int] | None, workers: int) -> int:
     """Run the queued runs among ``run_ids`` (all queued runs if None), then print a summary."""
     from tactile_rl.runner.executor import make_executor
     from tactile_rl.runner.progress import ProgressDisplay
@@ -263,7 +274,7 @@ def _execute(state: AppState, store, run_ids: list[int] | None, workers: int) ->
     return EXIT_RUN_FAILED if failed else EXIT_OK
 
 
-def _summary(state: AppState, store, run_ids: list[int], values: dict[int, dict[str, float]] | None = None) -> None:  # noqa: ANN001
+def _summary(state: AppState, store: Store, run_ids: list[int], values: dict[int, dict[str, float]] | None = None) -> None:
     """One line per run: status, attempts, duration, and the key metrics it last showed (or its error)."""
     from tactile_rl.store import RunStatus
 
@@ -275,12 +286,28 @@ def _summary(state: AppState, store, run_ids: list[int], values: dict[int, dict[
         table.add_column(col, overflow="fold")
     for r in runs:
         seconds = (r.finished_at - r.started_at).total_seconds() if r.finished_at and r.started_at else float("nan")
-        shown = (values or {}).get(r.id) or {}
+        shown = (values or {}).get(r.id) or (_stored_result(store, r) if r.status == RunStatus.DONE else {})
         text = " ".join(f"{k} {v:.3g}" for k, v in list(shown.items())[:3])
         if r.status == RunStatus.FAILED and r.error:
             text = "[red]" + r.error.splitlines()[0][:160] + "[/]"
         table.add_row(str(r.id), r.label, r.status, str(r.attempts), f"{seconds:.1f}", text)
     state.console.print(table)
+
+
+def _stored_result(store: Store, run: RunInfo) -> dict[str, float]:
+    """What a run finished earlier showed when it ended: its family's summary keys, read
+    back from the run's last metrics."""
+    from tactile_rl.families import get_family
+    from tactile_rl.families.base import FamilyError
+
+    try:
+        pairs = get_family(run.family).summary_keys
+    except (KeyError, FamilyError):  # a plug-in no longer installed: show the rest
+        return {}
+    if not pairs:
+        return {}
+    last = store.last_metrics(run.id)
+    return {label: last[key][1] for label, key in pairs if key in last}
 
 
 @app.command("status")
@@ -323,7 +350,7 @@ def show_cmd(ctx: typer.Context, run: Annotated[int, typer.Argument(help="Run id
     state: AppState = ctx.obj
     store = state.store(must_exist=True)
     info = store.get_run(run) if store else None
-    if info is None:
+    if store is None or info is None:
         raise UsageError(f"no run with id {run} in {state.db}; `trl status` lists what is stored")
     c = state.console
     c.print(f"[bold]run {info.id}[/]  {info.label}  status [bold]{info.status}[/]  attempts {info.attempts}")
@@ -385,7 +412,7 @@ def export_cmd(
 FamilyOpt = Annotated[str | None, typer.Option("--family", help="contour | tactile | curricula")]
 
 
-def _report_store(state: AppState, family: str | None, fmt: str, formats: tuple[str, ...], kind: str):  # noqa: ANN202
+def _report_store(state: AppState, family: str | None, fmt: str, formats: tuple[str, ...], kind: str) -> Store | None:
     """Validate the options, open the store read-only; None when there is nothing to report."""
     _check_family(family)
     if fmt not in formats:

@@ -262,6 +262,11 @@ class FamilyContract(Protocol):
         """Every task the family knows; the registry may only name these."""
 
     @property
+    def summary_keys(self) -> tuple[tuple[str, str], ...]:
+        """What the run summary shows of a stored run: ``(label, metric key)`` pairs, each
+        shown as the key's last value (what the run showed live when it ended)."""
+
+    @property
     def runnable(self) -> bool:
         """Whether ``run`` exists."""
 
@@ -282,6 +287,9 @@ class Family:
     """Metric keys (or ``prefix*`` patterns) the reports read; None means all."""
     tasks: tuple[str, ...] = field(default=())
     """Every task the family knows; the registry may only name these."""
+    summary_keys: tuple[tuple[str, str], ...] = ()
+    """``(label, metric key)`` pairs the run summary shows for a run finished earlier
+    (``(("reward", "learning/cumulative_reward"),)``): the values its last progress showed."""
 
     @property
     def runnable(self) -> bool:
@@ -351,7 +359,8 @@ def check_family(family: object, name: str | None = None, *, resolve_lazy: bool 
 
     label = f"family {name or getattr(family, 'name', family)!r}"
     if not isinstance(family, FamilyContract):
-        wanted = ("name", "settings_type", "run", "tables", "figures", "report_keys", "tasks", "runnable")
+        wanted = ("name", "settings_type", "run", "tables", "figures", "report_keys", "tasks", "summary_keys",
+                  "runnable")
         missing = [a for a in wanted if not hasattr(family, a)]
         raise FamilyError(f"{label}: {type(family).__name__} lacks {', '.join(missing)}; "
                           "define FAMILY = tactile_rl.families.base.Family(...)")
@@ -380,6 +389,10 @@ def check_family(family: object, name: str | None = None, *, resolve_lazy: bool 
     keys = family.report_keys
     if keys is not None and not (isinstance(keys, tuple) and all(isinstance(k, str) for k in keys)):
         problems.append(f"report_keys must be None or a tuple of str, got {keys!r}")
+    pairs = family.summary_keys
+    if not (isinstance(pairs, tuple) and all(isinstance(p, tuple) and len(p) == 2 and all(isinstance(x, str) for x in p)
+                                             for p in pairs)):
+        problems.append(f"summary_keys must be a tuple of (label, metric key) pairs, got {pairs!r}")
     for attr, n_args in _CALLABLES:
         fn = getattr(family, attr)
         if fn is None:

@@ -64,4 +64,7 @@ def run(job: Job, recorder: Recorder) -> None:
             recorder.artifact("checkpoint", path)
 
 
-FAMILY = Family(name="synthetic", settings_type=SyntheticSettings, run=run, tasks=("work", "rest"))
+FAMILY = Family(
+    name="synthetic", settings_type=SyntheticSettings, run=run, tasks=("work", "rest"),
+    summary_keys=(("value", "value"),),
+)

@@ -35,4 +35,5 @@ FAMILY = Family(
     figures=lazy("tactile_rl.families.contour.figures:figures"),
     report_keys=REPORT_KEYS,
     tasks=("bag",),
+    summary_keys=(("reward", "learning/cumulative_reward"),),
 )

@@ -25,4 +25,5 @@ FAMILY = Family(
     figures=lazy("tactile_rl.families.tactile.report:figures"),
     report_keys=REPORT_KEYS,
     tasks=TASKS,
+    summary_keys=(("test_success", "test/success_rate"),),
 )

@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from _common import median, timed, use_synthetic_family, write_registry  # noqa: E402
 
-from tactile_rl.runner.executor import InlineExecutor, LocalPoolExecutor  # noqa: E402
+from tactile_rl.runner.executor import Executor, InlineExecutor, LocalPoolExecutor  # noqa: E402
 from tactile_rl.runner.worker import WorkerConfig  # noqa: E402
 from tactile_rl.specs import load_registry  # noqa: E402
 from tactile_rl.store import Store  # noqa: E402
@@ -35,7 +35,7 @@ def prepare(root: Path, runs: int, steps: int, work: int) -> tuple[Store, list[i
     return store, ids, config
 
 
-def run_batch(root: Path, executor, runs: int, steps: int, work: int) -> float:  # noqa: ANN001
+def run_batch(root: Path, executor: Executor, runs: int, steps: int, work: int) -> float:
     store, ids, config = prepare(root, runs, steps, work)
     seconds = timed(lambda: executor.execute(config, ids, lambda e: None))
     assert all(r.status == "done" for r in store.list_runs(ids))

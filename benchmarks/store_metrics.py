@@ -26,7 +26,7 @@ from _common import median  # noqa: E402
 
 from tactile_rl.runner.worker import StoreRecorder, WorkerConfig  # noqa: E402
 from tactile_rl.specs import PACKAGED_REGISTRY, load_registry  # noqa: E402
-from tactile_rl.store import Store  # noqa: E402
+from tactile_rl.store import RunStatus, Store  # noqa: E402
 
 
 def bench_writes(root: Path, rows: int) -> float:
@@ -34,6 +34,7 @@ def bench_writes(root: Path, rows: int) -> float:
     key = load_registry(PACKAGED_REGISTRY).expand(["Q"], [0], "tiny")[0]
     store.enqueue([key])
     run = store.claim_next("bench")
+    assert run is not None
     config = WorkerConfig(db_url=store.url, runs_root=str(root))
     recorder = StoreRecorder(store, run, config, lambda e: None)
     keys_per_step = 5
@@ -65,8 +66,9 @@ def build_report_store(root: Path, rows: int, budget: str) -> str:
             key = registry.expand([exp], [seed], budget)[0]
             (run_id,) = store.enqueue([key]).queued
             run = store.claim_next("bench", [run_id])
+            assert run is not None
             store.write_metrics(run.id, list(template[["step", "key", "value", "wall_s"]].itertuples(index=False, name=None)))
-            store.finish(run.id, "bench", "done")
+            store.finish(run.id, "bench", RunStatus.DONE)
             total += len(template)
         seed += 1
     store.close()
@@ -92,7 +94,10 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        rates = [bench_writes(root / f"w{i}", 200_000) for i in range(args.repeats) if (root / f"w{i}").mkdir() is None]
+        rates = []
+        for i in range(args.repeats):
+            (root / f"w{i}").mkdir()
+            rates.append(bench_writes(root / f"w{i}", 200_000))
         print(f"batched metric writes: median {median(rates):,.0f} rows/s (200,000 rows, {args.repeats} repeats)")
         db = build_report_store(root, args.rows, args.budget)
         times = bench_report(root, db, args.repeats)

@@ -67,7 +67,9 @@ def test_expand_groups_seeds_and_tasks(synthetic: Path) -> None:
         (["S1"], [0], "tiny", ["Egg"], "unknown task 'Egg'"),
     ],
 )
-def test_bad_requests(synthetic: Path, ids, seeds, budget, tasks, message) -> None:  # noqa: ANN001
+def test_bad_requests(
+    synthetic: Path, ids: list[str], seeds: list[int], budget: str, tasks: list[str] | None, message: str
+) -> None:
     registry = load_registry(synthetic)
     with pytest.raises(SpecError, match=message):
         registry.expand(ids, seeds, budget, tasks)

@@ -37,7 +37,7 @@ def _child(config: WorkerConfig, run_ids: Sequence[int] | None, events: mp.Queue
         work_loop(config, events.put, run_ids)
     except KeyboardInterrupt:
         pass  # the run was marked interrupted by execute_run
-    except Exception as exc:  # noqa: BLE001 — report, don't hang the parent
+    except Exception as exc:  # report, don't hang the parent
         events.put(WorkerLog(f"worker failed: {type(exc).__name__}: {exc}"))
 
 

@@ -93,7 +93,7 @@ class _Heartbeat:
         while not self._stop.wait(every_s):
             try:
                 store.heartbeat(run_id, worker)
-            except Exception:  # noqa: BLE001 — a missed beat is retried; the lease tolerates it
+            except Exception:  # a missed beat is retried; the lease tolerates it
                 pass
 
     def __enter__(self) -> _Heartbeat:
@@ -156,7 +156,7 @@ def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, e
     except KeyboardInterrupt:
         status, error = RunStatus.INTERRUPTED, "interrupted by the user (Ctrl-C); the same command resumes it"
         _safe(recorder.flush)
-    except Exception as exc:  # noqa: BLE001 — any failure of a run is recorded, not raised
+    except Exception as exc:  # any failure of a run is recorded, not raised
         status = RunStatus.FAILED
         error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
         _safe(recorder.flush)
@@ -170,7 +170,7 @@ def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, e
 def _safe(fn: Callable[[], None]) -> None:
     try:
         fn()
-    except Exception:  # noqa: BLE001
+    except Exception:
         pass
 
 

@@ -51,7 +51,7 @@ def _one_arg(job: object) -> None:
     (Family("x", _NoDefault, None, tasks=("t",)), "settings steps of _NoDefault have no default"),
     (Family("x", SyntheticSettings, None, tasks=("../up",)), "tasks ['../up'] are not safe names"),
     (Family("x", SyntheticSettings, None, tasks=()), "tasks must be a non-empty tuple"),
-    (Family("x", SyntheticSettings, _one_arg, tasks=("t",)), "run(job) cannot be called with 2"),
+    (Family("x", SyntheticSettings, _one_arg, tasks=("t",)), "run(job) cannot be called with 2"),  # type: ignore[arg-type]
     (Family("x", SyntheticSettings, None, tasks=("t",), report_keys=["a"]), "report_keys must be None or a tuple"),  # type: ignore[arg-type]
     (Family("y", SyntheticSettings, None, tasks=("t",)), "registered as 'x' but its name is 'y'"),
     (object(), "object lacks name, settings_type"),

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from tactile_rl.store import Store
+from tactile_rl.store import RunStatus, Store
 
 REGISTRY = """
 schema = 1
@@ -60,7 +60,7 @@ def test_ctrl_c_marks_running_runs_interrupted_and_the_same_command_resumes(tmp_
     statuses = sorted(r.status for r in store.list_runs())
     interrupted = [r.id for r in store.list_runs() if r.status == "interrupted"]
     checkpoints = {i: store.last_checkpoint(i) for i in interrupted}
-    assert statuses.count("interrupted") == workers
+    assert statuses.count(RunStatus.INTERRUPTED) == workers
     assert set(statuses) <= {"interrupted", "queued", "done"}
 
     again = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)

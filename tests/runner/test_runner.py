@@ -14,7 +14,9 @@ from tactile_rl.specs import load_registry
 from tactile_rl.store import Store
 
 
-def setup(tmp_path: Path, registry: Path, ids: list[str], seeds: int, budget: str = "tiny", url: str | None = None):  # noqa: ANN201
+def setup(
+    tmp_path: Path, registry: Path, ids: list[str], seeds: int, budget: str = "tiny", url: str | None = None
+) -> tuple[Store, list[int], WorkerConfig]:
     tmp_path.mkdir(parents=True, exist_ok=True)
     store = Store.open(url or f"sqlite:///{tmp_path / 'results.db'}")
     result = store.enqueue(load_registry(registry).expand(ids, list(range(seeds)), budget))
@@ -33,7 +35,7 @@ def test_inline_executor_runs_everything_and_records_failures(synthetic: Path, t
     InlineExecutor().execute(config, ids, events.append)
     runs = {r.id: r for r in store.list_runs(ids)}
     assert [r.status for r in runs.values()] == ["done", "done", "failed", "failed"]
-    assert "synthetic failure at step 3" in runs[ids[2]].error
+    assert "synthetic failure at step 3" in str(runs[ids[2]].error)
     assert len(final_values(store, ids[0])) == 10
     assert len(final_values(store, ids[2])) == 3  # metrics before the failure are kept
     ended = [e for e in events if isinstance(e, RunEnded)]

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 from sqlalchemy import inspect, text
 
-from tactile_rl.specs import load_registry
-from tactile_rl.store import SCHEMA_VERSION, Store, StoreError
+from tactile_rl.specs import RunKey, load_registry
+from tactile_rl.store import SCHEMA_VERSION, RunStatus, Store, StoreError
 
 
 @pytest.fixture
@@ -28,7 +28,7 @@ def store(db_url: str) -> Iterator[Store]:
     s.close()
 
 
-def keys(registry_path: Path, n: int = 3, budget: str = "tiny"):  # noqa: ANN201
+def keys(registry_path: Path, n: int = 3, budget: str = "tiny") -> list[RunKey]:
     return load_registry(registry_path).expand(["S1"], list(range(n)), budget)
 
 
@@ -53,7 +53,7 @@ def test_enqueue_is_idempotent_and_force_redoes(store: Store, synthetic: Path) -
     assert again.queued == [] and sorted(again.skipped_active) == first.queued
     run = store.claim_next("w")
     store.write_metrics(run.id, [(0, "x", 1.0, 0.0)])
-    store.finish(run.id, "w", "done")
+    store.finish(run.id, "w", RunStatus.DONE)
     third = store.enqueue(keys(synthetic))
     assert third.skipped_done == [run.id]
     forced = store.enqueue(keys(synthetic), force=True)
@@ -81,7 +81,7 @@ def test_stale_runs_are_requeued_then_failed_after_max_attempts(store: Store, sy
     store.claim_next("dead-again")
     assert store.requeue_stale(lease_s=0, max_attempts=2) == ([], [run_id])
     info = store.get_run(run_id)
-    assert info.status == "failed" and "stopped heartbeating" in info.error
+    assert info.status == "failed" and "stopped heartbeating" in str(info.error)
 
 
 def test_heartbeat_only_for_the_owner(store: Store, synthetic: Path) -> None:
@@ -131,7 +131,7 @@ def test_a_missing_postgresql_driver_says_what_to_install(monkeypatch: pytest.Mo
 OPEN_AND_CLAIM = """
 import sys, time
 from pathlib import Path
-from tactile_rl.specs import load_registry
+from tactile_rl.specs import RunKey, load_registry
 from tactile_rl.store import Store
 url, registry, ready, go = sys.argv[1], sys.argv[2], Path(sys.argv[3]), Path(sys.argv[4])
 keys = load_registry(registry).expand(["S1"], list(range(6)), "tiny")

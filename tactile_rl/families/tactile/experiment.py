@@ -39,14 +39,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from tactile_rl.families.base import Job, Recorder, resolve_settings
-from tactile_rl.families.tactile.settings import TactileSettings
+from tactile_rl.families.tactile.settings import ConditionId, TactileSettings
 
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
 
     from tactile_rl.families.tactile.agent import PaperDDPG
 
-PROBE = "E11"
+PROBE: ConditionId = "E11"
 """The registry's condition of the probe experiment."""
 
 

@@ -44,7 +44,7 @@ def test_q_difference_of_a_linear_critic():
     np.testing.assert_allclose(mean[:2], expected[:2] / result.active_steps[:2])
 
 
-def test_only_the_probed_sensor_changes():
+def test_only_the_probed_sensor_changes() -> None:
     seen: list[np.ndarray] = []
 
     def critic(obs: dict[str, np.ndarray], actions: np.ndarray) -> np.ndarray:

@@ -15,7 +15,7 @@ from tactile_rl.analysis.convergence import convergence_table
 from tactile_rl.analysis.curves import median_iqr
 from tactile_rl.families.base import Job, MemoryRecorder, ReportData
 from tactile_rl.families.tactile import FAMILY, REPORT_KEYS, paper, report, sensors
-from tactile_rl.families.tactile.settings import TactileSettings
+from tactile_rl.families.tactile.settings import ConditionId, TactileSettings
 
 FAST = TactileSettings(epochs=4, workers=1, rollouts_per_worker=1, cycles=2, batches_per_cycle=2,
                        test_rollouts=1, batch_size=32, buffer_size=5_000, hidden=16,
@@ -37,7 +37,7 @@ def _run_row(run_id: int, exp: str, task: str, seed: int, settings: object) -> d
 def data(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
     tmp = tmp_path_factory.mktemp("tactile-report")
     runs, metrics = [], []
-    plan = [("E1", 0), ("E1", 1), ("E2", 0), ("E2", 1), ("E11", 0)]
+    plan: list[tuple[ConditionId, int]] = [("E1", 0), ("E1", 1), ("E2", 0), ("E2", 1), ("E11", 0)]
     # The E4 agent E11 needs (trained here; its run is not part of the report's data).
     e4 = MemoryRecorder()
     assert FAMILY.run is not None
@@ -134,7 +134,7 @@ def test_figures_are_written_with_provenance(data: ReportData, tmp_path: Path) -
 # --- hand-made curves: exact levels, epochs and ratios ------------------------------------
 
 
-def _curve_data(curves: dict[tuple[str, str], list[list[float]]]) -> ReportData:
+def _curve_data(curves: dict[tuple[str, ConditionId], list[list[float]]]) -> ReportData:
     """(task, experiment) → per seed a success curve; as the store would hand them over."""
     runs, metrics = [], []
     run_id = 0

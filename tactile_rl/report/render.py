@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import io
 import json
 import math
@@ -48,15 +47,28 @@ def _rich_table(t: ReportTable) -> Table:
     return table
 
 
+def _text_frame(t: ReportTable) -> pd.DataFrame:
+    """The table's cells as the text every format prints (3 significant digits, ``nan``)."""
+    frame = t.frame.astype(object).map(_cell)
+    frame.columns = [str(c) for c in t.frame.columns]
+    return frame
+
+
+def _comment_lines(text: str) -> str:
+    return "".join(f"# {line}\n" for line in text.splitlines())
+
+
 def to_markdown(tables: Sequence[ReportTable]) -> str:
+    """GitHub markdown (pandas' ``to_markdown``, through tabulate): a ``###`` title, the
+    table, the provenance in italics and the note."""
     out = io.StringIO()
     for t in tables:
-        out.write(f"### {t.title}\n\n")
-        cols = [str(c) for c in t.frame.columns]
-        out.write("| " + " | ".join(cols) + " |\n")
-        out.write("|" + "|".join("---" for _ in cols) + "|\n")
-        for row in t.frame.itertuples(index=False):
-            out.write("| " + " | ".join(_cell(v).replace("|", "\\|") for v in row) + " |\n")
+        # tabulate does not escape the column separator inside cells
+        frame = _text_frame(t).map(lambda text: text.replace("|", "\\|"))
+        align = ["right" if pd.api.types.is_numeric_dtype(t.frame[c]) else "left" for c in t.frame.columns]
+        # our cell text as it is: tabulate would re-read "1.23e+03" as a number and reprint it
+        text = frame.to_markdown(index=False, tablefmt="pipe", disable_numparse=True, colalign=align)
+        out.write(f"### {t.title}\n\n{text}\n")
         out.write(f"\n_{t.provenance}_\n")
         if t.note:
             out.write(f"\n{t.note}\n")
@@ -65,15 +77,13 @@ def to_markdown(tables: Sequence[ReportTable]) -> str:
 
 
 def to_csv(tables: Sequence[ReportTable]) -> str:
+    """CSV (pandas' ``to_csv``), each table preceded by ``#`` lines: title, provenance, note."""
     out = io.StringIO()
     for i, t in enumerate(tables):
         if i:
             out.write("\n")
-        out.write(f"# {t.title}\n# {t.provenance}\n")
-        writer = csv.writer(out, lineterminator="\n")
-        writer.writerow([str(c) for c in t.frame.columns])
-        for row in t.frame.itertuples(index=False):
-            writer.writerow([_cell(v) for v in row])
+        out.write(_comment_lines(t.title) + _comment_lines(t.provenance) + _comment_lines(t.note))
+        _text_frame(t).to_csv(out, index=False, lineterminator="\n")
     return out.getvalue()
 
 
@@ -82,20 +92,23 @@ _LATEX_ESCAPES = {"&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_", "{
 
 
 def _latex(text: str) -> str:
+    """Escape a caption for LaTeX (pandas escapes the cells, not the caption)."""
     return "".join(_LATEX_ESCAPES.get(ch, ch) for ch in text)
 
 
 def to_latex(tables: Sequence[ReportTable]) -> str:
+    """LaTeX ``table`` floats (pandas' ``Styler.to_latex``; booktabs rules), the caption
+    holding title, provenance and note."""
     out = io.StringIO()
     for t in tables:
-        cols = [str(c) for c in t.frame.columns]
-        out.write("\\begin{table}[ht]\n\\centering\n")
-        out.write(f"\\caption{{{_latex(t.title)}. {_latex(t.provenance)}}}\n")
-        out.write("\\begin{tabular}{" + "l" * len(cols) + "}\n\\hline\n")
-        out.write(" & ".join(_latex(c) for c in cols) + " \\\\\n\\hline\n")
-        for row in t.frame.itertuples(index=False):
-            out.write(" & ".join(_latex(_cell(v)) for v in row) + " \\\\\n")
-        out.write("\\hline\n\\end{tabular}\n\\end{table}\n\n")
+        frame = _text_frame(t)
+        styler = frame.style.hide(axis="index").format(escape="latex").format_index(escape="latex", axis=1)
+        caption = ". ".join(_latex(part) for part in (t.title, t.provenance, t.note) if part)
+        out.write(styler.to_latex(
+            caption=caption, position="ht", position_float="centering", hrules=True,
+            column_format="l" * len(frame.columns),
+        ))
+        out.write("\n")
     return out.getvalue()
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -39,7 +40,7 @@ def test_contour_tiny_end_to_end(capsys: pytest.CaptureFixture[str], tmp_path: P
                 assert (record["basis"] in ("calibrated", "emergent")) == compared
 
     assert main(["--db", db, "report", "tables", "--format", "markdown", "--family", "contour"]) == 0
-    assert "| learner |" in capsys.readouterr().out
+    assert re.search(r"^\| learner +\|", capsys.readouterr().out, re.MULTILINE)  # columns are padded
 
     figures = tmp_path / "figures"
     assert main(["--db", db, "report", "figures", "--out", str(figures), "--format", "svg"]) == 0

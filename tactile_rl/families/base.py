@@ -424,6 +424,21 @@ def check_family(family: object, name: str | None = None, *, resolve_lazy: bool 
     return family
 
 
+def keys_filter(report_keys: Iterable[str] | None) -> Callable[[str], bool]:
+    """A predicate: is a metric key one that ``report_keys`` asks for?
+
+    ``report_keys`` as in :attr:`Family.report_keys`: exact keys and ``prefix*``
+    patterns; None asks for every key. The store applies the same rule in SQL
+    (``Store.metrics_frame(keys=...)``); tests use this to hand a report exactly what the
+    store would. Example: ``frame[frame["key"].map(keys_filter(("cumulative_reward", "quarter/*")))]``.
+    """
+    if report_keys is None:
+        return lambda key: True
+    exact = {k for k in report_keys if not k.endswith("*")}
+    prefixes = tuple(k[:-1] for k in report_keys if k.endswith("*"))
+    return lambda key: key in exact or key.startswith(prefixes)
+
+
 def resolve_settings(settings: Any, settings_type: type[S]) -> S:
     """A run's settings as the family's dataclass ``settings_type``.
 

@@ -138,3 +138,20 @@ def test_save_figure_stamps_provenance_writes_the_format_and_closes(tmp_path: Pa
     fig, _ = plt.subplots()
     png = save_figure(fig, tmp_path / "g.png", "p", layout=None)
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_keys_filter_agrees_with_the_stores_sql_filter(tmp_path: Path) -> None:
+    from tactile_rl.families.base import keys_filter
+    from tactile_rl.store import Store
+
+    keys = ["cumulative_reward", "cumulative_reward_x", "quarter/1", "quarter", "quarter0", "quarters/2",
+            "q", "count/low/180", "test/success_rate", "a*b"]
+    store = Store.open(f"sqlite:///{tmp_path / 'r.db'}")
+    from tactile_rl.specs import RunKey
+
+    (run_id,) = store.enqueue([RunKey("X", "synthetic", "work", 0, "tiny", {})]).queued
+    store.write_metrics(run_id, [(0, k, 1.0, 0.0) for k in keys])
+    for patterns in [("cumulative_reward", "quarter/*"), ("count/*", "q"), ("*",), (), None]:
+        from_store = set(store.metrics_frame([run_id], keys=patterns)["key"].astype(str))
+        assert {k for k in keys if keys_filter(patterns)(k)} == from_store, patterns
+    store.close()

@@ -50,6 +50,7 @@ from tactile_rl.families.curricula.robot import (
     Arm,
 )
 from tactile_rl.families.curricula.sensors import (
+    DROPOUT_P,
     DROPPABLE,
     IMAGE_SHAPE,
     POSITION_CLIP,
@@ -128,7 +129,7 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self,
         phase: str = "reach",
         sensors: str | Sequence[str] | Sequence[bool] | Mapping[str, bool] | SensorSelection | None = "all",
-        dropout_p: float = 0.15,
+        dropout_p: float = DROPOUT_P,
         render_mode: str | None = None,
         urdf_path: str | None = None,
     ) -> None:

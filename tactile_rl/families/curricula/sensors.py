@@ -22,6 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# The random curriculum's drop probability (paper) is a setting; one value, read here.
+from tactile_rl.families.curricula.settings import DROPOUT_P
+
 # ---------------------------------------------------------------------------
 # Table 2
 # ---------------------------------------------------------------------------
@@ -92,8 +95,6 @@ DROPPABLE: tuple[str, ...] = (
 status "sensor" six values without listing them; we keep the arm's sense of its own body
 (proprioception, end-effector position) always on and drop the six others."""
 
-DROPOUT_P = 0.15
-"""Random curriculum: per-episode probability that a droppable sensor is off (paper)."""
 
 DEVELOPED_MASKS: dict[str, frozenset[str]] = {
     "reach": frozenset(s.name for s in SENSORS if s.introduced == "reach"),

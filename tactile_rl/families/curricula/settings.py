@@ -19,6 +19,8 @@ Curriculum = Literal["all", "random", "developed"]
 keeps them equal). Scratch is not a curriculum: it is ``all`` with ``phases = ["pick_place"]``."""
 HeadReset = Literal["none", "value", "both"]
 """What a phase resets on entry: nothing, the value head, or both heads (and log σ := 0)."""
+DROPOUT_P = 0.15
+"""Random curriculum: per-episode probability that a droppable sensor is off (paper)."""
 
 
 @dataclass(frozen=True)
@@ -49,7 +51,7 @@ class CurriculaSettings:
     """PPO clip ε."""
     max_grad_norm: float = 0.5
     """Gradient-norm clip."""
-    dropout_p: float = 0.15
+    dropout_p: float = DROPOUT_P
     """Random curriculum: per-episode probability that a sensor is off."""
     vector_features: int = 64
     """Vector branch width: Linear(27 → 64) + ReLU (random mode: 33 → 64, status flags included)."""

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tactile_rl.families.base import Job, MemoryRecorder, ReportData
+from tactile_rl.families.base import Job, MemoryRecorder, ReportData, keys_filter
 from tactile_rl.families.contour import FAMILY, REPORT_KEYS, figures, paper, report
 from tactile_rl.families.contour.settings import ContourSettings
 from tactile_rl.specs import PACKAGED_REGISTRY, load_registry
@@ -23,8 +23,8 @@ TINY_ACTIONS: int = TINY.actions
 SOURCE = "sqlite:///test.db"
 
 
-def wanted(key: str) -> bool:
-    return any(key == k or (k.endswith("*") and key.startswith(k[:-1])) for k in REPORT_KEYS)
+wanted = keys_filter(REPORT_KEYS)
+"""The store's filter of metric keys: what it hands the report."""
 
 
 @pytest.fixture(scope="module")

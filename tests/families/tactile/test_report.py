@@ -13,7 +13,7 @@ import pytest
 
 from tactile_rl.analysis.convergence import convergence_table
 from tactile_rl.analysis.curves import median_iqr
-from tactile_rl.families.base import Job, MemoryRecorder, ReportData
+from tactile_rl.families.base import Job, MemoryRecorder, ReportData, keys_filter
 from tactile_rl.families.tactile import FAMILY, REPORT_KEYS, paper, report, sensors
 from tactile_rl.families.tactile.settings import ConditionId, TactileSettings
 
@@ -24,8 +24,8 @@ SOURCE = "sqlite:///test.db"
 NO_ARTIFACTS = pd.DataFrame(columns=["run_id", "kind", "path"])
 
 
-def wanted(key: str) -> bool:
-    return any(key == k or (k.endswith("*") and key.startswith(k[:-1])) for k in REPORT_KEYS)
+wanted = keys_filter(REPORT_KEYS)
+"""The store's filter of metric keys: what it hands the report."""
 
 
 def _run_row(run_id: int, exp: str, task: str, seed: int, settings: object) -> dict[str, object]:

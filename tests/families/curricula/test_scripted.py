@@ -1,4 +1,4 @@
-"""The scripted controller: IK against PyBullet's own kinematics, the action rescaling,
+"""The scripted controller and its kinematics: IK against PyBullet's own kinematics, the action rescaling,
 and a few seeded episodes per phase that must succeed."""
 
 from __future__ import annotations
@@ -11,14 +11,15 @@ import numpy as np
 import pybullet as pb
 import pytest
 
+from tactile_rl.families.curricula import kinematics as K
 from tactile_rl.families.curricula import scripted as S
 
 URDF = str(Path(S.__file__).parent / "assets" / "arm4dof.urdf")
 
 
 @pytest.fixture(scope="module")
-def geom() -> S.ArmGeometry:
-    return S.arm_geometry_from_urdf(URDF)
+def geom() -> K.ArmGeometry:
+    return K.arm_geometry_from_urdf(URDF)
 
 
 @pytest.fixture(scope="module")
@@ -36,24 +37,24 @@ def arm() -> Iterator[tuple[int, int, dict[str, int]]]:
 
 def pad_midpoint(arm: tuple[int, int, dict[str, int]], q: np.ndarray) -> np.ndarray:
     client, body, index = arm
-    for name, value in zip(S.ARM_JOINT_NAMES, q, strict=True):
+    for name, value in zip(K.ARM_JOINT_NAMES, q, strict=True):
         pb.resetJointState(body, index[name], float(value), physicsClientId=client)
-    pb.resetJointState(body, index["q5_gripper"], S.GRASP_CLOSE_ANGLE_RAD, physicsClientId=client)
-    pb.resetJointState(body, index["q6_gripper_mimic"], -S.GRASP_CLOSE_ANGLE_RAD,
+    pb.resetJointState(body, index["q5_gripper"], K.GRASP_CLOSE_ANGLE_RAD, physicsClientId=client)
+    pb.resetJointState(body, index["q6_gripper_mimic"], -K.GRASP_CLOSE_ANGLE_RAD,
                        physicsClientId=client)
     pads = [np.array(pb.getLinkState(body, index[n], physicsClientId=client)[4])
-            for n in S.PAD_LINK_NAMES]
+            for n in K.PAD_LINK_NAMES]
     return (pads[0] + pads[1]) / 2
 
 
-def test_geometry_matches_urdf_dimensions(geom: S.ArmGeometry) -> None:
+def test_geometry_matches_urdf_dimensions(geom: K.ArmGeometry) -> None:
     # URDF: shoulder axis 0.055 m above the floor, upper arm 0.120, forearm 0.145
     assert geom.shoulder_rh == pytest.approx((0.0, 0.055), abs=1e-6)
     assert geom.link_lengths[:2] == pytest.approx((0.120, 0.145), abs=1e-6)
     assert geom.lateral_m == pytest.approx(0.0, abs=1e-9)
 
 
-def test_forward_kinematics_matches_pybullet(geom: S.ArmGeometry, arm) -> None:
+def test_forward_kinematics_matches_pybullet(geom: K.ArmGeometry, arm) -> None:
     rng = np.random.default_rng(0)
     lo = np.array(geom.lower[:4])
     hi = np.array(geom.upper[:4])
@@ -66,26 +67,26 @@ def test_forward_kinematics_matches_pybullet(geom: S.ArmGeometry, arm) -> None:
     (0.20, 0.0, 0.10), (0.22, 0.0, 0.10), (0.0, 0.20, 0.13), (-0.12, -0.16, 0.10),
     (0.10, 0.05, 0.30), (-0.15, 0.15, 0.20),
 ])
-def test_ik_reaches_targets_in_pybullet(geom: S.ArmGeometry, arm, target) -> None:
-    solved = S.solve_ik_any_pitch(geom, target, -math.pi / 2)
+def test_ik_reaches_targets_in_pybullet(geom: K.ArmGeometry, arm, target) -> None:
+    solved = K.solve_ik_any_pitch(geom, target, -math.pi / 2)
     assert solved is not None
     q, _ = solved
     assert geom.in_limits(q)
     assert np.linalg.norm(pad_midpoint(arm, q) - np.array(target)) < 1e-6
 
 
-def test_ik_top_down_at_the_warm_start_pose(geom: S.ArmGeometry) -> None:
+def test_ik_top_down_at_the_warm_start_pose(geom: K.ArmGeometry) -> None:
     # The paper's warm-start pose points the gripper down over r ≈ 0.197 m, z ≈ 0.102 m
     q = np.array([0.0, -0.5, -0.7, 1.9])
     p = geom.forward(q)
-    back = S.solve_ik(geom, p, geom.link_angles(q)[2])
+    back = K.solve_ik(geom, p, geom.link_angles(q)[2])
     assert back is not None
     assert np.allclose(geom.forward(back), p, atol=1e-9)
 
 
-def test_ik_unreachable_is_none(geom: S.ArmGeometry) -> None:
-    assert S.solve_ik(geom, (0.6, 0.0, 0.1), -math.pi / 2) is None
-    assert S.solve_ik_any_pitch(geom, (0.0, 0.0, 0.9), 0.0) is None
+def test_ik_unreachable_is_none(geom: K.ArmGeometry) -> None:
+    assert K.solve_ik(geom, (0.6, 0.0, 0.1), -math.pi / 2) is None
+    assert K.solve_ik_any_pitch(geom, (0.0, 0.0, 0.9), 0.0) is None
 
 
 def test_action_from_targets_inverts_the_paper_rescaling() -> None:
@@ -93,16 +94,16 @@ def test_action_from_targets_inverts_the_paper_rescaling() -> None:
     hi = np.array([math.pi, 2.182, 1.571, 2.094, math.pi / 2])
     a = np.array([0.3, -0.7, 0.1, 0.9, -1.0])
     q = 0.5 * (hi + lo) + a * 0.5 * (hi - lo)
-    assert np.allclose(S.action_from_targets(q, lo, hi), a)
-    assert S.action_from_targets(hi + 1.0, lo, hi) == pytest.approx(np.ones(5))
+    assert np.allclose(K.action_from_targets(q, lo, hi), a)
+    assert K.action_from_targets(hi + 1.0, lo, hi) == pytest.approx(np.ones(5))
 
 
-def test_ik_over_the_shoulder_turns_the_base_by_pi(geom: S.ArmGeometry, arm) -> None:
+def test_ik_over_the_shoulder_turns_the_base_by_pi(geom: K.ArmGeometry, arm) -> None:
     target = (-0.18, -0.08, 0.10)
-    front = S.solve_ik(geom, target, -math.pi / 2)
-    back = S.solve_ik(geom, target, -math.pi / 2, back=True)
+    front = K.solve_ik(geom, target, -math.pi / 2)
+    back = K.solve_ik(geom, target, -math.pi / 2, back=True)
     assert front is not None and back is not None
-    assert abs(S.wrap(float(front[0] - back[0]))) == pytest.approx(math.pi)
+    assert abs(K.wrap(float(front[0] - back[0]))) == pytest.approx(math.pi)
     assert back[1] > 0  # leaning backwards
     assert np.linalg.norm(pad_midpoint(arm, back) - np.array(target)) < 1e-6
 
@@ -156,12 +157,12 @@ def test_scripted_pick_and_place_places_the_cube() -> None:
     assert [r.over_shoulder for r in results] == [False, True]
 
 
-def test_farthest_cube_needs_a_slight_tilt(geom: S.ArmGeometry) -> None:
+def test_farthest_cube_needs_a_slight_tilt(geom: K.ArmGeometry) -> None:
     # the cube's farthest jittered spawn, the jitter square's far corner at
     # r = 0.20 + 0.02·√2 m, is out of straight-down reach
     far = (0.20 + 0.02 * math.sqrt(2), 0.0, 0.10)
-    assert S.solve_ik(geom, far, -math.pi / 2) is None
-    solved = S.solve_ik_any_pitch(geom, far, -math.pi / 2)
+    assert K.solve_ik(geom, far, -math.pi / 2) is None
+    solved = K.solve_ik_any_pitch(geom, far, -math.pi / 2)
     assert solved is not None
     assert 0.0 < solved[1] + math.pi / 2 <= math.radians(10.0)
 

@@ -85,6 +85,7 @@ def report(runs: list[dict], frames: list, out_dir: Path) -> None:
     import pandas as pd
 
     from tactile_rl.families.base import ReportData
+    from tactile_rl.families.contour import figures as contour_figures
     from tactile_rl.families.contour import report as contour_report
 
     data = ReportData(
@@ -100,7 +101,7 @@ def report(runs: list[dict], frames: list, out_dir: Path) -> None:
         print(table.frame.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
         if table.note:
             print(f"\n{table.note}")
-    for path in contour_report.figures(data, out_dir, "png"):
+    for path in contour_figures.figures(data, out_dir, "png"):
         print(f"wrote {path}")
 
 

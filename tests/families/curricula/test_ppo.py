@@ -7,6 +7,7 @@ import dataclasses
 import math
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import torch as th
@@ -26,14 +27,14 @@ from tactile_rl.families.curricula.ppo import (
     train_chain,
     warmup_lr,
 )
-from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings
+from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings, Phase
 from tactile_rl.specs import PACKAGED_REGISTRY, load_registry
 
 
 def tiny(**changes: object) -> CurriculaSettings:
     registry = load_registry(PACKAGED_REGISTRY)
     base = registry.resolve_settings(registry.experiments["developed"], "chain", "tiny")
-    return dataclasses.replace(base, **changes)  # type: ignore[arg-type]
+    return dataclasses.replace(base, **changes)
 
 
 TIME_KEYS = ("/train_s", "/fps", "/eval_s")
@@ -69,7 +70,7 @@ def test_phases_split_into_whole_rollouts_and_evaluation_chunks() -> None:
 
 
 @pytest.mark.parametrize("phase", PHASES)
-def test_each_phase_model_has_table_4_values(phase: str) -> None:
+def test_each_phase_model_has_table_4_values(phase: Phase) -> None:
     s = CurriculaSettings(n_steps=16, batch_size=16)
     venv = DummyVecEnv([lambda: make_env(phase, "all", 0.15)])
     m = build_model(s, phase, venv, seed=0, chain_timesteps_before=0)
@@ -89,7 +90,7 @@ def test_vecnormalize_is_new_in_grasp_and_obs_seeded_in_pick_and_place() -> None
     assert grasp is not None and grasp.norm_obs_keys == ["vector"] and grasp.clip_obs == 10.0
     grasp.reset()
     for _ in range(5):
-        grasp.step([grasp.action_space.sample()])
+        grasp.step(np.array([grasp.action_space.sample()]))
     grasp.ret_rms.update(th.ones(3).numpy())
     previous = PhaseResult("grasp", {}, None, {"obs_rms": grasp.obs_rms, "ret_rms": grasp.ret_rms})
     place = _wrap_normalize(raw, s, "pick_place", previous)

@@ -17,7 +17,8 @@ def _data(budget: str = "small") -> ReportData:
 
     Reach: 3 evaluations at 100, 200, 300 phase timesteps; developed's success 0.5, 0.9,
     1.0 after 10, 20, 30 s, all's 0.2, 0.5, 0.9 after 50, 100, 150 s (seed 1: 0.15 lower)."""
-    runs, rows = [], []
+    runs: list[dict[str, object]] = []
+    rows: list[dict[str, object]] = []
     run_id = 0
     success = {"all": [0.2, 0.5, 0.9], "developed": [0.5, 0.9, 1.0]}
     seconds = {"all": [50.0, 100.0, 150.0], "developed": [10.0, 20.0, 30.0]}

@@ -88,7 +88,7 @@ def task_rates(task: str, n_envs: int, repeats: int, grad_steps: int) -> dict[st
 
     def collect() -> int:
         model.collect_rollouts(env, callback, model.train_freq,  # type: ignore[arg-type]  # a TrainFreq once set up
-                               model.replay_buffer, learning_starts=0)
+                               model.replay_buffer, learning_starts=0)  # type: ignore[arg-type]  # HER's buffer
         return n_envs * T
 
     def test() -> int:

@@ -38,7 +38,7 @@ import torch as th
 
 from tactile_rl.families.tactile.agent import _vec_env, evaluate, gradient_batch_size, make_agent
 from tactile_rl.families.tactile.envs import TASKS, make_env
-from tactile_rl.families.tactile.settings import TactileSettings
+from tactile_rl.families.tactile.settings import ConditionId, TactileSettings
 
 BASELINES_EPOCH_CORE_MIN = 3.0 * 19
 """One paper epoch of the baselines run: 3 minutes on 19 cores (paper §2.4)."""
@@ -83,7 +83,7 @@ def timed(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-def profile(task: str, condition: str, cycles: int, test_rounds: int) -> dict[str, float]:
+def profile(task: str, condition: ConditionId, cycles: int, test_rounds: int) -> dict[str, float]:
     """CPU seconds of each part, scaled to one paper epoch."""
     s = dataclasses.replace(TactileSettings(condition=condition), cycles=cycles,
                             buffer_size=10**6)

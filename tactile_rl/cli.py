@@ -334,10 +334,10 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
     for col in ("family", "experiment", "budget", "status", "runs", "needs"):
         table.add_column(col)
     for row in rows:
-        needs = ", ".join(row["needs"])
-        if needs and row["waiting"]:
-            needs += f" ({row['waiting']} waiting)"
-        table.add_row(*(str(row[c]) for c in ("family", "experiment", "budget", "status", "runs")), needs)
+        needs_text = ", ".join(row["needs"])
+        if needs_text and row["waiting"]:
+            needs_text += f" ({row['waiting']} waiting)"
+        table.add_row(*(str(row[c]) for c in ("family", "experiment", "budget", "status", "runs")), needs_text)
     state.console.print(table)
 
 

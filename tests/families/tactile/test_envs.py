@@ -199,8 +199,8 @@ def test_the_fast_joint_reader_gives_the_upstream_observations_bit_for_bit(dense
 
     fast = make_upstream("Egg", dense=dense)
     slow = make_upstream("Egg", dense=dense, fast_obs=False)
-    assert isinstance(fast.unwrapped._utils, FastRobotObs)
-    assert not isinstance(slow.unwrapped._utils, FastRobotObs)
+    assert isinstance(getattr(fast.unwrapped, "_utils"), FastRobotObs)  # noqa: B009 — not in Env's type
+    assert not isinstance(getattr(slow.unwrapped, "_utils"), FastRobotObs)  # noqa: B009
     actions = np.random.default_rng(3).uniform(-1, 1, size=(60, 20))
     for env_obs in zip(*(run_obs(env, actions) for env in (fast, slow)), strict=True):
         a, b = env_obs

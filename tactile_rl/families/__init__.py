@@ -24,8 +24,10 @@ is wrong.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import os
+import sys
 from collections.abc import Callable
 from importlib.metadata import EntryPoint, entry_points
 from types import ModuleType
@@ -49,8 +51,17 @@ def plugin_modules() -> dict[str, str]:
 
 
 def entry_point_families() -> dict[str, EntryPoint]:
-    """Family name → entry point, from installed packages' ``tactile_rl.families`` group."""
-    return {ep.name: ep for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda ep: ep.name)}
+    """Family name → entry point, from installed packages' ``tactile_rl.families`` group.
+
+    Read once per process and ``sys.path``: scanning every installed distribution costs
+    about 20 ms, and registry validation asks dozens of times."""
+    return dict(_entry_points(tuple(sys.path)))
+
+
+@functools.lru_cache(maxsize=4)
+def _entry_points(path: tuple[str, ...]) -> tuple[tuple[str, EntryPoint], ...]:
+    found = sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda ep: ep.name)
+    return tuple((ep.name, ep) for ep in found)
 
 
 def known_families() -> tuple[str, ...]:

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy, MultiInputActorCriticPolicy
@@ -88,6 +89,8 @@ class CurriculaExtractor(BaseFeaturesExtractor):
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
         vec = self.vector(observations["vector"])
+        if "image_features" in observations:  # computed beforehand by a frozen CNN
+            return th.cat([vec, observations["image_features"]], dim=1)
         if self.image_off:
             img = self._blank_features().expand(vec.shape[0], -1)
         else:
@@ -97,17 +100,42 @@ class CurriculaExtractor(BaseFeaturesExtractor):
 
 class CurriculaPolicy(MultiInputActorCriticPolicy):
     """SB3's multi-input actor-critic policy; with the camera off for a whole phase it does
-    not convert the (all-zero) image batch to float at all — the extractor does not read it."""
+    not convert the (all-zero) image batch to float at all — the extractor does not read it;
+    a batch that carries ``image_features`` (a frozen CNN's output, computed once per
+    collected step by :func:`frozen_image_features`) skips the CNN."""
 
     def extract_features(  # type: ignore[override]  # SB3's own override has this signature
         self, obs: PyTorchObs, features_extractor: BaseFeaturesExtractor | None = None,
     ) -> th.Tensor | tuple[th.Tensor, th.Tensor]:
         fe = self.features_extractor
-        if isinstance(fe, CurriculaExtractor) and fe.image_off and isinstance(obs, dict):
+        if isinstance(fe, CurriculaExtractor) and isinstance(obs, dict) and (
+                fe.image_off or "image_features" in obs):
             assert isinstance(self.observation_space, spaces.Dict)
             vector = preprocess_obs(obs["vector"], self.observation_space["vector"])
-            return fe({"vector": vector})
+            assert isinstance(vector, th.Tensor)
+            inputs = {"vector": vector}
+            if "image_features" in obs:
+                inputs["image_features"] = obs["image_features"]
+            return fe(inputs)
         return super().extract_features(obs, features_extractor)
+
+
+def cnn_is_frozen(policy: ActorCriticPolicy) -> bool:
+    return not any(p.requires_grad for p in extractor(policy).cnn.parameters())
+
+
+@th.no_grad()
+def frozen_image_features(policy: ActorCriticPolicy, images: np.ndarray, chunk: int = 1024) -> np.ndarray:
+    """The frozen CNN's features of a rollout's images: ``(..., 4, 64, 64)`` float32 pixel
+    values 0–255 (the rollout buffer's layout) → ``(..., 32)`` float32, in chunks of
+    ``chunk`` images. Scaled by 1/255 as SB3's ``preprocess_obs`` does."""
+    fe = extractor(policy)
+    flat = images.reshape(-1, *images.shape[-3:])
+    out = np.empty((flat.shape[0], fe.image_features), dtype=np.float32)
+    for start in range(0, flat.shape[0], chunk):
+        batch = th.as_tensor(flat[start:start + chunk], device=policy.device).float() / 255.0
+        out[start:start + chunk] = fe.cnn(batch).cpu().numpy()
+    return out.reshape(*images.shape[:-3], fe.image_features)
 
 
 def policy_kwargs(vector_features: int = 64, image_features: int = 32, head_width: int = 256,

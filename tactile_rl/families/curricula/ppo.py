@@ -92,7 +92,9 @@ class CurriculaPPO(PPO):
     """SB3 PPO that knows its phase: progress against the phase's length, entropy schedule."""
 
     def __init__(self, *args: Any, phase_timesteps: int, ent_coef0: float,
-                 ent_window: tuple[int, int] | None, ent_clock_offset: int = 0, **kwargs: Any) -> None:
+                 ent_window: tuple[int, int] | None, ent_clock_offset: int = 0,
+                 cache_image_features: bool = True, **kwargs: Any) -> None:
+        self.cache_image_features = bool(cache_image_features)
         self.phase_timesteps = int(phase_timesteps)
         self.ent_coef0 = float(ent_coef0)
         self.ent_window = ent_window
@@ -107,6 +109,14 @@ class CurriculaPPO(PPO):
     def train(self) -> None:
         self.ent_coef = entropy_coef(self.ent_coef0, self.num_timesteps + self.ent_clock_offset,
                                      self.ent_window)
+        fe = net.extractor(self.policy)
+        observations = self.rollout_buffer.observations
+        if (self.cache_image_features and not fe.image_off and net.cnn_is_frozen(self.policy)
+                and isinstance(observations, dict) and "image" in observations):
+            # A frozen CNN gives every epoch the same features: compute them once per
+            # collected step here instead of in every minibatch of every epoch. The buffer
+            # is rebuilt (image included) at the next rollout's reset.
+            observations["image_features"] = net.frozen_image_features(self.policy, observations.pop("image"))
         super().train()
 
 
@@ -324,6 +334,7 @@ def build_model(settings: CurriculaSettings, phase: Phase, venv: VecEnv, seed: i
         vf_coef=s.vf_coef[phase], max_grad_norm=s.max_grad_norm, target_kl=s.target_kl[phase],
         policy_kwargs=net.policy_kwargs(s.vector_features, s.image_features, s.head_width,
                                         image_off=camera_always_off(s.curriculum, phase)),
+        cache_image_features=s.cache_frozen_image_features,
         seed=seed, device=device, verbose=0,
     )
 

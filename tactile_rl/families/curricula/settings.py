@@ -119,6 +119,9 @@ class CurriculaSettings:
     zero_init_new_inputs: bool = True
     """Developed: zero the weights that read inputs the phase switches on (vector 19:27 at
     Grasp; the heads' image-feature columns at Pick-and-Place, bias-compensated)."""
+    cache_frozen_image_features: bool = True
+    """While the CNN is frozen and the camera on, compute its features once per collected
+    step before the PPO epochs instead of in every minibatch (same values, less work)."""
     carry_optimizer: bool = False
     """Whether Adam's moments carry across phases (not in the paper; default: a fresh
     optimiser per phase, as a new SB3 model per phase has)."""

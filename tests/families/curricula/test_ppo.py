@@ -14,6 +14,7 @@ import torch as th
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from tactile_rl.families.base import MemoryRecorder
+from tactile_rl.families.curricula import policy as net
 from tactile_rl.families.curricula.ppo import (
     ChainState,
     PhaseResult,
@@ -170,3 +171,30 @@ def test_a_checkpoint_of_other_settings_or_seed_is_refused(tmp_path: Path) -> No
         train_chain(s, 1, MemoryRecorder(), tmp_path, resume_from=tmp_path / "checkpoint")
     with pytest.raises(FileNotFoundError, match="not a curricula checkpoint"):
         read_checkpoint(tmp_path / "nothing", s, 0)
+
+
+def test_frozen_cnn_features_once_per_step_train_like_every_minibatch(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    s = CurriculaSettings(n_steps=16, batch_size=8)
+    params = []
+    calls: list[tuple[int, ...]] = []
+    real = net.frozen_image_features
+
+    def counted(policy: object, images: object) -> object:
+        calls.append(images.shape)  # type: ignore[attr-defined]
+        return real(policy, images)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(net, "frozen_image_features", counted)
+    for cache in (True, False):
+        venv = DummyVecEnv([lambda: make_env("reach", "all", 0.15)])
+        m = build_model(dataclasses.replace(s, cache_frozen_image_features=cache), "reach", venv,
+                        seed=3, chain_timesteps_before=0)
+        net.set_cnn_trainable(m.policy, False)
+        m.learn(16)
+        params.append({k: v.clone() for k, v in m.policy.state_dict().items()})
+        venv.close()
+    assert calls == [(16, 1, 4, 64, 64)]  # once, for the one rollout, only with the cache on
+    cached, plain = params
+    assert all(th.allclose(cached[k], plain[k], atol=1e-5) for k in cached)
+    moved = [k for k in cached if k.startswith("mlp_extractor.")]
+    assert moved

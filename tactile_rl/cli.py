@@ -3,15 +3,18 @@
 Domain errors (:class:`SpecError`, :class:`StoreError`, :class:`UsageError`,
 :class:`FamilyError`) become a one-line message and exit code 2 in exactly one place,
 :func:`main`.
-Exit codes: 0 ok, 1 some run failed, 2 bad input, 130 interrupted (Ctrl-C).
+Exit codes: 0 ok, 1 some run failed or is not done, 2 bad input, 130 interrupted (Ctrl-C),
+143 terminated (SIGTERM).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Literal, overload
 
@@ -22,10 +25,11 @@ from rich.table import Table
 from tactile_rl import __version__
 
 if TYPE_CHECKING:  # the CLI imports these on use, so that `trl --help` stays instant
+    from tactile_rl.runner.executor import Executor
     from tactile_rl.specs import Registry, RunKey
     from tactile_rl.store import EnqueueResult, RunInfo, Store
 
-EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 
 
 class UsageError(ValueError):
@@ -75,16 +79,19 @@ class AppState:
             return None
         return store
 
-    def runs_root(self) -> Path:
-        """Where run folders go: ``--runs-dir`` / ``TRL_RUNS``, else ``runs/`` beside a SQLite store."""
+    def runs_root(self) -> str:
+        """Where run folders go: ``--runs-dir`` / ``TRL_RUNS`` (a directory or a storage URI),
+        else ``runs/`` beside a SQLite store."""
+        from tactile_rl.runner.storage import is_uri
+
         if self.runs_dir:
-            return Path(self.runs_dir).resolve()
+            return self.runs_dir if is_uri(self.runs_dir) else str(Path(self.runs_dir).resolve())
         from sqlalchemy.engine import make_url
 
         url = make_url(self.db)
         if url.get_backend_name() == "sqlite" and url.database not in (None, "", ":memory:"):
-            return Path(url.database).expanduser().resolve().parent / "runs"
-        return Path("runs").resolve()
+            return str(Path(url.database).expanduser().resolve().parent / "runs")
+        return str(Path("runs").resolve())
 
 
 app = typer.Typer(
@@ -121,7 +128,20 @@ SeedOpt = Annotated[list[int] | None, typer.Option("--seed", help="Run this seed
 BudgetOpt = Annotated[str, typer.Option("--budget", help="tiny | small | paper.")]
 TaskOpt = Annotated[list[str] | None, typer.Option("--task", help="Only this task (repeatable).")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Redo runs that are already done.")]
-WorkersOpt = Annotated[int, typer.Option("--workers", help="Worker processes on this machine.")]
+WorkersOpt = Annotated[int, typer.Option("--workers", help="Worker processes on this machine (local executor), or the CPUs of a local Ray instance.")]
+
+
+class ExecutorName(StrEnum):
+    """Where runs execute."""
+
+    local = "local"
+    """Worker processes on this machine (the default)."""
+    ray = "ray"
+    """Ray tasks: a local Ray instance, or a cluster with --ray-address."""
+
+
+ExecutorOpt = Annotated[ExecutorName, typer.Option("--executor", help="local (processes on this machine) | ray (a Ray cluster or local instance).")]
+RayAddressOpt = Annotated[str | None, typer.Option("--ray-address", envvar="TRL_RAY_ADDRESS", help="Ray cluster to join (auto, ray://head:10001, host:6379); none starts a local instance.")]
 
 
 def _seeds(seeds: int | None, seed: list[int] | None) -> list[int]:
@@ -159,7 +179,14 @@ def _queue(
             "see `trl list` for runnable experiments"
         )
     store = state.store()
+    _check_runs_dir(state)
     return store, store.enqueue(keys, force=force), keys
+
+
+def _check_runs_dir(state: AppState) -> None:
+    from tactile_rl.runner.storage import RunStorage
+
+    RunStorage.of(state.runs_root()).check()
 
 
 def _runnable_text(runnable: bool) -> str:
@@ -197,17 +224,21 @@ def run_cmd(
     task: TaskOpt = None,
     workers: WorkersOpt = 1,
     force: ForceOpt = False,
+    executor: ExecutorOpt = ExecutorName.local,
+    ray_address: RayAddressOpt = None,
 ) -> None:
-    """Queue the runs of experiments and execute them on a local worker pool.
+    """Queue the runs of experiments and execute them on a local worker pool or on Ray.
 
     Example: trl run contour --seeds 5 --budget paper --workers 2
+    Example: trl --db postgresql+psycopg://trl@db/trl run tactile --seeds 5 --budget paper --executor ray --ray-address auto
     """
     state: AppState = ctx.obj
     _check_workers(workers)
+    engine = _make_executor(state, executor, ray_address, workers)  # refuses a bad setup before queuing
     store, result, keys = _queue(state, ids, _seeds(seeds, seed), budget, task, force)
     if result.skipped_done:
         state.console.print(f"{len(result.skipped_done)} run(s) already done, skipped (use --force to redo).")
-    code = _execute(state, store, result.all_ids, workers)
+    code = _execute(state, store, result.all_ids, engine)
     raise typer.Exit(code)
 
 
@@ -234,44 +265,109 @@ def queue_cmd(
 
 
 @app.command("worker")
-def worker_cmd(ctx: typer.Context, workers: WorkersOpt = 1) -> None:
+def worker_cmd(
+    ctx: typer.Context,
+    workers: WorkersOpt = 1,
+    executor: ExecutorOpt = ExecutorName.local,
+    ray_address: RayAddressOpt = None,
+) -> None:
     """Claim and run queued runs until none are left.
 
     Example: trl worker --workers 2
+    Example: trl --db postgresql+psycopg://trl@db/trl worker --executor ray --ray-address auto
     """
     state: AppState = ctx.obj
     _check_workers(workers)
+    engine = _make_executor(state, executor, ray_address, workers)
     store = state.store()
-    raise typer.Exit(_execute(state, store, None, workers))
+    _check_runs_dir(state)
+    raise typer.Exit(_execute(state, store, None, engine))
 
 
-def _execute(state: AppState, store: Store, run_ids: list[int] | None, workers: int) -> int:
-    """Run the queued runs among ``run_ids`` (all queued runs if None), then print a summary."""
+def _make_executor(state: AppState, executor: ExecutorName, ray_address: str | None, workers: int) -> Executor:
+    """The executor, checked against the store and run storage before anything is queued."""
     from tactile_rl.runner.executor import make_executor
+
+    if executor is ExecutorName.local:
+        if ray_address is not None:
+            raise UsageError("--ray-address needs --executor ray")
+        return make_executor(workers)
+    from tactile_rl.runner.ray_executor import RayExecutor
+
+    engine = RayExecutor(ray_address, num_cpus=workers if workers > 1 and ray_address is None else None)
+    engine.connect(state.db)
+    return engine
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM (timeout, systemd, a batch scheduler): stop like Ctrl-C."""
+
+    received = False
+    """Set by the handler: some libraries (Ray's wait) re-raise it as a plain KeyboardInterrupt."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one clean stop; a second TERM must not cut it short
+    _Terminated.received = True
+    raise _Terminated
+
+
+def _execute(state: AppState, store: Store, run_ids: list[int] | None, engine: Executor) -> int:
+    """Run the queued runs among ``run_ids`` (all queued runs if None), then print a summary.
+
+    Exit code: 0 when every run is done, 1 when one failed or is still not done, 130 after
+    Ctrl-C, 143 after SIGTERM (runs marked interrupted either way).
+    """
     from tactile_rl.runner.progress import ProgressDisplay
     from tactile_rl.runner.worker import WorkerConfig
     from tactile_rl.store import RunStatus
 
-    config = WorkerConfig(db_url=store.url, runs_root=str(state.runs_root()))
+    config = WorkerConfig(db_url=store.url, runs_root=state.runs_root())
     store.requeue_stale(config.lease_s, config.max_attempts)
     pending = [r for r in store.list_runs(run_ids) if r.status == RunStatus.QUEUED]
     if not pending:
+        _close(engine)
         state.console.print("nothing to run: no queued runs.")
         _summary(state, store, run_ids or [])
         return EXIT_OK
-    interrupted = False
-    with ProgressDisplay(state.console, total_runs=len(pending), live=state.console.is_terminal) as display:
-        try:
-            make_executor(workers).execute(config, run_ids, display)
-        except KeyboardInterrupt:
-            interrupted = True
+    interrupted: KeyboardInterrupt | None = None
+    _Terminated.received = False
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if _main_thread() else None
+    try:
+        with ProgressDisplay(state.console, total_runs=len(pending), live=state.console.is_terminal) as display:
+            try:
+                engine.execute(config, run_ids, display)
+            except KeyboardInterrupt as exc:
+                interrupted = exc
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     ids = run_ids if run_ids is not None else sorted(display.outcomes)
     _summary(state, store, ids, {i: o.values for i, o in display.outcomes.items()})
-    if interrupted:
-        state.console.print("interrupted: running runs are marked interrupted; repeat the command to resume them.")
-        return EXIT_INTERRUPTED
-    failed = [r for r in store.list_runs(ids) if r.status == RunStatus.FAILED]
-    return EXIT_RUN_FAILED if failed else EXIT_OK
+    if interrupted is not None:
+        terminated = isinstance(interrupted, _Terminated) or _Terminated.received
+        what = "terminated (SIGTERM)" if terminated else "interrupted"
+        state.console.print(f"{what}: running runs are marked interrupted; repeat the command to resume them.")
+        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
+    runs = store.list_runs(ids)
+    failed = [r for r in runs if r.status == RunStatus.FAILED]
+    unfinished = [r for r in runs if r.status not in (RunStatus.DONE, RunStatus.FAILED)]
+    if unfinished:
+        state.console.print(f"{len(unfinished)} run(s) not done ({', '.join(sorted({r.status for r in unfinished}))}); "
+                            "repeat the command to finish them.")
+    return EXIT_RUN_FAILED if failed or unfinished else EXIT_OK
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _close(engine: Executor) -> None:
+    close = getattr(engine, "close", None)
+    if callable(close):
+        close()
 
 
 def _summary(state: AppState, store: Store, run_ids: list[int], values: dict[int, dict[str, float]] | None = None) -> None:
@@ -487,13 +583,15 @@ def version_cmd() -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``trl`` and ``python cli.py``; domain errors → one line, exit 2."""
     from tactile_rl.families.base import FamilyError
+    from tactile_rl.runner.ray_executor import RayUnavailable
+    from tactile_rl.runner.storage import StorageError
     from tactile_rl.specs import SpecError
     from tactile_rl.store import StoreError
 
     debug = "--debug" in (argv if argv is not None else sys.argv[1:])
     try:
         code = app(args=argv, standalone_mode=False)
-    except (SpecError, StoreError, UsageError, FamilyError) as exc:
+    except (SpecError, StoreError, UsageError, FamilyError, RayUnavailable, StorageError) as exc:
         if debug:
             raise
         print(f"error: {exc}", file=sys.stderr)

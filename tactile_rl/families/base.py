@@ -290,10 +290,36 @@ class Family:
     summary_keys: tuple[tuple[str, str], ...] = ()
     """``(label, metric key)`` pairs the run summary shows for a run finished earlier
     (``(("reward", "learning/cumulative_reward"),)``): the values its last progress showed."""
+    resources: Callable[[Any], Mapping[str, float]] | None = None
+    """What one run needs, from its settings, in Ray's resource names (``{"CPU": 19}``);
+    None: one CPU. The Ray executor reserves it, so that runs are packed onto nodes."""
+    work: Callable[[Any], float] | None = None
+    """The size of a run in the family's own work units (training cycles, env steps), from
+    its settings: ``trl plan`` scales a measured seconds-per-unit by it."""
+    calibration: Callable[[Any], Any] | None = None
+    """Short settings with the same per-unit cost, which ``trl plan`` times when the store
+    holds no finished run to measure; None: time the settings themselves."""
 
     @property
     def runnable(self) -> bool:
         return self.run is not None
+
+
+
+def run_resources(family: object, settings: Any) -> dict[str, float]:
+    """``{"CPU": n, …}`` that one run of ``family`` with ``settings`` reserves: the family's
+    optional ``resources(settings)`` over a default of one CPU (any contract object)."""
+    needs = {"CPU": 1.0}
+    declared = getattr(family, "resources", None)
+    if declared is not None:
+        needs.update({k: float(v) for k, v in declared(settings).items()})
+    return needs
+
+
+def run_work(family: object, settings: Any) -> float:
+    """Work units of one run (the family's optional ``work(settings)``; else 1 per run)."""
+    declared = getattr(family, "work", None)
+    return float(declared(settings)) if declared is not None else 1.0
 
 
 SAFE_NAME = re.compile(r"[A-Za-z0-9_\-][A-Za-z0-9_.\-]*")

@@ -8,15 +8,19 @@ and must call :func:`tactile_rl.runner.worker.work_loop` (or claim and
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import queue
+import signal
 import time
 from collections.abc import Callable, Sequence
+from multiprocessing.process import BaseProcess
 from typing import Protocol
 
 from tactile_rl.runner.events import EmitFn, Event, WorkerLog
 from tactile_rl.runner.worker import WorkerConfig, work_loop
+from tactile_rl.store import RunStatus, Store, worker_name
 
 
 class Executor(Protocol):
@@ -32,7 +36,16 @@ class InlineExecutor:
         work_loop(config, emit, run_ids)
 
 
+def _interrupt_once(signum: int, frame: object) -> None:
+    """A worker's SIGINT: the first one stops its run (marked interrupted); later ones — the
+    terminal's and the parent's forwarded one arrive together — must not cut that short."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
 def _child(config: WorkerConfig, run_ids: Sequence[int] | None, events: mp.Queue) -> None:
+    signal.signal(signal.SIGINT, _interrupt_once)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
         work_loop(config, events.put, run_ids)
     except KeyboardInterrupt:
@@ -42,7 +55,12 @@ def _child(config: WorkerConfig, run_ids: Sequence[int] | None, events: mp.Queue
 
 
 class LocalPoolExecutor:
-    """``workers`` processes on this machine, each claiming runs from the shared store."""
+    """``workers`` processes on this machine, each claiming runs from the shared store.
+
+    The parent watches its children: one that dies (``kill -9``, out of memory, a crash in
+    native code) has its run requeued at once — the parent knows the process is gone, so
+    there is no lease to wait for — and a replacement starts while runs are left.
+    """
 
     def __init__(self, workers: int, poll_s: float = 0.05) -> None:
         if workers < 1:
@@ -56,30 +74,61 @@ class LocalPoolExecutor:
             os.environ.setdefault(var, str(config.torch_threads))
         ctx = mp.get_context("spawn")
         events: mp.Queue = ctx.Queue()
-        procs = [ctx.Process(target=_child, args=(config, run_ids, events), daemon=False) for _ in range(self.workers)]
-        for p in procs:
-            p.start()
-        interrupted = False
+        store = Store.open(config.db_url)
+
+        def start() -> BaseProcess:
+            proc = ctx.Process(target=_child, args=(config, run_ids, events), daemon=False)
+            proc.start()
+            return proc
+
+        procs = [start() for _ in range(self.workers)]
+        interrupted: KeyboardInterrupt | None = None
         try:
-            while any(p.is_alive() for p in procs):
+            while procs:
                 _drain(events, emit, self.poll_s)
-        except KeyboardInterrupt:
-            interrupted = True
-            # Children got the same SIGINT; give them time to mark their runs interrupted.
+                for proc in [p for p in procs if not p.is_alive()]:
+                    procs.remove(proc)
+                    proc.join()
+                    if proc.exitcode != 0:
+                        _drain(events, emit, 0)
+                        if self._replace_dead(store, config, run_ids, proc, emit):
+                            procs.append(start())
+        except KeyboardInterrupt as exc:  # re-raised as it came: SIGTERM's kind is kept
+            interrupted = exc
+            # A terminal's Ctrl-C reached the children too; SIGTERM (or a signal sent to this
+            # process alone) did not: forward it, so that every worker marks its run interrupted.
+            for proc in procs:
+                if proc.is_alive() and proc.pid is not None:
+                    with contextlib.suppress(ProcessLookupError):
+                        os.kill(proc.pid, signal.SIGINT)
             deadline = time.monotonic() + 30
             while any(p.is_alive() for p in procs) and time.monotonic() < deadline:
                 try:
                     _drain(events, emit, self.poll_s)
                 except KeyboardInterrupt:
                     continue
-            for p in procs:
-                if p.is_alive():
-                    p.terminate()
-        for p in procs:
-            p.join()
-        _drain(events, emit, 0)
-        if interrupted:
-            raise KeyboardInterrupt
+            for proc in procs:
+                if proc.is_alive():
+                    proc.terminate()
+        finally:
+            for proc in procs:
+                proc.join()
+            _drain(events, emit, 0)
+            store.close()
+        if interrupted is not None:
+            raise interrupted
+
+    def _replace_dead(self, store: Store, config: WorkerConfig, run_ids: Sequence[int] | None,
+                      proc: BaseProcess, emit: EmitFn) -> bool:
+        """Requeue the runs of a worker that died; True when a replacement should start."""
+        worker = worker_name(proc.pid)
+        reason = f"worker {worker} died (exit code {proc.exitcode})"
+        requeued, failed = store.requeue_worker(worker, config.max_attempts, reason)
+        for run_id in requeued:
+            emit(WorkerLog(f"run {run_id}: {reason}; requeued"))
+        for run_id in failed:
+            emit(WorkerLog(f"run {run_id}: {reason}; failed after {config.max_attempts} attempts"))
+        return any(r.status == RunStatus.QUEUED for r in store.list_runs(run_ids))
 
 
 def _drain(events: mp.Queue, emit: Callable[[Event], None], wait_s: float) -> None:

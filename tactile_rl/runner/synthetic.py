@@ -11,8 +11,10 @@ resumed run must reproduce exactly.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +35,10 @@ class SyntheticSettings:
     """Raise an error at this step (−1: never)."""
     crash_at_step: int = -1
     """Kill the worker process at this step on the first attempt (−1: never)."""
+    step_s: float = 0.0
+    """Seconds each step sleeps besides its work (stands in for a long step, costs no CPU)."""
+    cpus: float = 1.0
+    """CPUs a run reserves on a Ray node."""
 
 
 def run(job: Job, recorder: Recorder) -> None:
@@ -55,6 +61,8 @@ def run(job: Job, recorder: Recorder) -> None:
             os._exit(17)  # a worker dying without any cleanup
         for _ in range(s.work):
             matrix = matrix @ matrix + rng.standard_normal((64, 64)) * 1e-3
+        if s.step_s:
+            time.sleep(s.step_s)
         total += float(np.random.default_rng([job.seed, step]).standard_normal())
         recorder.log(step, {"value": total, "work_checksum": float(matrix[0, 0])})
         recorder.progress(step + 1, s.steps, "synthetic", value=total)
@@ -67,4 +75,7 @@ def run(job: Job, recorder: Recorder) -> None:
 FAMILY = Family(
     name="synthetic", settings_type=SyntheticSettings, run=run, tasks=("work", "rest"),
     summary_keys=(("value", "value"),),
+    resources=lambda s: {"CPU": s.cpus},
+    work=lambda s: float(s.steps),
+    calibration=lambda s: dataclasses.replace(s, steps=min(s.steps, 5), fail_at_step=-1, crash_at_step=-1),
 )

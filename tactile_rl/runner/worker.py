@@ -17,6 +17,7 @@ from pathlib import Path
 from tactile_rl.families import get_family
 from tactile_rl.families.base import SAFE_NAME, Job
 from tactile_rl.runner.events import EmitFn, RunEnded, RunProgress, RunStarted
+from tactile_rl.runner.storage import RunStorage
 from tactile_rl.store import RunInfo, RunStatus, Store, worker_name
 
 
@@ -26,7 +27,8 @@ class WorkerConfig:
 
     db_url: str
     runs_root: str
-    """Parent of every run directory; ``<runs_root>/_cache`` is shared between runs."""
+    """Run storage: a directory (parent of every run directory; ``<runs_root>/_cache`` is
+    shared between runs) or a URI that runs sync their artifacts to (see ``storage``)."""
     lease_s: float = 60.0
     """A running run whose heartbeat is older than this is considered orphaned."""
     max_attempts: int = 3
@@ -37,13 +39,21 @@ class WorkerConfig:
     """Seconds between metric writes at most."""
     torch_threads: int = 1
     """Threads torch may use inside a run (runs are parallelised across workers)."""
+    scratch_root: str | None = None
+    """This node's folder for run directories when ``runs_root`` is a URI; None: ``TRL_SCRATCH``
+    or ``<tmp>/trl-scratch-<uid>``."""
+
+    def storage(self) -> RunStorage:
+        return RunStorage.of(self.runs_root, self.scratch_root)
 
 
 class StoreRecorder:
     """Batches a run's metric rows into the store and throttles progress events."""
 
-    def __init__(self, store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) -> None:
+    def __init__(self, store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn,
+                 storage: RunStorage | None = None) -> None:
         self._store = store
+        self._storage = storage or config.storage()
         self._run = run
         self._config = config
         self._emit = emit
@@ -62,7 +72,8 @@ class StoreRecorder:
 
     def artifact(self, kind: str, path: Path) -> None:
         self.flush()  # a checkpoint must never be recorded ahead of the metrics it covers
-        self._store.add_artifact(self._run.id, kind, Path(path).resolve())
+        # Uploaded (atomically) before it is recorded: a recorded artifact is always reachable.
+        self._store.add_artifact(self._run.id, kind, self._storage.publish(Path(path)))
 
     def progress(self, step: int, total: int | None, label: str = "", **show: float) -> None:
         now = time.perf_counter()
@@ -121,7 +132,8 @@ def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, e
     from tactile_rl.specs import settings_from_json
 
     family = get_family(run.family)
-    runs_root = Path(config.runs_root)
+    storage = config.storage()
+    runs_root = storage.local_root
     try:
         run_dir = run_directory(runs_root, run)
     except ValueError as exc:  # written by other code than the registry: fail it, keep working
@@ -131,29 +143,33 @@ def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, e
     run_dir.mkdir(parents=True, exist_ok=True)
     cache_dir = runs_root / "_cache"
     cache_dir.mkdir(parents=True, exist_ok=True)
-    # Any earlier attempt's checkpoint (dead worker, Ctrl-C, failure); --force clears them.
-    resume = store.last_checkpoint(run.id)
-    store.rewind_metrics(run.id, resume)
+    # Any earlier attempt's checkpoint (dead worker or node, Ctrl-C, failure), fetched from
+    # the run storage when another node wrote it; --force clears them.
+    checkpoint = store.last_checkpoint_ref(run.id)
+    resume = storage.fetch(checkpoint) if checkpoint is not None else None
+    store.rewind_metrics(run.id, checkpoint)
     # The runs this one needs are done (claim_next waits for them): hand over their final
-    # checkpoints, by experiment id.
-    needs = {dep.experiment: store.last_checkpoint(dep.id) for dep in store.needs_of(run.id)}
+    # checkpoints, by experiment id, fetched like the run's own.
+    needs = {dep.experiment: _fetch(storage, store.last_checkpoint_ref(dep.id)) for dep in store.needs_of(run.id)}
     job = Job(
         experiment=run.experiment, family=run.family, task=run.task, seed=run.seed,
         budget=run.budget, settings=settings_from_json(run.family, run.settings),
         run_dir=run_dir, cache_dir=cache_dir, resume_from=resume, run_id=run.id, needs=needs,
     )
-    recorder = StoreRecorder(store, run, config, emit)
+    recorder = StoreRecorder(store, run, config, emit, storage)
     emit(RunStarted(run.id, run.label))
     t0 = time.perf_counter()
     status: RunStatus = RunStatus.DONE
     error: str | None = None
+    stop: KeyboardInterrupt | None = None
     try:
         if family.run is None:
             raise RuntimeError(f"family {run.family} cannot run yet")
         with _Heartbeat(store, run.id, worker, max(config.lease_s / 4, 0.05)):
             family.run(job, recorder)
         recorder.flush()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM in the CLI process, a cancelled Ray task
+        stop = exc
         status, error = RunStatus.INTERRUPTED, "interrupted by the user (Ctrl-C); the same command resumes it"
         _safe(recorder.flush)
     except Exception as exc:  # any failure of a run is recorded, not raised
@@ -162,9 +178,13 @@ def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, e
         _safe(recorder.flush)
     store.finish(run.id, worker, status, error)
     emit(RunEnded(run.id, status, time.perf_counter() - t0, recorder.last_values))
-    if status == RunStatus.INTERRUPTED:
-        raise KeyboardInterrupt
+    if stop is not None:
+        raise stop
     return status
+
+
+def _fetch(storage: RunStorage, ref: str | None) -> Path | None:
+    return storage.fetch(ref) if ref is not None else None
 
 
 def _safe(fn: Callable[[], None]) -> None:
@@ -174,11 +194,16 @@ def _safe(fn: Callable[[], None]) -> None:
         pass
 
 
-def work_loop(config: WorkerConfig, emit: EmitFn, run_ids: Sequence[int] | None = None) -> int:
-    """Claim and execute runs until none are queued; returns how many this worker ran."""
+def work_loop(config: WorkerConfig, emit: EmitFn, run_ids: Sequence[int] | None = None,
+              worker: str | None = None) -> int:
+    """Claim and execute runs until none are queued; returns how many this worker ran.
+
+    ``worker``: the name runs are claimed under (default ``host:pid``); an executor that
+    names its workers can requeue exactly the runs of one that died.
+    """
     _limit_threads(config.torch_threads)
     store = Store.open(config.db_url)
-    worker = worker_name()
+    worker = worker or worker_name()
     done = 0
     try:
         while True:

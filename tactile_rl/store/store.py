@@ -131,8 +131,9 @@ def git_revision() -> str | None:
     return out.stdout.strip() or None
 
 
-def worker_name() -> str:
-    return f"{socket.gethostname()}:{os.getpid()}"
+def worker_name(pid: int | None = None) -> str:
+    """``host:pid`` of this process (or of process ``pid`` on this host)."""
+    return f"{socket.gethostname()}:{os.getpid() if pid is None else pid}"
 
 
 class Store:
@@ -461,6 +462,28 @@ class Store:
                     requeued.append(run.id)
         return requeued, failed
 
+    def requeue_worker(self, worker: str, max_attempts: int, reason: str) -> tuple[list[int], list[int]]:
+        """Runs held by ``worker``, known to be gone (its process or node died): requeue them
+        now, without waiting for the lease, or fail them past ``max_attempts``.
+
+        Returns (requeued ids, failed ids).
+        """
+        requeued: list[int] = []
+        failed: list[int] = []
+        with Session(self.engine) as s, s.begin():
+            held = s.scalars(select(Run).where(Run.status == RunStatus.RUNNING, Run.worker == worker)).all()
+            for run in held:
+                if run.attempts >= max_attempts:
+                    run.status = RunStatus.FAILED
+                    run.error = f"{reason}; gave up after {run.attempts} attempts"
+                    run.finished_at = utcnow()
+                    failed.append(run.id)
+                else:
+                    run.status = RunStatus.QUEUED
+                    run.error = f"requeued: {reason}"
+                    requeued.append(run.id)
+        return requeued, failed
+
     # -------------------------------------------------------------------- writing
     def write_metrics(self, run_id: int, rows: Sequence[tuple[int, str, float, float]]) -> None:
         """Insert ``(step, key, value, wall_s)`` rows in one transaction (one executemany)."""
@@ -481,7 +504,7 @@ class Store:
                 mark = s.scalar(select(func.max(Metric.id)).where(Metric.run_id == run_id)) or 0
             s.add(Artifact(run_id=run_id, kind=kind, path=str(path), created_at=utcnow(), metric_mark=mark))
 
-    def rewind_metrics(self, run_id: int, checkpoint: Path | None) -> int:
+    def rewind_metrics(self, run_id: int, checkpoint: str | Path | None) -> int:
         """Before a new attempt: drop the metrics recorded after ``checkpoint`` (all of them
         when None), so the attempt's rows continue the checkpoint's without duplicates."""
         with Session(self.engine) as s, s.begin():
@@ -526,6 +549,11 @@ class Store:
         ]
 
     def last_checkpoint(self, run_id: int) -> Path | None:
+        path = self.last_checkpoint_ref(run_id)
+        return Path(path) if path else None
+
+    def last_checkpoint_ref(self, run_id: int) -> str | None:
+        """The last checkpoint as recorded: a local path or a run-storage URI."""
         with Session(self.engine) as s:
             path = s.scalar(
                 select(Artifact.path)
@@ -533,7 +561,7 @@ class Store:
                 .order_by(Artifact.id.desc())
                 .limit(1)
             )
-        return Path(path) if path else None
+        return path or None
 
     def last_metrics(self, run_id: int) -> dict[str, tuple[int, float]]:
         """Each key's value at its last step: key → (step, value)."""

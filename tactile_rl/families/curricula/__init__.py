@@ -6,7 +6,13 @@ network (``policy.py``) and the PPO transfer chain (``ppo.py``, run by ``experim
 
 from tactile_rl.families.base import Family, lazy
 from tactile_rl.families.curricula import registration  # noqa: F401  registers the Gymnasium ids
-from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings
+from tactile_rl.families.curricula.settings import (
+    PHASES,
+    CurriculaSettings,
+    calibration_settings,
+    run_resources,
+    run_work,
+)
 
 REPORT_KEYS: tuple[str, ...] = tuple(
     f"{phase}/{key}" for phase in PHASES for key in ("success_rate", "mean_reward", "timesteps", "train_s")
@@ -22,4 +28,7 @@ FAMILY = Family(
     figures=lazy("tactile_rl.families.curricula.report:figures"),
     report_keys=REPORT_KEYS,
     tasks=("chain", *PHASES),
+    resources=run_resources,
+    work=run_work,
+    calibration=calibration_settings,
 )

@@ -7,6 +7,7 @@ default is ours and its docstring says so (``docs/curricula.md``, "Open choices"
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -163,3 +164,24 @@ def validate(s: CurriculaSettings) -> None:
     if not 0 <= lo <= hi:
         raise ValueError(f"ent_decay_steps = {s.ent_decay_steps}: need 0 ≤ start ≤ end")
 
+
+
+def run_resources(settings: CurriculaSettings) -> dict[str, float]:
+    """CPUs a run keeps busy: one per training environment process with ``vec_env =
+    "subproc"`` (a paper run: 96), else one."""
+    return {"CPU": float(settings.n_envs if settings.vec_env == "subproc" else 1)}
+
+
+def run_work(settings: CurriculaSettings) -> float:
+    """Work units of a run for ``trl plan``: training timesteps over its phases."""
+    return float(sum(settings.timesteps[p] for p in settings.phases))
+
+
+def calibration_settings(settings: CurriculaSettings) -> CurriculaSettings:
+    """Two PPO rollouts per phase at the run's own sizes, one short evaluation per phase
+    (so the evaluations' share is over- rather than under-stated)."""
+    rollout = settings.n_envs * settings.n_steps
+    return dataclasses.replace(
+        settings, timesteps={p: 2 * rollout for p in settings.timesteps}, evals_per_phase=1,
+        eval_episodes=min(settings.eval_episodes, settings.n_eval_envs),
+    )

@@ -11,7 +11,12 @@ from __future__ import annotations
 
 from tactile_rl.families.base import Family, lazy
 from tactile_rl.families.tactile.paper import TASKS
-from tactile_rl.families.tactile.settings import TactileSettings
+from tactile_rl.families.tactile.settings import (
+    TactileSettings,
+    calibration_settings,
+    run_resources,
+    run_work,
+)
 
 REPORT_KEYS: tuple[str, ...] = ("test/success_rate", "test/mean_q", "e11/*")
 """What the tables and figures read: per epoch the test success rate (Tables 4–7,
@@ -26,4 +31,7 @@ FAMILY = Family(
     report_keys=REPORT_KEYS,
     tasks=TASKS,
     summary_keys=(("test_success", "test/success_rate"),),
+    resources=run_resources,
+    work=run_work,
+    calibration=calibration_settings,
 )

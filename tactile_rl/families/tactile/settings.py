@@ -6,6 +6,7 @@ Defaults are the paper's values (which follow OpenAI baselines' HER).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
@@ -83,3 +84,27 @@ class TactileSettings:
     of the MPI workers' gradients in baselines; False: one batch of ``batch_size``."""
     vec_env: VecEnvKind = "dummy"
     """How the workers' environments are stepped: ``dummy`` (in process) or ``subproc``."""
+
+
+def run_resources(settings: TactileSettings) -> dict[str, float]:
+    """CPUs a run keeps busy: one per environment process with ``vec_env = "subproc"`` (a
+    paper run: the 19 workers), else one (every environment stepped in the run's process)."""
+    return {"CPU": float(settings.workers if settings.vec_env == "subproc" else 1)}
+
+
+def run_work(settings: TactileSettings) -> float:
+    """Work units of a run for ``trl plan``: training cycles (``epochs × cycles``)."""
+    return float(settings.epochs * settings.cycles)
+
+
+def calibration_settings(settings: TactileSettings) -> TactileSettings:
+    """One epoch of one cycle at the run's own network, batch and worker sizes; test
+    episodes cut in proportion (at least one per worker, so this over- rather than under-
+    states a paper cycle's test share), and a small replay buffer (it sets memory, not speed)."""
+    import math
+
+    return dataclasses.replace(
+        settings, epochs=1, cycles=1,
+        test_rollouts=max(1, math.ceil(settings.test_rollouts / settings.cycles)),
+        buffer_size=min(settings.buffer_size, 20_000), probe_episodes=min(settings.probe_episodes, 2),
+    )

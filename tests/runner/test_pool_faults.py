@@ -1,0 +1,110 @@
+"""Faults of the local pool, on real processes: a worker killed with SIGKILL, the parent sent SIGTERM."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tactile_rl.store import RunInfo, Store, StoreError
+
+REGISTRY = """
+schema = 1
+[families.synthetic]
+[families.synthetic.budgets.tiny]
+steps = 120
+step_s = 0.04
+checkpoint_every = 10
+[families.synthetic.budgets.small]
+[families.synthetic.budgets.paper]
+[[experiments]]
+id = "Q"
+family = "synthetic"
+tasks = ["work"]
+"""
+STEPS = 120
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)  # shells start background jobs with SIGINT ignored
+
+
+def _start(tmp_path: Path) -> tuple[subprocess.Popen[str], dict[str, str], list[str]]:
+    (tmp_path / "experiments.toml").write_text(REGISTRY)
+    env = {**os.environ, "TRL_FAMILY_MODULES": "synthetic=tactile_rl.runner.synthetic",
+           "TRL_EXPERIMENTS": str(tmp_path / "experiments.toml"), "TRL_DB": f"sqlite:///{tmp_path / 'results.db'}"}
+    cmd = [sys.executable, "-m", "tactile_rl.cli", "run", "Q", "--seeds", "2", "--budget", "tiny", "--workers", "2"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            start_new_session=True, preexec_fn=_default_sigint, text=True)
+    return proc, env, cmd
+
+
+def _wait_running(proc: subprocess.Popen[str], store_url: str, db: Path) -> tuple[Store, list[RunInfo]]:
+    """Both runs running, each past its first checkpoint."""
+    store = None
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        time.sleep(0.2)
+        if db.exists():
+            try:
+                store = store or Store.open(store_url)
+            except StoreError:  # caught the CLI creating the schema (issue 8, fault 3)
+                continue
+            running = [r for r in store.list_runs() if r.status == "running"]
+            if len(running) == 2 and all(store.last_checkpoint_ref(r.id) for r in running):
+                return store, running
+    proc.kill()
+    pytest.fail("runs never started")
+
+
+def _pid(run: RunInfo) -> int:
+    assert run.worker is not None
+    return int(run.worker.rsplit(":", 1)[1])
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_a_killed_pool_worker_is_replaced_and_the_same_command_finishes_every_run(tmp_path: Path) -> None:
+    proc, env, _ = _start(tmp_path)
+    store, running = _wait_running(proc, env["TRL_DB"], tmp_path / "results.db")
+    victim = running[0]
+    os.kill(_pid(victim), signal.SIGKILL)
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 0, out  # every run done
+    assert "died (exit code -9); requeued" in out
+    runs = {r.id: r for r in store.list_runs()}
+    assert all(r.status == "done" for r in runs.values())
+    assert runs[victim.id].attempts == 2 and runs[running[1].id].attempts == 1
+    for r in runs.values():
+        steps = store.metrics_frame([r.id], keys=["value"])["step"]
+        assert steps.size == steps.nunique() == STEPS  # zero lost, zero duplicated rows
+    resumed = store.metrics_frame([victim.id], keys=["resumed_from"])["value"].tolist()
+    assert len(resumed) == 1 and resumed[0] >= 10  # from its checkpoint, not from step 0
+
+
+def test_sigterm_stops_the_pool_like_ctrl_c(tmp_path: Path) -> None:
+    proc, env, cmd = _start(tmp_path)
+    store, running = _wait_running(proc, env["TRL_DB"], tmp_path / "results.db")
+    pids = [_pid(r) for r in running]
+    os.kill(proc.pid, signal.SIGTERM)  # the parent alone, as timeout, systemd and schedulers do
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 143, out
+    assert "terminated (SIGTERM)" in out
+    assert sorted(r.status for r in store.list_runs()) == ["interrupted", "interrupted"]
+    assert not any(_alive(pid) for pid in pids)  # no orphans left running
+    again = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0, again.stdout + again.stderr
+    for r in store.list_runs():
+        steps = store.metrics_frame([r.id], keys=["value"])["step"]
+        assert r.status == "done" and steps.size == steps.nunique() == STEPS

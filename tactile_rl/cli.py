@@ -412,6 +412,8 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
 
     Example: trl status --json
     """
+    from tactile_rl.store import RunStatus
+
     state: AppState = ctx.obj
     store = state.store(must_exist=True)
     rows = store.status_counts() if store else []
@@ -419,7 +421,7 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
     for row in rows:
         waiting, needs = links.get((row["experiment"], row["budget"]), (0, []))
         row["needs"] = needs
-        row["waiting"] = waiting if row["status"] == "queued" else 0
+        row["waiting"] = waiting if row["status"] == RunStatus.QUEUED else 0
     if as_json:
         print(json.dumps({"store": state.db, "runs": rows}, indent=2))
         return

@@ -27,6 +27,7 @@ import statistics
 import time
 from collections.abc import Callable
 
+import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
@@ -41,12 +42,12 @@ NO_CAMERA = tuple(n for n in SENSOR_NAMES if n != "rgbd")
 
 
 def vec(phase: str, sensors: object, n: int, kind: str = "dummy") -> VecEnv:
-    def fn() -> object:
+    def fn() -> gym.Env:
         from tactile_rl.families.curricula.env import CurriculaEnv
 
         return CurriculaEnv(phase, sensors=sensors)  # type: ignore[arg-type]
     fns = [fn] * n
-    return SubprocVecEnv(fns) if kind == "subproc" else DummyVecEnv(fns)  # type: ignore[list-item]
+    return SubprocVecEnv(fns) if kind == "subproc" else DummyVecEnv(fns)
 
 
 def bare_rate(env: VecEnv, steps: int, clock: Callable[[], float], seed: int = 0) -> float:

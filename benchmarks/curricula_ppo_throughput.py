@@ -171,7 +171,8 @@ def part_b(args: argparse.Namespace) -> None:
         total = m["collect"] + upd
         print(f"   training throughput, CNN {name}: {1000.0 / total:,.0f} steps/s "
               f"(rendering {render / total:.0%}, CNN forward in collection {cnn / total:.0%}, "
-              f"updates {upd / total:.0%}, rest {(total - render - cnn - upd) / total:.0%})")
+              f"updates {upd / total:.0%}, physics, sensors and SB3's bookkeeping "
+              f"{(total - render - cnn - upd) / total:.0%})")
 
 
 def part_c(args: argparse.Namespace) -> None:

@@ -10,6 +10,7 @@ timesteps. The scale is this machine's: 8 envs in one process instead of 96, and
 
     python scripts/curricula_trust_check.py                       # seeds 0 1 2
     python scripts/curricula_trust_check.py --seeds 0 --out docs/results/curricula-trust.csv
+    python scripts/curricula_trust_check.py --plot 'trust*.csv' docs/img/curricula_trust_check.png
 
 Stops a seed at its first evaluation with success ≥ 0.9 (``--full`` trains all 5·10⁵).
 Prints one row per evaluation and a verdict; exits 1 when a seed's last success is < 0.9.
@@ -61,6 +62,26 @@ def run(seed: int, evals: int, episodes: int, stop_early: bool = True) -> pd.Dat
     return wide[["seed", "timesteps", "success_rate", "mean_reward", "train_s", "fps"]]
 
 
+def plot(frames: pd.DataFrame, path: Path) -> Path:
+    """Success rate against timesteps, one line per seed, the 0.9 threshold dashed."""
+    from tactile_rl.report.figures import pyplot, save_figure
+
+    fig, ax = pyplot().subplots(figsize=(5.0, 3.4))
+    for seed, frame in frames.groupby("seed"):
+        ax.plot(frame["timesteps"], frame["success_rate"], marker="o", ms=3, label=f"seed {seed}")
+    ax.axhline(THRESHOLD, color="0.4", ls="--", lw=0.8)
+    ax.set_xlim(0, TIMESTEPS)
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("timesteps")
+    ax.set_ylabel("reach success rate")
+    ax.set_title("PPO, developed Phase-1A mask, Reach (trust check)", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    seeds = ", ".join(str(s) for s in sorted(frames["seed"].unique()))
+    return save_figure(fig, path, f"scripts/curricula_trust_check.py · seeds {seeds} · 8 envs, "
+                                  f"{TIMESTEPS:,} timesteps budget")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -69,7 +90,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="also write every row to this CSV")
     parser.add_argument("--full", action="store_true",
                         help="train all 5e5 timesteps instead of stopping at the first evaluation ≥ 0.9")
+    parser.add_argument("--plot", type=Path, nargs=2, metavar=("CSVS", "FIGURE"), default=None,
+                        help="only draw FIGURE from earlier --out CSVs (a glob, e.g. 'trust*.csv')")
     args = parser.parse_args(argv)
+    if args.plot is not None:
+        pattern, figure = args.plot
+        files = sorted(Path(pattern).parent.glob(Path(pattern).name))
+        print(plot(pd.concat([pd.read_csv(f) for f in files]), figure))
+        return 0
     frames, ok = [], True
     for seed in args.seeds:
         t0 = time.perf_counter()

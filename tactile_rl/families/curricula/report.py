@@ -204,6 +204,8 @@ def _panels(part: ReportData, specs: list[tuple[str, str, str, str, str]], exper
         plot_curves(ax, curves, xlabel, ylabel)
         if symlog:
             ax.set_yscale("symlog")
+        if y == "success_rate":
+            ax.set_ylim(-0.02, 1.02)
         ax.set_title(paper.PHASE_TITLES[phase], fontsize=9)
     if not drew:
         plt.close(fig)

@@ -31,8 +31,8 @@ LEARNER_OF = {"Q": "q", "CLUP": "clup"}
 """Experiment → the paper's learner whose values it is compared with (Q-decay: none)."""
 BASIS_LEGEND = (
     "basis: calibrated = the testbed was tuned so that this value comes out "
-    "(calibration.CALIBRATED); emergent = not tuned on it. Tuning used only the "
-    f"calibration seeds {', '.join(map(str, CALIBRATION_SEEDS))}."
+    "(calibration.CALIBRATED); emergent = not tuned on it. Calibration runs on seeds "
+    f"{', '.join(map(str, CALIBRATION_SEEDS))} only (docs/contour.md, Calibration)."
 )
 
 
@@ -359,13 +359,18 @@ def table_like_with_like(data: ReportData) -> ReportTable:
         row["paper_baseline"] = (
             baseline_ref[0] / baseline_ref[1] if bag == "industrial_bag" else float("nan")
         )
+        # each bag has one paper value: the policy's on the test bag, the line's on the other
+        row["basis"] = basis(
+            "trial/test_bag/closures" if bag == "test_bag" else "trial/baseline_industrial_bag/closures"
+        )
         rows.append(row)
     return ReportTable(
         title="Like with like — closure rate of the learned policy and of the straight line on both bags",
         frame=pd.DataFrame(rows),
         provenance=data.provenance(PAPER_EXPERIMENTS),
         note="median across seeds of each run's closure rate; the paper tested the policy only "
-        "on the test bag and the straight line only on the industrial bag (nan: not tested)."
+        "on the test bag and the straight line only on the industrial bag (nan: not tested). "
+        + BASIS_LEGEND
         + _seed_note(data),
     )
 

@@ -170,9 +170,7 @@ def test_editing_a_paper_value_changes_the_tables(data: ReportData, monkeypatch:
 def test_every_paper_comparison_says_its_basis(data: ReportData) -> None:
     for t in FAMILY.tables(data):  # type: ignore[misc]
         paper_cols = [c for c in t.frame.columns if c.startswith("paper") and c != "paper_text"]
-        if "basis" not in t.frame.columns:
-            assert t.title.startswith("Like with like")
-            continue
+        assert "basis" in t.frame.columns, t.title
         assert "calibrated" in t.note and "emergent" in t.note
         for _, row in t.frame.iterrows():
             compared = any(pd.notna(row[c]) for c in paper_cols)

@@ -116,10 +116,14 @@ def to_json(tables: Sequence[ReportTable]) -> str:
     payload = []
     for t in tables:
         frame = t.frame.astype(object).where(t.frame.notna(), None)
+        columns = [str(c) for c in t.frame.columns]
+        rows = [list(r) for r in frame.itertuples(index=False)]
         payload.append({
             "title": t.title, "provenance": t.provenance, "note": t.note,
-            "columns": [str(c) for c in t.frame.columns],
-            "rows": [list(r) for r in frame.itertuples(index=False)],
+            "columns": columns,
+            "rows": rows,
+            # the same rows keyed by column, so a field such as a row's `basis` is read by name
+            "records": [dict(zip(columns, r, strict=True)) for r in rows],
         })
     return json.dumps(payload, indent=2, default=_json_default) + "\n"
 

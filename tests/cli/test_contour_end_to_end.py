@@ -33,8 +33,8 @@ def test_contour_tiny_end_to_end(capsys: pytest.CaptureFixture[str], tmp_path: P
     # every row that compares ours with the paper carries its basis
     for t in tables:
         if "basis" in t["columns"]:
-            for row in t["rows"]:
-                record = dict(zip(t["columns"], row, strict=True))
+            assert t["records"] == [dict(zip(t["columns"], row, strict=True)) for row in t["rows"]]
+            for record in t["records"]:
                 compared = any(record[c] is not None for c in t["columns"]
                                if c.startswith("paper") and c != "paper_text")
                 assert (record["basis"] in ("calibrated", "emergent")) == compared

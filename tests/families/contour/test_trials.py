@@ -9,6 +9,7 @@ import pytest
 
 from tactile_rl.families.contour.testbed import ACTIONS_DEG, CONTOURS, ContourFollowingEnv
 from tactile_rl.families.contour.trials import (
+    StraightLine,
     TrialResult,
     baseline_cases,
     policy_chooser,
@@ -83,3 +84,36 @@ def test_run_trials_is_reproducible_from_seeds() -> None:
     a = run_trials(make, lambda _obs: STRAIGHT, n=3, seeds=[1, 2, 3], max_actions=60)
     b = run_trials(make, lambda _obs: STRAIGHT, n=3, seeds=[1, 2, 3], max_actions=60)
     assert a == b and len(a) == 3
+
+
+def test_straight_line_moves_at_its_own_absolute_angle() -> None:
+    # a trajectory rising 5° is a 175° move: it lifts the fingertip 7.5·sin 5° per move
+    line = StraightLine(ContourFollowingEnv("industrial_bag", zipper_angle_deg=5.0), 5.0)
+    _, info = line.reset(seed=3)
+    _, _, _, _, info = line.step(0)  # the action asked for is ignored
+    assert info["angle_deg"] == pytest.approx(175.0)
+    # a move at one of the five angles through step_angle is the same move as through step
+    a, b = ContourFollowingEnv("test_bag"), ContourFollowingEnv("test_bag")
+    a.reset(seed=11)
+    b.reset(seed=11)
+    for index in (0, 1, 2, 3, 4):
+        obs_a, r_a, t_a, _, info_a = a.step(index)
+        obs_b, r_b, t_b, _, info_b = b.step_angle(float(ACTIONS_DEG[index]))
+        np.testing.assert_array_equal(obs_a, obs_b)
+        assert (r_a, t_a, info_a["offset_mm"]) == (r_b, t_b, info_b["offset_mm"])
+        if t_a:
+            break
+
+
+def test_basis_names_what_the_testbed_was_tuned_on() -> None:
+    from tactile_rl.families.contour.calibration import CALIBRATED, basis
+
+    assert basis("trial/test_bag/closures") == "calibrated"
+    assert basis("trial/baseline_industrial_bag/aligned_closures") == "calibrated"
+    assert basis("classifier/learning_accuracy") == "calibrated"
+    # the learning results were not tuned on, nor the like-with-like cells the paper lacks
+    for key in ("quarter/1", "cumulative_reward", "policy/high", "count/low/225",
+                "trial/industrial_bag/closures", "trial/baseline_test_bag/closures"):
+        assert basis(key) == "emergent", key
+    assert all(reason for reason in CALIBRATED.values())
+

@@ -406,6 +406,48 @@ def _stored_result(store: Store, run: RunInfo) -> dict[str, float]:
     return {label: last[key][1] for label, key in pairs if key in last}
 
 
+@app.command("plan")
+def plan_cmd(
+    ctx: typer.Context,
+    ids: IdsArg,
+    seeds: SeedsOpt = None,
+    seed: SeedOpt = None,
+    budget: BudgetOpt = "small",
+    task: TaskOpt = None,
+    nodes: Annotated[int, typer.Option("--nodes", help="Nodes of the cluster to plan for.")] = 1,
+    cpus_per_node: Annotated[int | None, typer.Option("--cpus-per-node", help="CPUs per node; default this machine's.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output: a list of objects.")] = False,
+) -> None:
+    """What runs would cost: CPU-hours per run and in total, and the wall-clock on a cluster.
+
+    Throughput comes from finished runs in the store, else from a short calibration run
+    performed here (the output says which). Nothing is queued.
+
+    Example: trl plan tactile --seeds 5 --budget paper --nodes 8 --cpus-per-node 64
+    """
+    from tactile_rl.runner.plan import PlanError, make_plan, rows_json, summary_line
+
+    state: AppState = ctx.obj
+    keys = state.registry().expand(ids, _seeds(seeds, seed), budget, task)
+    store = state.store(must_exist=True)
+    log = (lambda text: print(text, file=sys.stderr)) if as_json else state.console.print
+    try:
+        plan = make_plan(keys, store, nodes, cpus_per_node or os.cpu_count() or 1, log=log)
+    except PlanError as exc:
+        raise UsageError(str(exc)) from None
+    if as_json:
+        print(json.dumps(rows_json(plan), indent=2))
+        return
+    table = Table(title=f"Plan: budget {budget}, {len({k.seed for k in keys})} seed(s), store {state.db}")
+    for col in ("experiment", "task", "runs", "CPUs/run", "CPU-h/run", "CPU-h", "h/run", "basis"):
+        table.add_column(col, overflow="fold")
+    for r in plan.rows:
+        table.add_row(r.experiment, r.task, str(r.runs), f"{r.cpus_per_run:g}", f"{r.cpu_hours_per_run:.3g}",
+                      f"{r.cpu_hours:.3g}", f"{r.wall_hours_per_run:.3g}", r.basis)
+    state.console.print(table)
+    state.console.print(summary_line(plan))
+
+
 @app.command("status")
 def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False) -> None:
     """Runs in the store by experiment, budget and status.

@@ -11,7 +11,7 @@ import pytest
 
 from tactile_rl.cli import app, main
 
-COMMANDS = [["list"], ["run"], ["queue"], ["worker"], ["status"], ["show"], ["export"],
+COMMANDS = [["list"], ["run"], ["queue"], ["worker"], ["plan"], ["status"], ["show"], ["export"],
             ["report", "tables"], ["report", "figures"], ["version"]]
 
 

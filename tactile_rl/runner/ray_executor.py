@@ -26,6 +26,9 @@ from tactile_rl.runner.events import EmitFn, Event, WorkerLog
 from tactile_rl.runner.worker import WorkerConfig, work_loop
 from tactile_rl.store import RunStatus, Store
 
+RESCAN_S = 5.0
+"""How often ``trl worker --executor ray`` looks for runs queued after it started."""
+
 CANCEL_GRACE_S = 30.0
 """How long a cancelled task may take to mark its run interrupted."""
 
@@ -154,15 +157,27 @@ class RayExecutor:
             ref = remote_run.options(**options, name=f"trl-{run.label}").remote(config, run.id, worker, events)
             inflight[ref] = (run.id, worker)
 
-        def submit_queued() -> None:
-            """A task for every queued run whose needs are done (the others wait for them)."""
+        waiting: set[int] = set()
+        """Queued runs without a task: their needs are not done yet."""
+        last_scan = 0.0
+
+        def submit_queued(candidates: set[int] | None = None) -> None:
+            """A task for every queued run (among ``candidates``; all of ``run_ids`` when None)
+            whose needs are done; the others wait for them."""
+            nonlocal last_scan
             store.fail_blocked()
+            if candidates is None:
+                last_scan = time.monotonic()
             busy = {rid for rid, _ in inflight.values()}
-            for run in store.list_runs(run_ids):
-                if (run.status == RunStatus.QUEUED and run.id not in busy
-                        and tries.get(run.id, 0) <= config.max_attempts
-                        and all(d.status == RunStatus.DONE for d in store.needs_of(run.id))):
+            ids = run_ids if candidates is None else sorted(candidates)
+            for run in store.list_runs(ids):
+                waiting.discard(run.id)
+                if run.status != RunStatus.QUEUED or run.id in busy or tries.get(run.id, 0) > config.max_attempts:
+                    continue
+                if all(d.status == RunStatus.DONE for d in store.needs_of(run.id)):
                     submit(run)
+                else:
+                    waiting.add(run.id)
 
         def drain() -> None:
             for event in ray.get(events.drain.remote()):
@@ -175,8 +190,10 @@ class RayExecutor:
             while inflight:
                 ready, _ = ray.wait(list(inflight), num_returns=1, timeout=self.poll_s)
                 drain()
+                finished: set[int] = set()
                 for ref in ready:
                     run_id, worker = inflight.pop(ref)
+                    finished.add(run_id)
                     try:
                         ray.get(ref)
                     except ray.exceptions.RayError as exc:  # the task's worker or node died
@@ -187,8 +204,10 @@ class RayExecutor:
                             emit(WorkerLog(f"run {rid}: {reason}; requeued"))
                         for rid in failed:
                             emit(WorkerLog(f"run {rid}: {reason}; failed after {config.max_attempts} attempts"))
-                if ready:
-                    submit_queued()
+                if run_ids is None and time.monotonic() - last_scan > RESCAN_S:
+                    submit_queued()  # `trl worker`: runs queued meanwhile by other commands
+                elif finished:
+                    submit_queued(waiting | finished)  # a lost run again; runs that needed a finished one
         except KeyboardInterrupt as exc:  # re-raised as it came: SIGTERM's kind is kept
             interrupted = exc
             self._cancel(ray, store, inflight, drain)
@@ -238,6 +257,16 @@ class _Events:
         return out
 
 
+_STORES: dict[str, Store] = {}
+"""Open stores of this Ray worker process: Ray reuses the process for the job's next task."""
+
+
+def _worker_store(url: str) -> Store:
+    if url not in _STORES:
+        _STORES[url] = Store.open(url)
+    return _STORES[url]
+
+
 def _run_task(config: WorkerConfig, run_id: int, worker: str, events: Any) -> str:
     """One run inside a Ray worker; returns ``"ran"``, ``"skipped"`` or ``"interrupted"``."""
     import ray
@@ -251,7 +280,7 @@ def _run_task(config: WorkerConfig, run_id: int, worker: str, events: Any) -> st
         events.put.remote(event)  # fire and forget: ordered per caller, no round trip
 
     try:
-        ran = work_loop(config, emit, [run_id], worker=worker)
+        ran = work_loop(config, emit, [run_id], worker=worker, store=_worker_store(config.db_url))
     except KeyboardInterrupt:
         return "interrupted"
     return "ran" if ran else "skipped"

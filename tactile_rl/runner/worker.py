@@ -195,14 +195,16 @@ def _safe(fn: Callable[[], None]) -> None:
 
 
 def work_loop(config: WorkerConfig, emit: EmitFn, run_ids: Sequence[int] | None = None,
-              worker: str | None = None) -> int:
+              worker: str | None = None, store: Store | None = None) -> int:
     """Claim and execute runs until none are queued; returns how many this worker ran.
 
     ``worker``: the name runs are claimed under (default ``host:pid``); an executor that
-    names its workers can requeue exactly the runs of one that died.
+    names its workers can requeue exactly the runs of one that died. ``store``: an open
+    store to reuse (a long-lived worker process); it is left open.
     """
     _limit_threads(config.torch_threads)
-    store = Store.open(config.db_url)
+    own_store = store is None
+    store = store or Store.open(config.db_url)
     worker = worker or worker_name()
     done = 0
     try:
@@ -214,7 +216,8 @@ def work_loop(config: WorkerConfig, emit: EmitFn, run_ids: Sequence[int] | None 
             execute_run(store, run, worker, config, emit)
             done += 1
     finally:
-        store.close()
+        if own_store:
+            store.close()
 
 
 def _limit_threads(n: int) -> None:

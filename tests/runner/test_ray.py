@@ -20,7 +20,7 @@ import ray  # in the test extra: the tests fail, never skip, without it
 from ray.cluster_utils import Cluster
 
 from tactile_rl.cli import main
-from tactile_rl.runner.events import Event, RunEnded, RunProgress, WorkerLog
+from tactile_rl.runner.events import Event, WorkerLog
 from tactile_rl.runner.executor import InlineExecutor
 from tactile_rl.runner.ray_executor import RayExecutor
 from tactile_rl.runner.worker import WorkerConfig
@@ -100,15 +100,19 @@ def test_sqlite_with_a_multi_node_cluster_is_refused_and_nothing_is_stored(
 
 
 def test_runs_spread_over_nodes_and_sync_artifacts_to_the_storage_uri(
-        cluster: Cluster, registry: Path, tmp_path: Path, pg_url: str) -> None:
-    store, ids = _queue(pg_url, registry, 4)
+        cluster: Cluster, registry: Path, tmp_path: Path, pg_url: str, capsys: pytest.CaptureFixture[str]) -> None:
     shared = tmp_path / "shared"
-    config = WorkerConfig(db_url=pg_url, runs_root=shared.as_uri(), flush_s=0.0)
-    events: list[Event] = []
-    RayExecutor(cluster.address).execute(config, ids, events.append)
-    runs = store.list_runs(ids)
+    common = ["--db", pg_url, "--runs-dir", shared.as_uri()]
+    assert main([*common, "queue", "R", "--seeds", "4", "--budget", "tiny"]) == 0
+    assert main([*common, "worker", "--executor", "ray", "--ray-address", cluster.address]) == 0
+    out = capsys.readouterr().out
+    store = Store.open(pg_url)
+    runs = store.list_runs()
+    ids = [r.id for r in runs]
     assert [r.status for r in runs] == ["done"] * 4 and all(r.attempts == 1 for r in runs)
     assert all(store.metric_count(i) == 2 * STEPS for i in ids)
+    for r in runs:  # the summary table, as with the local pool
+        assert f"{r.label}: done" in out and r.label in out.split("Runs", 1)[1]
     # Both worker nodes ran runs (each holds run folders in its own scratch) …
     nodes = set().union(*(_nodes_of(tmp_path, i, store) for i in ids))
     assert len(nodes) == 2
@@ -121,7 +125,6 @@ def test_runs_spread_over_nodes_and_sync_artifacts_to_the_storage_uri(
     state = json.loads(Path(last.removeprefix("file://")).read_text())
     assert state["step"] == STEPS - 5
     assert not list(shared.rglob("*.part-*"))  # uploads are moved into place, none left half-written
-    assert sum(isinstance(e, RunEnded) for e in events) == 4 and any(isinstance(e, RunProgress) for e in events)
 
 
 def test_a_removed_node_requeues_its_run_which_resumes_from_its_checkpoint_elsewhere(

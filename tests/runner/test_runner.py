@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
 from pathlib import Path
 
@@ -47,6 +48,9 @@ def test_inline_executor_runs_everything_and_records_failures(synthetic: Path, t
 
 def test_pool_of_workers_claims_each_run_once_without_lock_errors(synthetic: Path, tmp_path: Path, db_url: str) -> None:
     store, ids, config = setup(tmp_path, synthetic, ["S1"], 24, url=db_url)
+    # Not a test of leases: under a loaded machine a 1 s lease expires between heartbeats
+    # and a second attempt is legitimate, so give this one a lease no heartbeat misses.
+    config = dataclasses.replace(config, lease_s=60.0)
     LocalPoolExecutor(3).execute(config, ids, lambda e: None)
     runs = store.list_runs(ids)
     assert all(r.status == "done" and r.attempts == 1 for r in runs)

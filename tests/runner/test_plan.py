@@ -25,7 +25,8 @@ def test_plan_measures_finished_runs_and_scales_them_by_work(
     capsys.readouterr()
     store = Store.open(f"sqlite:///{tmp_path / 'results.db'}")
     runs = store.list_runs()
-    seconds = sorted((r.finished_at - r.started_at).total_seconds() for r in runs)
+    assert all(r.finished_at is not None and r.started_at is not None for r in runs)
+    seconds = sorted((r.finished_at - r.started_at).total_seconds() for r in runs)  # type: ignore[operator]
     before = store.metric_count()
 
     assert main(["plan", "S1", "--seeds", "5", "--budget", "paper", "--json"]) == 0

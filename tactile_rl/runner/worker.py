@@ -16,9 +16,9 @@ from pathlib import Path
 
 from tactile_rl.families import get_family
 from tactile_rl.families.base import SAFE_NAME, Job
-from tactile_rl.runner.events import EmitFn, RunEnded, RunProgress, RunStarted
+from tactile_rl.runner.events import EmitFn, RunEnded, RunProgress, RunStarted, WorkerLog
 from tactile_rl.runner.storage import RunStorage
-from tactile_rl.store import RunInfo, RunStatus, Store, worker_name
+from tactile_rl.store import Lease, RunInfo, RunLost, RunStatus, Store, worker_name
 
 
 @dataclass(frozen=True)
@@ -46,15 +46,32 @@ class WorkerConfig:
     def storage(self) -> RunStorage:
         return RunStorage.of(self.runs_root, self.scratch_root)
 
+    @property
+    def heartbeat_s(self) -> float:
+        """Seconds between heartbeats: four per lease, so one missed beat is no loss."""
+        return max(self.lease_s / 4, 0.05)
+
+    @property
+    def quiet_s(self) -> float:
+        """A worker silent for longer than this (two missed beats) is reported as stale."""
+        return 2 * self.heartbeat_s
+
 
 class StoreRecorder:
-    """Batches a run's metric rows into the store and throttles progress events."""
+    """Batches a run's metric rows into the store and throttles progress events.
+
+    Every write goes through the attempt's :class:`Lease`, which the store checks; once the
+    run is lost (``lost`` set by the heartbeat, or a write refused) every further call
+    raises :class:`RunLost`, which stops the family's loop.
+    """
 
     def __init__(self, store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn,
-                 storage: RunStorage | None = None) -> None:
+                 storage: RunStorage | None = None, lost: threading.Event | None = None) -> None:
         self._store = store
         self._storage = storage or config.storage()
         self._run = run
+        self._lease = run.lease
+        self._lost = lost if lost is not None else threading.Event()
         self._config = config
         self._emit = emit
         self._rows: list[tuple[int, str, float, float]] = []
@@ -63,7 +80,12 @@ class StoreRecorder:
         self._last_progress = 0.0
         self.last_values: dict[str, float] = {}
 
+    def _check_held(self) -> None:
+        if self._lost.is_set():
+            raise RunLost(f"run {self._run.id} was taken from this worker (its heartbeat found it requeued)")
+
     def log(self, step: int, values: Mapping[str, float]) -> None:
+        self._check_held()
         now = time.perf_counter()
         wall, step = now - self._t0, int(step)
         self._rows.extend((step, key, float(value), wall) for key, value in values.items())
@@ -71,11 +93,13 @@ class StoreRecorder:
             self.flush()
 
     def artifact(self, kind: str, path: Path) -> None:
+        self._check_held()
         self.flush()  # a checkpoint must never be recorded ahead of the metrics it covers
         # Uploaded (atomically) before it is recorded: a recorded artifact is always reachable.
-        self._store.add_artifact(self._run.id, kind, self._storage.publish(Path(path)))
+        self._store.add_artifact(self._lease, kind, self._storage.publish(Path(path)))
 
     def progress(self, step: int, total: int | None, label: str = "", **show: float) -> None:
+        self._check_held()
         now = time.perf_counter()
         self.last_values = {k: float(v) for k, v in show.items()}
         if now - self._last_progress < 0.1 and (total is None or step < total):
@@ -87,25 +111,33 @@ class StoreRecorder:
     def flush(self) -> None:
         if self._rows:
             rows, self._rows = self._rows, []
-            self._store.write_metrics(self._run.id, rows)
+            try:
+                self._store.write_metrics(self._lease, rows)
+            except RunLost:
+                self._lost.set()
+                raise
         self._last_flush = time.perf_counter()
 
 
 class _Heartbeat:
-    """Refreshes the run's lease from a background thread while the family works."""
+    """Refreshes the run's lease from a background thread while the family works; sets
+    ``lost`` (and stops) when the store says the attempt no longer holds the run."""
 
-    def __init__(self, store: Store, run_id: int, worker: str, every_s: float) -> None:
+    def __init__(self, store: Store, lease: Lease, every_s: float, lost: threading.Event) -> None:
         self._stop = threading.Event()
         self._thread = threading.Thread(
-            target=self._beat, args=(store, run_id, worker, every_s), daemon=True
+            target=self._beat, args=(store, lease, every_s, lost), daemon=True
         )
 
-    def _beat(self, store: Store, run_id: int, worker: str, every_s: float) -> None:
+    def _beat(self, store: Store, lease: Lease, every_s: float, lost: threading.Event) -> None:
         while not self._stop.wait(every_s):
             try:
-                store.heartbeat(run_id, worker)
-            except Exception:  # a missed beat is retried; the lease tolerates it
-                pass
+                held = store.heartbeat(lease)
+            except Exception:  # noqa: BLE001 — a missed beat is retried; the lease tolerates it
+                continue
+            if not held:
+                lost.set()
+                return
 
     def __enter__(self) -> _Heartbeat:
         self._thread.start()
@@ -128,7 +160,8 @@ def run_directory(runs_root: Path, run: RunInfo) -> Path:
 
 
 def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, emit: EmitFn) -> RunStatus:
-    """Run one claimed run to completion; returns its final status."""
+    """Run one claimed run to completion; returns its final status (for a run this worker
+    lost, the status the run has now)."""
     from tactile_rl.specs import settings_from_json
 
     family = get_family(run.family)
@@ -143,11 +176,16 @@ def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, e
     run_dir.mkdir(parents=True, exist_ok=True)
     cache_dir = runs_root / "_cache"
     cache_dir.mkdir(parents=True, exist_ok=True)
+    lease = run.lease
+    lost = threading.Event()
     # Any earlier attempt's checkpoint (dead worker or node, Ctrl-C, failure), fetched from
     # the run storage when another node wrote it; --force clears them.
     checkpoint = store.last_checkpoint_ref(run.id)
     resume = storage.fetch(checkpoint) if checkpoint is not None else None
-    store.rewind_metrics(run.id, checkpoint)
+    try:
+        store.rewind_metrics(lease, checkpoint)
+    except RunLost:
+        lost.set()
     # The runs this one needs are done (claim_next waits for them): hand over their final
     # checkpoints, by experiment id, fetched like the run's own.
     needs = {dep.experiment: _fetch(storage, store.last_checkpoint_ref(dep.id)) for dep in store.needs_of(run.id)}
@@ -156,7 +194,7 @@ def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, e
         budget=run.budget, settings=settings_from_json(run.family, run.settings),
         run_dir=run_dir, cache_dir=cache_dir, resume_from=resume, run_id=run.id, needs=needs,
     )
-    recorder = StoreRecorder(store, run, config, emit, storage)
+    recorder = StoreRecorder(store, run, config, emit, storage, lost)
     emit(RunStarted(run.id, run.label))
     t0 = time.perf_counter()
     status: RunStatus = RunStatus.DONE
@@ -165,9 +203,12 @@ def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, e
     try:
         if family.run is None:
             raise RuntimeError(f"family {run.family} cannot run yet")
-        with _Heartbeat(store, run.id, worker, max(config.lease_s / 4, 0.05)):
+        with _Heartbeat(store, lease, config.heartbeat_s, lost):
+            recorder._check_held()
             family.run(job, recorder)
         recorder.flush()
+    except RunLost:
+        lost.set()
     except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM in the CLI process, a cancelled Ray task
         stop = exc
         status, error = RunStatus.INTERRUPTED, "interrupted by the user (Ctrl-C); the same command resumes it"
@@ -176,7 +217,12 @@ def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, e
         status = RunStatus.FAILED
         error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
         _safe(recorder.flush)
-    store.finish(run.id, worker, status, error)
+    if lost.is_set() or not store.finish(lease, status, error):
+        # Fenced: another attempt (or the queue) has the run; this worker records nothing more.
+        now = store.get_run(run.id)
+        status = now.status if now is not None else RunStatus.QUEUED
+        emit(WorkerLog(f"{run.label}: this worker lost the run (it was requeued; now {status}); "
+                       "stopped without recording more"))
     emit(RunEnded(run.id, status, time.perf_counter() - t0, recorder.last_values))
     if stop is not None:
         raise stop
@@ -210,7 +256,7 @@ def work_loop(config: WorkerConfig, emit: EmitFn, run_ids: Sequence[int] | None 
     try:
         while True:
             store.requeue_stale(config.lease_s, config.max_attempts)
-            run = store.claim_next(worker, run_ids)
+            run = store.claim_next(worker, run_ids, lease_s=config.lease_s)
             if run is None:
                 return done
             execute_run(store, run, worker, config, emit)

@@ -1,4 +1,5 @@
-"""SQLAlchemy 2 models of the results store: runs, metrics (long format), artifacts, schema version."""
+"""SQLAlchemy 2 models of the results store: runs, their attempts, metrics (long format),
+artifacts, schema version."""
 
 from __future__ import annotations
 
@@ -18,7 +19,9 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""2: the ``attempts`` table and ``runs.attempt_id`` (fencing); a version-1 store is upgraded
+in place when it is opened."""
 
 
 
@@ -39,6 +42,25 @@ class RunStatus(StrEnum):
     """The family raised (error stored) or its workers died too often."""
     INTERRUPTED = "interrupted"
     """Stopped by Ctrl-C; the same command resumes it from its last checkpoint."""
+
+
+ENDED_STATUSES = (RunStatus.DONE, RunStatus.FAILED, RunStatus.INTERRUPTED)
+"""Final statuses a worker records for the attempt it holds."""
+
+
+class AttemptStatus(StrEnum):
+    """How one attempt at a run ended (``running`` while it goes on)."""
+
+    RUNNING = "running"
+    """Its worker holds the run and heartbeats it."""
+    DONE = "done"
+    FAILED = "failed"
+    INTERRUPTED = "interrupted"
+    """Ctrl-C or SIGTERM; the run resumes in a later attempt."""
+    LOST = "lost"
+    """Its worker stopped heartbeating past the lease, or was seen to die; the run was requeued."""
+    REQUEUED = "requeued"
+    """Taken from its worker by hand (``trl requeue``)."""
 
 
 class Base(DeclarativeBase):
@@ -72,6 +94,11 @@ class Run(Base):
     settings: Mapped[dict] = mapped_column(JSON)
     status: Mapped[str] = mapped_column(String(16), default=RunStatus.QUEUED.value)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
+    """Attempts since the run was last queued by a command (retries of dead workers count
+    against ``max_attempts``); every attempt ever made is a row of ``attempts``."""
+    attempt_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    """The attempt that holds the run while it is running: the fencing token every write
+    of a worker is checked against."""
     worker: Mapped[str | None] = mapped_column(String(128), nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime)
     started_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
@@ -95,6 +122,26 @@ class RunNeed(Base):
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
     needs_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
+
+
+class Attempt(Base):
+    """One claim of a run by a worker, from claim to its end: tries and total time."""
+
+    __tablename__ = "attempts"
+    __table_args__ = (Index("ix_attempts_run", "run_id", "number"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
+    number: Mapped[int] = mapped_column(Integer)
+    """1, 2, … over the run's whole life (a command that requeues the run does not reset it)."""
+    worker: Mapped[str] = mapped_column(String(128))
+    started_at: Mapped[datetime] = mapped_column(DateTime)
+    ended_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    """For a lost attempt: its last heartbeat, the last moment it is known to have worked."""
+    lease_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    """The lease its worker ran under: a silent worker's run is requeued this long after its
+    last heartbeat."""
+    status: Mapped[str] = mapped_column(String(16), default=AttemptStatus.RUNNING.value)
 
 
 class Metric(Base):

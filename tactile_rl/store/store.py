@@ -10,8 +10,10 @@ from __future__ import annotations
 import math
 import os
 import socket
+import sqlite3
 import subprocess
-from collections.abc import Iterable, Sequence
+import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
@@ -21,6 +23,7 @@ from sqlalchemy import (
     Connection,
     Engine,
     and_,
+    case,
     create_engine,
     delete,
     event,
@@ -28,6 +31,7 @@ from sqlalchemy import (
     insert,
     or_,
     select,
+    text,
     update,
 )
 from sqlalchemy.engine import make_url
@@ -37,8 +41,11 @@ from sqlalchemy.sql.elements import ColumnElement
 
 from tactile_rl import __version__
 from tactile_rl.store.models import (
+    ENDED_STATUSES,
     SCHEMA_VERSION,
     Artifact,
+    Attempt,
+    AttemptStatus,
     Base,
     Metric,
     Run,
@@ -64,6 +71,58 @@ CLUSTER_EXTRA = "pip install 'tactile-rl[cluster]'"
 
 class StoreError(RuntimeError):
     """The store cannot be opened or used (unreachable, unwritable, not a database)."""
+
+
+class RunLost(StoreError):
+    """A worker wrote for a run it no longer holds: the run was requeued (its heartbeat went
+    stale, or ``trl requeue``) and may be owned by another worker's attempt now."""
+
+
+@dataclass(frozen=True)
+class Lease:
+    """What a worker holds while it runs a run: the fencing token of its writes.
+
+    The store accepts metrics, artifacts, heartbeats and a final status for ``run_id`` only
+    while the run is running under ``attempt_id``; a worker that lost the run (paused
+    process, network partition, requeued by hand) is refused, whatever it believes.
+    """
+
+    run_id: int
+    worker: str
+    attempt_id: int
+
+
+@dataclass(frozen=True)
+class HeldRun:
+    """A running run whose worker has gone quiet but is still inside its lease."""
+
+    run_id: int
+    label: str
+    worker: str
+    heartbeat_at: datetime
+    requeue_at: datetime
+    """When the next worker or command to look requeues it, unless its worker beats again."""
+
+    def describe(self, now: datetime) -> str:
+        quiet = (now - self.heartbeat_at).total_seconds()
+        left = max((self.requeue_at - now).total_seconds(), 0.0)
+        return (f"run {self.run_id} {self.label} is held by worker {self.worker}, silent for {quiet:.0f} s; "
+                f"it is requeued at {self.requeue_at:%H:%M:%S} UTC (in {left:.0f} s) unless that worker "
+                f"beats again; `trl requeue {self.run_id}` requeues it now")
+
+
+@dataclass(frozen=True)
+class AttemptInfo:
+    """One attempt at a run as plain data."""
+
+    number: int
+    worker: str
+    started_at: datetime
+    ended_at: datetime | None
+    status: str
+
+    def seconds(self, now: datetime) -> float:
+        return ((self.ended_at or now) - self.started_at).total_seconds()
 
 
 def utcnow() -> datetime:
@@ -92,6 +151,8 @@ class RunInfo:
     package_version: str
     git_revision: str | None
     settings_hash: str
+    attempt_id: int | None = None
+    """The attempt holding the run while it runs (see :class:`Lease`)."""
 
     @classmethod
     def of(cls, run: Run) -> RunInfo:
@@ -102,6 +163,13 @@ class RunInfo:
     @property
     def label(self) -> str:
         return f"{self.experiment}/{self.task}/seed{self.seed}/{self.budget}"
+
+    @property
+    def lease(self) -> Lease:
+        """The lease of the attempt that claimed this run (a run returned by ``claim_next``)."""
+        if self.attempt_id is None or self.worker is None:
+            raise StoreError(f"run {self.id} is not held by a worker")
+        return Lease(self.id, self.worker, self.attempt_id)
 
 
 @dataclass(frozen=True)
@@ -180,7 +248,10 @@ class Store:
                 raise StoreError(f"--db {url}: cannot use this database URL ({exc})") from None
         store = cls(engine, url)
         try:
-            store._ensure_schema(create)
+            if is_sqlite:
+                _retry_locked(lambda: store._ensure_schema(create))
+            else:
+                store._ensure_schema(create)
         except (OperationalError, DatabaseError) as exc:
             reason = str(exc.orig) if getattr(exc, "orig", None) else str(exc)
             engine.dispose()
@@ -210,6 +281,9 @@ class Store:
                     conn.execute(insert(SchemaVersion).values(version=SCHEMA_VERSION, applied_at=utcnow()))
         with Session(self.engine) as s:
             version = s.scalar(select(func.max(SchemaVersion.version)))
+        if version == 1:
+            self._upgrade_from_1()
+            version = SCHEMA_VERSION
         if version != SCHEMA_VERSION:
             raise StoreError(
                 f"--db {self.url}: store schema version {version}, this trl reads {SCHEMA_VERSION}; "
@@ -223,6 +297,26 @@ class Store:
         with self.engine.connect() as conn:
             self.has_needs = self.engine.dialect.has_table(conn, RunNeed.__tablename__)
         self.has_schema = True
+
+    def _upgrade_from_1(self) -> None:
+        """Schema 1 → 2: add ``runs.attempt_id`` and the ``attempts`` table, with one attempt
+        row per run that ever started (its last attempt; earlier ones were not recorded)."""
+        with self.engine.begin() as conn:
+            self._lock(conn, SCHEMA_LOCK_KEY)
+            if conn.scalar(select(func.max(SchemaVersion.version))) != 1:
+                return  # another process upgraded it while we waited for the lock
+            conn.execute(text("ALTER TABLE runs ADD COLUMN attempt_id INTEGER"))
+            Attempt.__table__.create(conn, checkfirst=True)  # type: ignore[attr-defined]
+            ended = case((Run.status == RunStatus.RUNNING, None), else_=func.coalesce(Run.finished_at, Run.heartbeat_at))
+            status = case((Run.status.in_(list(ENDED_STATUSES)), Run.status), else_=AttemptStatus.LOST.value)
+            conn.execute(insert(Attempt).from_select(
+                ["run_id", "number", "worker", "started_at", "ended_at", "status"],
+                select(Run.id, func.coalesce(Run.attempts, 1), func.coalesce(Run.worker, "unknown"),
+                       Run.started_at, ended, status).where(Run.started_at.is_not(None)),
+            ))
+            latest = select(func.max(Attempt.id)).where(Attempt.run_id == Run.id).scalar_subquery()
+            conn.execute(update(Run).where(Run.status == RunStatus.RUNNING).values(attempt_id=latest))
+            conn.execute(insert(SchemaVersion).values(version=SCHEMA_VERSION, applied_at=utcnow()))
 
     def _lock(self, conn: Connection | Session, key: int) -> None:
         """Hold PostgreSQL advisory lock ``key`` until the transaction ends (no-op on SQLite)."""
@@ -280,6 +374,7 @@ class Store:
                     # A forced redo starts clean: old metrics would mix with new ones.
                     s.execute(delete(Metric).where(Metric.run_id == existing.id))
                     s.execute(delete(Artifact).where(Artifact.run_id == existing.id))
+                    s.execute(delete(Attempt).where(Attempt.run_id == existing.id))
                 existing.status = RunStatus.QUEUED
                 existing.attempts = 0
                 existing.error = None
@@ -308,11 +403,16 @@ class Store:
         return EnqueueResult(queued, done, active)
 
     # ------------------------------------------------------------------- claiming
-    def claim_next(self, worker: str, run_ids: Sequence[int] | None = None) -> RunInfo | None:
-        """Atomically move the oldest queued run (among ``run_ids`` if given) to running.
+    def claim_next(
+        self, worker: str, run_ids: Sequence[int] | None = None, *, lease_s: float | None = None
+    ) -> RunInfo | None:
+        """Atomically move the oldest queued run (among ``run_ids`` if given) to running,
+        as a new attempt; the returned run's :attr:`RunInfo.lease` fences the worker's writes.
 
         ``SELECT … FOR UPDATE SKIP LOCKED`` on PostgreSQL, then a compare-and-set on the
         status column: two workers can never claim one run, on SQLite or on a server database.
+        ``lease_s``: the worker's lease, kept with the attempt so that ``trl status`` can say
+        when a silent worker's run will be requeued.
         """
         self.fail_blocked()
         while True:
@@ -344,32 +444,69 @@ class Store:
                         started_at=now, heartbeat_at=now, finished_at=None, error=None,
                     )
                 )
-                if result.rowcount == 1:  # type: ignore[attr-defined]
-                    run = s.get(Run, run_id)
-                    assert run is not None
-                    s.refresh(run)
-                    return RunInfo.of(run)
+                if result.rowcount != 1:  # type: ignore[attr-defined]
+                    continue  # another worker claimed it between our select and update
+                number = 1 + (s.scalar(select(func.max(Attempt.number)).where(Attempt.run_id == run_id)) or 0)
+                attempt = Attempt(run_id=run_id, number=number, worker=worker, started_at=now,
+                                  lease_s=lease_s, status=AttemptStatus.RUNNING)
+                s.add(attempt)
+                s.flush()
+                s.execute(update(Run).where(Run.id == run_id).values(attempt_id=attempt.id))
+                run = s.get(Run, run_id)
+                assert run is not None
+                s.refresh(run)
+                return RunInfo.of(run)
 
-    def heartbeat(self, run_id: int, worker: str) -> bool:
-        """Refresh a running run's lease; False if the run is no longer ours."""
+    def _held(self, s: Session, lease: Lease) -> bool:
+        """Whether ``lease`` still holds its run; locks the run row until the transaction ends
+        (PostgreSQL ``FOR SHARE``: a concurrent requeue waits for this write to commit)."""
+        return s.scalar(
+            select(Run.id)
+            .where(Run.id == lease.run_id, Run.attempt_id == lease.attempt_id,
+                   Run.worker == lease.worker, Run.status == RunStatus.RUNNING)
+            .with_for_update(read=True)
+        ) is not None
+
+    def _check_held(self, s: Session, lease: Lease, what: str) -> None:
+        if not self._held(s, lease):
+            raise RunLost(
+                f"run {lease.run_id} is no longer held by attempt {lease.attempt_id} of worker {lease.worker}; "
+                f"its {what} were refused"
+            )
+
+    def heartbeat(self, lease: Lease) -> bool:
+        """Refresh a running run's lease; False if the run is no longer held by ``lease``."""
         with Session(self.engine) as s, s.begin():
             result = s.execute(
                 update(Run)
-                .where(Run.id == run_id, Run.worker == worker, Run.status == RunStatus.RUNNING)
+                .where(Run.id == lease.run_id, Run.attempt_id == lease.attempt_id,
+                       Run.worker == lease.worker, Run.status == RunStatus.RUNNING)
                 .values(heartbeat_at=utcnow())
             )
             return bool(result.rowcount)  # type: ignore[attr-defined]
 
-    def finish(self, run_id: int, worker: str, status: RunStatus, error: str | None = None) -> None:
-        """Close a run we hold with ``done``, ``failed`` or ``interrupted``."""
+    def finish(self, lease: Lease, status: RunStatus, error: str | None = None) -> bool:
+        """Close a run we hold with ``done``, ``failed`` or ``interrupted``.
+
+        Returns False, and changes nothing, when the run is no longer held by ``lease``.
+        """
+        if status not in ENDED_STATUSES:
+            raise ValueError(f"a run ends done, failed or interrupted, not {status!r}")
+        now = utcnow()
         with Session(self.engine) as s, s.begin():
-            s.execute(
+            result = s.execute(
                 update(Run)
-                .where(Run.id == run_id, Run.worker == worker)
-                .values(status=status, finished_at=utcnow(), heartbeat_at=utcnow(), error=error)
+                .where(Run.id == lease.run_id, Run.attempt_id == lease.attempt_id,
+                       Run.worker == lease.worker, Run.status == RunStatus.RUNNING)
+                .values(status=status, finished_at=now, heartbeat_at=now, error=error, attempt_id=None)
             )
+            if not result.rowcount:  # type: ignore[attr-defined]
+                return False
+            s.execute(update(Attempt).where(Attempt.id == lease.attempt_id).values(ended_at=now, status=status.value))
         if status == RunStatus.FAILED:
             self.fail_blocked()
+        return True
+
 
     # ---------------------------------------------------------------- dependencies
     def fail_blocked(self) -> list[int]:
@@ -438,6 +575,23 @@ class Store:
                 waiting[(experiment, budget)].add(run_id)
         return {k: (len(waiting.get(k, set())), sorted(v)) for k, v in needs.items()}
 
+    def _release(self, s: Session, run: Run, how: AttemptStatus, error: str, max_attempts: int | None) -> bool:
+        """Take a running run from its attempt: requeue it, or fail it past ``max_attempts``.
+        Returns True if it was requeued. The attempt ends at its last heartbeat for a lost
+        worker, now for a hand requeue."""
+        ended = run.heartbeat_at if how == AttemptStatus.LOST and run.heartbeat_at else utcnow()
+        if run.attempt_id is not None:
+            s.execute(update(Attempt).where(Attempt.id == run.attempt_id).values(ended_at=ended, status=how.value))
+        run.attempt_id = None
+        if max_attempts is not None and run.attempts >= max_attempts:
+            run.status = RunStatus.FAILED
+            run.error = f"{error}; gave up after {run.attempts} attempts"
+            run.finished_at = utcnow()
+            return False
+        run.status = RunStatus.QUEUED
+        run.error = f"requeued: {error}"
+        return True
+
     def requeue_stale(self, lease_s: float, max_attempts: int) -> tuple[list[int], list[int]]:
         """Runs whose worker stopped heartbeating: requeue them, or fail them past ``max_attempts``.
 
@@ -448,18 +602,14 @@ class Store:
         failed: list[int] = []
         with Session(self.engine) as s, s.begin():
             stale = s.scalars(
-                select(Run).where(Run.status == RunStatus.RUNNING, Run.heartbeat_at < cutoff)
+                select(Run).where(Run.status == RunStatus.RUNNING, Run.heartbeat_at < cutoff).with_for_update()
             ).all()
             for run in stale:
-                if run.attempts >= max_attempts:
-                    run.status = RunStatus.FAILED
-                    run.error = f"worker {run.worker} stopped heartbeating; gave up after {run.attempts} attempts"
-                    run.finished_at = utcnow()
-                    failed.append(run.id)
-                else:
-                    run.status = RunStatus.QUEUED
-                    run.error = f"requeued: worker {run.worker} stopped heartbeating"
+                error = f"worker {run.worker} stopped heartbeating"
+                if self._release(s, run, AttemptStatus.LOST, error, max_attempts):
                     requeued.append(run.id)
+                else:
+                    failed.append(run.id)
         return requeued, failed
 
     def requeue_worker(self, worker: str, max_attempts: int, reason: str) -> tuple[list[int], list[int]]:
@@ -471,54 +621,118 @@ class Store:
         requeued: list[int] = []
         failed: list[int] = []
         with Session(self.engine) as s, s.begin():
-            held = s.scalars(select(Run).where(Run.status == RunStatus.RUNNING, Run.worker == worker)).all()
+            held = s.scalars(
+                select(Run).where(Run.status == RunStatus.RUNNING, Run.worker == worker).with_for_update()
+            ).all()
             for run in held:
-                if run.attempts >= max_attempts:
-                    run.status = RunStatus.FAILED
-                    run.error = f"{reason}; gave up after {run.attempts} attempts"
-                    run.finished_at = utcnow()
-                    failed.append(run.id)
-                else:
-                    run.status = RunStatus.QUEUED
-                    run.error = f"requeued: {reason}"
+                if self._release(s, run, AttemptStatus.LOST, reason, max_attempts):
                     requeued.append(run.id)
+                else:
+                    failed.append(run.id)
         return requeued, failed
 
+    def requeue(self, run_ids: Sequence[int], reason: str = "by hand (trl requeue)") -> list[int]:
+        """Requeue runs now: running ones are taken from their worker (its later writes are
+        refused), failed and interrupted ones are queued again. Queued and done runs are left
+        alone. Returns the ids requeued."""
+        requeued: list[int] = []
+        with Session(self.engine) as s, s.begin():
+            runs = s.scalars(select(Run).where(Run.id.in_(list(run_ids))).order_by(Run.id).with_for_update()).all()
+            for run in runs:
+                if run.status == RunStatus.RUNNING:
+                    self._release(s, run, AttemptStatus.REQUEUED, f"{reason}, taken from worker {run.worker}", None)
+                elif run.status in (RunStatus.FAILED, RunStatus.INTERRUPTED):
+                    run.status = RunStatus.QUEUED
+                    run.attempts = 0
+                    run.error = None
+                else:
+                    continue
+                requeued.append(run.id)
+        return requeued
+
+    def held_runs(self, quiet_s: float, run_ids: Sequence[int] | None = None,
+                  default_lease_s: float = 60.0) -> list[HeldRun]:
+        """Running runs whose worker has been silent for more than ``quiet_s`` but is still
+        inside its lease (after the lease ``requeue_stale`` takes them)."""
+        now = utcnow()
+        query = (
+            select(Run, Attempt.lease_s)
+            .outerjoin(Attempt, Attempt.id == Run.attempt_id)
+            .where(Run.status == RunStatus.RUNNING, Run.heartbeat_at < now - timedelta(seconds=quiet_s))
+            .order_by(Run.id)
+        )
+        if run_ids is not None:
+            query = query.where(Run.id.in_(list(run_ids)))
+        held: list[HeldRun] = []
+        with Session(self.engine) as s:
+            for run, lease_s in s.execute(query).all():
+                assert run.heartbeat_at is not None
+                requeue_at = run.heartbeat_at + timedelta(seconds=lease_s or default_lease_s)
+                info = RunInfo.of(run)
+                held.append(HeldRun(run.id, info.label, run.worker or "?", run.heartbeat_at, requeue_at))
+        return held
+
     # -------------------------------------------------------------------- writing
-    def write_metrics(self, run_id: int, rows: Sequence[tuple[int, str, float, float]]) -> None:
-        """Insert ``(step, key, value, wall_s)`` rows in one transaction (one executemany)."""
+    def write_metrics(self, lease: Lease, rows: Sequence[tuple[int, str, float, float]]) -> None:
+        """Insert ``(step, key, value, wall_s)`` rows in one transaction (one executemany),
+        if ``lease`` still holds the run; else raise :class:`RunLost` and write nothing."""
         if not rows:
             return
         payload = [
-            {"run_id": run_id, "step": step, "key": key,
+            {"run_id": lease.run_id, "step": step, "key": key,
              "value": None if (value is None or math.isnan(value)) else value, "wall_s": wall}
             for step, key, value, wall in rows
         ]
-        with self.engine.begin() as conn:
-            conn.execute(insert(Metric), payload)
-
-    def add_artifact(self, run_id: int, kind: str, path: str | Path) -> None:
         with Session(self.engine) as s, s.begin():
+            self._check_held(s, lease, f"{len(payload)} metric rows")
+            s.execute(insert(Metric), payload)
+
+    def add_artifact(self, lease: Lease, kind: str, path: str | Path) -> None:
+        """Record a file the attempt holding the run wrote; :class:`RunLost` if it lost the run.
+        A checkpoint's ``metric_mark`` is the run's highest metric id at this moment."""
+        with Session(self.engine) as s, s.begin():
+            self._check_held(s, lease, f"{kind} artifact")
             mark = None
             if kind == "checkpoint":
-                mark = s.scalar(select(func.max(Metric.id)).where(Metric.run_id == run_id)) or 0
-            s.add(Artifact(run_id=run_id, kind=kind, path=str(path), created_at=utcnow(), metric_mark=mark))
+                mark = s.scalar(select(func.max(Metric.id)).where(Metric.run_id == lease.run_id)) or 0
+            s.add(Artifact(run_id=lease.run_id, kind=kind, path=str(path), created_at=utcnow(), metric_mark=mark))
 
-    def rewind_metrics(self, run_id: int, checkpoint: str | Path | None) -> int:
+    def rewind_metrics(self, lease: Lease, checkpoint: str | Path | None) -> int:
         """Before a new attempt: drop the metrics recorded after ``checkpoint`` (all of them
         when None), so the attempt's rows continue the checkpoint's without duplicates."""
         with Session(self.engine) as s, s.begin():
-            query = delete(Metric).where(Metric.run_id == run_id)
+            self._check_held(s, lease, "rewind")
+            query = delete(Metric).where(Metric.run_id == lease.run_id)
             if checkpoint is not None:
                 mark = s.scalar(
                     select(Artifact.metric_mark)
-                    .where(Artifact.run_id == run_id, Artifact.kind == "checkpoint", Artifact.path == str(checkpoint))
+                    .where(Artifact.run_id == lease.run_id, Artifact.kind == "checkpoint",
+                           Artifact.path == str(checkpoint))
                     .order_by(Artifact.id.desc())
                     .limit(1)
                 )
                 query = query.where(Metric.id > (mark or 0))
             result = s.execute(query)
             return int(result.rowcount or 0)  # type: ignore[attr-defined]
+
+    # ------------------------------------------------------------------- attempts
+    def attempts_of(self, run_id: int) -> list[AttemptInfo]:
+        with Session(self.engine) as s:
+            rows = s.scalars(select(Attempt).where(Attempt.run_id == run_id).order_by(Attempt.number)).all()
+            return [AttemptInfo(a.number, a.worker, a.started_at, a.ended_at, a.status) for a in rows]
+
+    def attempt_totals(self, run_ids: Sequence[int]) -> dict[int, tuple[int, float]]:
+        """run id → (attempts made, seconds over all attempts); a running attempt counts until now."""
+        now = utcnow()
+        totals: dict[int, tuple[int, float]] = {}
+        with Session(self.engine) as s:
+            rows = s.execute(
+                select(Attempt.run_id, Attempt.started_at, Attempt.ended_at).where(Attempt.run_id.in_(list(run_ids)))
+            ).all()
+        for run_id, started, ended in rows:
+            tries, seconds = totals.get(run_id, (0, 0.0))
+            totals[run_id] = (tries + 1, seconds + ((ended or now) - started).total_seconds())
+        return totals
 
     # -------------------------------------------------------------------- reading
     def get_run(self, run_id: int) -> RunInfo | None:
@@ -680,6 +894,25 @@ def _prefix_end(prefix: str) -> str:
     return prefix[:-1] + chr(ord(prefix[-1]) + 1)
 
 
+def _retry_locked(fn: Callable[[], object], timeout_s: float = SQLITE_BUSY_TIMEOUT_S) -> None:
+    """Call ``fn`` until SQLite stops answering "database is locked".
+
+    SQLite's busy timeout does not cover every lock: when a new file is switched to WAL by
+    many processes at once, or a lock upgrade would deadlock, it answers at once.
+    """
+    deadline = time.monotonic() + timeout_s
+    delay = 0.005
+    while True:
+        try:
+            fn()
+            return
+        except (sqlite3.OperationalError, OperationalError) as exc:
+            if "locked" not in str(exc) or time.monotonic() > deadline:
+                raise
+        time.sleep(delay)
+        delay = min(delay * 2, 0.2)
+
+
 def _configure_sqlite(engine: Engine) -> None:
     """WAL, busy timeout, and BEGIN IMMEDIATE for every transaction (SQLAlchemy's pysqlite recipe)."""
 
@@ -688,7 +921,7 @@ def _configure_sqlite(engine: Engine) -> None:
         dbapi_conn.isolation_level = None  # let us emit BEGIN ourselves
         cursor = dbapi_conn.cursor()
         cursor.execute("PRAGMA busy_timeout = 60000")  # = SQLITE_BUSY_TIMEOUT_S
-        cursor.execute("PRAGMA journal_mode = WAL")
+        _retry_locked(lambda: cursor.execute("PRAGMA journal_mode = WAL"))
         cursor.execute("PRAGMA synchronous = NORMAL")
         cursor.execute("PRAGMA foreign_keys = ON")
         cursor.close()

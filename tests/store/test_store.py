@@ -18,7 +18,15 @@ import pytest
 from sqlalchemy import inspect, text
 
 from tactile_rl.specs import RunKey, load_registry
-from tactile_rl.store import SCHEMA_VERSION, RunStatus, Store, StoreError
+from tactile_rl.store import (
+    SCHEMA_VERSION,
+    AttemptStatus,
+    Lease,
+    RunLost,
+    RunStatus,
+    Store,
+    StoreError,
+)
 
 
 @pytest.fixture
@@ -52,13 +60,14 @@ def test_enqueue_is_idempotent_and_force_redoes(store: Store, synthetic: Path) -
     again = store.enqueue(keys(synthetic))
     assert again.queued == [] and sorted(again.skipped_active) == first.queued
     run = store.claim_next("w")
-    store.write_metrics(run.id, [(0, "x", 1.0, 0.0)])
-    store.finish(run.id, "w", RunStatus.DONE)
+    store.write_metrics(run.lease, [(0, "x", 1.0, 0.0)])
+    assert store.finish(run.lease, RunStatus.DONE)
     third = store.enqueue(keys(synthetic))
     assert third.skipped_done == [run.id]
     forced = store.enqueue(keys(synthetic), force=True)
     assert run.id in forced.queued
     assert store.metric_count(run.id) == 0  # a forced redo starts clean
+    assert store.attempts_of(run.id) == []
     assert store.get_run(run.id).status == "queued"
 
 
@@ -87,14 +96,15 @@ def test_stale_runs_are_requeued_then_failed_after_max_attempts(store: Store, sy
 def test_heartbeat_only_for_the_owner(store: Store, synthetic: Path) -> None:
     store.enqueue(keys(synthetic, 1))
     run = store.claim_next("owner")
-    assert store.heartbeat(run.id, "owner")
-    assert not store.heartbeat(run.id, "someone-else")
+    assert store.heartbeat(run.lease)
+    assert not store.heartbeat(Lease(run.id, "someone-else", run.lease.attempt_id))
+    assert not store.heartbeat(Lease(run.id, "owner", run.lease.attempt_id + 1))
 
 
 def test_metrics_round_trip_with_nan_and_key_patterns(store: Store, synthetic: Path) -> None:
     store.enqueue(keys(synthetic, 1))
     run = store.claim_next("w")
-    store.write_metrics(run.id, [(0, "test/success", 0.5, 0.1), (1, "test/success", math.nan, 0.2), (0, "train/loss", 2.0, 0.1)])
+    store.write_metrics(run.lease, [(0, "test/success", 0.5, 0.1), (1, "test/success", math.nan, 0.2), (0, "train/loss", 2.0, 0.1)])
     frame = store.metrics_frame([run.id], keys=["test/*"])
     assert frame["key"].tolist() == ["test/success", "test/success"]
     assert frame["value"].iloc[0] == 0.5 and math.isnan(frame["value"].iloc[1])
@@ -162,7 +172,7 @@ def test_twelve_processes_opening_a_new_store_at_once_all_succeed(db_url: str, s
         time.sleep(0.01)
     go.touch()  # every process imported everything: they now open the store within milliseconds
     outputs = [p.communicate(timeout=120) for p in procs]
-    assert [p.returncode for p in procs] == [0] * n, [err for _, err in outputs if err]
+    assert [p.returncode for p in procs] == [0] * n, "\n".join(err for _, err in outputs if err)
     claimed = [int(i) for out, _ in outputs for i in out.split()]
     store = Store.open(db_url)
     runs = store.list_runs()
@@ -171,4 +181,108 @@ def test_twelve_processes_opening_a_new_store_at_once_all_succeed(db_url: str, s
     assert all(r.status == "running" and r.attempts == 1 for r in runs)
     with store.engine.connect() as conn:
         assert conn.execute(text("SELECT version FROM schema_version")).scalars().all() == [SCHEMA_VERSION]
+    store.close()
+
+
+def test_fencing_refuses_every_write_of_an_attempt_that_lost_its_run(store: Store, synthetic: Path) -> None:
+    """Fault 4: a paused worker whose run was requeued and claimed again must write nothing."""
+    (run_id,) = store.enqueue(keys(synthetic, 1)).queued
+    old = store.claim_next("paused-worker")
+    store.write_metrics(old.lease, [(0, "value", 1.0, 0.0)])
+    assert store.requeue([run_id]) == [run_id]  # e.g. `trl requeue`, or its lease ran out
+    new = store.claim_next("other-worker")
+    assert new.id == run_id and new.lease != old.lease
+    with pytest.raises(RunLost, match="no longer held"):
+        store.write_metrics(old.lease, [(1, "value", 2.0, 0.1)])
+    with pytest.raises(RunLost):
+        store.add_artifact(old.lease, "checkpoint", "/tmp/stale-checkpoint")
+    with pytest.raises(RunLost):
+        store.rewind_metrics(old.lease, None)
+    assert not store.heartbeat(old.lease)
+    assert not store.finish(old.lease, RunStatus.DONE)
+    # The run is untouched by the old attempt: still running under the new one, one metric row.
+    info = store.get_run(run_id)
+    assert info.status == RunStatus.RUNNING and info.worker == "other-worker"
+    assert store.metric_count(run_id) == 1 and store.last_checkpoint(run_id) is None
+    # The same worker name with a new attempt is a different lease too (a worker that reclaims).
+    store.write_metrics(new.lease, [(1, "value", 2.0, 0.1)])
+    assert store.finish(new.lease, RunStatus.DONE)
+    with pytest.raises(RunLost):  # a finished run takes no more writes
+        store.write_metrics(new.lease, [(2, "value", 3.0, 0.2)])
+    assert store.metric_count(run_id) == 2
+
+
+def test_attempts_are_counted_and_timed_over_the_runs_whole_life(store: Store, synthetic: Path) -> None:
+    """Fault 7: after a resume, tries shows every attempt and the time adds up over them."""
+    (run_id,) = store.enqueue(keys(synthetic, 1)).queued
+    first = store.claim_next("w1", lease_s=30.0)
+    assert store.finish(first.lease, RunStatus.INTERRUPTED)
+    assert store.enqueue(keys(synthetic, 1)).queued == [run_id]  # the same command again
+    second = store.claim_next("w2")
+    assert second.attempts == 1  # the retry counter restarts with each command …
+    store.requeue_stale(lease_s=0, max_attempts=3)  # … w2 goes silent and loses the run
+    third = store.claim_next("w3")
+    assert store.finish(third.lease, RunStatus.DONE)
+    attempts = store.attempts_of(run_id)
+    assert [(a.number, a.worker, a.status) for a in attempts] == [
+        (1, "w1", AttemptStatus.INTERRUPTED), (2, "w2", AttemptStatus.LOST), (3, "w3", AttemptStatus.DONE)]
+    assert all(a.ended_at is not None and a.ended_at >= a.started_at for a in attempts)
+    tries, seconds = store.attempt_totals([run_id])[run_id]
+    assert tries == 3  # … but every attempt is kept
+    assert seconds == pytest.approx(sum((a.ended_at - a.started_at).total_seconds() for a in attempts))
+
+
+def test_requeue_takes_running_runs_and_requeues_failed_ones(store: Store, synthetic: Path) -> None:
+    ids = store.enqueue(keys(synthetic, 4)).queued
+    running = store.claim_next("w")
+    failed = store.claim_next("w")
+    assert store.finish(failed.lease, RunStatus.FAILED, "boom")
+    done = store.claim_next("w")
+    assert store.finish(done.lease, RunStatus.DONE)
+    assert store.requeue(ids) == [running.id, failed.id]  # the done and the queued one stay
+    statuses = {r.id: r.status for r in store.list_runs(ids)}
+    assert statuses == {running.id: "queued", failed.id: "queued", done.id: "done", ids[3]: "queued"}
+    assert "taken from worker w" in store.get_run(running.id).error
+    assert store.attempts_of(running.id)[-1].status == AttemptStatus.REQUEUED
+
+
+def test_held_runs_are_those_whose_worker_is_silent_but_inside_its_lease(store: Store, synthetic: Path) -> None:
+    store.enqueue(keys(synthetic, 2))
+    quiet = store.claim_next("quiet-worker", lease_s=60.0)
+    busy = store.claim_next("busy-worker", lease_s=60.0)
+    with store.engine.begin() as conn:  # the quiet worker's last beat was 25 s ago
+        conn.execute(text("UPDATE runs SET heartbeat_at = heartbeat_at - INTERVAL '25 seconds' WHERE id = :id")
+                     if store.engine.dialect.name == "postgresql" else
+                     text("UPDATE runs SET heartbeat_at = datetime(heartbeat_at, '-25 seconds') WHERE id = :id"),
+                     {"id": quiet.id})
+    store.heartbeat(busy.lease)
+    (held,) = store.held_runs(quiet_s=10)
+    assert held.run_id == quiet.id and held.worker == "quiet-worker"
+    assert (held.requeue_at - held.heartbeat_at).total_seconds() == pytest.approx(60.0)
+    text_ = held.describe(held.heartbeat_at + (held.requeue_at - held.heartbeat_at) / 2)
+    assert "held by worker quiet-worker, silent for 30 s" in text_ and "(in 30 s)" in text_
+    assert f"trl requeue {quiet.id}" in text_
+    assert store.held_runs(quiet_s=10, run_ids=[busy.id]) == []
+    assert store.requeue_stale(lease_s=60, max_attempts=3) == ([], [])  # inside the lease: kept
+
+
+def test_a_schema_1_store_is_upgraded_in_place(db_url: str, synthetic: Path) -> None:
+    store = Store.open(db_url)
+    (run_id, other) = store.enqueue(keys(synthetic, 2)).queued
+    run = store.claim_next("old-worker")
+    store.write_metrics(run.lease, [(0, "value", 1.0, 0.0)])
+    assert store.finish(run.lease, RunStatus.DONE)
+    with store.engine.begin() as conn:  # back to what trl with schema 1 wrote
+        conn.execute(text("DROP TABLE attempts"))
+        conn.execute(text("ALTER TABLE runs DROP COLUMN attempt_id"))
+        conn.execute(text("UPDATE schema_version SET version = 1"))
+    store.close()
+    store = Store.open(db_url)
+    assert store.get_run(run_id).status == "done" and store.metric_count(run_id) == 1
+    (attempt,) = store.attempts_of(run_id)
+    assert (attempt.number, attempt.worker, attempt.status) == (1, "old-worker", "done")
+    assert store.attempts_of(other) == []
+    assert store.claim_next("new-worker").id == other  # and it works as a new store
+    with store.engine.connect() as conn:
+        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [1, SCHEMA_VERSION]
     store.close()

@@ -27,7 +27,7 @@ from tactile_rl import __version__
 if TYPE_CHECKING:  # the CLI imports these on use, so that `trl --help` stays instant
     from tactile_rl.runner.executor import Executor
     from tactile_rl.specs import Registry, RunKey
-    from tactile_rl.store import EnqueueResult, RunInfo, Store
+    from tactile_rl.store import EnqueueResult, HeldRun, RunInfo, Store
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 
@@ -324,6 +324,7 @@ def _execute(state: AppState, store: Store, run_ids: list[int] | None, engine: E
 
     config = WorkerConfig(db_url=store.url, runs_root=state.runs_root())
     store.requeue_stale(config.lease_s, config.max_attempts)
+    _print_held(state, store, run_ids, config.lease_s)
     pending = [r for r in store.list_runs(run_ids) if r.status == RunStatus.QUEUED]
     if not pending:
         _close(engine)
@@ -370,6 +371,17 @@ def _close(engine: Executor) -> None:
         close()
 
 
+def _print_held(state: AppState, store: Store, run_ids: list[int] | None, lease_s: float) -> list[HeldRun]:
+    """Say which runs are held by workers that went silent but are still inside their lease."""
+    from tactile_rl.store.store import utcnow
+
+    held = store.held_runs(run_ids, default_lease_s=lease_s)
+    now = utcnow()
+    for h in held:
+        state.console.print(f"[yellow]stale:[/] {h.describe(now)}", highlight=False, soft_wrap=True)
+    return held
+
+
 def _summary(state: AppState, store: Store, run_ids: list[int], values: dict[int, dict[str, float]] | None = None) -> None:
     """One line per run: status, attempts, duration, and the key metrics it last showed (or its error)."""
     from tactile_rl.store import RunStatus
@@ -380,13 +392,15 @@ def _summary(state: AppState, store: Store, run_ids: list[int], values: dict[int
     table = Table(title="Runs", expand=False)
     for col in ("run", "experiment/task/seed/budget", "status", "tries", "s", "result"):
         table.add_column(col, overflow="fold")
+    # tries: every attempt the run has had; s: their time added up (a resumed run's too).
+    totals = store.attempt_totals([r.id for r in runs])
     for r in runs:
-        seconds = (r.finished_at - r.started_at).total_seconds() if r.finished_at and r.started_at else float("nan")
+        tries, seconds = totals.get(r.id, (0, float("nan")))
         shown = (values or {}).get(r.id) or (_stored_result(store, r) if r.status == RunStatus.DONE else {})
         text = " ".join(f"{k} {v:.3g}" for k, v in list(shown.items())[:3])
         if r.status == RunStatus.FAILED and r.error:
             text = "[red]" + r.error.splitlines()[0][:160] + "[/]"
-        table.add_row(str(r.id), r.label, r.status, str(r.attempts), f"{seconds:.1f}", text)
+        table.add_row(str(r.id), r.label, r.status, str(tries), f"{seconds:.1f}", text)
     state.console.print(table)
 
 
@@ -454,6 +468,7 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
 
     Example: trl status --json
     """
+    from tactile_rl.runner.worker import WorkerConfig
     from tactile_rl.store import RunStatus
 
     state: AppState = ctx.obj
@@ -464,8 +479,13 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
         waiting, needs = links.get((row["experiment"], row["budget"]), (0, []))
         row["needs"] = needs
         row["waiting"] = waiting if row["status"] == RunStatus.QUEUED else 0
+    lease_s = WorkerConfig.lease_s
     if as_json:
-        print(json.dumps({"store": state.db, "runs": rows}, indent=2))
+        held = store.held_runs(default_lease_s=lease_s) if store else []
+        stale = [{"run": h.run_id, "label": h.label, "worker": h.worker,
+                  "heartbeat_at": h.heartbeat_at.isoformat() + "Z", "requeue_at": h.requeue_at.isoformat() + "Z"}
+                 for h in held]
+        print(json.dumps({"store": state.db, "runs": rows, "stale": stale}, indent=2))
         return
     if not rows:
         state.console.print(f"the store {state.db} holds no runs yet.")
@@ -479,6 +499,53 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
             needs_text += f" ({row['waiting']} waiting)"
         table.add_row(*(str(row[c]) for c in ("family", "experiment", "budget", "status", "runs")), needs_text)
     state.console.print(table)
+    _print_held(state, store, None, lease_s)
+
+
+@app.command("requeue")
+def requeue_cmd(
+    ctx: typer.Context,
+    runs: Annotated[list[int] | None, typer.Argument(help="Run ids (see trl status, trl show).", show_default=False)] = None,
+    stale: Annotated[bool, typer.Option("--stale", help="Every running run whose worker has been silent for half its lease.")] = False,
+) -> None:
+    """Requeue runs by hand: a running run is taken from its worker (whose later writes the
+    store refuses); a failed or interrupted run is queued again.
+
+    Example: trl requeue 3 7  (or: trl requeue --stale)
+    """
+    from tactile_rl.runner.worker import WorkerConfig
+    from tactile_rl.store import RunStatus
+
+    state: AppState = ctx.obj
+    if bool(runs) == stale:
+        raise UsageError("give run ids or --stale (e.g. trl requeue 3 7, trl requeue --stale)")
+    store = state.store(must_exist=True)
+    if store is None:
+        raise UsageError(f"the store {state.db} holds no runs yet; nothing to requeue")
+    if stale:
+        ids = [h.run_id for h in store.held_runs(default_lease_s=WorkerConfig.lease_s)]
+        if not ids:
+            state.console.print("no stale runs: every running run's worker is heartbeating.")
+            return
+    else:
+        ids = list(dict.fromkeys(runs or []))
+        found = {r.id: r for r in store.list_runs(ids)}
+        missing = [i for i in ids if i not in found]
+        if missing:
+            raise UsageError(f"no run with id {', '.join(map(str, missing))} in {state.db}; `trl status` lists what is stored")
+        done = [i for i in ids if found[i].status == RunStatus.DONE]
+        if done:
+            raise UsageError(f"run {', '.join(map(str, done))} is done; `trl run … --force` redoes a done run")
+    before = {r.id: r for r in store.list_runs(ids)}
+    requeued = store.requeue(ids)
+    for i in requeued:
+        r = before[i]
+        how = f"taken from worker {r.worker}" if r.status == RunStatus.RUNNING else f"was {r.status}"
+        state.console.print(f"requeued run {i} {r.label} ({how})", highlight=False)
+    for i in sorted(set(ids) - set(requeued)):
+        state.console.print(f"run {i} {before[i].label} is already {before[i].status}", highlight=False)
+    if requeued:
+        state.console.print("`trl worker` (or the `trl run` command that queued them) runs them.")
 
 
 @app.command("show")
@@ -493,7 +560,8 @@ def show_cmd(ctx: typer.Context, run: Annotated[int, typer.Argument(help="Run id
     if store is None or info is None:
         raise UsageError(f"no run with id {run} in {state.db}; `trl status` lists what is stored")
     c = state.console
-    c.print(f"[bold]run {info.id}[/]  {info.label}  status [bold]{info.status}[/]  attempts {info.attempts}")
+    attempts = store.attempts_of(info.id)
+    c.print(f"[bold]run {info.id}[/]  {info.label}  status [bold]{info.status}[/]  attempts {len(attempts)}")
     c.print(f"worker {info.worker}  created {info.created_at}  started {info.started_at}  finished {info.finished_at}  heartbeat {info.heartbeat_at}")
     c.print(f"trl {info.package_version}  git {info.git_revision}  settings hash {info.settings_hash}")
     c.print("settings: " + json.dumps(info.settings, sort_keys=True), markup=False, highlight=False)
@@ -505,6 +573,10 @@ def show_cmd(ctx: typer.Context, run: Annotated[int, typer.Argument(help="Run id
         c.print(f"needed by run {dep.id} {dep.label} ({dep.status})", markup=False, highlight=False)
     if info.error:
         c.print("error: " + info.error, markup=False, highlight=False)
+    for a in attempts:
+        ended = f"{a.ended_at:%Y-%m-%d %H:%M:%S}" if a.ended_at else "…"
+        c.print(f"attempt {a.number}: {a.status} on {a.worker}, {a.started_at:%Y-%m-%d %H:%M:%S} → {ended} "
+                f"({a.seconds(a.ended_at or a.started_at):.1f} s)", markup=False, highlight=False)
     last = store.last_metrics(info.id)
     if last:
         table = Table(title=f"last metrics ({store.metric_count(info.id)} rows)")
@@ -532,20 +604,23 @@ def export_cmd(
     state: AppState = ctx.obj
     if fmt not in ("csv", "parquet"):
         raise UsageError(f"--format {fmt!r} is not an export format; choose csv or parquet")
+    _writable_folder(out)
     store = state.store(must_exist=True)
     if store is None:
         state.console.print("nothing to export: the store holds no runs.")
         return
-    out.mkdir(parents=True, exist_ok=True)
     runs = store.runs_frame()
     runs["settings"] = runs["settings"].map(lambda s: json.dumps(s, sort_keys=True))
     frames = {"runs": runs, "metrics": store.metrics_frame(), "artifacts": store.artifacts_frame()}
     for name, frame in frames.items():
         path = out / f"{name}.{fmt}"
-        if fmt == "csv":
-            frame.to_csv(path, index=False)
-        else:
-            frame.to_parquet(path, index=False)
+        try:
+            if fmt == "csv":
+                frame.to_csv(path, index=False)
+            else:
+                frame.to_parquet(path, index=False)
+        except OSError as exc:
+            raise UsageError(f"--out {out}: cannot write {path.name} ({exc.strerror or exc})") from None
         state.console.print(f"wrote {path} ({len(frame)} rows)")
 
 
@@ -601,11 +676,27 @@ def report_figures(
 
     state: AppState = ctx.obj
     store = _report_store(state, family, fmt, FIGURE_FORMATS, "figure")
-    paths = build_figures(store, out, fmt, family) if store else []
+    _writable_folder(out)
+    try:
+        paths = build_figures(store, out, fmt, family) if store else []
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot write the figures ({exc.strerror or exc})") from None
     if not paths:
         return _nothing_to_report(state, family)
     for p in paths:
         state.console.print(f"wrote {p}")
+
+
+def _writable_folder(out: Path) -> None:
+    """Create ``out`` (and parents) and check a file can be written in it, or a one-line error."""
+    import tempfile
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".trl-write-check-"):
+            pass
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot write there ({exc.strerror or exc}); choose a folder you can write") from None
 
 
 def _check_family(family: str | None) -> None:

@@ -51,11 +51,6 @@ class WorkerConfig:
         """Seconds between heartbeats: four per lease, so one missed beat is no loss."""
         return max(self.lease_s / 4, 0.05)
 
-    @property
-    def quiet_s(self) -> float:
-        """A worker silent for longer than this (two missed beats) is reported as stale."""
-        return 2 * self.heartbeat_s
-
 
 class StoreRecorder:
     """Batches a run's metric rows into the store and throttles progress events.

@@ -105,10 +105,14 @@ class HeldRun:
 
     def describe(self, now: datetime) -> str:
         quiet = (now - self.heartbeat_at).total_seconds()
-        left = max((self.requeue_at - now).total_seconds(), 0.0)
-        return (f"run {self.run_id} {self.label} is held by worker {self.worker}, silent for {quiet:.0f} s; "
-                f"it is requeued at {self.requeue_at:%H:%M:%S} UTC (in {left:.0f} s) unless that worker "
-                f"beats again; `trl requeue {self.run_id}` requeues it now")
+        left = (self.requeue_at - now).total_seconds()
+        head = f"run {self.run_id} {self.label} is held by worker {self.worker}, silent for {quiet:.0f} s; "
+        if left <= 0:
+            when = f"its lease ran out at {self.requeue_at:%H:%M:%S} UTC: the next worker or command requeues it"
+        else:
+            when = (f"it is requeued at {self.requeue_at:%H:%M:%S} UTC (in {left:.0f} s) unless that worker "
+                    "beats again")
+        return f"{head}{when}; `trl requeue {self.run_id}` requeues it now"
 
 
 @dataclass(frozen=True)
@@ -650,15 +654,15 @@ class Store:
                 requeued.append(run.id)
         return requeued
 
-    def held_runs(self, quiet_s: float, run_ids: Sequence[int] | None = None,
-                  default_lease_s: float = 60.0) -> list[HeldRun]:
-        """Running runs whose worker has been silent for more than ``quiet_s`` but is still
-        inside its lease (after the lease ``requeue_stale`` takes them)."""
+    def held_runs(self, run_ids: Sequence[int] | None = None, default_lease_s: float = 60.0) -> list[HeldRun]:
+        """Running runs whose worker has been silent for half its lease or more (two missed
+        heartbeats at one per quarter lease): still held by it, until the lease runs out and
+        the next worker or command requeues them."""
         now = utcnow()
         query = (
             select(Run, Attempt.lease_s)
             .outerjoin(Attempt, Attempt.id == Run.attempt_id)
-            .where(Run.status == RunStatus.RUNNING, Run.heartbeat_at < now - timedelta(seconds=quiet_s))
+            .where(Run.status == RunStatus.RUNNING)
             .order_by(Run.id)
         )
         if run_ids is not None:
@@ -666,10 +670,11 @@ class Store:
         held: list[HeldRun] = []
         with Session(self.engine) as s:
             for run, lease_s in s.execute(query).all():
-                assert run.heartbeat_at is not None
-                requeue_at = run.heartbeat_at + timedelta(seconds=lease_s or default_lease_s)
+                lease = timedelta(seconds=lease_s or default_lease_s)
+                if run.heartbeat_at is None or now - run.heartbeat_at < lease / 2:
+                    continue
                 info = RunInfo.of(run)
-                held.append(HeldRun(run.id, info.label, run.worker or "?", run.heartbeat_at, requeue_at))
+                held.append(HeldRun(run.id, info.label, run.worker or "?", run.heartbeat_at, run.heartbeat_at + lease))
         return held
 
     # -------------------------------------------------------------------- writing

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import sqlite3
 import sys
 from pathlib import Path
@@ -11,7 +12,7 @@ import pytest
 
 from tactile_rl.cli import app, main
 
-COMMANDS = [["list"], ["run"], ["queue"], ["worker"], ["plan"], ["status"], ["show"], ["export"],
+COMMANDS = [["list"], ["run"], ["queue"], ["worker"], ["plan"], ["status"], ["show"], ["requeue"], ["export"],
             ["report", "tables"], ["report", "figures"], ["version"]]
 
 
@@ -249,3 +250,94 @@ def test_bad_needs_are_one_line_registry_errors_exit_2_store_unchanged(
         assert code == 2 and message in err and str(synthetic) in err
         assert err.startswith("error: ") and err.count("\n") == 1
     assert snapshot(tmp_path / "results.db") == before
+
+
+def _age_heartbeat(db: Path, run_id: int, seconds: int) -> None:
+    con = sqlite3.connect(db)
+    con.execute(f"UPDATE runs SET heartbeat_at = datetime(heartbeat_at, '-{seconds} seconds') WHERE id = ?", (run_id,))
+    con.commit()
+    con.close()
+
+
+def test_stale_runs_are_named_by_status_and_run_and_requeue_takes_them(
+    capsys: pytest.CaptureFixture[str], synthetic: Path, tmp_path: Path
+) -> None:
+    """Fault 2: runs held by a silent worker still inside its lease are named, with when they
+    will be requeued; `trl requeue` takes them at once."""
+    from tactile_rl.store import Store
+
+    assert trl(capsys, "queue", "S1", "--seeds", "2", "--budget", "tiny")[0] == 0
+    store = Store.open(f"sqlite:///{tmp_path / 'results.db'}")
+    held = store.claim_next("node7:4242", lease_s=60.0)
+    store.close()
+    _age_heartbeat(tmp_path / "results.db", held.id, 40)
+    code, out, _ = trl(capsys, "status")
+    assert code == 0
+    line = next(line for line in out.splitlines() if line.startswith("stale:"))
+    # (a loaded machine may take a few seconds between the ageing and the command)
+    assert re.search(rf"run {held.id} S1/work/seed0/tiny is held by worker node7:4242, silent for 4\d s", line)
+    assert re.search(r"requeued at \d\d:\d\d:\d\d UTC \(in (1\d|20) s\) unless that worker beats again", line)
+    assert f"`trl requeue {held.id}` requeues it now" in line
+    payload = json.loads(trl(capsys, "status", "--json")[1])
+    assert [(s["run"], s["worker"]) for s in payload["stale"]] == [(held.id, "node7:4242")]
+    # `trl run` says so too, runs what it can, and leaves the held run to its worker.
+    code, out, _ = trl(capsys, "run", "S1", "--seeds", "2", "--budget", "tiny")
+    assert "held by worker node7:4242" in out
+    assert code == 1 and "1 run(s) not done (running)" in out  # exit 1: not every run is done
+    assert "S1/work/seed1/tiny" in out
+    code, out, _ = trl(capsys, "requeue", "--stale")
+    assert code == 0 and f"requeued run {held.id} S1/work/seed0/tiny (taken from worker node7:4242)" in out
+    code, out, _ = trl(capsys, "status")
+    assert "stale:" not in out
+    code, out, _ = trl(capsys, "run", "S1", "--seeds", "2", "--budget", "tiny")
+    assert code == 0 and "held by" not in out
+    assert json.loads(trl(capsys, "status", "--json")[1])["runs"][0]["runs"] == 2
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["requeue"], "give run ids or --stale"),
+        (["requeue", "1", "--stale"], "give run ids or --stale"),
+        (["requeue", "99"], "no run with id 99"),
+        (["requeue", "1"], "run 1 is done; `trl run … --force` redoes a done run"),
+        (["export", "--out", "/proc/x"], "--out /proc/x: cannot write there"),
+        (["report", "figures", "--out", "/proc/sys/x"], "--out /proc/sys/x: cannot write there"),
+    ],
+)
+def test_requeue_and_output_folders_reject_bad_input_in_one_line(
+    capsys: pytest.CaptureFixture[str], synthetic: Path, tmp_path: Path, args: list[str], message: str
+) -> None:
+    """Fault 6 among them: an unwritable --out was a traceback and exit 1."""
+    assert trl(capsys, "run", "S1", "--budget", "tiny")[0] == 0
+    before = snapshot(tmp_path / "results.db")
+    code, _, err = trl(capsys, *args)
+    assert code == 2
+    assert message in err and err.startswith("error: ") and err.count("\n") == 1
+    assert snapshot(tmp_path / "results.db") == before
+
+
+def test_tries_and_seconds_count_every_attempt_of_a_resumed_run(
+    capsys: pytest.CaptureFixture[str], synthetic: Path, tmp_path: Path
+) -> None:
+    """Fault 7: after an interrupted run is resumed, tries is 2 and s adds both attempts."""
+    from tactile_rl.store import RunStatus, Store
+
+    assert trl(capsys, "queue", "S1", "--budget", "tiny")[0] == 0
+    store = Store.open(f"sqlite:///{tmp_path / 'results.db'}")
+    first = store.claim_next("w1")
+    con = sqlite3.connect(tmp_path / "results.db")  # the first attempt ran for 90 s, then Ctrl-C
+    con.execute("UPDATE attempts SET started_at = datetime(started_at, '-90 seconds')")
+    con.commit()
+    con.close()
+    assert store.finish(first.lease, RunStatus.INTERRUPTED)
+    store.close()
+    code, out, _ = trl(capsys, "run", "S1", "--budget", "tiny")
+    assert code == 0
+    row = next(line for line in out.splitlines() if "S1/work/seed0/tiny" in line and "│" in line)
+    cells = [c.strip() for c in row.split("│") if c.strip()]
+    tries, seconds = int(cells[3]), float(cells[4])
+    assert tries == 2
+    assert 90.0 <= seconds < 120.0
+    code, out, _ = trl(capsys, "show", str(first.id))
+    assert "attempts 2" in out and "attempt 1: interrupted on w1" in out and "attempt 2: done" in out

@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from datetime import timedelta
 from pathlib import Path
 
 import pytest
@@ -250,20 +251,22 @@ def test_held_runs_are_those_whose_worker_is_silent_but_inside_its_lease(store: 
     store.enqueue(keys(synthetic, 2))
     quiet = store.claim_next("quiet-worker", lease_s=60.0)
     busy = store.claim_next("busy-worker", lease_s=60.0)
-    with store.engine.begin() as conn:  # the quiet worker's last beat was 25 s ago
-        conn.execute(text("UPDATE runs SET heartbeat_at = heartbeat_at - INTERVAL '25 seconds' WHERE id = :id")
+    with store.engine.begin() as conn:  # the quiet worker's last beat was 40 s ago
+        conn.execute(text("UPDATE runs SET heartbeat_at = heartbeat_at - INTERVAL '40 seconds' WHERE id = :id")
                      if store.engine.dialect.name == "postgresql" else
-                     text("UPDATE runs SET heartbeat_at = datetime(heartbeat_at, '-25 seconds') WHERE id = :id"),
+                     text("UPDATE runs SET heartbeat_at = datetime(heartbeat_at, '-40 seconds') WHERE id = :id"),
                      {"id": quiet.id})
     store.heartbeat(busy.lease)
-    (held,) = store.held_runs(quiet_s=10)
+    (held,) = store.held_runs()
     assert held.run_id == quiet.id and held.worker == "quiet-worker"
     assert (held.requeue_at - held.heartbeat_at).total_seconds() == pytest.approx(60.0)
     text_ = held.describe(held.heartbeat_at + (held.requeue_at - held.heartbeat_at) / 2)
     assert "held by worker quiet-worker, silent for 30 s" in text_ and "(in 30 s)" in text_
     assert f"trl requeue {quiet.id}" in text_
-    assert store.held_runs(quiet_s=10, run_ids=[busy.id]) == []
+    assert store.held_runs(run_ids=[busy.id]) == []
     assert store.requeue_stale(lease_s=60, max_attempts=3) == ([], [])  # inside the lease: kept
+    late = held.describe(held.requeue_at + timedelta(seconds=1))
+    assert "lease ran out at" in late and "the next worker or command requeues it" in late
 
 
 def test_a_schema_1_store_is_upgraded_in_place(db_url: str, synthetic: Path) -> None:

@@ -1,9 +1,15 @@
 """Store benchmarks: batched metric writes (rows/s) and `trl report tables` over 1,000,000 rows.
 
     python benchmarks/store_metrics.py [--rows 1000000] [--repeats 3]
+    python benchmarks/store_metrics.py --postgres [--writes-only]   # a throwaway PostgreSQL 15
+    python benchmarks/store_metrics.py --db postgresql+psycopg://USER@HOST/DB --writes-only
 
-Writes go through the same path a run uses (StoreRecorder.log → batched
-Store.write_metrics into SQLite in WAL mode). The report store is built from one real
+Writes go through the same path a run uses (StoreRecorder.log → batched, fenced
+Store.write_metrics; SQLite in WAL mode by default). ``--db`` points them at another
+store: a scratch database, since each repeat adds a run (contour Q, task default, seed
+900000 + repeat, tiny budget; repeats of the script redo those runs). ``--postgres`` starts a
+throwaway PostgreSQL server for the benchmark (tests/pg.py; fsync on, as a real server),
+removed afterwards. The report store is built from one real
 contour seed (Q and CLUP) at the chosen budget (default paper), whose metric rows are
 then replicated under further seeds (through the store's own API) until it holds the
 requested number of rows; the timed command is the real CLI in a fresh process,
@@ -13,6 +19,7 @@ median of repeats.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import subprocess
 import sys
@@ -28,14 +35,17 @@ from tactile_rl.runner.worker import StoreRecorder, WorkerConfig  # noqa: E402
 from tactile_rl.specs import PACKAGED_REGISTRY, load_registry  # noqa: E402
 from tactile_rl.store import RunStatus, Store  # noqa: E402
 
+BENCH_SEED = 900_000
+"""Seeds of the runs the write benchmark adds to a given ``--db`` (far from any study's)."""
 
-def bench_writes(root: Path, rows: int) -> float:
-    store = Store.open(f"sqlite:///{root / 'writes.db'}")
-    key = load_registry(PACKAGED_REGISTRY).expand(["Q"], [0], "tiny")[0]
-    store.enqueue([key])
-    run = store.claim_next("bench")
-    assert run is not None
-    config = WorkerConfig(db_url=store.url, runs_root=str(root))
+
+def bench_writes(url: str, rows: int, repeat: int) -> float:
+    store = Store.open(url)
+    key = load_registry(PACKAGED_REGISTRY).expand(["Q"], [BENCH_SEED + repeat], "tiny")[0]
+    (run_id,) = store.enqueue([key], force=True).all_ids
+    run = store.claim_next("bench", [run_id])
+    assert run is not None, f"run {run_id} is held by another worker"
+    config = WorkerConfig(db_url=store.url, runs_root=tempfile.gettempdir())  # the recorder writes no files
     recorder = StoreRecorder(store, run, config, lambda e: None)
     keys_per_step = 5
     t0 = time.perf_counter()
@@ -67,8 +77,8 @@ def build_report_store(root: Path, rows: int, budget: str) -> str:
             (run_id,) = store.enqueue([key]).queued
             run = store.claim_next("bench", [run_id])
             assert run is not None
-            store.write_metrics(run.id, list(template[["step", "key", "value", "wall_s"]].itertuples(index=False, name=None)))
-            store.finish(run.id, "bench", RunStatus.DONE)
+            store.write_metrics(run.lease, list(template[["step", "key", "value", "wall_s"]].itertuples(index=False, name=None)))
+            store.finish(run.lease, RunStatus.DONE)
             total += len(template)
         seed += 1
     store.close()
@@ -91,14 +101,27 @@ def main() -> None:
     parser.add_argument("--rows", type=int, default=1_000_000)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--budget", default="paper", help="budget of the template contour runs")
+    parser.add_argument("--db", help="store URL for the write benchmark (a scratch database); default a new SQLite file")
+    parser.add_argument("--postgres", action="store_true", help="run the write benchmark on a throwaway PostgreSQL server")
+    parser.add_argument("--writes-only", action="store_true", help="skip the report benchmark")
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
+    if args.db and args.postgres:
+        parser.error("give --db or --postgres, not both")
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
         root = Path(tmp)
-        rates = []
-        for i in range(args.repeats):
-            (root / f"w{i}").mkdir()
-            rates.append(bench_writes(root / f"w{i}", 200_000))
-        print(f"batched metric writes: median {median(rates):,.0f} rows/s (200,000 rows, {args.repeats} repeats)")
+        url = args.db or f"sqlite:///{root / 'writes.db'}"
+        if args.postgres:
+            sys.path.insert(0, str(Path(__file__).parents[1]))
+            from tests.pg import PostgresServer
+
+            server = stack.enter_context(PostgresServer(durable=True))
+            url = server.create_database()
+        rates = [bench_writes(url, 200_000, i) for i in range(args.repeats)]
+        backend = url.split(":", 1)[0]
+        print(f"batched metric writes ({backend}): median {median(rates):,.0f} rows/s "
+              f"(200,000 rows, {args.repeats} repeats {[round(r) for r in rates]})")
+        if args.writes_only:
+            return
         db = build_report_store(root, args.rows, args.budget)
         times = bench_report(root, db, args.repeats)
         print(f"trl report tables over the store: median {median(times):.2f} s (whole CLI process, {args.repeats} repeats {[round(t, 2) for t in times]})")

@@ -162,16 +162,16 @@ def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, e
     family = get_family(run.family)
     storage = config.storage()
     runs_root = storage.local_root
+    lease = run.lease
     try:
         run_dir = run_directory(runs_root, run)
     except ValueError as exc:  # written by other code than the registry: fail it, keep working
-        store.finish(run.id, worker, RunStatus.FAILED, str(exc))
+        store.finish(lease, RunStatus.FAILED, str(exc))
         emit(RunEnded(run.id, RunStatus.FAILED, 0.0))
         return RunStatus.FAILED
     run_dir.mkdir(parents=True, exist_ok=True)
     cache_dir = runs_root / "_cache"
     cache_dir.mkdir(parents=True, exist_ok=True)
-    lease = run.lease
     lost = threading.Event()
     # Any earlier attempt's checkpoint (dead worker or node, Ctrl-C, failure), fetched from
     # the run storage when another node wrote it; --force clears them.

@@ -65,6 +65,8 @@ SQLITE_BUSY_TIMEOUT_S = 60.0
 # SQLite needs none: every transaction there holds the database's write lock.
 SCHEMA_LOCK_KEY = 0x74726C00
 ENQUEUE_LOCK_KEY = 0x74726C01
+METRICS_COPY = "COPY metrics (run_id, step, key, value, wall_s) FROM STDIN"
+"""PostgreSQL's bulk load of a metric batch (a fixed statement; the rows travel as data)."""
 CLUSTER_EXTRA = "pip install 'tactile-rl[cluster]'"
 """What to install for a server database (psycopg 3) and Ray."""
 
@@ -683,13 +685,21 @@ class Store:
         if ``lease`` still holds the run; else raise :class:`RunLost` and write nothing."""
         if not rows:
             return
-        payload = [
-            {"run_id": lease.run_id, "step": step, "key": key,
-             "value": None if (value is None or math.isnan(value)) else value, "wall_s": wall}
-            for step, key, value, wall in rows
-        ]
         with Session(self.engine) as s, s.begin():
-            self._check_held(s, lease, f"{len(payload)} metric rows")
+            self._check_held(s, lease, f"{len(rows)} metric rows")
+            if self.engine.dialect.name == "postgresql":
+                # COPY streams the batch in one round trip: several times the rows/s of a
+                # multi-row INSERT, in the same transaction as the fence check above.
+                cursor = s.connection().connection.driver_connection.cursor()  # type: ignore[union-attr]
+                with cursor.copy(METRICS_COPY) as copy:
+                    for step, key, value, wall in rows:
+                        copy.write_row((lease.run_id, step, key, None if value is None or math.isnan(value) else value, wall))
+                return
+            payload = [
+                {"run_id": lease.run_id, "step": step, "key": key,
+                 "value": None if (value is None or math.isnan(value)) else value, "wall_s": wall}
+                for step, key, value, wall in rows
+            ]
             s.execute(insert(Metric), payload)
 
     def add_artifact(self, lease: Lease, kind: str, path: str | Path) -> None:

@@ -33,12 +33,6 @@ tasks = ["work"]
 settings = { fail_at_step = 3 }
 
 [[experiments]]
-id = "SLOW"
-family = "synthetic"
-tasks = ["work"]
-settings = { work = 200, checkpoint_every = 0 }
-
-[[experiments]]
 id = "CRASH"
 family = "synthetic"
 tasks = ["work"]

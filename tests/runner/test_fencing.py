@@ -11,11 +11,28 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
+
 from tactile_rl.runner.events import RunProgress, WorkerLog
 from tactile_rl.runner.executor import InlineExecutor, _child
 from tactile_rl.runner.worker import WorkerConfig, execute_run
 from tactile_rl.specs import load_registry
 from tactile_rl.store import AttemptStatus, RunStatus, Store
+
+SLOW = """
+[[experiments]]
+id = "SLOW"
+family = "synthetic"
+tasks = ["work"]
+settings = { work = 200, checkpoint_every = 0 }
+"""
+"""About 40 ms of matrix products per step: runs long enough to be caught mid-way."""
+
+
+@pytest.fixture
+def slow(synthetic: Path) -> Path:
+    synthetic.write_text(synthetic.read_text() + SLOW)
+    return synthetic
 
 
 def _store(url: str, registry: Path, budget: str) -> tuple[Store, int]:
@@ -32,9 +49,9 @@ def _wait_for(predicate, timeout_s: float = 60.0) -> None:  # noqa: ANN001
 
 
 def test_a_paused_worker_that_lost_its_run_writes_nothing_when_it_wakes(
-    synthetic: Path, tmp_path: Path, db_url: str
+    slow: Path, tmp_path: Path, db_url: str
 ) -> None:
-    store, run_id = _store(db_url, synthetic, "small")
+    store, run_id = _store(db_url, slow, "small")
     config = WorkerConfig(db_url=db_url, runs_root=str(tmp_path / "runs"), lease_s=1.0, flush_s=0.0)
     events: mp.Queue = mp.get_context("spawn").Queue()
     paused = mp.get_context("spawn").Process(target=_child, args=(config, [run_id], events))
@@ -66,8 +83,8 @@ def test_a_paused_worker_that_lost_its_run_writes_nothing_when_it_wakes(
     store.close()
 
 
-def test_the_heartbeat_finding_the_run_requeued_stops_the_run(synthetic: Path, tmp_path: Path, db_url: str) -> None:
-    store, run_id = _store(db_url, synthetic, "paper")  # 60 steps: several seconds of work
+def test_the_heartbeat_finding_the_run_requeued_stops_the_run(slow: Path, tmp_path: Path, db_url: str) -> None:
+    store, run_id = _store(db_url, slow, "paper")  # 60 steps: several seconds of work
     # No metric write until the end: only the heartbeat can notice the loss.
     config = WorkerConfig(db_url=db_url, runs_root=str(tmp_path / "runs"), lease_s=0.4, flush_s=3600, flush_rows=10**9)
     run = store.claim_next("worker-a", lease_s=config.lease_s)

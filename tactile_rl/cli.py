@@ -499,6 +499,7 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
             needs_text += f" ({row['waiting']} waiting)"
         table.add_row(*(str(row[c]) for c in ("family", "experiment", "budget", "status", "runs")), needs_text)
     state.console.print(table)
+    assert store is not None  # it holds runs
     _print_held(state, store, None, lease_s)
 
 

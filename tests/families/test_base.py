@@ -150,7 +150,9 @@ def test_keys_filter_agrees_with_the_stores_sql_filter(tmp_path: Path) -> None:
     from tactile_rl.specs import RunKey
 
     (run_id,) = store.enqueue([RunKey("X", "synthetic", "work", 0, "tiny", {})]).queued
-    store.write_metrics(run_id, [(0, k, 1.0, 0.0) for k in keys])
+    run = store.claim_next("w", [run_id])
+    assert run is not None
+    store.write_metrics(run.lease, [(0, k, 1.0, 0.0) for k in keys])
     for patterns in [("cumulative_reward", "quarter/*"), ("count/*", "q"), ("*",), (), None]:
         from_store = set(store.metrics_frame([run_id], keys=patterns)["key"].astype(str))
         assert {k for k in keys if keys_filter(patterns)(k)} == from_store, patterns

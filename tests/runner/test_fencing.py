@@ -56,9 +56,11 @@ def test_a_paused_worker_that_lost_its_run_writes_nothing_when_it_wakes(
     events: mp.Queue = mp.get_context("spawn").Queue()
     paused = mp.get_context("spawn").Process(target=_child, args=(config, [run_id], events))
     paused.start()
+    pid = paused.pid
+    assert pid is not None
     try:
         _wait_for(lambda: store.metric_count(run_id) > 0)
-        os.kill(paused.pid, signal.SIGSTOP)  # a frozen process (or a partitioned node)
+        os.kill(pid, signal.SIGSTOP)  # a frozen process (or a partitioned node)
         time.sleep(config.lease_s + 0.3)
         # Another worker finds the run stale, requeues it and runs it to the end.
         InlineExecutor().execute(config, [run_id], lambda e: None)
@@ -66,7 +68,7 @@ def test_a_paused_worker_that_lost_its_run_writes_nothing_when_it_wakes(
         rows = store.metric_count(run_id)
         assert done.status == RunStatus.DONE and rows == 30 * 2
     finally:
-        os.kill(paused.pid, signal.SIGCONT)
+        os.kill(pid, signal.SIGCONT)
     paused.join(timeout=60)
     assert paused.exitcode == 0
     # Woken, the old attempt tried to go on: its writes were refused and it stopped.
@@ -88,6 +90,7 @@ def test_the_heartbeat_finding_the_run_requeued_stops_the_run(slow: Path, tmp_pa
     # No metric write until the end: only the heartbeat can notice the loss.
     config = WorkerConfig(db_url=db_url, runs_root=str(tmp_path / "runs"), lease_s=0.4, flush_s=3600, flush_rows=10**9)
     run = store.claim_next("worker-a", lease_s=config.lease_s)
+    assert run is not None
     events: list = []
     result: dict[str, object] = {}
 
@@ -104,7 +107,7 @@ def test_the_heartbeat_finding_the_run_requeued_stops_the_run(slow: Path, tmp_pa
     progress = [e for e in events if isinstance(e, RunProgress)]
     assert progress[-1].step < 60  # it stopped before its last step …
     run_after = store.get_run(run_id)
-    assert run_after.status == RunStatus.QUEUED and "taken from worker worker-a" in run_after.error
+    assert run_after.status == RunStatus.QUEUED and "taken from worker worker-a" in str(run_after.error)
     assert any(isinstance(e, WorkerLog) and "lost the run" in e.text for e in events)
     # … and the next attempt runs it in full.
     InlineExecutor().execute(dataclasses.replace(config, lease_s=30.0, flush_s=0.0), [run_id], lambda e: None)

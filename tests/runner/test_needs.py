@@ -10,7 +10,7 @@ import pytest
 from tactile_rl.runner.executor import InlineExecutor, LocalPoolExecutor
 from tactile_rl.runner.worker import WorkerConfig
 from tactile_rl.specs import load_registry
-from tactile_rl.store import Store
+from tactile_rl.store import RunStatus, Store
 from tests.conftest import SYNTHETIC_REGISTRY
 
 CHAIN = SYNTHETIC_REGISTRY + """
@@ -63,7 +63,7 @@ def test_a_run_waits_for_what_it_needs_and_receives_its_final_checkpoint(chain: 
     claimed = store.claim_next("w1", result.all_ids)
     assert claimed is not None and claimed.experiment == "S1"
     assert store.claim_next("w2", result.all_ids) is None
-    store.finish(claimed.id, "w1", "interrupted")
+    assert store.finish(claimed.lease, RunStatus.INTERRUPTED)
     # Repeating the request requeues the interrupted dependency; the dependants still wait.
     again = store.enqueue(load_registry(chain).expand(["C"], [0], "tiny"))
     assert again.queued == [claimed.id] and len(again.skipped_active) == 2

@@ -230,7 +230,7 @@ def test_attempts_are_counted_and_timed_over_the_runs_whole_life(store: Store, s
     assert all(a.ended_at is not None and a.ended_at >= a.started_at for a in attempts)
     tries, seconds = store.attempt_totals([run_id])[run_id]
     assert tries == 3  # … but every attempt is kept
-    assert seconds == pytest.approx(sum((a.ended_at - a.started_at).total_seconds() for a in attempts))
+    assert seconds == pytest.approx(sum(a.seconds(now=a.started_at) for a in attempts))  # all ended
 
 
 def test_requeue_takes_running_runs_and_requeues_failed_ones(store: Store, synthetic: Path) -> None:
@@ -243,7 +243,7 @@ def test_requeue_takes_running_runs_and_requeues_failed_ones(store: Store, synth
     assert store.requeue(ids) == [running.id, failed.id]  # the done and the queued one stay
     statuses = {r.id: r.status for r in store.list_runs(ids)}
     assert statuses == {running.id: "queued", failed.id: "queued", done.id: "done", ids[3]: "queued"}
-    assert "taken from worker w" in store.get_run(running.id).error
+    assert "taken from worker w" in str(store.get_run(running.id).error)
     assert store.attempts_of(running.id)[-1].status == AttemptStatus.REQUEUED
 
 

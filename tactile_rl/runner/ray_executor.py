@@ -239,7 +239,7 @@ class RayExecutor:
         held = dict(inflight.values())
         for run in store.list_runs(list(held)):
             if run.status == RunStatus.RUNNING and run.worker == held[run.id]:
-                store.finish(run.id, run.worker, RunStatus.INTERRUPTED,
+                store.finish(run.lease, RunStatus.INTERRUPTED,
                              "interrupted by the user (Ctrl-C); the same command resumes it")
 
 

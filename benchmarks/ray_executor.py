@@ -2,7 +2,7 @@
 2-node local Ray cluster against 1 node.
 
     python benchmarks/ray_executor.py overhead [--repeats 3]
-    python benchmarks/ray_executor.py nodes [--repeats 3] [--work 1500] [--step-s 0.25]
+    python benchmarks/ray_executor.py nodes [--repeats 3] [--work 1500] [--step-s 1.0] [--only cpu|sleep]
 
 overhead: trivial runs (1 step, no work) through the local pool (2 workers) and through a
   warm local Ray instance (2 CPUs), SQLite store. Per-run cost is measured by difference,
@@ -82,7 +82,7 @@ def overhead(repeats: int, small: int = 20, large: int = 120) -> None:
         ray.shutdown()
 
 
-def nodes(repeats: int, work: int, step_s: float) -> None:
+def nodes(repeats: int, work: int, step_s: float, kinds: tuple[str, ...] = ("cpu", "sleep")) -> None:
     import ray
     from ray.cluster_utils import Cluster
 
@@ -100,6 +100,8 @@ def nodes(repeats: int, work: int, step_s: float) -> None:
                 cluster.wait_for_nodes()
                 try:
                     for kind, (steps, w, s) in (("cpu", (10, work, 0.0)), ("sleep", (8, 0, step_s))):
+                        if kind not in kinds:
+                            continue
                         url = pg.create_database()
                         executor = RayExecutor(cluster.address)
                         results[kind][n_nodes].append(run_batch(base / f"{kind}{r}-{n_nodes}", url, executor, 8, steps, w, s))
@@ -109,6 +111,8 @@ def nodes(repeats: int, work: int, step_s: float) -> None:
                     cluster.shutdown()
         print(f"load average before/after: {load_before} / {os.getloadavg()} (2 cores on this machine)")
         for kind, label in (("cpu", f"CPU-bound ({work} products per step)"), ("sleep", f"sleeping ({step_s} s per step)")):
+            if kind not in kinds:
+                continue
             one, two = results[kind][1], results[kind][2]
             ratios = [a / b for a, b in zip(one, two, strict=True)]
             print(f"8 {label} runs: 1 node median {median(one):.2f} s, 2 nodes median {median(two):.2f} s, "
@@ -120,13 +124,14 @@ def main() -> None:
     parser.add_argument("what", choices=("overhead", "nodes"))
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--work", type=int, default=1500, help="matrix products per step of the CPU-bound runs")
-    parser.add_argument("--step-s", type=float, default=0.25, help="seconds per step of the sleeping runs")
+    parser.add_argument("--step-s", type=float, default=1.0, help="seconds per step of the sleeping runs")
+    parser.add_argument("--only", choices=("cpu", "sleep"), help="measure one workload only")
     args = parser.parse_args()
     use_synthetic_family()
     if args.what == "overhead":
         overhead(args.repeats)
     else:
-        nodes(args.repeats, args.work, args.step_s)
+        nodes(args.repeats, args.work, args.step_s, (args.only,) if args.only else ("cpu", "sleep"))
 
 
 if __name__ == "__main__":

@@ -128,3 +128,20 @@ def test_e11_without_its_trained_agent_says_what_it_needs(tmp_path: Path) -> Non
     settings = dataclasses.replace(FAST, condition="E11")
     with pytest.raises(ValueError, match='needs = "E4"'):
         _run(_job(tmp_path, "E11", settings))
+
+
+def test_the_curve_runs_are_the_paper_budget_with_a_replay_that_fits_3_gb() -> None:
+    from tactile_rl.families.tactile.her import bytes_per_transition
+
+    registry = load_registry(default_registry_path(None))
+    for curve, condition, obs_dim in (("E1-curve", "E1", 61), ("E2-curve", "E2", 153)):
+        exp = registry.experiments[curve]
+        assert exp.tasks == ("BlockRotateXYZ",)
+        ours = registry.resolve_settings(exp, "BlockRotateXYZ", "paper")
+        paper = registry.resolve_settings(registry.experiments[condition], "BlockRotateXYZ", "paper")
+        assert dataclasses.replace(ours, buffer_size=paper.buffer_size) == paper
+        assert (paper.epochs, paper.workers, paper.rollouts_per_worker, paper.cycles,
+                paper.batches_per_cycle, paper.batch_size, paper.replay) == (300, 19, 2, 50, 40, 256, "per_worker")
+        transitions = ours.buffer_size * ours.workers
+        assert transitions == 20 * 190_000  # 20 paper epochs of data
+        assert transitions * bytes_per_transition(obs_dim, 7, 20, 100) < 3.0e9

@@ -13,13 +13,13 @@ state ``t + 1`` of the same arrays, so an observation is stored once, not twice 
 SB3's transition buffers. We store the same arrays, as float32 (the touch envs declare
 float64; the networks are float32 anyway). Per transition that is
 ``4 · (obs_dim · (T+1)/T + goal_dim · ((T+1)/T + 1) + action_dim)`` bytes
-(:func:`bytes_per_transition`): 380 B for E1 on the hand (observation 61, goals 7,
+(:func:`bytes_per_transition`): 383 B for E1 on the hand (observation 61, goals 7,
 actions 20), 754 B for E2 (observation 153).
 
 **Per worker or pooled** (``replay`` setting). Baselines' 19 MPI workers each held
 ``buffer_size`` transitions of their own two envs' episodes and each sampled its
 ``batch_size`` from its own buffer (``replay = "per_worker"``): 19 × 10⁶ transitions in
-all, about 100 paper epochs of data, 14.3 GB for E2 and 7.2 GB for E1 in this layout. With
+all, about 100 paper epochs of data, 14.3 GB for E2 and 7.3 GB for E1 in this layout. With
 ``replay = "pooled"`` one buffer of ``buffer_size`` transitions holds every env's episodes
 (about 5 paper epochs at 10⁶) and batches are drawn from all of them: the setting for
 small machines. Both layouts are one ring of *rows*, a row being one episode on every env

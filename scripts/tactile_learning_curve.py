@@ -77,6 +77,11 @@ def figure(wide: pd.DataFrame, runs: pd.DataFrame, source: str, out: Path) -> Pa
                      label=f"paper {exp}: reaches {level} at epoch {epoch:g}")
         axes[1].plot([epoch * PAPER_CORE_HOURS_PER_EPOCH], [level], marker="*", ms=12, color=color, ls="none",
                      label=f"paper {exp}: epoch {epoch:g} ≈ {epoch * PAPER_CORE_HOURS_PER_EPOCH:.0f} core-hours")
+    per_epoch_h = float(np.median(wide["time/epoch_cpu_s"])) / 3600.0
+    for exp in EXPERIMENTS.values():
+        epoch = paper.CONVERGENCE_EPOCHS[TASK][exp]
+        axes[1].plot([epoch * per_epoch_h], [level], marker="x", ms=9, color=COLORS[exp], ls="none",
+                     label=f"paper's epoch {epoch:g} ({exp}) at our {per_epoch_h * 60:.0f} CPU-min per epoch")
     for ax in axes:
         ax.axhline(level, color="tab:blue", ls="--", lw=0.8)
         ax.set_ylim(-0.02, 1.02)

@@ -70,7 +70,7 @@ def plot(frames: pd.DataFrame, path: Path) -> Path:
     for seed, frame in frames.groupby("seed"):
         ax.plot(frame["timesteps"], frame["success_rate"], marker="o", ms=3, label=f"seed {seed}")
     ax.axhline(THRESHOLD, color="0.4", ls="--", lw=0.8)
-    ax.set_xlim(0, TIMESTEPS)
+    ax.set_xlim(0, 1.03 * max(TIMESTEPS, float(frames["timesteps"].max())))
     ax.set_ylim(-0.02, 1.02)
     ax.set_xlabel("timesteps")
     ax.set_ylabel("reach success rate")

@@ -296,9 +296,11 @@ class Family:
     work: Callable[[Any], float] | None = None
     """The size of a run in the family's own work units (training cycles, env steps), from
     its settings: ``trl plan`` scales a measured seconds-per-unit by it."""
-    calibration: Callable[[Any], Any] | None = None
-    """Short settings with the same per-unit cost, which ``trl plan`` times when the store
-    holds no finished run to measure; None: time the settings themselves."""
+    calibration: Callable[[Any, int], Any] | None = None
+    """``calibration(settings, n)``: short settings of about ``n`` work units at the run's
+    own per-unit cost. ``trl plan`` times n = 1 and n = 2 when the store holds no finished
+    run to measure, and takes the difference (set-up costs cancel); None: it times the
+    settings themselves."""
 
     @property
     def runnable(self) -> bool:

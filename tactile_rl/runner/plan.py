@@ -9,9 +9,10 @@ CPU-seconds per unit are measured:
 1. from the finished runs of the same experiment and task in the store (the same budget
    first, else any budget: wall seconds of the run's last attempt × its CPUs / its units;
    the median over runs), else
-2. from a short calibration run that ``plan`` performs itself, in a temporary folder, on
-   this machine (``Family.calibration`` gives its settings: the run's own network, batch
-   and worker sizes, fewer units), and says so.
+2. from two short calibration runs that ``plan`` performs itself, in a temporary folder,
+   on this machine (``Family.calibration(settings, n)`` gives their settings: the run's own
+   network, batch and worker sizes, n = 1 and 2 units); the difference of their times is a
+   unit's cost with the set-up (imports, building environments) cancelled. It says so.
 
 Both assume a run's cost grows linearly with its units and that a run with N CPUs
 (environment processes) runs N times faster than with one; neither is exact (replay
@@ -132,26 +133,42 @@ def _seconds(run: RunInfo) -> float:
 
 
 def calibrate(key: RunKey, log: Callable[[str], None]) -> Throughput:
-    """Time a short run of ``key``'s settings (``Family.calibration``) on this machine."""
+    """Time short runs of ``key``'s settings on this machine (``Family.calibration`` at 1 and
+    2 units): the difference is the cost of a unit without the run's set-up."""
     fam = get_family(key.family)
     if fam.run is None:
         raise PlanError(f"{key.experiment} ({key.family}) cannot run yet, so it cannot be calibrated")
     settings = settings_from_json(key.family, key.settings)
     shorten = getattr(fam, "calibration", None)
-    short = shorten(settings) if shorten is not None else settings
-    units = run_work(fam, short)
+    if shorten is None:
+        seconds, units, cpus = _time_run(key, settings, log)
+        return Throughput(seconds * cpus / max(units, 1e-12),
+                          f"calibrated: a {seconds:.1f} s run here (no finished runs in the store)")
+    (t1, u1, c1), (t2, u2, c2) = (_time_run(key, shorten(settings, n), log) for n in (1, 2))
+    if t2 > t1 and u2 > u1:
+        return Throughput((t2 * c2 - t1 * c1) / (u2 - u1),
+                          f"calibrated: short runs of {u1:g} and {u2:g} unit(s) here took {t1:.1f} and {t2:.1f} s "
+                          "(no finished runs in the store)")
+    # Noise larger than a unit (a loaded machine): the longer run, set-up included, as a bound.
+    return Throughput(t2 * c2 / max(u2, 1e-12),
+                      f"calibrated: a {t2:.1f} s run of {u2:g} unit(s) here, set-up included (no finished runs in the store)")
+
+
+def _time_run(key: RunKey, settings: Any, log: Callable[[str], None]) -> tuple[float, float, float]:
+    """(seconds, work units, CPUs) of one run of ``settings`` in a temporary folder."""
+    fam = get_family(key.family)
+    assert fam.run is not None
+    units = run_work(fam, settings)
     log(f"calibrating {key.experiment}/{key.task}/{key.budget}: a short run of {units:g} work unit(s) on this machine …")
     with tempfile.TemporaryDirectory(prefix="trl-plan-") as tmp:
         job = Job(experiment=key.experiment, family=key.family, task=key.task, seed=key.seed,
-                  budget=key.budget, settings=short, run_dir=Path(tmp) / "run", cache_dir=Path(tmp) / "cache")
+                  budget=key.budget, settings=settings, run_dir=Path(tmp) / "run", cache_dir=Path(tmp) / "cache")
         job.run_dir.mkdir()
         job.cache_dir.mkdir()
         t0 = time.perf_counter()
         fam.run(job, MemoryRecorder())
         seconds = time.perf_counter() - t0
-    cpus = run_resources(fam, short)["CPU"]
-    return Throughput(seconds * cpus / max(units, 1e-12),
-                      f"calibrated: a {seconds:.1f} s run of {units:g} unit(s) here (no finished runs in the store)")
+    return seconds, units, run_resources(fam, settings)["CPU"]
 
 
 def make_plan(keys: Sequence[RunKey], store: Store | None, nodes: int, cpus_per_node: int,

@@ -77,5 +77,5 @@ FAMILY = Family(
     summary_keys=(("value", "value"),),
     resources=lambda s: {"CPU": s.cpus},
     work=lambda s: float(s.steps),
-    calibration=lambda s: dataclasses.replace(s, steps=min(s.steps, 5), fail_at_step=-1, crash_at_step=-1),
+    calibration=lambda s, n: dataclasses.replace(s, steps=min(s.steps, 5 * n), fail_at_step=-1, crash_at_step=-1),
 )

@@ -44,11 +44,16 @@ def test_plan_measures_finished_runs_and_scales_them_by_work(
 
 def test_plan_calibrates_when_the_store_has_no_finished_run_and_says_so(
         synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["plan", "S1", "--seeds", "3", "--budget", "paper", "--nodes", "2", "--cpus-per-node", "1"]) == 0
-    out = capsys.readouterr().out
-    assert "calibrating S1/work/paper: a short run of 5 work unit(s)" in out
-    assert "calibrated: a " in out and "no finished runs in the store" in out
-    assert "on 2 node(s) × 1 CPUs" in out
+    args = ["plan", "S1", "--seeds", "3", "--budget", "paper", "--nodes", "2", "--cpus-per-node", "1"]
+    assert main([*args, "--json"]) == 0
+    out = capsys.readouterr()
+    assert "calibrating S1/work/paper: a short run of 5 work unit(s)" in out.err
+    assert "calibrating S1/work/paper: a short run of 10 work unit(s)" in out.err
+    (row,) = json.loads(out.out)
+    assert row["basis"].startswith("calibrated: ") and row["basis"].endswith("(no finished runs in the store)")
+    assert row["runs"] == 3 and row["cpu_hours"] > 0
+    assert main(args) == 0
+    assert "on 2 node(s) × 1 CPUs" in capsys.readouterr().out
     assert not (tmp_path / "results.db").exists()  # planning stores nothing
 
 

@@ -177,11 +177,11 @@ def run_work(settings: CurriculaSettings) -> float:
     return float(sum(settings.timesteps[p] for p in settings.phases))
 
 
-def calibration_settings(settings: CurriculaSettings) -> CurriculaSettings:
-    """Two PPO rollouts per phase at the run's own sizes, one short evaluation per phase
-    (so the evaluations' share is over- rather than under-stated)."""
+def calibration_settings(settings: CurriculaSettings, rollouts: int) -> CurriculaSettings:
+    """``rollouts`` PPO rollouts per phase at the run's own sizes, one short evaluation per
+    phase; ``trl plan`` times 1 and 2 and takes the difference."""
     rollout = settings.n_envs * settings.n_steps
     return dataclasses.replace(
-        settings, timesteps={p: 2 * rollout for p in settings.timesteps}, evals_per_phase=1,
+        settings, timesteps={p: rollouts * rollout for p in settings.timesteps}, evals_per_phase=1,
         eval_episodes=min(settings.eval_episodes, settings.n_eval_envs),
     )

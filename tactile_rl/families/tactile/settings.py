@@ -97,14 +97,13 @@ def run_work(settings: TactileSettings) -> float:
     return float(settings.epochs * settings.cycles)
 
 
-def calibration_settings(settings: TactileSettings) -> TactileSettings:
-    """One epoch of one cycle at the run's own network, batch and worker sizes; test
-    episodes cut in proportion (at least one per worker, so this over- rather than under-
-    states a paper cycle's test share), and a small replay buffer (it sets memory, not speed)."""
-    import math
-
+def calibration_settings(settings: TactileSettings, cycles: int) -> TactileSettings:
+    """One epoch of ``cycles`` cycles at the run's own network, batch and worker sizes, one
+    test episode per worker, a small replay buffer (it sets memory, not speed). ``trl plan``
+    times 1 and 2 cycles: the difference is one cycle's cost without the set-up; the
+    per-epoch test episodes (10 per worker at paper: ~10 % of a paper epoch's env steps)
+    fall out of that difference, so the estimate is low by about that share."""
     return dataclasses.replace(
-        settings, epochs=1, cycles=1,
-        test_rollouts=max(1, math.ceil(settings.test_rollouts / settings.cycles)),
+        settings, epochs=1, cycles=cycles, test_rollouts=1,
         buffer_size=min(settings.buffer_size, 20_000), probe_episodes=min(settings.probe_episodes, 2),
     )

@@ -12,6 +12,7 @@ resolved instance is stored whole with each run (``dataclasses.asdict``).
 from __future__ import annotations
 
 import re
+import shutil
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -67,6 +68,31 @@ class Recorder(Protocol):
     def progress(self, step: int, total: int | None, label: str = "", **show: float) -> None:
         """Update the live display: current step of ``total`` and a few key values.
         Cheap to call often; implementations throttle."""
+
+
+def checkpoint_path(run_dir: Path, index: int) -> Path:
+    """Where a family writes its ``index``-th checkpoint (an epoch, a chunk of steps): a new
+    name each time, ``run_dir/checkpoint-<index>``.
+
+    A resumed attempt starts from the last *recorded* checkpoint and first deletes the
+    metric rows after the mark recorded with it. Overwriting one path every time would let a
+    crash between writing the file and recording it resume from a newer file than its mark
+    says, and lose that epoch's metrics. So: write to a new name, record it
+    (``recorder.artifact("checkpoint", path)``), then :func:`drop_older_checkpoints`; at any
+    moment the last recorded checkpoint is on disk as it was recorded.
+    """
+    return run_dir / f"checkpoint-{index:08d}"
+
+
+def drop_older_checkpoints(kept: Path) -> None:
+    """Remove the run's other ``checkpoint-*`` files and folders, once ``kept`` is recorded."""
+    for old in kept.parent.glob("checkpoint-*"):
+        if old == kept:
+            continue
+        if old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            old.unlink(missing_ok=True)
 
 
 class MemoryRecorder:

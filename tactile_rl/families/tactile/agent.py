@@ -72,7 +72,7 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 from torch import nn
 
-from tactile_rl.families.base import Recorder
+from tactile_rl.families.base import Recorder, checkpoint_path, drop_older_checkpoints
 from tactile_rl.families.tactile.callbacks import CycleCallback
 from tactile_rl.families.tactile.her import EpisodeReplayBuffer
 from tactile_rl.families.tactile.normalizer import RunningNormalizer
@@ -460,7 +460,8 @@ def train(
     ``test/mean_q``, ``train/success_rate``, ``train/critic_loss``, ``train/actor_loss``,
     ``train/episodes`` and ``train/timesteps`` (cumulative), ``time/epoch_s`` (wall) and
     ``time/epoch_cpu_s`` (CPU seconds of this process, all its threads); writes the
-    checkpoint ``run_dir/checkpoint`` and records it as artifact ``checkpoint``.
+    checkpoint ``run_dir/checkpoint-<epochs done>`` (a new folder each epoch; the older one is
+    removed once the new one is recorded) and records it as artifact ``checkpoint``.
     ``resume_from``: such a checkpoint; training continues after its last epoch and, with
     the same settings and seed, reproduces the uninterrupted run bit for bit.
     ``stop_after_epochs``: return after that many epochs of this call (tests, scripts).
@@ -509,9 +510,13 @@ def train(
                 "time/epoch_cpu_s": time.process_time() - c0,
             }
             recorder.log(epoch, values)
-            path = save_checkpoint(model, run_dir / "checkpoint", epoch + 1,
+            # A new folder per epoch, recorded, then the older one removed: the recorded
+            # checkpoint and its metric mark always agree (a crash between save and record
+            # leaves the previous, recorded one in place).
+            path = save_checkpoint(model, checkpoint_path(run_dir, epoch + 1), epoch + 1,
                                    {"settings": dataclasses.asdict(s), "seed": seed})
             recorder.artifact("checkpoint", path)
+            drop_older_checkpoints(path)
             recorder.progress((epoch + 1) * s.cycles, s.epochs * s.cycles, "cycle",
                               test_success=test["success_rate"])
     finally:

@@ -7,7 +7,8 @@ One run is one experiment on one task and one seed:
   ``test/success_rate`` (Fig. 4/6, Tables 4–7), ``test/mean_q`` (Fig. 5),
   ``train/success_rate``, ``train/critic_loss``, ``train/actor_loss``, ``train/episodes``,
   ``train/timesteps``, ``time/epoch_s``, ``time/epoch_cpu_s``, and records the checkpoint
-  ``run_dir/checkpoint``.
+  ``run_dir/checkpoint-<epochs done>`` (a new folder per epoch, the older one removed once
+  the new one is recorded).
 - **E11** (registry condition ``E11``): trains nothing. The registry's ``needs = "E4"``
   makes the runner finish the E4 run with the same task, seed and budget first and hand
   over its final checkpoint (``Job.needs``); the paper probed the Boolean ``-v0`` agents

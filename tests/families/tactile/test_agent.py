@@ -168,7 +168,9 @@ def test_resume_after_an_epoch_is_bit_identical(tmp_path: Path):
     assert whole.frame().query("key == 'train/timesteps'")["value"].tolist() == [40.0, 80.0, 120.0]
     # The last checkpoint's weights alone, into an agent with a small buffer (E11's use).
     probe = tiny_agent(dataclasses.replace(TINY, buffer_size=100))
-    assert load_weights(probe, checkpoint)["epochs_done"] == 3
+    last = second.artifacts[-1][1]  # each epoch's checkpoint is a new folder
+    assert last != checkpoint and not checkpoint.exists()  # the older one went once it was recorded
+    assert load_weights(probe, last)["epochs_done"] == 3
     obs = probe.env.reset()
     assert isinstance(obs, dict)
     np.testing.assert_array_equal(probe.q_value(obs, probe.policy_action(obs)),

@@ -71,7 +71,9 @@ def test_a_run_records_test_success_per_epoch_and_a_checkpoint(
     kinds = [kind for kind, _ in recorder.artifacts]
     assert kinds == ["checkpoint"] * 3
     checkpoint = recorder.artifacts[-1][1]
-    assert checkpoint == tmp / "E1" / "checkpoint" and (checkpoint / "state.pt").is_file()
+    assert checkpoint == tmp / "E1" / "checkpoint-00000003" and (checkpoint / "state.pt").is_file()
+    # each epoch wrote a new folder; the older ones went once the newer one was recorded
+    assert [p.name for p in (tmp / "E1").iterdir() if p.name.startswith("checkpoint")] == [checkpoint.name]
     assert recorder.last_progress is not None and recorder.last_progress[:2] == (6, 6)
 
 
@@ -145,3 +147,41 @@ def test_the_curve_runs_are_the_paper_budget_with_a_replay_that_fits_3_gb() -> N
         transitions = ours.buffer_size * ours.workers
         assert transitions == 20 * 190_000  # 20 paper epochs of data
         assert transitions * bytes_per_transition(obs_dim, 7, 20, 100) < 3.0e9
+
+
+class _Crash(BaseException):
+    """The worker process dying (no handler runs)."""
+
+
+class _CrashBeforeRecording(MemoryRecorder):
+    """Dies after the family wrote checkpoint ``crash_at`` (1-based) but before it is recorded."""
+
+    def __init__(self, crash_at: int) -> None:
+        super().__init__()
+        self.crash_at = crash_at
+
+    def artifact(self, kind: str, path: Path) -> None:
+        if kind == "checkpoint" and len(self.artifacts) + 1 == self.crash_at:
+            raise _Crash
+        super().artifact(kind, path)
+
+
+def test_a_crash_between_writing_and_recording_a_checkpoint_resumes_from_what_was_recorded(
+        tmp_path: Path) -> None:
+    """Fault 5: with one checkpoint path overwritten every epoch, a crash between the write
+    and the record left a newer file behind the recorded path than its metric mark says, and
+    the resumed run skipped that epoch's metrics. Now the recorded checkpoint is on disk as
+    it was recorded, and the resumed run redoes exactly the epochs after it."""
+    import torch as th
+
+    settings = dataclasses.replace(FAST, epochs=3)
+    crashing = _CrashBeforeRecording(crash_at=2)
+    with pytest.raises(_Crash):
+        assert FAMILY.run is not None
+        FAMILY.run(_job(tmp_path, "E1", settings), crashing)
+    ((kind, recorded),) = crashing.artifacts
+    assert kind == "checkpoint"
+    assert th.load(recorded / "state.pt", weights_only=False)["epochs_done"] == 1  # as recorded
+    # The store keeps the rows up to the checkpoint's mark (epoch 0) and rewinds epoch 1's.
+    rest, _ = _run(_job(tmp_path, "E1", settings, resume_from=recorded))
+    assert sorted(set(rest["step"])) == [1, 2]  # epoch 1 again, then 2: no epoch lost

@@ -65,8 +65,11 @@ SQLITE_BUSY_TIMEOUT_S = 60.0
 # SQLite needs none: every transaction there holds the database's write lock.
 SCHEMA_LOCK_KEY = 0x74726C00
 ENQUEUE_LOCK_KEY = 0x74726C01
-METRICS_COPY = "COPY metrics (run_id, step, key, value, wall_s) FROM STDIN"
-"""PostgreSQL's bulk load of a metric batch (a fixed statement; the rows travel as data)."""
+METRICS_COPY = "COPY metrics (run_id, step, key, value, wall_s) FROM STDIN (FORMAT BINARY)"
+"""PostgreSQL's bulk load of a metric batch (a fixed statement; the rows travel as data, in
+binary so that the server parses no text)."""
+METRICS_COPY_TYPES = ["int4", "int4", "varchar", "float8", "float8"]
+"""The PostgreSQL types of those columns, as the ``metrics`` table declares them."""
 CLUSTER_EXTRA = "pip install 'tactile-rl[cluster]'"
 """What to install for a server database (psycopg 3) and Ray."""
 
@@ -692,6 +695,7 @@ class Store:
                 # multi-row INSERT, in the same transaction as the fence check above.
                 cursor = s.connection().connection.driver_connection.cursor()  # type: ignore[union-attr]
                 with cursor.copy(METRICS_COPY) as copy:
+                    copy.set_types(METRICS_COPY_TYPES)
                     for step, key, value, wall in rows:
                         copy.write_row((lease.run_id, step, key, None if value is None or math.isnan(value) else value, wall))
                 return

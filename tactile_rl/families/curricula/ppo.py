@@ -53,7 +53,7 @@ import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
-from tactile_rl.families.base import Recorder
+from tactile_rl.families.base import Recorder, checkpoint_path, drop_older_checkpoints
 from tactile_rl.families.curricula import policy as net
 from tactile_rl.families.curricula.sensors import DEVELOPED_MASKS
 from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings, Phase
@@ -469,8 +469,11 @@ def train_chain(
                     "chain/phase_index": float(index),
                 })
                 recorder.log(chain_steps, values)
-                path = save_checkpoint(run_dir / "checkpoint", model, venv, state, s, seed)
+                # A new name per checkpoint, recorded, then the older ones dropped: the last
+                # recorded checkpoint and its metric mark always agree (base.checkpoint_path).
+                path = save_checkpoint(checkpoint_path(run_dir, chain_steps), model, venv, state, s, seed)
                 recorder.artifact("checkpoint", path)
+                drop_older_checkpoints(path)
                 recorder.progress(chain_steps, chain_total, phase, success=ev["success_rate"])
                 if k == len(chunks) - 1:  # the phase is done: keep its final model
                     final = run_dir / f"phase_{phase}"

@@ -140,7 +140,10 @@ def _split_run(s: CurriculaSettings, tmp: Path, stops: list[int | None]) -> tupl
         train_chain(s, 5, rec, tmp, resume_from=resume, stop_after_chunks=stop)
         frames.append(rec.frame())
         resume = [p for kind, p in rec.artifacts if kind == "checkpoint"][-1]
-    return pd.concat(frames, ignore_index=True), tmp / "checkpoint"
+    assert resume is not None
+    # only the last recorded checkpoint is left on disk, under its own name
+    assert sorted(tmp.glob("checkpoint-*")) == [resume]
+    return pd.concat(frames, ignore_index=True), resume
 
 
 def test_a_killed_chain_resumes_mid_phase_and_at_a_boundary_bit_identically(tmp_path: Path) -> None:

@@ -13,6 +13,11 @@ timesteps. The scale is this machine's: 8 envs in one process instead of 96, and
     python scripts/curricula_trust_check.py --plot 'trust*.csv' docs/img/curricula_trust_check.png
 
 Stops a seed at its first evaluation with success ≥ 0.9 (``--full`` trains all 5·10⁵).
+``--curriculum all`` (or ``random``) trains the same Phase 1A with that curriculum's sensors
+instead (``all``: camera on, CNN frozen), for the developed / all wall-clock comparison:
+
+    OMP_NUM_THREADS=1 python scripts/curricula_trust_check.py --curriculum all --seeds 0 --full --out all.csv
+
 Prints one row per evaluation and a verdict; exits 1 when a seed's last success is < 0.9.
 """
 
@@ -28,21 +33,22 @@ import pandas as pd
 
 from tactile_rl.families.base import MemoryRecorder
 from tactile_rl.families.curricula.ppo import train_chain
-from tactile_rl.families.curricula.settings import CurriculaSettings
+from tactile_rl.families.curricula.settings import CurriculaSettings, Curriculum
 
 THRESHOLD = 0.9
 TIMESTEPS = 500_000
 
 
-def settings(evals: int, episodes: int) -> CurriculaSettings:
+def settings(evals: int, episodes: int, curriculum: Curriculum = "developed") -> CurriculaSettings:
     return CurriculaSettings(
-        curriculum="developed", phases=("reach",), n_envs=8, vec_env="dummy", n_eval_envs=10,
+        curriculum=curriculum, phases=("reach",), n_envs=8, vec_env="dummy", n_eval_envs=10,
         eval_episodes=episodes, evals_per_phase=evals,
         timesteps={"reach": TIMESTEPS, "reach_hold": 1, "grasp": 1, "pick_place": 1},
     )
 
 
-def run(seed: int, evals: int, episodes: int, stop_early: bool = True) -> pd.DataFrame:
+def run(seed: int, evals: int, episodes: int, stop_early: bool = True,
+        curriculum: Curriculum = "developed") -> pd.DataFrame:
     """Train one seed; one row per evaluation: ``timesteps, success_rate, mean_reward, train_s``.
     ``stop_early``: stop at the first evaluation with success ≥ 0.9 (the check asks for
     ≥ 90 % *within* 5·10⁵ timesteps)."""
@@ -52,39 +58,51 @@ def run(seed: int, evals: int, episodes: int, stop_early: bool = True) -> pd.Dat
         return stop_early and values["reach/success_rate"] >= THRESHOLD
 
     with tempfile.TemporaryDirectory() as run_dir:
-        train_chain(settings(evals, episodes), seed, recorder, Path(run_dir), stop_when=reached)
+        train_chain(settings(evals, episodes, curriculum), seed, recorder, Path(run_dir),
+                    stop_when=reached)
     frame = recorder.frame()
     frame = frame[frame["key"].isin(["reach/timesteps", "reach/success_rate", "reach/mean_reward",
                                      "reach/train_s", "reach/fps"])]
     wide = frame.pivot(index="step", columns="key", values="value").reset_index(drop=True)
     wide.columns = [c.split("/", 1)[1] for c in wide.columns]
     wide.insert(0, "seed", seed)
-    return wide[["seed", "timesteps", "success_rate", "mean_reward", "train_s", "fps"]]
+    wide.insert(0, "curriculum", curriculum)
+    return wide[["curriculum", "seed", "timesteps", "success_rate", "mean_reward", "train_s", "fps"]]
 
 
 def plot(frames: pd.DataFrame, path: Path) -> Path:
-    """Success rate against timesteps, one line per seed, the 0.9 threshold dashed."""
+    """Success rate against timesteps and against training wall-clock seconds, one line per
+    curriculum and seed, the 0.9 threshold dashed."""
     from tactile_rl.report.figures import pyplot, save_figure
 
-    fig, ax = pyplot().subplots(figsize=(5.0, 3.4))
-    for seed, frame in frames.groupby("seed"):
-        ax.plot(frame["timesteps"], frame["success_rate"], marker="o", ms=3, label=f"seed {seed}")
-    ax.axhline(THRESHOLD, color="0.4", ls="--", lw=0.8)
-    ax.set_xlim(0, 1.03 * max(TIMESTEPS, float(frames["timesteps"].max())))
-    ax.set_ylim(-0.02, 1.02)
-    ax.set_xlabel("timesteps")
-    ax.set_ylabel("reach success rate")
-    ax.set_title("PPO, developed Phase-1A mask, Reach (trust check)", fontsize=9)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+    frames = frames.copy()
+    if "curriculum" not in frames:  # CSVs written before --curriculum existed
+        frames["curriculum"] = "developed"
+    fig, axes = pyplot().subplots(1, 2, figsize=(9.0, 3.4), sharey=True)
+    for (curriculum, seed), frame in frames.groupby(["curriculum", "seed"]):
+        label = f"{curriculum}, seed {seed}"
+        axes[0].plot(frame["timesteps"], frame["success_rate"], marker="o", ms=3, label=label)
+        axes[1].plot(frame["train_s"], frame["success_rate"], marker="o", ms=3, label=label)
+    for ax, xlabel in zip(axes, ("timesteps", "training wall-clock (s)"), strict=True):
+        ax.axhline(THRESHOLD, color="0.4", ls="--", lw=0.8)
+        ax.set_xlabel(xlabel)
+        ax.grid(alpha=0.3)
+    axes[0].set_xlim(0, 1.03 * max(TIMESTEPS, float(frames["timesteps"].max())))
+    axes[0].set_ylim(-0.02, 1.02)
+    axes[0].set_ylabel("reach success rate")
+    axes[0].legend(fontsize=7)
+    curricula = ", ".join(sorted(frames["curriculum"].unique()))
+    fig.suptitle(f"PPO, Phase 1A (Reach), {curricula} sensors", fontsize=9)
     seeds = ", ".join(str(s) for s in sorted(frames["seed"].unique()))
-    return save_figure(fig, path, f"scripts/curricula_trust_check.py · seeds {seeds} · 8 envs, "
-                                  f"{TIMESTEPS:,} timesteps budget")
+    return save_figure(fig, path, f"scripts/curricula_trust_check.py · {curricula} · seeds {seeds} · "
+                                  f"8 envs, {TIMESTEPS:,} timesteps budget")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--curriculum", choices=["developed", "all", "random"], default="developed",
+                        help="whose Phase-1A sensors to train with (the trust check is developed)")
     parser.add_argument("--evals", type=int, default=10, help="evaluations over the 5e5 timesteps")
     parser.add_argument("--episodes", type=int, default=20, help="episodes per evaluation")
     parser.add_argument("--out", type=Path, default=None, help="also write every row to this CSV")
@@ -101,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     frames, ok = [], True
     for seed in args.seeds:
         t0 = time.perf_counter()
-        frame = run(seed, args.evals, args.episodes, stop_early=not args.full)
+        frame = run(seed, args.evals, args.episodes, stop_early=not args.full,
+                    curriculum=args.curriculum)
         frames.append(frame)
         print(frame.to_string(index=False), flush=True)
         final = float(frame["success_rate"].iloc[-1])

@@ -154,7 +154,7 @@ def run_directory(runs_root: Path, run: RunInfo) -> Path:
     return runs_root.joinpath(*parts)
 
 
-def execute_run(store: Store, run: RunInfo, worker: str, config: WorkerConfig, emit: EmitFn) -> RunStatus:
+def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) -> RunStatus:
     """Run one claimed run to completion; returns its final status (for a run this worker
     lost, the status the run has now)."""
     from tactile_rl.specs import settings_from_json
@@ -254,7 +254,7 @@ def work_loop(config: WorkerConfig, emit: EmitFn, run_ids: Sequence[int] | None 
             run = store.claim_next(worker, run_ids, lease_s=config.lease_s)
             if run is None:
                 return done
-            execute_run(store, run, worker, config, emit)
+            execute_run(store, run, config, emit)
             done += 1
     finally:
         if own_store:

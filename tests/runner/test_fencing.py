@@ -95,7 +95,7 @@ def test_the_heartbeat_finding_the_run_requeued_stops_the_run(slow: Path, tmp_pa
     result: dict[str, object] = {}
 
     def work() -> None:
-        result["status"] = execute_run(store, run, "worker-a", config, events.append)
+        result["status"] = execute_run(store, run, config, events.append)
 
     thread = threading.Thread(target=work)
     thread.start()

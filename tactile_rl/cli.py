@@ -636,8 +636,16 @@ def _report_store(state: AppState, family: str | None, fmt: str, formats: tuple[
     return state.store(must_exist=True)
 
 
-def _nothing_to_report(state: AppState, family: str | None) -> None:
-    state.console.print(f"nothing to report: no finished runs{' of ' + family if family else ''} in {state.db}.")
+def _nothing_to_report(state: AppState, family: str | None, include_unfinished: bool) -> None:
+    what = "no runs with metrics" if include_unfinished else "no finished runs"
+    hint = "" if include_unfinished else " (--include-unfinished reports runs still in progress)"
+    state.console.print(f"nothing to report: {what}{' of ' + family if family else ''} in {state.db}{hint}.")
+
+
+UnfinishedOpt = Annotated[bool, typer.Option(
+    "--include-unfinished",
+    help="Also report runs not done yet (running, interrupted, failed), read as they stand; "
+         "each table and figure then says how many.")]
 
 
 @report_app.command("tables")
@@ -645,6 +653,7 @@ def report_tables(
     ctx: typer.Context,
     family: FamilyOpt = None,
     fmt: Annotated[str, typer.Option("--format", help="rich | markdown | csv | latex | json")] = "rich",
+    include_unfinished: UnfinishedOpt = False,
 ) -> None:
     """The papers' tables, our numbers beside theirs.
 
@@ -655,9 +664,9 @@ def report_tables(
 
     state: AppState = ctx.obj
     store = _report_store(state, family, fmt, TABLE_FORMATS, "table")
-    tables = build_tables(store, family) if store else []
+    tables = build_tables(store, family, include_unfinished) if store else []
     if not tables:
-        return _nothing_to_report(state, family)
+        return _nothing_to_report(state, family, include_unfinished)
     render_tables(tables, fmt, state.console)
 
 
@@ -667,6 +676,7 @@ def report_figures(
     out: Annotated[Path, typer.Option("--out", help="Folder for the figure files.")] = Path("figures"),
     family: FamilyOpt = None,
     fmt: Annotated[str, typer.Option("--format", help="png | pdf | svg")] = "png",
+    include_unfinished: UnfinishedOpt = False,
 ) -> None:
     """The papers' figures, redrawn from the store.
 
@@ -679,11 +689,11 @@ def report_figures(
     store = _report_store(state, family, fmt, FIGURE_FORMATS, "figure")
     _writable_folder(out)
     try:
-        paths = build_figures(store, out, fmt, family) if store else []
+        paths = build_figures(store, out, fmt, family, include_unfinished) if store else []
     except OSError as exc:
         raise UsageError(f"--out {out}: cannot write the figures ({exc.strerror or exc})") from None
     if not paths:
-        return _nothing_to_report(state, family)
+        return _nothing_to_report(state, family, include_unfinished)
     for p in paths:
         state.console.print(f"wrote {p}")
 

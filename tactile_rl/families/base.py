@@ -188,7 +188,8 @@ class ReportData:
         return metrics.merge(runs[["run_id", "experiment", "task", "seed", "budget"]], on="run_id", how="inner")
 
     def provenance(self, experiments: Iterable[str] | None = None) -> str:
-        """``experiments E1, E2 · budget tiny · seeds 0–4 · store sqlite:///results.db``."""
+        """``experiments E1, E2 · budget tiny · seeds 0–4 · store sqlite:///results.db``, and
+        ``· unfinished runs, as they stand: 2 running`` where runs not done are in it."""
         runs = self.runs
         if experiments is not None:
             runs = runs[runs["experiment"].isin(list(experiments))]
@@ -196,7 +197,14 @@ class ReportData:
         budgets = ", ".join(sorted(runs["budget"].unique()))
         seeds = sorted(int(s) for s in runs["seed"].unique())
         seed_text = _compact_ranges(seeds)
-        return f"experiments {exps} · budget {budgets} · seeds {seed_text} · store {self.source}"
+        text = f"experiments {exps} · budget {budgets} · seeds {seed_text} · store {self.source}"
+        if "status" in runs:
+            unfinished = runs[runs["status"] != "done"]
+            if len(unfinished):
+                counts = unfinished["status"].value_counts().sort_index()
+                text += " · unfinished runs, as they stand: " + ", ".join(
+                    f"{n} {status}" for status, n in counts.items())
+        return text
 
 
 def _natural_key(text: str) -> tuple[tuple[int, int | str], ...]:

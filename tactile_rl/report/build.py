@@ -1,4 +1,4 @@
-"""Gathering: each family's finished runs from the store, handed to the family's
+"""Gathering: each family's finished runs (and, asked, its unfinished ones) from the store, handed to the family's
 ``tables`` and ``figures``. The only report module that reads the store."""
 
 from __future__ import annotations
@@ -10,14 +10,25 @@ from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.store import RunStatus, Store
 
 
-def report_data(store: Store, family: str) -> ReportData | None:
-    """Every done run of ``family`` with the metrics its reports read; None if there are none."""
-    runs = store.runs_frame(family=family, statuses=[RunStatus.DONE])
+def report_data(store: Store, family: str, include_unfinished: bool = False) -> ReportData | None:
+    """Every done run of ``family`` with the metrics its reports read; None if there are none.
+
+    ``include_unfinished``: also runs not done yet (running, interrupted, failed, requeued)
+    that have logged metrics, read as they stand; their status stays in ``runs`` and
+    :meth:`ReportData.provenance` names them."""
+    statuses = None if include_unfinished else [RunStatus.DONE]
+    runs = store.runs_frame(family=family, statuses=statuses)
     if runs.empty:
         return None
     fam = get_family(family)
     ids = runs["run_id"].tolist()
     metrics = store.metrics_frame(ids, keys=fam.report_keys)
+    if include_unfinished:
+        logged = set(metrics["run_id"])
+        runs = runs[(runs["status"] == RunStatus.DONE) | runs["run_id"].isin(logged)].reset_index(drop=True)
+        if runs.empty:
+            return None
+        ids = runs["run_id"].tolist()
     artifacts = store.artifacts_frame(ids)
     return ReportData(runs=runs, metrics=metrics, artifacts=artifacts, source=store.url)
 
@@ -27,23 +38,25 @@ def families_with_reports(family: str | None) -> list[str]:
     return [n for n in names if get_family(n).tables is not None or get_family(n).figures is not None]
 
 
-def build_tables(store: Store, family: str | None = None) -> list[ReportTable]:
+def build_tables(store: Store, family: str | None = None,
+                 include_unfinished: bool = False) -> list[ReportTable]:
     tables: list[ReportTable] = []
     for name in families_with_reports(family):
         fam = get_family(name)
-        data = report_data(store, name)
+        data = report_data(store, name, include_unfinished)
         if data is None or fam.tables is None:
             continue
         tables.extend(fam.tables(data))
     return tables
 
 
-def build_figures(store: Store, out_dir: Path, fmt: str, family: str | None = None) -> list[Path]:
+def build_figures(store: Store, out_dir: Path, fmt: str, family: str | None = None,
+                  include_unfinished: bool = False) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
     for name in families_with_reports(family):
         fam = get_family(name)
-        data = report_data(store, name)
+        data = report_data(store, name, include_unfinished)
         if data is None or fam.figures is None:
             continue
         paths.extend(fam.figures(data, out_dir, fmt))

@@ -35,6 +35,23 @@ def test_scratch_tiny_end_to_end_and_again_skips(capsys: pytest.CaptureFixture[s
                  "--format", "svg"]) == 0
     assert [p.name for p in figures.glob("*.svg")] == ["curricula_fig6_scratch_tiny.svg"]
 
+    # a run cut off mid-chain keeps its metrics: reported only when asked, and named so
+    con = sqlite3.connect(tmp_path / "results.db")
+    con.execute("UPDATE runs SET status = 'interrupted'")
+    con.commit()
+    con.close()
+    assert main(["--db", db, "report", "tables", "--family", "curricula"]) == 0
+    out = capsys.readouterr().out
+    assert "nothing to report: no finished runs of curricula" in out and "--include-unfinished" in out
+    assert main(["--db", db, "report", "tables", "--family", "curricula", "--format", "json",
+                 "--include-unfinished"]) == 0
+    tables = json.loads(capsys.readouterr().out)
+    assert tables[0]["provenance"] == (f"experiments scratch · budget tiny · seeds 0 · store {db}"
+                                       " · unfinished runs, as they stand: 1 interrupted")
+    assert main(["--db", db, "report", "figures", "--family", "curricula", "--out", str(figures),
+                 "--format", "svg", "--include-unfinished"]) == 0
+    assert "wrote" in capsys.readouterr().out
+
 
 @pytest.mark.slow
 def test_every_curricula_experiment_tiny_end_to_end(capsys: pytest.CaptureFixture[str], tmp_path: Path,

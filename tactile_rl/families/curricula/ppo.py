@@ -25,11 +25,15 @@ Metrics (step = the chain's cumulative training timesteps), per phase ``P``:
 ``P/success_rate``, ``P/mean_reward``, ``P/mean_length`` (evaluation episodes),
 ``P/terms/<term>`` (mean per-episode sum of each reward term of ``info["reward_terms"]``,
 they add up to ``P/mean_reward``), ``P/timesteps`` (phase-local), ``P/train_s`` (phase-
-local training wall-clock: collection + updates, no evaluation), ``P/fps`` (the chunk's
+local training wall-clock: collection + updates, no evaluation), ``P/train_cpu_s`` (the
+same span's CPU time of this process, all its threads: with ``vec_env = "subproc"`` the env
+workers' CPU is not in it; unlike wall-clock it does not grow when other jobs share the
+machine), ``P/fps`` (the chunk's
 training steps per second), ``P/learning_rate``, ``P/ent_coef``, and SB3's update
 statistics ``P/approx_kl``, ``P/clip_fraction``, ``P/entropy_loss``, ``P/policy_loss``,
 ``P/value_loss``, ``P/std``, ``P/n_epochs_run``; chain-wide ``chain/timesteps``,
-``chain/train_s`` (cumulative training wall-clock: the x axis of Figures 4–5) and
+``chain/train_s`` (cumulative training wall-clock: the x axis of Figures 4–5),
+``chain/train_cpu_s`` (cumulative training CPU time) and
 ``chain/phase_index``.
 """
 
@@ -216,6 +220,17 @@ class ChainState:
     """Training wall-clock of the earlier phases (s)."""
     phase_train_s: float = 0.0
     """Training wall-clock of this phase so far (s)."""
+    train_cpu_before: float = 0.0
+    """Training CPU time of the earlier phases (s; this process's threads)."""
+    phase_train_cpu_s: float = 0.0
+    """Training CPU time of this phase so far (s; this process's threads)."""
+
+
+def _next_phase(state: ChainState, phase_timesteps: int) -> ChainState:
+    """The state at the start of the phase after ``state``'s, which trained ``phase_timesteps``."""
+    return ChainState(state.phase_index + 1, 0, state.chain_timesteps_before + phase_timesteps,
+                      state.train_s_before + state.phase_train_s, 0.0,
+                      state.train_cpu_before + state.phase_train_cpu_s, 0.0)
 
 
 def _vecnorm_state(venv: VecNormalize | None) -> dict[str, Any] | None:
@@ -407,9 +422,7 @@ def train_chain(
         phase = s.phases[state.phase_index]
         if state.chunks_done >= len(chunk_rollouts(s, phase)):  # the checkpoint ends a phase
             previous = PhaseResult(phase, payload["policy"], payload["optimizer"], payload["vecnorm"])
-            state = ChainState(state.phase_index + 1, 0,
-                               state.chain_timesteps_before + int(payload["num_timesteps"]),
-                               state.train_s_before + state.phase_train_s, 0.0)
+            state = _next_phase(state, int(payload["num_timesteps"]))
             _restore_rng(payload["rng"])
             payload = None
     chain_total = sum(phase_timesteps(s, p) for p in s.phases)
@@ -420,7 +433,8 @@ def train_chain(
         chunks = chunk_rollouts(s, phase)
         resuming = payload is not None
         if not resuming:
-            state = ChainState(index, 0, state.chain_timesteps_before, state.train_s_before, 0.0)
+            state = dataclasses.replace(state, phase_index=index, chunks_done=0,
+                                        phase_train_s=0.0, phase_train_cpu_s=0.0)
         train_raw = make_vec_env(phase, s, s.n_envs, s.vec_env)
         eval_env = make_vec_env(phase, s, s.n_eval_envs, "dummy")
         venv = _wrap_normalize(train_raw, s, phase, previous)
@@ -446,10 +460,11 @@ def train_chain(
                 venv_for_seed = venv if venv is not None else train_raw
                 venv_for_seed.seed(stream_seed(seed, index, k, 1))
                 model._last_obs = None  # learn() resets with the seeds above
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 model.learn(total_timesteps=steps, reset_num_timesteps=False, progress_bar=False)
                 dt = time.perf_counter() - t0
                 state.phase_train_s += dt
+                state.phase_train_cpu_s += time.process_time() - c0
                 state.chunks_done = k + 1
                 eval_env.seed(stream_seed(seed, index, k, 2))
                 t1 = time.perf_counter()
@@ -461,11 +476,13 @@ def train_chain(
                 values.update({
                     f"{phase}/timesteps": float(model.num_timesteps),
                     f"{phase}/train_s": state.phase_train_s,
+                    f"{phase}/train_cpu_s": state.phase_train_cpu_s,
                     f"{phase}/fps": steps / dt,
                     f"{phase}/eval_s": eval_s,
                     f"{phase}/ent_coef": float(model.ent_coef),
                     "chain/timesteps": float(chain_steps),
                     "chain/train_s": state.train_s_before + state.phase_train_s,
+                    "chain/train_cpu_s": state.train_cpu_before + state.phase_train_cpu_s,
                     "chain/phase_index": float(index),
                 })
                 recorder.log(chain_steps, values)
@@ -489,8 +506,7 @@ def train_chain(
                 phase, {k: v.clone() for k, v in model.policy.state_dict().items()},
                 model.policy.optimizer.state_dict(), _vecnorm_state(venv),
             )
-            state = ChainState(index + 1, 0, state.chain_timesteps_before + model.num_timesteps,
-                               state.train_s_before + state.phase_train_s, 0.0)
+            state = _next_phase(state, model.num_timesteps)
         finally:
             (venv if venv is not None else train_raw).close()
             eval_env.close()

@@ -42,13 +42,15 @@ COLORS = {"all": "tab:blue", "random": "tab:orange", "developed": "tab:green", "
 # ------------------------------------------------------------------ frames
 def evaluations(data: ReportData, phase: str) -> pd.DataFrame:
     """One row per evaluation of ``phase`` in every run: ``experiment, seed, run_id, step,
-    timesteps, train_s, chain_train_s, chain_timesteps, success_rate, mean_reward``
-    (``timesteps`` and ``train_s`` phase-local; ``step`` the chain's timesteps)."""
+    timesteps, train_s, train_cpu_s, chain_train_s, chain_timesteps, success_rate, mean_reward``
+    (``timesteps``, ``train_s`` and ``train_cpu_s`` phase-local; ``step`` the chain's
+    timesteps; ``train_cpu_s`` nan in stores from before it was logged)."""
     joined = data.joined()
     keys = {f"{phase}/success_rate": "success_rate", f"{phase}/mean_reward": "mean_reward",
-            f"{phase}/timesteps": "timesteps", f"{phase}/train_s": "train_s"}
+            f"{phase}/timesteps": "timesteps", f"{phase}/train_s": "train_s",
+            f"{phase}/train_cpu_s": "train_cpu_s"}
     rows = joined[joined["key"].isin(list(keys))]
-    columns = ["experiment", "seed", "run_id", "step", "timesteps", "train_s", "chain_train_s",
+    columns = ["experiment", "seed", "run_id", "step", "timesteps", "train_s", "train_cpu_s", "chain_train_s",
                "chain_timesteps", "success_rate", "mean_reward"]
     if rows.empty:
         return pd.DataFrame({c: pd.Series(dtype=float) for c in columns})
@@ -84,9 +86,10 @@ def _first_crossing(run: pd.DataFrame, level: float, column: str) -> float:
 
 def phase_rows(data: ReportData, level: float = SUCCESS_LEVEL) -> pd.DataFrame:
     """Per experiment and phase: seeds, final success (median, q25, q75), final mean reward
-    (median), phase timesteps and training seconds (median), and the median over seeds of
-    the first timesteps / seconds at which the success rate reached ``level`` (nan where a
-    seed never did: the median then counts it as never, i.e. nan if half or more never did)."""
+    (median), phase timesteps and training seconds, wall and CPU (median), and the median
+    over seeds of the first timesteps / wall seconds / CPU seconds at which the success rate
+    reached ``level`` (nan where a seed never did: the median then counts it as never, i.e.
+    nan if half or more never did)."""
     out = []
     for phase in PHASES:
         evals = evaluations(data, phase)
@@ -96,18 +99,21 @@ def phase_rows(data: ReportData, level: float = SUCCESS_LEVEL) -> pd.DataFrame:
                 continue
             finals = sel.groupby("seed").tail(1)
             q25, med, q75 = quartiles(finals["success_rate"])
-            t_level, s_level = [], []
+            t_level, s_level, c_level = [], [], []
             for _, run in sel.groupby("seed"):
                 t_level.append(_first_crossing(run, level, "timesteps"))
                 s_level.append(_first_crossing(run, level, "train_s"))
+                c_level.append(_first_crossing(run, level, "train_cpu_s"))
             out.append({
                 "experiment": exp, "phase": phase, "seeds": int(finals["seed"].nunique()),
                 "success": med, "q25": q25, "q75": q75,
                 "reward": float(np.median(finals["mean_reward"])),
                 "timesteps": float(np.median(finals["timesteps"])),
                 "train_s": float(np.median(finals["train_s"])),
+                "train_cpu_s": float(np.median(finals["train_cpu_s"])),
                 f"timesteps_to_{level:g}": _median_never(t_level),
                 f"s_to_{level:g}": _median_never(s_level),
+                f"cpu_s_to_{level:g}": _median_never(c_level),
                 "paper": paper.FINAL_SUCCESS_STATEMENTS[phase] if exp in CHAIN else
                 ("no successes, negligible reward gain (Fig. 6)" if phase == "pick_place" else ""),
             })
@@ -125,7 +131,8 @@ def _median_never(values: Sequence[float]) -> float:
 
 def ratio_rows(rows: pd.DataFrame, level: float = SUCCESS_LEVEL) -> pd.DataFrame:
     """Per phase: developed's training wall-clock over all's (median seconds of the phase)
-    and the same ratio of the seconds to reach ``level``, beside the paper's ratio."""
+    and the same ratio of the seconds to reach ``level``; the same two ratios of training
+    CPU time (which other jobs on the machine do not inflate); the paper's ratio beside."""
     out = []
     for phase in PHASES:
         sel = rows[rows["phase"] == phase].set_index("experiment")
@@ -133,14 +140,20 @@ def ratio_rows(rows: pd.DataFrame, level: float = SUCCESS_LEVEL) -> pd.DataFrame
             continue
         dev, al = sel.loc["developed"], sel.loc["all"]
         text, _ = paper.WALL_CLOCK_RATIO_DEVELOPED_ALL[phase]
-        key = f"s_to_{level:g}"
+        key, cpu_key = f"s_to_{level:g}", f"cpu_s_to_{level:g}"
         out.append({
             "phase": phase, "developed_s": dev["train_s"], "all_s": al["train_s"],
-            "ratio_phase": dev["train_s"] / al["train_s"] if al["train_s"] else float("nan"),
-            f"ratio_to_{level:g}": dev[key] / al[key] if al[key] else float("nan"),
+            "ratio_phase": _ratio(dev["train_s"], al["train_s"]),
+            f"ratio_to_{level:g}": _ratio(dev[key], al[key]),
+            "cpu_ratio_phase": _ratio(dev["train_cpu_s"], al["train_cpu_s"]),
+            f"cpu_ratio_to_{level:g}": _ratio(dev[cpu_key], al[cpu_key]),
             "paper_ratio": text,
         })
     return pd.DataFrame(out)
+
+
+def _ratio(a: float, b: float) -> float:
+    return a / b if b and not np.isnan(b) else float("nan")
 
 
 # ------------------------------------------------------------------ tables
@@ -158,7 +171,8 @@ def tables(data: ReportData) -> list[ReportTable]:
             note=f"success: the phase's last evaluation, median across seeds (q25, q75: IQR); reward: "
                  f"mean episode reward there; *_to_{SUCCESS_LEVEL:g}: first evaluation with success ≥ {SUCCESS_LEVEL:g}, median "
                  "over seeds (nan: half or more never got there); train_s: training wall-clock "
-                 "(collection + updates) of the phase; paper: the Results' own words."))
+                 "(collection + updates) of the phase, train_cpu_s its CPU time; paper: the "
+                 "Results' own words."))
         ratios = ratio_rows(rows)
         if not ratios.empty:
             out.append(ReportTable(
@@ -166,7 +180,8 @@ def tables(data: ReportData) -> list[ReportTable]:
                 part.provenance(["all", "developed"]),
                 note="ratio_phase: the phase's training seconds, developed over all (medians over "
                      f"seeds); ratio_to_{SUCCESS_LEVEL:g}: the same for the time to reach success "
-                     f"{SUCCESS_LEVEL:g}; paper: Results, Figures 1–2."))
+                     f"{SUCCESS_LEVEL:g}; cpu_*: the same ratios of training CPU time (robust to "
+                     "other jobs sharing the machine); paper: Results, Figures 1–2."))
     return out
 
 

@@ -38,7 +38,7 @@ def tiny(**changes: object) -> CurriculaSettings:
     return dataclasses.replace(base, **changes)
 
 
-TIME_KEYS = ("/train_s", "/fps", "/eval_s")
+TIME_KEYS = ("/train_s", "/train_cpu_s", "/fps", "/eval_s")
 
 
 def comparable(frame: pd.DataFrame) -> pd.DataFrame:
@@ -108,8 +108,8 @@ def test_the_whole_chain_logs_every_phase_and_checkpoints(tmp_path: Path) -> Non
     frame = rec.frame()
     keys = set(frame["key"])
     for phase in PHASES:
-        for key in ("success_rate", "mean_reward", "mean_length", "timesteps", "train_s", "fps",
-                    "learning_rate", "ent_coef", "approx_kl"):
+        for key in ("success_rate", "mean_reward", "mean_length", "timesteps", "train_s", "train_cpu_s",
+                    "fps", "learning_rate", "ent_coef", "approx_kl"):
             assert f"{phase}/{key}" in keys, (phase, key)
         assert any(k.startswith(f"{phase}/terms/") for k in keys)
         assert (tmp_path / f"phase_{phase}" / "state.pt").is_file()
@@ -121,6 +121,11 @@ def test_the_whole_chain_logs_every_phase_and_checkpoints(tmp_path: Path) -> Non
     assert {"reach_hold/entered", "grasp/entered", "pick_place/entered"} <= keys
     chain = frame[frame["key"] == "chain/timesteps"]["value"].tolist()
     assert chain == [32.0, 64.0, 96.0, 128.0]
+    # the chain's training CPU time is the sum of the phases' (and positive)
+    phase_cpu = [float(frame[frame["key"] == f"{p}/train_cpu_s"]["value"].iloc[-1]) for p in PHASES]
+    chain_cpu = frame[frame["key"] == "chain/train_cpu_s"]["value"].tolist()
+    assert all(c > 0 for c in phase_cpu)
+    assert chain_cpu == pytest.approx(list(np.cumsum(phase_cpu)))
     assert [k for k, _ in rec.artifacts].count("checkpoint") == 4
     assert [k for k, _ in rec.artifacts].count("model") == 4
     # developed: the CNN stays frozen through grasp; grasp's new inputs start from zero

@@ -24,7 +24,7 @@ from tactile_rl.families.base import SAFE_NAME
 BUDGETS: tuple[str, ...] = ("tiny", "small", "paper")
 PACKAGED_REGISTRY = Path(__file__).with_name("experiments.toml")
 
-_EXPERIMENT_KEYS = {"id", "family", "title", "tasks", "settings", "budgets", "needs"}
+_EXPERIMENT_KEYS = {"id", "family", "title", "tasks", "settings", "budgets", "needs", "in_group"}
 _FAMILY_KEYS = {"title", "paper", "budgets"}
 _TOP_KEYS = {"schema", "families", "experiments"}
 RESERVED_IDS = {"_cache"}
@@ -51,6 +51,10 @@ class ExperimentSpec:
     """Experiments whose run with the same task, seed and budget must be done before a run
     of this one starts (``needs = "E4"`` in the registry); their final checkpoints reach the
     run as ``Job.needs``."""
+    in_group: bool = True
+    """Whether the family's group name (``trl run tactile``) includes this experiment;
+    ``in_group = false`` in the registry leaves it to be named by its id (long one-off
+    measurements that would otherwise ride along with every run of the family)."""
 
 
 @dataclass(frozen=True)
@@ -89,10 +93,12 @@ class Registry:
 
     # ---------------------------------------------------------------- queries
     def groups(self) -> dict[str, list[str]]:
-        """Group name → experiment ids; every family is a group."""
+        """Group name → experiment ids; every family is a group of its experiments (those with
+        ``in_group = false`` left out)."""
         out: dict[str, list[str]] = {name: [] for name in self.families}
         for exp in self.experiments.values():
-            out.setdefault(exp.family, []).append(exp.id)
+            if exp.in_group:
+                out.setdefault(exp.family, []).append(exp.id)
         return out
 
     def resolve_ids(self, ids: Iterable[str]) -> list[ExperimentSpec]:
@@ -294,6 +300,7 @@ def load_registry(path: str | Path) -> Registry:
             settings=settings,
             budget_settings=budget_settings,
             needs=tuple(needs),
+            in_group=_typed(raw.get("in_group", True), bool, where, f"{ctx}.in_group"),
         )
     _check_needs(experiments, where)
     registry = Registry(path=path, families=families, experiments=experiments)

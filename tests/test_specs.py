@@ -19,13 +19,23 @@ def test_packaged_registry_holds_every_experiment_of_the_three_studies() -> None
     registry = load_registry(PACKAGED_REGISTRY)
     groups = registry.groups()
     assert groups["contour"] == ["Q", "CLUP", "Q-decay"]
-    assert groups["tactile"] == [f"E{i}" for i in range(1, 12)] + ["E1-curve", "E2-curve"]
+    assert groups["tactile"] == [f"E{i}" for i in range(1, 12)]  # the -curve runs: by id only
     assert groups["curricula"] == ["all", "random", "developed", "scratch"]
     for exp in registry.experiments.values():
         if exp.family == "tactile":
             curve = exp.id.endswith("-curve")  # the learning-curve evidence: one task
             assert exp.tasks == (("BlockRotateXYZ",) if curve else ("Egg", "BlockRotateXYZ", "PenRotate", "Block"))
     assert registry.experiments["E11"].needs == ("E4",)
+    assert [e.id for e in registry.resolve_ids(["tactile", "E1-curve"])][-2:] == ["E11", "E1-curve"]
+
+
+def test_in_group_false_leaves_an_experiment_out_of_its_family_group(synthetic: Path, tmp_path: Path) -> None:
+    path = write(tmp_path, BASE + '[[experiments]]\nid = "A"\nfamily = "synthetic"\ntasks = ["work"]\n'
+                 '[[experiments]]\nid = "B"\nfamily = "synthetic"\ntasks = ["work"]\nin_group = false\n')
+    registry = load_registry(path)
+    assert registry.groups()["synthetic"] == ["A"]
+    assert [k.experiment for k in registry.expand(["synthetic"], [0], "tiny")] == ["A"]
+    assert [k.experiment for k in registry.expand(["B"], [0], "tiny")] == ["B"]
 
 
 def test_tactile_paper_budget_has_the_papers_epochs_per_task() -> None:
@@ -113,6 +123,8 @@ BASE = """
          "needs 'B', which has no task 'rest'"),
         (BASE + '[[experiments]]\nid = "A"\nfamily = "synthetic"\ntasks = ["work"]\nneeds = 3\n',
          "needs: expected an experiment id or a list of them"),
+        (BASE + '[[experiments]]\nid = "A"\nfamily = "synthetic"\ntasks = ["work"]\nin_group = "no"\n',
+         r"in_group: expected bool, got str 'no'"),
     ],
 )
 def test_invalid_registries_name_the_file_key_and_expectation(

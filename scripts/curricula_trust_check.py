@@ -5,7 +5,8 @@ vf coef 1.0, 5 epochs, target KL 0.05; n_steps 512, batch 256, γ 0.99, λ 0.95,
 grad-norm 0.5; the paper's network) on the developed curriculum's Phase-1A sensors
 (proprioception, EE position, target position, distance; no camera, so the frozen CNN's
 constant output on a blank image stands in for the image branch), for the paper's 5·10⁵
-timesteps. The scale is this machine's: 8 envs in one process instead of 96, and
+timesteps. The scale is this machine's: 8 envs in one process instead of 96 (``--n-envs 96``
+runs the paper's: the same timesteps in 10 rollouts of 96 × 512 instead of 122 of 8 × 512), and
 ``--evals`` evaluations of ``--episodes`` deterministic episodes on 10 eval envs.
 
     python scripts/curricula_trust_check.py                       # seeds 0 1 2
@@ -39,16 +40,17 @@ THRESHOLD = 0.9
 TIMESTEPS = 500_000
 
 
-def settings(evals: int, episodes: int, curriculum: Curriculum = "developed") -> CurriculaSettings:
+def settings(evals: int, episodes: int, curriculum: Curriculum = "developed",
+             n_envs: int = 8) -> CurriculaSettings:
     return CurriculaSettings(
-        curriculum=curriculum, phases=("reach",), n_envs=8, vec_env="dummy", n_eval_envs=10,
+        curriculum=curriculum, phases=("reach",), n_envs=n_envs, vec_env="dummy", n_eval_envs=10,
         eval_episodes=episodes, evals_per_phase=evals,
         timesteps={"reach": TIMESTEPS, "reach_hold": 1, "grasp": 1, "pick_place": 1},
     )
 
 
 def run(seed: int, evals: int, episodes: int, stop_early: bool = True,
-        curriculum: Curriculum = "developed") -> pd.DataFrame:
+        curriculum: Curriculum = "developed", n_envs: int = 8) -> pd.DataFrame:
     """Train one seed; one row per evaluation: ``timesteps, success_rate, mean_reward, train_s``.
     ``stop_early``: stop at the first evaluation with success ≥ 0.9 (the check asks for
     ≥ 90 % *within* 5·10⁵ timesteps)."""
@@ -58,7 +60,7 @@ def run(seed: int, evals: int, episodes: int, stop_early: bool = True,
         return stop_early and values["reach/success_rate"] >= THRESHOLD
 
     with tempfile.TemporaryDirectory() as run_dir:
-        train_chain(settings(evals, episodes, curriculum), seed, recorder, Path(run_dir),
+        train_chain(settings(evals, episodes, curriculum, n_envs), seed, recorder, Path(run_dir),
                     stop_when=reached)
     frame = recorder.frame()
     frame = frame[frame["key"].isin(["reach/timesteps", "reach/success_rate", "reach/mean_reward",
@@ -66,8 +68,9 @@ def run(seed: int, evals: int, episodes: int, stop_early: bool = True,
     wide = frame.pivot(index="step", columns="key", values="value").reset_index(drop=True)
     wide.columns = [c.split("/", 1)[1] for c in wide.columns]
     wide.insert(0, "seed", seed)
+    wide.insert(0, "n_envs", n_envs)
     wide.insert(0, "curriculum", curriculum)
-    return wide[["curriculum", "seed", "timesteps", "success_rate", "mean_reward", "train_s", "fps"]]
+    return wide[["curriculum", "n_envs", "seed", "timesteps", "success_rate", "mean_reward", "train_s", "fps"]]
 
 
 def plot(frames: pd.DataFrame, path: Path) -> Path:
@@ -78,9 +81,12 @@ def plot(frames: pd.DataFrame, path: Path) -> Path:
     frames = frames.copy()
     if "curriculum" not in frames:  # CSVs written before --curriculum existed
         frames["curriculum"] = "developed"
+    if "n_envs" not in frames:  # CSVs written before --n-envs existed
+        frames["n_envs"] = 8
+    frames["n_envs"] = frames["n_envs"].fillna(8).astype(int)
     fig, axes = pyplot().subplots(1, 2, figsize=(9.0, 3.4), sharey=True)
-    for (curriculum, seed), frame in frames.groupby(["curriculum", "seed"]):
-        label = f"{curriculum}, seed {seed}"
+    for (curriculum, n_envs, seed), frame in frames.groupby(["curriculum", "n_envs", "seed"]):
+        label = f"{curriculum}, {n_envs} envs, seed {seed}"
         axes[0].plot(frame["timesteps"], frame["success_rate"], marker="o", ms=3, label=label)
         axes[1].plot(frame["train_s"], frame["success_rate"], marker="o", ms=3, label=label)
     for ax, xlabel in zip(axes, ("timesteps", "training wall-clock (s)"), strict=True):
@@ -94,8 +100,9 @@ def plot(frames: pd.DataFrame, path: Path) -> Path:
     curricula = ", ".join(sorted(frames["curriculum"].unique()))
     fig.suptitle(f"PPO, Phase 1A (Reach), {curricula} sensors", fontsize=9)
     seeds = ", ".join(str(s) for s in sorted(frames["seed"].unique()))
+    envs = ", ".join(str(n) for n in sorted(frames["n_envs"].unique()))
     return save_figure(fig, path, f"scripts/curricula_trust_check.py · {curricula} · seeds {seeds} · "
-                                  f"8 envs, {TIMESTEPS:,} timesteps budget")
+                                  f"{envs} envs, {TIMESTEPS:,} timesteps budget")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -105,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="whose Phase-1A sensors to train with (the trust check is developed)")
     parser.add_argument("--evals", type=int, default=10, help="evaluations over the 5e5 timesteps")
     parser.add_argument("--episodes", type=int, default=20, help="episodes per evaluation")
+    parser.add_argument("--n-envs", type=int, default=8,
+                        help="training envs, in one process (the paper: 96; a rollout is n_envs × 512)")
     parser.add_argument("--out", type=Path, default=None, help="also write every row to this CSV")
     parser.add_argument("--full", action="store_true",
                         help="train all 5e5 timesteps instead of stopping at the first evaluation ≥ 0.9")
@@ -120,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     for seed in args.seeds:
         t0 = time.perf_counter()
         frame = run(seed, args.evals, args.episodes, stop_early=not args.full,
-                    curriculum=args.curriculum)
+                    curriculum=args.curriculum, n_envs=args.n_envs)
         frames.append(frame)
         print(frame.to_string(index=False), flush=True)
         final = float(frame["success_rate"].iloc[-1])

@@ -79,11 +79,9 @@ def plot(frames: pd.DataFrame, path: Path) -> Path:
     from tactile_rl.report.figures import pyplot, save_figure
 
     frames = frames.copy()
-    if "curriculum" not in frames:  # CSVs written before --curriculum existed
-        frames["curriculum"] = "developed"
-    if "n_envs" not in frames:  # CSVs written before --n-envs existed
-        frames["n_envs"] = 8
-    frames["n_envs"] = frames["n_envs"].fillna(8).astype(int)
+    # rows of CSVs written before --curriculum / --n-envs existed: developed, 8 envs
+    frames["curriculum"] = frames.get("curriculum", pd.Series(index=frames.index, dtype=object)).fillna("developed")
+    frames["n_envs"] = frames.get("n_envs", pd.Series(index=frames.index, dtype=float)).fillna(8).astype(int)
     fig, axes = pyplot().subplots(1, 2, figsize=(9.0, 3.4), sharey=True)
     for (curriculum, n_envs, seed), frame in frames.groupby(["curriculum", "n_envs", "seed"]):
         label = f"{curriculum}, {n_envs} envs, seed {seed}"

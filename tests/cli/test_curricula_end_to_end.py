@@ -30,6 +30,8 @@ def test_scratch_tiny_end_to_end_and_again_skips(capsys: pytest.CaptureFixture[s
     tables = json.loads(capsys.readouterr().out)
     assert tables[0]["title"] == "Curricula — final success per curriculum and phase (tiny)"
     assert tables[0]["provenance"] == f"experiments scratch · budget tiny · seeds 0 · store {db}"
+    row = tables[0]["records"][0]  # read from the store: every column the table reads is there
+    assert row["train_s"] > 0 and row["train_cpu_s"] > 0 and row["timesteps"] == 128
     figures = tmp_path / "figures"
     assert main(["--db", db, "report", "figures", "--family", "curricula", "--out", str(figures),
                  "--format", "svg"]) == 0

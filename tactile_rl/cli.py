@@ -51,6 +51,13 @@ class AppState:
 
         return load_registry(default_registry_path(self.experiments))
 
+    @property
+    def shown_db(self) -> str:
+        """``--db`` as it may be shown or recorded: its password masked (``display_url``)."""
+        from tactile_rl.store import display_url
+
+        return display_url(self.db)
+
     @overload
     def store(self, *, must_exist: Literal[False] = False) -> Store: ...
     @overload
@@ -71,7 +78,7 @@ class AppState:
                 path = Path(url.database).expanduser()
                 if not path.exists():
                     if not path.resolve().parent.is_dir():
-                        raise StoreError(f"--db {self.db}: directory {path.resolve().parent} does not exist")
+                        raise StoreError(f"--db {self.shown_db}: directory {path.resolve().parent} does not exist")
                     return None
         store = Store.open(self.db, create=not must_exist)
         if not store.has_schema:  # a server database that trl has not written to yet
@@ -452,7 +459,7 @@ def plan_cmd(
     if as_json:
         print(json.dumps(rows_json(plan), indent=2))
         return
-    table = Table(title=f"Plan: budget {budget}, {len({k.seed for k in keys})} seed(s), store {state.db}")
+    table = Table(title=f"Plan: budget {budget}, {len({k.seed for k in keys})} seed(s), store {state.shown_db}")
     for col in ("experiment", "task", "runs", "CPUs/run", "CPU-h/run", "CPU-h", "h/run", "basis"):
         table.add_column(col, overflow="fold")
     for r in plan.rows:
@@ -485,12 +492,12 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
         stale = [{"run": h.run_id, "label": h.label, "worker": h.worker,
                   "heartbeat_at": h.heartbeat_at.isoformat() + "Z", "requeue_at": h.requeue_at.isoformat() + "Z"}
                  for h in held]
-        print(json.dumps({"store": state.db, "runs": rows, "stale": stale}, indent=2))
+        print(json.dumps({"store": state.shown_db, "runs": rows, "stale": stale}, indent=2))
         return
     if not rows:
-        state.console.print(f"the store {state.db} holds no runs yet.")
+        state.console.print(f"the store {state.shown_db} holds no runs yet.")
         return
-    table = Table(title=f"Runs in {state.db}")
+    table = Table(title=f"Runs in {state.shown_db}")
     for col in ("family", "experiment", "budget", "status", "runs", "needs"):
         table.add_column(col)
     for row in rows:
@@ -522,7 +529,7 @@ def requeue_cmd(
         raise UsageError("give run ids or --stale (e.g. trl requeue 3 7, trl requeue --stale)")
     store = state.store(must_exist=True)
     if store is None:
-        raise UsageError(f"the store {state.db} holds no runs yet; nothing to requeue")
+        raise UsageError(f"the store {state.shown_db} holds no runs yet; nothing to requeue")
     if stale:
         ids = [h.run_id for h in store.held_runs(default_lease_s=WorkerConfig.lease_s)]
         if not ids:
@@ -533,7 +540,7 @@ def requeue_cmd(
         found = {r.id: r for r in store.list_runs(ids)}
         missing = [i for i in ids if i not in found]
         if missing:
-            raise UsageError(f"no run with id {', '.join(map(str, missing))} in {state.db}; `trl status` lists what is stored")
+            raise UsageError(f"no run with id {', '.join(map(str, missing))} in {state.shown_db}; `trl status` lists what is stored")
         done = [i for i in ids if found[i].status == RunStatus.DONE]
         if done:
             raise UsageError(f"run {', '.join(map(str, done))} is done; `trl run … --force` redoes a done run")
@@ -559,7 +566,7 @@ def show_cmd(ctx: typer.Context, run: Annotated[int, typer.Argument(help="Run id
     store = state.store(must_exist=True)
     info = store.get_run(run) if store else None
     if store is None or info is None:
-        raise UsageError(f"no run with id {run} in {state.db}; `trl status` lists what is stored")
+        raise UsageError(f"no run with id {run} in {state.shown_db}; `trl status` lists what is stored")
     c = state.console
     attempts = store.attempts_of(info.id)
     c.print(f"[bold]run {info.id}[/]  {info.label}  status [bold]{info.status}[/]  attempts {len(attempts)}")
@@ -639,7 +646,7 @@ def _report_store(state: AppState, family: str | None, fmt: str, formats: tuple[
 def _nothing_to_report(state: AppState, family: str | None, include_unfinished: bool) -> None:
     what = "no runs with metrics" if include_unfinished else "no finished runs"
     hint = "" if include_unfinished else " (--include-unfinished reports runs still in progress)"
-    state.console.print(f"nothing to report: {what}{' of ' + family if family else ''} in {state.db}{hint}.")
+    state.console.print(f"nothing to report: {what}{' of ' + family if family else ''} in {state.shown_db}{hint}.")
 
 
 UnfinishedOpt = Annotated[bool, typer.Option(

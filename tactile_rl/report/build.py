@@ -7,7 +7,7 @@ from pathlib import Path
 
 from tactile_rl.families import get_family, known_families
 from tactile_rl.families.base import ReportData, ReportTable
-from tactile_rl.store import RunStatus, Store
+from tactile_rl.store import RunStatus, Store, display_url
 
 
 def report_data(store: Store, family: str, include_unfinished: bool = False) -> ReportData | None:
@@ -30,7 +30,7 @@ def report_data(store: Store, family: str, include_unfinished: bool = False) -> 
             return None
         ids = runs["run_id"].tolist()
     artifacts = store.artifacts_frame(ids)
-    return ReportData(runs=runs, metrics=metrics, artifacts=artifacts, source=store.url)
+    return ReportData(runs=runs, metrics=metrics, artifacts=artifacts, source=display_url(store.url))
 
 
 def families_with_reports(family: str | None) -> list[str]:

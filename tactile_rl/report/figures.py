@@ -50,6 +50,17 @@ def stamp(fig: Figure, provenance: str) -> None:
     fig.text(0.01, 0.005, provenance, fontsize=6, color="0.4", ha="left", va="bottom")
 
 
+def figure_metadata(fmt: str, provenance: str) -> dict[str, str]:
+    """The file's own metadata for a figure in ``fmt``: the provenance line as its
+    description (PNG ``Description``, PDF ``Subject``, SVG ``Description``), so the file
+    says where it came from even when cropped; the store in it is already masked."""
+    if fmt == "pdf":
+        return {"Subject": provenance}
+    if fmt in ("png", "svg"):
+        return {"Description": provenance}
+    return {}
+
+
 def save_figure(fig: Figure, path: Path, provenance: str, *, layout: Rect | None = BELOW_STAMP) -> Path:
     """Stamp ``provenance`` on ``fig``, lay it out, write it to ``path`` and close it.
 
@@ -70,6 +81,6 @@ def save_figure(fig: Figure, path: Path, provenance: str, *, layout: Rect | None
         fig.tight_layout(rect=layout)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    fig.savefig(path, metadata=figure_metadata(path.suffix.lstrip(".").lower(), provenance))
     pyplot().close(fig)
     return path

@@ -12,6 +12,7 @@ from tactile_rl.store.store import (
     StoreError,
     worker_name,
 )
+from tactile_rl.store.urls import display_url
 
 __all__ = ["SCHEMA_VERSION", "AttemptInfo", "AttemptStatus", "EnqueueResult", "HeldRun", "Lease", "RunInfo",
-           "RunLost", "RunStatus", "Store", "StoreError", "worker_name"]
+           "RunLost", "RunStatus", "Store", "StoreError", "display_url", "worker_name"]

@@ -53,6 +53,7 @@ from tactile_rl.store.models import (
     RunStatus,
     SchemaVersion,
 )
+from tactile_rl.store.urls import display_url, scrub
 
 if TYPE_CHECKING:  # workers write through the store without loading pandas
     import pandas as pd
@@ -232,18 +233,18 @@ class Store:
         try:
             parsed = make_url(url)
         except ArgumentError:
-            raise StoreError(f"--db {url!r} is not a database URL; use e.g. sqlite:///results.db") from None
+            raise StoreError(f"--db {display_url(url)!r} is not a database URL; use e.g. sqlite:///results.db") from None
         is_sqlite = parsed.get_backend_name() == "sqlite"
         if is_sqlite:
             db_path = parsed.database
             if db_path and db_path != ":memory:":
                 parent = Path(db_path).expanduser().resolve().parent
                 if not parent.is_dir():
-                    raise StoreError(f"--db {url}: directory {parent} does not exist; create it or choose another path")
+                    raise StoreError(f"--db {display_url(url)}: directory {parent} does not exist; create it or choose another path")
                 if Path(db_path).exists() and not os.access(db_path, os.W_OK):
-                    raise StoreError(f"--db {url}: file is not writable; fix its permissions or choose another path")
+                    raise StoreError(f"--db {display_url(url)}: file is not writable; fix its permissions or choose another path")
                 if not Path(db_path).exists() and not os.access(parent, os.W_OK):
-                    raise StoreError(f"--db {url}: directory {parent} is not writable; choose another path")
+                    raise StoreError(f"--db {display_url(url)}: directory {parent} is not writable; choose another path")
             engine = create_engine(
                 url, connect_args={"timeout": SQLITE_BUSY_TIMEOUT_S, "check_same_thread": False}
             )
@@ -252,9 +253,9 @@ class Store:
             try:
                 engine = create_engine(url, pool_pre_ping=True)
             except ImportError as exc:
-                raise StoreError(_missing_driver(url, parsed.get_backend_name(), exc)) from None
+                raise StoreError(_missing_driver(display_url(url), parsed.get_backend_name(), exc)) from None
             except ArgumentError as exc:
-                raise StoreError(f"--db {url}: cannot use this database URL ({exc})") from None
+                raise StoreError(f"--db {display_url(url)}: cannot use this database URL ({scrub(str(exc), url)})") from None
         store = cls(engine, url)
         try:
             if is_sqlite:
@@ -264,7 +265,7 @@ class Store:
         except (OperationalError, DatabaseError) as exc:
             reason = str(exc.orig) if getattr(exc, "orig", None) else str(exc)
             engine.dispose()
-            raise StoreError(f"--db {url}: cannot open the store ({reason.splitlines()[0]})") from None
+            raise StoreError(f"--db {display_url(url)}: cannot open the store ({scrub(reason.splitlines()[0], url)})") from None
         return store
 
     def _ensure_schema(self, create: bool) -> None:
@@ -279,7 +280,7 @@ class Store:
             has_runs = self.engine.dialect.has_table(conn, "runs")
             has_version = self.engine.dialect.has_table(conn, "schema_version")
         if has_runs and not has_version:
-            raise StoreError(f"--db {self.url}: holds a 'runs' table but no schema_version; not a trl store")
+            raise StoreError(f"--db {display_url(self.url)}: holds a 'runs' table but no schema_version; not a trl store")
         if not has_version:
             if not create:
                 return
@@ -295,7 +296,7 @@ class Store:
             version = SCHEMA_VERSION
         if version != SCHEMA_VERSION:
             raise StoreError(
-                f"--db {self.url}: store schema version {version}, this trl reads {SCHEMA_VERSION}; "
+                f"--db {display_url(self.url)}: store schema version {version}, this trl reads {SCHEMA_VERSION}; "
                 "use a new store file or the trl version that wrote it"
             )
         if create:

@@ -260,3 +260,67 @@ def test_a_wrong_password_is_one_line_without_it_exit_2(
     shown = "".join(traceback.format_exception(caught.value))
     assert "password authentication failed" in shown
     assert not contains(shown, WRONG)
+
+
+OTHER_SETTINGS = """
+[[experiments]]
+id = "scratch-g98"
+family = "curricula"
+title = "pick-and-place from scratch with gamma 0.98 (a test's other settings)"
+tasks = ["pick_place"]
+in_group = false
+settings = { curriculum = "all", phases = ["pick_place"], gamma = 0.98, timesteps = { pick_place = 128 } }
+"""
+
+
+def test_a_checkpoint_of_another_run_or_other_settings_is_refused_naming_no_secret(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch, secret_store: SecretStore
+) -> None:
+    import psycopg
+
+    from tactile_rl.specs import default_registry_path
+
+    monkeypatch.chdir(tmp_path)
+    registry = tmp_path / "experiments.toml"
+    registry.write_text(default_registry_path(None).read_text() + OTHER_SETTINGS)
+    monkeypatch.setenv("TRL_EXPERIMENTS", str(registry))
+    monkeypatch.setenv("TRL_DB", secret_store.url())
+    monkeypatch.delenv("TRL_RUNS", raising=False)
+    printed: list[str] = []
+
+    def trl(*args: str) -> int:
+        code = main(list(args))
+        out, err = capsys.readouterr()
+        printed.append(out + err)
+        return code
+
+    assert trl("run", "scratch", "--budget", "tiny", "--seeds", "2") == 0
+    assert trl("run", "scratch-g98", "--budget", "tiny", "--seed", "0") == 0
+    # Hand seed 1's run, and the other settings' run, seed 0's checkpoint (its record, digests
+    # and all: it is a sound checkpoint, of another run), and let them resume from it.
+    with psycopg.connect(host="127.0.0.1", port=secret_store.server.port, user="postgres",
+                         dbname=secret_store.database, autocommit=True) as conn:
+        ids: dict[str, int] = dict(conn.execute("SELECT experiment || '/' || seed, id FROM runs").fetchall())
+        columns = [c for (c,) in conn.execute(
+            "SELECT column_name FROM information_schema.columns WHERE table_name = 'artifacts'").fetchall()
+            if c not in ("id", "run_id", "metric_mark")]
+        assignments = ", ".join(f'"{c}" = src."{c}"' for c in columns)
+        for victim in (ids["scratch/1"], ids["scratch-g98/0"]):
+            conn.execute(
+                f"UPDATE artifacts SET {assignments} FROM (SELECT * FROM artifacts WHERE run_id = %s "
+                "AND kind = 'checkpoint' ORDER BY id DESC LIMIT 1) AS src "
+                "WHERE artifacts.id = (SELECT max(id) FROM artifacts WHERE run_id = %s AND kind = 'checkpoint')",
+                (ids["scratch/0"], victim))
+            conn.execute("UPDATE runs SET status = 'interrupted' WHERE id = %s", (victim,))
+    assert trl("run", "scratch", "--budget", "tiny", "--seeds", "2") == 1
+    assert trl("run", "scratch-g98", "--budget", "tiny", "--seed", "0") == 1
+    assert trl("show", str(ids["scratch/1"])) == 0
+    assert "belongs to seed 0, this run is seed 1" in printed[-1]
+    assert trl("show", str(ids["scratch-g98/0"])) == 0
+    assert "was written with gamma = 0.99, this run has 0.98" in printed[-1]
+    assert trl("status") == 0
+    for text in printed:
+        assert not contains(text, SENTINEL), text
+    for path in (p for p in tmp_path.rglob("*") if p.is_file()):
+        assert not contains(path, SENTINEL), f"{path} holds the password"
+    assert not contains(secret_store.table_text(), SENTINEL)

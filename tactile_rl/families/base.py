@@ -12,7 +12,6 @@ resolved instance is stored whole with each run (``dataclasses.asdict``).
 from __future__ import annotations
 
 import re
-import shutil
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -70,29 +69,23 @@ class Recorder(Protocol):
         Cheap to call often; implementations throttle."""
 
 
+KEEP_CHECKPOINTS = 2
+"""Checkpoints a run keeps: the newest and the one a resume falls back to."""
+
+
 def checkpoint_path(run_dir: Path, index: int) -> Path:
     """Where a family writes its ``index``-th checkpoint (an epoch, a chunk of steps): a new
-    name each time, ``run_dir/checkpoint-<index>``.
+    file each time, ``run_dir/checkpoint-<index>.ckpt`` (the format: ``families/checkpoint.py``).
 
-    A resumed attempt starts from the last *recorded* checkpoint and first deletes the
-    metric rows after the mark recorded with it. Overwriting one path every time would let a
-    crash between writing the file and recording it resume from a newer file than its mark
-    says, and lose that epoch's metrics. So: write to a new name, record it
-    (``recorder.artifact("checkpoint", path)``), then :func:`drop_older_checkpoints`; at any
-    moment the last recorded checkpoint is on disk as it was recorded.
+    A resumed attempt starts from the last *recorded* checkpoint that verifies and first
+    deletes the metric rows after the mark recorded with it. Overwriting one path every
+    time would let a crash between writing the file and recording it resume from a newer
+    file than its mark says, and lose that epoch's metrics. So: write to a new name and
+    record it (``recorder.artifact("checkpoint", path)``); the runner then keeps the two
+    newest checkpoints (the previous one is the fallback when the newest is damaged) and
+    removes the older ones, locally and in run storage.
     """
-    return run_dir / f"checkpoint-{index:08d}"
-
-
-def drop_older_checkpoints(kept: Path) -> None:
-    """Remove the run's other ``checkpoint-*`` files and folders, once ``kept`` is recorded."""
-    for old in kept.parent.glob("checkpoint-*"):
-        if old == kept:
-            continue
-        if old.is_dir():
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            old.unlink(missing_ok=True)
+    return run_dir / f"checkpoint-{index:08d}.ckpt"
 
 
 class MemoryRecorder:
@@ -110,7 +103,13 @@ class MemoryRecorder:
             self.rows.append((int(step), str(key), float(value), wall))
 
     def artifact(self, kind: str, path: Path) -> None:
+        """Keep it, and prune older checkpoint files as the runner does (the two newest stay),
+        so a family's tests see the run folder a real run leaves."""
+        from tactile_rl.families.checkpoint import checkpoint_index, prune_checkpoints
+
         self.artifacts.append((kind, Path(path)))
+        if kind == "checkpoint" and checkpoint_index(Path(path)) is not None:
+            prune_checkpoints(Path(path), KEEP_CHECKPOINTS)
 
     def progress(self, step: int, total: int | None, label: str = "", **show: float) -> None:
         self.last_progress = (step, total, label, dict(show))

@@ -16,12 +16,18 @@ This is the scheme Ray Tune uses for ``storage_path``: local writes, synced arti
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import json
 import os
+import shutil
 import tempfile
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+from tactile_rl.families.checkpoint import file_digest, newest_first
 
 if TYPE_CHECKING:
     import pyarrow.fs as pafs
@@ -104,32 +110,72 @@ class RunStorage:
             raise StorageError(f"--runs-dir {self.location}: exists and is not a directory")
 
     # -------------------------------------------------------------- artifacts
-    def publish(self, path: Path) -> str:
+    def publish(self, path: Path) -> Published:
         """Make an artifact under ``local_root`` reachable from every node; returns what the
-        store records (the local path, or its URI after an atomic upload)."""
+        store records: the local path, or its URI after an atomic upload, with the size and
+        sha256 of what was written (a folder: of its manifest).
+
+        A file is uploaded beside its final name and moved there, so a reader sees the whole
+        file or none. A folder's files are uploaded first and its manifest
+        (``.trl-manifest.json``: every file's size and sha256) last: a folder without a
+        manifest is incomplete, and :meth:`fetch` refuses it.
+        """
         path = Path(path).resolve()
+        if path.is_dir():
+            manifest = _folder_manifest(path)
+            digest = (len(manifest), hashlib.sha256(manifest).hexdigest())
+        else:
+            digest = file_digest(path)
         if not self.synced:
-            return str(path)
+            return Published(str(path), *digest)
         try:
             relative = path.relative_to(self.local_root.resolve())
         except ValueError:
-            return str(path)  # outside the run folders (a user's file): recorded as it is
+            return Published(str(path), *digest)  # outside the run folders (a user's file): as it is
         fs, root = self._fs()
         dest = f"{root}/{relative.as_posix()}"
+        try:
+            if path.is_dir():
+                for file in sorted(p for p in path.rglob("*") if p.is_file()):
+                    self._upload(fs, file, f"{dest}/{file.relative_to(path).as_posix()}")
+                self._upload_bytes(fs, manifest, f"{dest}/{FOLDER_MANIFEST}")
+            else:
+                self._upload(fs, path, dest)
+        except OSError as exc:
+            raise StorageError(f"cannot upload {path.name} to {self.location} ({exc})") from exc
+        return Published(f"{self.location.rstrip('/')}/{relative.as_posix()}", *digest)
+
+    def _upload(self, fs: pafs.FileSystem, local: Path, dest: str) -> None:
         fs.create_dir(dest.rsplit("/", 1)[0], recursive=True)
         partial = f"{dest}.part-{uuid.uuid4().hex[:8]}"
-        with path.open("rb") as src, fs.open_output_stream(partial) as out:
-            while chunk := src.read(1 << 20):
-                out.write(chunk)
-        fs.move(partial, dest)
-        return f"{self.location.rstrip('/')}/{relative.as_posix()}"
+        try:
+            with local.open("rb") as src, fs.open_output_stream(partial) as out:
+                while chunk := src.read(1 << 20):
+                    out.write(chunk)
+            fs.move(partial, dest)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                fs.delete_file(partial)
+            raise
 
-    def fetch(self, ref: str) -> Path:
-        """A local copy of a recorded artifact: a local path is returned as it is; a URI is
-        downloaded to the same place under this node's scratch folder (always: a file
-        may be replaced under the same name)."""
+    def _upload_bytes(self, fs: pafs.FileSystem, data: bytes, dest: str) -> None:
+        partial = f"{dest}.part-{uuid.uuid4().hex[:8]}"
+        with fs.open_output_stream(partial) as out:
+            out.write(data)
+        fs.move(partial, dest)
+
+    def fetch(self, ref: str, size: int | None = None, sha256: str | None = None) -> Path:
+        """A local copy of a recorded artifact, checked against the ``size`` and ``sha256``
+        recorded with it (when given): a local path is checked where it is; a URI is
+        downloaded to the same place under this node's scratch folder (always: a file may
+        be replaced under the same name). :class:`ArtifactMismatch` when it is missing,
+        incomplete or not what was written."""
         if not is_uri(ref):
-            return Path(ref)
+            local = Path(ref)
+            if not local.exists():
+                raise ArtifactMismatch(f"{ref} is missing")
+            _verify(local, size, sha256, ref)
+            return local
         prefix = self.location.rstrip("/") + "/"
         if not ref.startswith(prefix):
             raise StorageError(f"artifact {ref} is not under the run storage {self.location}; "
@@ -138,10 +184,106 @@ class RunStorage:
         local = self.scratch / relative
         fs, root = self._fs()
         remote = f"{root}/{relative}"
+        import pyarrow.fs as pafs
+
+        try:
+            kind = fs.get_file_info(remote).type
+            if kind == pafs.FileType.NotFound:
+                raise ArtifactMismatch(f"{ref} is missing")
+            if kind == pafs.FileType.Directory:
+                self._fetch_folder(fs, remote, local, ref)
+            else:
+                self._download(fs, remote, local)
+        except ArtifactMismatch:
+            raise
+        except OSError as exc:
+            raise ArtifactMismatch(f"{ref} cannot be read ({exc})") from exc
+        _verify(local, size, sha256, ref)
+        return local
+
+    def _download(self, fs: pafs.FileSystem, remote: str, local: Path) -> None:
         local.parent.mkdir(parents=True, exist_ok=True)
         partial = local.with_name(local.name + f".part-{uuid.uuid4().hex[:8]}")
-        with fs.open_input_stream(remote) as src, partial.open("wb") as out:
-            while chunk := src.read(1 << 20):
-                out.write(chunk)
-        partial.replace(local)
-        return local
+        try:
+            with fs.open_input_stream(remote) as src, partial.open("wb") as out:
+                while chunk := src.read(1 << 20):
+                    out.write(chunk)
+            partial.replace(local)
+        finally:
+            partial.unlink(missing_ok=True)
+
+    def _fetch_folder(self, fs: pafs.FileSystem, remote: str, local: Path, ref: str) -> None:
+        try:
+            with fs.open_input_stream(f"{remote}/{FOLDER_MANIFEST}") as src:
+                manifest = json.loads(src.read())
+        except (OSError, ValueError):
+            raise ArtifactMismatch(f"{ref} is an incomplete folder (no {FOLDER_MANIFEST})") from None
+        if local.is_dir():
+            shutil.rmtree(local)
+        local.mkdir(parents=True)
+        for name in manifest["files"]:
+            if name.startswith("/") or ".." in Path(name).parts:
+                raise ArtifactMismatch(f"{ref}: its manifest names {name!r} outside the folder")
+            self._download(fs, f"{remote}/{name}", local / name)
+
+    def prune(self, kept: str, keep: int = 2) -> None:
+        """In run storage, remove all but the ``keep`` newest checkpoint files beside the
+        recorded ``kept`` (this node's copies are pruned by ``checkpoint.prune_checkpoints``)."""
+        if not self.synced or not is_uri(kept):
+            return
+        import pyarrow.fs as pafs
+
+        prefix = self.location.rstrip("/") + "/"
+        if not kept.startswith(prefix):
+            return
+        fs, root = self._fs()
+        parent = f"{root}/{kept[len(prefix):]}".rsplit("/", 1)[0]
+        try:
+            infos = fs.get_file_info(pafs.FileSelector(parent))
+        except OSError:
+            return  # pruning is housekeeping: the next checkpoint tries again
+        names = [Path(i.path).name for i in infos if i.type == pafs.FileType.File]
+        survivors = {Path(kept).name, *(p.name for p in newest_first([Path(n) for n in names])[:max(keep, 1)])}
+        for name in names:
+            if name.startswith("checkpoint-") and name not in survivors:
+                with contextlib.suppress(OSError):
+                    fs.delete_file(f"{parent}/{name}")
+
+
+FOLDER_MANIFEST = ".trl-manifest.json"
+"""The last file a folder artifact's upload writes: its files' sizes and sha256."""
+
+
+class ArtifactMismatch(StorageError):
+    """A recorded artifact is missing, incomplete, or not what was written."""
+
+
+@dataclass(frozen=True)
+class Published:
+    """What the store records of a published artifact."""
+
+    ref: str
+    size: int
+    sha256: str
+
+
+def _folder_manifest(folder: Path) -> bytes:
+    files = {}
+    for file in sorted(p for p in folder.rglob("*") if p.is_file() and p.name != FOLDER_MANIFEST):
+        size, sha = file_digest(file)
+        files[file.relative_to(folder).as_posix()] = {"size": size, "sha256": sha}
+    return json.dumps({"files": files}, sort_keys=True).encode()
+
+
+def _verify(local: Path, size: int | None, sha256: str | None, ref: str) -> None:
+    if sha256 is None:
+        return  # recorded before artifacts carried digests: trusted as before
+    if local.is_dir():
+        data = _folder_manifest(local)
+        got = (len(data), hashlib.sha256(data).hexdigest())
+    else:
+        got = file_digest(local)
+    if size is not None and got[0] != size:
+        raise ArtifactMismatch(f"{ref} has {got[0]} bytes, {size} were written (truncated or replaced)")
+    if got[1] != sha256:
+        raise ArtifactMismatch(f"{ref} does not match the sha256 recorded when it was written (damaged or replaced)")

@@ -15,10 +15,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from tactile_rl.families import get_family
-from tactile_rl.families.base import SAFE_NAME, Job
+from tactile_rl.families.base import KEEP_CHECKPOINTS, SAFE_NAME, Job
+from tactile_rl.families.checkpoint import (
+    checkpoint_index,
+    is_legacy,
+    legacy_message,
+    prune_checkpoints,
+)
 from tactile_rl.runner.events import EmitFn, RunEnded, RunProgress, RunStarted, WorkerLog
-from tactile_rl.runner.storage import RunStorage
-from tactile_rl.store import Lease, RunInfo, RunLost, RunStatus, Store, worker_name
+from tactile_rl.runner.storage import ArtifactMismatch, Published, RunStorage, StorageError
+from tactile_rl.store import CheckpointRef, Lease, RunInfo, RunLost, RunStatus, Store, worker_name
 
 
 @dataclass(frozen=True)
@@ -42,6 +48,12 @@ class WorkerConfig:
     scratch_root: str | None = None
     """This node's folder for run directories when ``runs_root`` is a URI; None: ``TRL_SCRATCH``
     or ``<tmp>/trl-scratch-<uid>``."""
+    publish_retry_s: float = 60.0
+    """How long an artifact upload that run storage refuses is retried (with backoff) before
+    the run fails; the run resumes from its last recorded checkpoint when repeated."""
+    keep_checkpoints: int = KEEP_CHECKPOINTS
+    """Checkpoints kept per run, locally and in run storage: the newest, and the previous one
+    that a resume falls back to when the newest does not verify."""
 
     def storage(self) -> RunStorage:
         return RunStorage.of(self.runs_root, self.scratch_root)
@@ -90,8 +102,31 @@ class StoreRecorder:
     def artifact(self, kind: str, path: Path) -> None:
         self._check_held()
         self.flush()  # a checkpoint must never be recorded ahead of the metrics it covers
-        # Uploaded (atomically) before it is recorded: a recorded artifact is always reachable.
-        self._store.add_artifact(self._lease, kind, self._storage.publish(Path(path)))
+        # Uploaded (atomically) before it is recorded: a recorded artifact is always reachable,
+        # and its size and sha256 are what a resume checks before loading it.
+        published = self._publish(Path(path))
+        self._check_held()
+        self._store.add_artifact(self._lease, kind, published.ref, published.size, published.sha256)
+        if kind == "checkpoint" and checkpoint_index(Path(path)) is not None:
+            keep = self._config.keep_checkpoints
+            prune_checkpoints(Path(path), keep)
+            self._storage.prune(published.ref, keep)
+
+    def _publish(self, path: Path) -> Published:
+        """Upload, retrying with backoff while run storage refuses writes (an outage, a
+        throttled bucket) for up to ``publish_retry_s``; the last error then fails the run."""
+        deadline = time.monotonic() + self._config.publish_retry_s
+        wait = 0.5
+        while True:
+            try:
+                return self._storage.publish(path)
+            except StorageError as exc:
+                if time.monotonic() + wait > deadline:
+                    raise
+                self._emit(WorkerLog(f"{self._run.label}: {exc}; retrying in {wait:.0f} s"))
+                time.sleep(wait)
+                self._check_held()
+                wait = min(wait * 2, 15.0)
 
     def progress(self, step: int, total: int | None, label: str = "", **show: float) -> None:
         self._check_held()
@@ -174,16 +209,25 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
     cache_dir.mkdir(parents=True, exist_ok=True)
     lost = threading.Event()
     # Any earlier attempt's checkpoint (dead worker or node, Ctrl-C, failure), fetched from
-    # the run storage when another node wrote it; --force clears them.
-    checkpoint = store.last_checkpoint_ref(run.id)
-    resume = storage.fetch(checkpoint) if checkpoint is not None else None
+    # the run storage when another node wrote it and checked against what was recorded;
+    # a damaged one falls back to the one before (--force clears them).
+    resume, checkpoint, warning = resume_point(store, storage, run.id)
     try:
+        if warning:
+            store.add_warning(lease, warning)
+            emit(WorkerLog(f"{run.label}: {warning}"))
         store.rewind_metrics(lease, checkpoint)
     except RunLost:
         lost.set()
+    if resume is not None and is_legacy(resume):
+        # Written by trl before checkpoint files: loading it would unpickle it.
+        store.finish(lease, RunStatus.FAILED, legacy_message(resume))
+        emit(RunEnded(run.id, RunStatus.FAILED, 0.0))
+        return RunStatus.FAILED
     # The runs this one needs are done (claim_next waits for them): hand over their final
     # checkpoints, by experiment id, fetched like the run's own.
-    needs = {dep.experiment: _fetch(storage, store.last_checkpoint_ref(dep.id)) for dep in store.needs_of(run.id)}
+    # (The newest that verifies, as for a resume.)
+    needs = {dep.experiment: resume_point(store, storage, dep.id)[0] for dep in store.needs_of(run.id)}
     job = Job(
         experiment=run.experiment, family=run.family, task=run.task, seed=run.seed,
         budget=run.budget, settings=settings_from_json(run.family, run.settings),
@@ -207,11 +251,11 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
     except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM in the CLI process, a cancelled Ray task
         stop = exc
         status, error = RunStatus.INTERRUPTED, "interrupted by the user (Ctrl-C); the same command resumes it"
-        _safe(recorder.flush)
+        _safe(recorder.flush, emit, f"{run.label}: metrics of the interrupted attempt not flushed")
     except Exception as exc:  # any failure of a run is recorded, not raised
         status = RunStatus.FAILED
         error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
-        _safe(recorder.flush)
+        _safe(recorder.flush, emit, f"{run.label}: metrics of the failed attempt not flushed")
     if lost.is_set() or not store.finish(lease, status, error):
         # Fenced: another attempt (or the queue) has the run; this worker records nothing more.
         now = store.get_run(run.id)
@@ -224,15 +268,36 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
     return status
 
 
-def _fetch(storage: RunStorage, ref: str | None) -> Path | None:
-    return storage.fetch(ref) if ref is not None else None
+def resume_point(store: Store, storage: RunStorage, run_id: int) -> tuple[Path | None, CheckpointRef | None, str | None]:
+    """The newest recorded checkpoint of the run that is whole and what was written (size
+    and sha256 as recorded), as a local file, with its row and a warning when it is not the
+    newest; ``(None, None, warning)`` when none verifies (the run starts over), and
+    ``(None, None, None)`` when it has none."""
+    refs = store.checkpoints(run_id)
+    problems: list[str] = []
+    for ref in refs:
+        try:
+            local = storage.fetch(ref.path, ref.size, ref.sha256)
+        except (ArtifactMismatch, OSError) as exc:
+            problems.append(str(exc))
+            continue
+        if not problems:
+            return local, ref, None
+        return local, ref, (f"checkpoint {problems[0]}; resumed from the previous verified checkpoint "
+                            f"{ref.path}" + (f" ({len(problems) - 1} more skipped)" if len(problems) > 1 else ""))
+    if not refs:
+        return None, None, None
+    return None, None, (f"checkpoint {problems[0]}; no verified checkpoint remains "
+                        f"({len(refs)} recorded), so the run restarted from its beginning")
 
 
-def _safe(fn: Callable[[], None]) -> None:
+def _safe(fn: Callable[[], None], emit: EmitFn | None = None, what: str = "") -> None:
+    """Call ``fn`` on a failure path; its own error must not hide the run's, but is said."""
     try:
         fn()
-    except Exception:
-        pass
+    except Exception as exc:  # noqa: BLE001 — reported, the run's own error is what is recorded
+        if emit is not None:
+            emit(WorkerLog(f"{what}: {type(exc).__name__}: {exc}"))
 
 
 def work_loop(config: WorkerConfig, emit: EmitFn, run_ids: Sequence[int] | None = None,

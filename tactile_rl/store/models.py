@@ -3,11 +3,12 @@ artifacts, schema version."""
 
 from __future__ import annotations
 
-from datetime import datetime
+from datetime import UTC, datetime
 from enum import StrEnum
 
 from sqlalchemy import (
     JSON,
+    BigInteger,
     DateTime,
     Float,
     ForeignKey,
@@ -18,11 +19,6 @@ from sqlalchemy import (
     UniqueConstraint,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
-
-SCHEMA_VERSION = 2
-"""2: the ``attempts`` table and ``runs.attempt_id`` (fencing); a version-1 store is upgraded
-in place when it is opened."""
-
 
 
 class RunStatus(StrEnum):
@@ -61,6 +57,11 @@ class AttemptStatus(StrEnum):
     """Its worker stopped heartbeating past the lease, or was seen to die; the run was requeued."""
     REQUEUED = "requeued"
     """Taken from its worker by hand (``trl requeue``)."""
+
+
+def utcnow() -> datetime:
+    """Now, in UTC, without tzinfo (as every DateTime column holds it)."""
+    return datetime.now(UTC).replace(tzinfo=None)
 
 
 class Base(DeclarativeBase):
@@ -107,6 +108,8 @@ class Run(Base):
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
     package_version: Mapped[str] = mapped_column(String(32))
     git_revision: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    warning: Mapped[str | None] = mapped_column(Text, nullable=True)
+    """What an attempt had to work around (a damaged checkpoint it fell back from); ``trl show``."""
 
 
 class RunNeed(Base):
@@ -171,5 +174,9 @@ class Artifact(Base):
     path: Mapped[str] = mapped_column(Text)
     created_at: Mapped[datetime] = mapped_column(DateTime)
     metric_mark: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    size: Mapped[int | None] = mapped_column(BigInteger, nullable=True)
+    """Bytes written (a folder: of its manifest); NULL in rows from before schema 3."""
+    sha256: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    """sha256 of what was written (a folder: of its manifest); checked before a resume loads it."""
     """For checkpoints: the run's highest metric id when it was written. A resumed attempt
     deletes the run's metrics above it, so no step is ever recorded twice."""

@@ -15,7 +15,7 @@ import subprocess
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from datetime import UTC, datetime, timedelta
+from datetime import datetime, timedelta
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -23,7 +23,6 @@ from sqlalchemy import (
     Connection,
     Engine,
     and_,
-    case,
     create_engine,
     delete,
     event,
@@ -31,7 +30,6 @@ from sqlalchemy import (
     insert,
     or_,
     select,
-    text,
     update,
 )
 from sqlalchemy.engine import make_url
@@ -42,17 +40,16 @@ from sqlalchemy.sql.elements import ColumnElement
 from tactile_rl import __version__
 from tactile_rl.store.models import (
     ENDED_STATUSES,
-    SCHEMA_VERSION,
     Artifact,
     Attempt,
     AttemptStatus,
-    Base,
     Metric,
     Run,
     RunNeed,
     RunStatus,
-    SchemaVersion,
+    utcnow,
 )
+from tactile_rl.store.schema import SchemaError, ensure_schema
 from tactile_rl.store.urls import display_url, scrub
 
 if TYPE_CHECKING:  # workers write through the store without loading pandas
@@ -64,7 +61,6 @@ Needed = aliased(Run, name="needed")
 SQLITE_BUSY_TIMEOUT_S = 60.0
 # PostgreSQL advisory locks (transaction-scoped) that serialise schema creation and enqueueing;
 # SQLite needs none: every transaction there holds the database's write lock.
-SCHEMA_LOCK_KEY = 0x74726C00
 ENQUEUE_LOCK_KEY = 0x74726C01
 METRICS_COPY = "COPY metrics (run_id, step, key, value, wall_s) FROM STDIN (FORMAT BINARY)"
 """PostgreSQL's bulk load of a metric batch (a fixed statement; the rows travel as data, in
@@ -135,10 +131,6 @@ class AttemptInfo:
         return ((self.ended_at or now) - self.started_at).total_seconds()
 
 
-def utcnow() -> datetime:
-    return datetime.now(UTC).replace(tzinfo=None)
-
-
 @dataclass(frozen=True)
 class RunInfo:
     """A run row as plain data (safe to pass between processes)."""
@@ -163,6 +155,8 @@ class RunInfo:
     settings_hash: str
     attempt_id: int | None = None
     """The attempt holding the run while it runs (see :class:`Lease`)."""
+    warning: str | None = None
+    """What an attempt had to work around, e.g. a damaged checkpoint it fell back from."""
 
     @classmethod
     def of(cls, run: Run) -> RunInfo:
@@ -180,6 +174,20 @@ class RunInfo:
         if self.attempt_id is None or self.worker is None:
             raise StoreError(f"run {self.id} is not held by a worker")
         return Lease(self.id, self.worker, self.attempt_id)
+
+
+@dataclass(frozen=True)
+class CheckpointRef:
+    """One recorded checkpoint: where it is and what was written there."""
+
+    id: int
+    """The artifact row's id."""
+    path: str
+    """A local path or a run-storage URI."""
+    size: int | None
+    sha256: str | None
+    """None for rows recorded before schema 3 (trusted unverified)."""
+    metric_mark: int | None
 
 
 @dataclass(frozen=True)
@@ -222,9 +230,6 @@ class Store:
         self.url = url
         self.has_schema = False
         """False for a store opened with ``create=False`` that holds no trl schema yet."""
-        self.has_needs = False
-        """Whether it holds the run-dependency table (a store of schema 1 written before
-        dependencies existed, opened read-only, does not)."""
 
     # ------------------------------------------------------------------ opening
     @classmethod
@@ -269,64 +274,12 @@ class Store:
         return store
 
     def _ensure_schema(self, create: bool) -> None:
-        """Check the schema version; create the schema in a new store (``create``).
-
-        Creation is one transaction that holds the database's write lock (SQLite's
-        ``BEGIN IMMEDIATE``; a transaction-scoped advisory lock on PostgreSQL), so many
-        processes opening a new store at once queue: the first creates tables and version
-        row together, the others then find both.
-        """
-        with self.engine.connect() as conn:
-            has_runs = self.engine.dialect.has_table(conn, "runs")
-            has_version = self.engine.dialect.has_table(conn, "schema_version")
-        if has_runs and not has_version:
-            raise StoreError(f"--db {display_url(self.url)}: holds a 'runs' table but no schema_version; not a trl store")
-        if not has_version:
-            if not create:
-                return
-            with self.engine.begin() as conn:
-                self._lock(conn, SCHEMA_LOCK_KEY)
-                Base.metadata.create_all(conn)  # checkfirst: a process that waited creates nothing
-                if conn.scalar(select(func.count()).select_from(SchemaVersion)) == 0:
-                    conn.execute(insert(SchemaVersion).values(version=SCHEMA_VERSION, applied_at=utcnow()))
-        with Session(self.engine) as s:
-            version = s.scalar(select(func.max(SchemaVersion.version)))
-        if version == 1:
-            self._upgrade_from_1()
-            version = SCHEMA_VERSION
-        if version != SCHEMA_VERSION:
-            raise StoreError(
-                f"--db {display_url(self.url)}: store schema version {version}, this trl reads {SCHEMA_VERSION}; "
-                "use a new store file or the trl version that wrote it"
-            )
-        if create:
-            # Stores written before run dependencies existed get their (empty) table.
-            with self.engine.begin() as conn:
-                self._lock(conn, SCHEMA_LOCK_KEY)
-                Base.metadata.create_all(conn, tables=[RunNeed.__table__])  # type: ignore[list-item]
-        with self.engine.connect() as conn:
-            self.has_needs = self.engine.dialect.has_table(conn, RunNeed.__tablename__)
-        self.has_schema = True
-
-    def _upgrade_from_1(self) -> None:
-        """Schema 1 → 2: add ``runs.attempt_id`` and the ``attempts`` table, with one attempt
-        row per run that ever started (its last attempt; earlier ones were not recorded)."""
-        with self.engine.begin() as conn:
-            self._lock(conn, SCHEMA_LOCK_KEY)
-            if conn.scalar(select(func.max(SchemaVersion.version))) != 1:
-                return  # another process upgraded it while we waited for the lock
-            conn.execute(text("ALTER TABLE runs ADD COLUMN attempt_id INTEGER"))
-            Attempt.__table__.create(conn, checkfirst=True)  # type: ignore[attr-defined]
-            ended = case((Run.status == RunStatus.RUNNING, None), else_=func.coalesce(Run.finished_at, Run.heartbeat_at))
-            status = case((Run.status.in_(list(ENDED_STATUSES)), Run.status), else_=AttemptStatus.LOST.value)
-            conn.execute(insert(Attempt).from_select(
-                ["run_id", "number", "worker", "started_at", "ended_at", "status"],
-                select(Run.id, func.coalesce(Run.attempts, 1), func.coalesce(Run.worker, "unknown"),
-                       Run.started_at, ended, status).where(Run.started_at.is_not(None)),
-            ))
-            latest = select(func.max(Attempt.id)).where(Attempt.run_id == Run.id).scalar_subquery()
-            conn.execute(update(Run).where(Run.status == RunStatus.RUNNING).values(attempt_id=latest))
-            conn.execute(insert(SchemaVersion).values(version=SCHEMA_VERSION, applied_at=utcnow()))
+        """Create the schema in a new store (``create``) or migrate an older one
+        (``schema.py``: one ordered list of migrations)."""
+        try:
+            self.has_schema = ensure_schema(self.engine, display_url(self.url), create)
+        except SchemaError as exc:
+            raise StoreError(str(exc)) from None
 
     def _lock(self, conn: Connection | Session, key: int) -> None:
         """Hold PostgreSQL advisory lock ``key`` until the transaction ends (no-op on SQLite)."""
@@ -385,6 +338,7 @@ class Store:
                     s.execute(delete(Metric).where(Metric.run_id == existing.id))
                     s.execute(delete(Artifact).where(Artifact.run_id == existing.id))
                     s.execute(delete(Attempt).where(Attempt.run_id == existing.id))
+                    existing.warning = None
                 existing.status = RunStatus.QUEUED
                 existing.attempts = 0
                 existing.error = None
@@ -550,7 +504,7 @@ class Store:
 
     def needs_of(self, run_id: int) -> list[RunInfo]:
         """The runs ``run_id`` needs, by id."""
-        if not self.has_needs:
+        if not self.has_schema:
             return []
         with Session(self.engine) as s:
             rows = s.scalars(select(Needed).join(RunNeed, RunNeed.needs_id == Needed.id)
@@ -559,7 +513,7 @@ class Store:
 
     def needed_by(self, run_id: int) -> list[RunInfo]:
         """The runs that need ``run_id``, by id."""
-        if not self.has_needs:
+        if not self.has_schema:
             return []
         with Session(self.engine) as s:
             rows = s.scalars(select(Run).join(RunNeed, RunNeed.run_id == Run.id)
@@ -569,7 +523,7 @@ class Store:
     def waiting_counts(self) -> dict[tuple[str, str], tuple[int, list[str]]]:
         """(experiment, budget) → (queued runs waiting on a run they need, the experiments
         they need): what ``trl status`` shows beside the counts."""
-        if not self.has_needs:
+        if not self.has_schema:
             return {}
         with Session(self.engine) as s:
             rows = s.execute(
@@ -707,23 +661,52 @@ class Store:
             ]
             s.execute(insert(Metric), payload)
 
-    def add_artifact(self, lease: Lease, kind: str, path: str | Path) -> None:
-        """Record a file the attempt holding the run wrote; :class:`RunLost` if it lost the run.
-        A checkpoint's ``metric_mark`` is the run's highest metric id at this moment."""
+    def add_artifact(self, lease: Lease, kind: str, path: str | Path, size: int | None = None,
+                     sha256: str | None = None) -> None:
+        """Record a file the attempt holding the run wrote (with its ``size`` and ``sha256``,
+        which a resume checks); :class:`RunLost` if it lost the run. A checkpoint's
+        ``metric_mark`` is the run's highest metric id at this moment."""
         with Session(self.engine) as s, s.begin():
             self._check_held(s, lease, f"{kind} artifact")
             mark = None
             if kind == "checkpoint":
                 mark = s.scalar(select(func.max(Metric.id)).where(Metric.run_id == lease.run_id)) or 0
-            s.add(Artifact(run_id=lease.run_id, kind=kind, path=str(path), created_at=utcnow(), metric_mark=mark))
+            s.add(Artifact(run_id=lease.run_id, kind=kind, path=str(path), created_at=utcnow(),
+                           metric_mark=mark, size=size, sha256=sha256))
 
-    def rewind_metrics(self, lease: Lease, checkpoint: str | Path | None) -> int:
+    def checkpoints(self, run_id: int) -> list[CheckpointRef]:
+        """The run's recorded checkpoints, newest first (a path recorded twice: its newest row)."""
+        with Session(self.engine) as s:
+            rows = s.execute(
+                select(Artifact.id, Artifact.path, Artifact.size, Artifact.sha256, Artifact.metric_mark)
+                .where(Artifact.run_id == run_id, Artifact.kind == "checkpoint")
+                .order_by(Artifact.id.desc())
+            ).all()
+        seen: set[str] = set()
+        out = []
+        for row in rows:
+            if row.path not in seen:
+                seen.add(row.path)
+                out.append(CheckpointRef(row.id, row.path, row.size, row.sha256, row.metric_mark))
+        return out
+
+    def add_warning(self, lease: Lease, text: str) -> None:
+        """Append a line to the run's warnings (``trl show``); :class:`RunLost` if it lost the run."""
+        with Session(self.engine) as s, s.begin():
+            self._check_held(s, lease, "warning")
+            run = s.get(Run, lease.run_id)
+            assert run is not None
+            run.warning = f"{run.warning}\n{text}" if run.warning else text
+
+    def rewind_metrics(self, lease: Lease, checkpoint: str | Path | CheckpointRef | None) -> int:
         """Before a new attempt: drop the metrics recorded after ``checkpoint`` (all of them
         when None), so the attempt's rows continue the checkpoint's without duplicates."""
         with Session(self.engine) as s, s.begin():
             self._check_held(s, lease, "rewind")
             query = delete(Metric).where(Metric.run_id == lease.run_id)
-            if checkpoint is not None:
+            if isinstance(checkpoint, CheckpointRef):
+                query = query.where(Metric.id > (checkpoint.metric_mark or 0))
+            elif checkpoint is not None:
                 mark = s.scalar(
                     select(Artifact.metric_mark)
                     .where(Artifact.run_id == lease.run_id, Artifact.kind == "checkpoint",

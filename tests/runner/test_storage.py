@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import sys
 from pathlib import Path
 
@@ -24,8 +25,10 @@ def test_publish_uploads_whole_files_and_fetch_brings_them_to_another_scratch(tm
     local = node_a.local_root / "E1" / "Egg" / "seed0" / "checkpoint.pt"
     local.parent.mkdir(parents=True)
     local.write_bytes(b"x" * 3_000_000)
-    ref = node_a.publish(local)
+    published = node_a.publish(local)
+    ref = published.ref
     assert ref == f"{shared.as_uri()}/E1/Egg/seed0/checkpoint.pt"
+    assert published.size == 3_000_000 and published.sha256 == hashlib.sha256(b"x" * 3_000_000).hexdigest()
     assert (shared / "E1/Egg/seed0/checkpoint.pt").read_bytes() == local.read_bytes()
     assert not list(shared.rglob("*.part-*"))
     # The same name replaced with new content: a fetch always brings the latest file.
@@ -41,7 +44,7 @@ def test_a_plain_directory_is_used_in_place(tmp_path: Path) -> None:
     path = tmp_path / "runs" / "ckpt.json"
     path.parent.mkdir()
     path.write_text("{}")
-    assert storage.publish(path) == str(path) and storage.fetch(str(path)) == path
+    assert storage.publish(path).ref == str(path) and storage.fetch(str(path)) == path
 
 
 def test_a_fetch_from_another_storage_is_refused(tmp_path: Path) -> None:

@@ -277,15 +277,43 @@ def test_a_schema_1_store_is_upgraded_in_place(db_url: str, synthetic: Path) -> 
     assert store.finish(run.lease, RunStatus.DONE)
     with store.engine.begin() as conn:  # back to what trl with schema 1 wrote
         conn.execute(text("DROP TABLE attempts"))
+        conn.execute(text("DROP TABLE run_needs"))
         conn.execute(text("ALTER TABLE runs DROP COLUMN attempt_id"))
+        conn.execute(text("ALTER TABLE runs DROP COLUMN warning"))
+        conn.execute(text("ALTER TABLE artifacts DROP COLUMN size"))
+        conn.execute(text("ALTER TABLE artifacts DROP COLUMN sha256"))
         conn.execute(text("UPDATE schema_version SET version = 1"))
     store.close()
     store = Store.open(db_url)
     assert store.get_run(run_id).status == "done" and store.metric_count(run_id) == 1
+    assert store.needs_of(run_id) == [] and store.get_run(run_id).warning is None
     (attempt,) = store.attempts_of(run_id)
     assert (attempt.number, attempt.worker, attempt.status) == (1, "old-worker", "done")
     assert store.attempts_of(other) == []
     assert store.claim_next("new-worker").id == other  # and it works as a new store
     with store.engine.connect() as conn:
-        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [1, SCHEMA_VERSION]
+        # One migration after the other, each recorded: 1 → 2 (attempts) → 3 (digests, warnings).
+        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [1, 2, SCHEMA_VERSION]
+    store.close()
+
+
+def test_a_schema_2_store_gains_digests_and_trusts_its_old_checkpoints(db_url: str, synthetic: Path) -> None:
+    store = Store.open(db_url)
+    (run_id,) = store.enqueue(keys(synthetic, 1)).queued
+    run = store.claim_next("old-worker")
+    store.write_metrics(run.lease, [(0, "value", 1.0, 0.0)])
+    store.add_artifact(run.lease, "checkpoint", "/runs/checkpoint-00000001")
+    with store.engine.begin() as conn:  # back to what trl with schema 2 wrote
+        conn.execute(text("ALTER TABLE runs DROP COLUMN warning"))
+        conn.execute(text("ALTER TABLE artifacts DROP COLUMN size"))
+        conn.execute(text("ALTER TABLE artifacts DROP COLUMN sha256"))
+        conn.execute(text("UPDATE schema_version SET version = 2"))
+    store.close()
+    store = Store.open(db_url)
+    (ref,) = store.checkpoints(run_id)
+    assert (ref.path, ref.size, ref.sha256, ref.metric_mark) == ("/runs/checkpoint-00000001", None, None, 1)
+    store.add_warning(run.lease, "fell back")
+    assert store.get_run(run_id).warning == "fell back"
+    with store.engine.connect() as conn:
+        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [2, SCHEMA_VERSION]
     store.close()

@@ -18,8 +18,8 @@ runs the phases of one run in order:
    bootstraps it from the value of its last observation, as at any rollout's end.)
 3. **After each chunk**: a deterministic evaluation, metrics, and a checkpoint (model,
    Adam, VecNormalize statistics, RNG states, counters, settings), recorded as artifact
-   ``checkpoint``. A phase's last checkpoint is also kept as ``phase_<name>`` (artifact
-   ``model``).
+   ``checkpoint`` (one file, ``families/checkpoint.py``). A phase's last checkpoint is also
+   kept as ``phase_<name>.ckpt`` (artifact ``model``).
 
 Metrics (step = the chain's cumulative training timesteps), per phase ``P``:
 ``P/success_rate``, ``P/mean_reward``, ``P/mean_length`` (evaluation episodes),
@@ -43,7 +43,6 @@ import dataclasses
 import functools
 import math
 import os
-import random
 import shutil
 import time
 from collections.abc import Callable
@@ -57,14 +56,18 @@ import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
-from tactile_rl.families.base import Recorder, checkpoint_path, drop_older_checkpoints
+from tactile_rl.families.base import Recorder, checkpoint_path
+from tactile_rl.families.checkpoint import (
+    Checkpoint,
+    CheckpointError,
+    global_rng_state,
+    restore_global_rng,
+    write_checkpoint,
+)
+from tactile_rl.families.checkpoint import read_checkpoint as read_checkpoint_file
 from tactile_rl.families.curricula import policy as net
 from tactile_rl.families.curricula.sensors import DEVELOPED_MASKS
 from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings, Phase
-
-CHECKPOINT_FORMAT = 1
-"""Version of the checkpoint layout written by :func:`save_checkpoint`."""
-
 
 # --- schedules ---------------------------------------------------------------------------
 
@@ -239,59 +242,92 @@ def _vecnorm_state(venv: VecNormalize | None) -> dict[str, Any] | None:
     return {"obs_rms": venv.obs_rms, "ret_rms": venv.ret_rms}
 
 
-def save_checkpoint(directory: Path, model: PPO, venv: VecNormalize | None, state: ChainState,
+def _rms_parts(prefix: str, rms: Any, arrays: dict[str, np.ndarray]) -> float:
+    arrays[f"{prefix}/mean"] = np.asarray(rms.mean, dtype=np.float64)
+    arrays[f"{prefix}/var"] = np.asarray(rms.var, dtype=np.float64)
+    return float(rms.count)
+
+
+def _rms_from(prefix: str, count: float, arrays: dict[str, np.ndarray]) -> Any:
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+    mean, var = arrays[f"{prefix}/mean"], arrays[f"{prefix}/var"]
+    rms = RunningMeanStd(shape=mean.shape)
+    rms.mean, rms.var, rms.count = mean.copy(), var.copy(), float(count)
+    return rms
+
+
+def _vecnorm_to_data(vecnorm: dict[str, Any] | None) -> tuple[dict[str, Any] | None, dict[str, np.ndarray]]:
+    """VecNormalize's running statistics (which SB3 pickles) as JSON counts and arrays."""
+    if vecnorm is None:
+        return None, {}
+    arrays: dict[str, np.ndarray] = {}
+    obs = vecnorm["obs_rms"]
+    if isinstance(obs, dict):
+        obs_meta: dict[str, Any] = {"keys": {k: _rms_parts(f"vecnorm/obs/{k}", v, arrays) for k, v in obs.items()}}
+    else:
+        obs_meta = {"single": _rms_parts("vecnorm/obs", obs, arrays)}
+    return {"obs": obs_meta, "ret": _rms_parts("vecnorm/ret", vecnorm["ret_rms"], arrays)}, arrays
+
+
+def _vecnorm_from_data(meta: dict[str, Any] | None, arrays: dict[str, np.ndarray]) -> dict[str, Any] | None:
+    if meta is None:
+        return None
+    obs_meta = meta["obs"]
+    if "keys" in obs_meta:
+        obs: Any = {k: _rms_from(f"vecnorm/obs/{k}", c, arrays) for k, c in obs_meta["keys"].items()}
+    else:
+        obs = _rms_from("vecnorm/obs", obs_meta["single"], arrays)
+    return {"obs_rms": obs, "ret_rms": _rms_from("vecnorm/ret", meta["ret"], arrays)}
+
+
+def save_checkpoint(path: Path, model: PPO, venv: VecNormalize | None, state: ChainState,
                     settings: CurriculaSettings, seed: int) -> Path:
-    """Write ``directory/state.pt`` (swapped in by renames: a crash leaves the old or the new)."""
-    directory = Path(directory)
-    tmp = directory.with_name(directory.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    payload = {
-        "format": CHECKPOINT_FORMAT,
-        "settings": dataclasses.asdict(settings),
+    """Write one checkpoint file (``families/checkpoint.py``: no pickle inside; written
+    beside its name and renamed in, so a crash leaves the old or the new); returns its path."""
+    rng_meta, rng_arrays, rng_tensors = global_rng_state()
+    vecnorm_meta, vecnorm_arrays = _vecnorm_to_data(_vecnorm_state(venv))
+    meta = {
+        "family": "curricula",
+        "settings": _jsonish(dataclasses.asdict(settings)),
         "seed": int(seed),
         "chain": dataclasses.asdict(state),
         "phase": settings.phases[state.phase_index],
         "num_timesteps": int(model.num_timesteps),
         "n_updates": int(model._n_updates),
-        "policy": model.policy.state_dict(),
-        "optimizer": model.policy.optimizer.state_dict(),
-        "vecnorm": _vecnorm_state(venv),
-        "rng": {"python": random.getstate(), "numpy": np.random.get_state(),
-                "torch": th.get_rng_state()},
+        "vecnorm": vecnorm_meta,
+        **rng_meta,
     }
-    th.save(payload, tmp / "state.pt")
-    old = directory.with_name(directory.name + ".old")
-    shutil.rmtree(old, ignore_errors=True)
-    if directory.exists():
-        os.replace(directory, old)
-    os.replace(tmp, directory)
-    shutil.rmtree(old, ignore_errors=True)
-    return directory
+    tensors = {"policy": model.policy.state_dict(), "optimizer": model.policy.optimizer.state_dict(),
+               **rng_tensors}
+    return write_checkpoint(path, meta, {**vecnorm_arrays, **rng_arrays}, tensors)
 
 
-def read_checkpoint(directory: Path, settings: CurriculaSettings, seed: int) -> dict[str, Any]:
-    """Load a checkpoint and check it belongs to these settings and seed (``ValueError``
-    naming the first difference otherwise)."""
-    directory = Path(directory)
-    previous = directory.with_name(directory.name + ".old")
-    if not (directory / "state.pt").is_file() and (previous / "state.pt").is_file():
-        directory = previous
-    if not (directory / "state.pt").is_file():
-        raise FileNotFoundError(f"{directory} is not a curricula checkpoint (no state.pt)")
-    payload = th.load(directory / "state.pt", weights_only=False)
-    if payload.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"checkpoint {directory}: format {payload.get('format')!r}, expected {CHECKPOINT_FORMAT}")
+def read_checkpoint(path: Path, settings: CurriculaSettings, seed: int) -> dict[str, Any]:
+    """Load a checkpoint file and check it belongs to these settings and seed
+    (``ValueError`` naming the first difference otherwise; :class:`CheckpointError` for a
+    damaged or old-layout one). Returns its metadata with ``policy``, ``optimizer``,
+    ``vecnorm`` (SB3 running statistics) and ``rng`` (the checkpoint, for
+    :func:`_restore_rng`)."""
+    path = Path(path)
+    ckpt = read_checkpoint_file(path)
+    payload = dict(ckpt.meta)
+    if payload.get("family") != "curricula":
+        raise CheckpointError(f"checkpoint {path} is not a curricula checkpoint (family {payload.get('family')!r})")
     ours = _jsonish(dataclasses.asdict(settings))
     theirs = _jsonish(payload["settings"])
     for key in sorted(set(ours) | set(theirs)):
         if ours.get(key) != theirs.get(key):
             raise ValueError(
-                f"checkpoint {directory} was written with {key} = {theirs.get(key)!r}, this run has "
+                f"checkpoint {path} was written with {key} = {theirs.get(key)!r}, this run has "
                 f"{ours.get(key)!r}; run with the checkpoint's settings or start afresh (--force)"
             )
     if int(payload["seed"]) != int(seed):
-        raise ValueError(f"checkpoint {directory} belongs to seed {payload['seed']}, this run is seed {seed}")
+        raise ValueError(f"checkpoint {path} belongs to seed {payload['seed']}, this run is seed {seed}")
+    payload["policy"] = ckpt.tensors["policy"]
+    payload["optimizer"] = ckpt.tensors["optimizer"]
+    payload["vecnorm"] = _vecnorm_from_data(payload.get("vecnorm"), ckpt.arrays)
+    payload["rng"] = ckpt
     return payload
 
 
@@ -375,10 +411,8 @@ def _copy_rms(rms: Any) -> Any:
     return copy.deepcopy(rms)
 
 
-def _restore_rng(rng: dict[str, Any]) -> None:
-    random.setstate(rng["python"])
-    np.random.set_state(rng["numpy"])
-    th.set_rng_state(rng["torch"])
+def _restore_rng(ckpt: Checkpoint) -> None:
+    restore_global_rng(ckpt)
 
 
 def _update_stats(model: PPO) -> dict[str, float]:
@@ -490,12 +524,12 @@ def train_chain(
                 # recorded checkpoint and its metric mark always agree (base.checkpoint_path).
                 path = save_checkpoint(checkpoint_path(run_dir, chain_steps), model, venv, state, s, seed)
                 recorder.artifact("checkpoint", path)
-                drop_older_checkpoints(path)
                 recorder.progress(chain_steps, chain_total, phase, success=ev["success_rate"])
                 if k == len(chunks) - 1:  # the phase is done: keep its final model
-                    final = run_dir / f"phase_{phase}"
-                    shutil.rmtree(final, ignore_errors=True)
-                    shutil.copytree(path, final)
+                    final = run_dir / f"phase_{phase}{path.suffix}"
+                    tmp = final.with_name(final.name + ".tmp")
+                    shutil.copyfile(path, tmp)
+                    os.replace(tmp, final)
                     recorder.artifact("model", final)
                 chunks_run += 1
                 if stop_after_chunks is not None and chunks_run >= stop_after_chunks:

@@ -51,10 +51,6 @@ from __future__ import annotations
 
 import dataclasses
 import gc
-import os
-import pickle
-import random
-import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -72,15 +68,19 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 from torch import nn
 
-from tactile_rl.families.base import Recorder, checkpoint_path, drop_older_checkpoints
+from tactile_rl.families.base import Recorder, checkpoint_path
+from tactile_rl.families.checkpoint import (
+    Checkpoint,
+    CheckpointError,
+    global_rng_state,
+    read_checkpoint,
+    restore_global_rng,
+    write_checkpoint,
+)
 from tactile_rl.families.tactile.callbacks import CycleCallback
 from tactile_rl.families.tactile.her import EpisodeReplayBuffer
 from tactile_rl.families.tactile.normalizer import RunningNormalizer
 from tactile_rl.families.tactile.settings import TactileSettings
-
-CHECKPOINT_FORMAT = 2
-"""Version of the checkpoint layout written by :func:`save_checkpoint`."""
-
 
 # --- network input ----------------------------------------------------------------------
 
@@ -326,96 +326,78 @@ def evaluate(model: PaperDDPG, env: VecEnv, rounds: int, max_episode_steps: int)
 # --- checkpoints ------------------------------------------------------------------------
 
 
-def _rng_state(model: PaperDDPG) -> dict[str, Any]:
-    return {
-        "python": random.getstate(),
-        "numpy": np.random.get_state(),
-        "torch": th.get_rng_state(),
-        "explore": model.explore_rng.bit_generator.state,
-    }
+def save_checkpoint(model: PaperDDPG, path: Path, epochs_done: int, extra: dict[str, Any]) -> Path:
+    """Write everything :func:`load_checkpoint` needs to resume after ``epochs_done`` epochs,
+    as one checkpoint file (``families/checkpoint.py``: no pickle inside); returns its path.
 
-
-def save_checkpoint(model: PaperDDPG, directory: Path, epochs_done: int, extra: dict[str, Any]) -> Path:
-    """Write everything :func:`load_checkpoint` needs to resume after ``epochs_done`` epochs.
-
-    ``directory/``: ``state.pt`` (weights with the normaliser's statistics, both Adam
-    states, counters, RNG states, ``extra``) and ``replay_buffer.pkl``. Written to a
-    temporary folder and swapped in by renames, so a crash leaves the old or the new one.
+    It holds the weights with the normaliser's statistics and both Adam states (torch
+    tensors), the replay buffer's stored rows and counters (arrays), the step counters, the
+    RNG states as data, and ``extra`` (JSON: the settings and seed).
     """
-    directory = Path(directory)
-    tmp = directory.with_name(directory.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    state = {
-        "format": CHECKPOINT_FORMAT,
+    rng_meta, rng_arrays, rng_tensors = global_rng_state()
+    buffer_meta, buffer_arrays = model.replay_buffer.to_arrays()
+    meta = {
+        "family": "tactile",
         "epochs_done": int(epochs_done),
         "num_timesteps": int(model.num_timesteps),
         "n_updates": int(model._n_updates),
         "episode_num": int(model._episode_num),
         "norm_rows": int(model.norm_rows),
-        "params": model.get_parameters(),
-        "rng": _rng_state(model),
+        "explore_rng": model.explore_rng.bit_generator.state,
+        "replay": buffer_meta,
         "extra": extra,
+        **rng_meta,
     }
-    th.save(state, tmp / "state.pt")
-    with open(tmp / "replay_buffer.pkl", "wb") as f:
-        pickle.dump(model.replay_buffer, f, protocol=pickle.HIGHEST_PROTOCOL)
-    # Swap in two renames; a crash between them leaves ``<name>.old``, which the loader uses.
-    old = directory.with_name(directory.name + ".old")
-    shutil.rmtree(old, ignore_errors=True)
-    if directory.exists():
-        os.replace(directory, old)
-    os.replace(tmp, directory)
-    shutil.rmtree(old, ignore_errors=True)
-    return directory
+    arrays = {**{f"replay/{k}": v for k, v in buffer_arrays.items()}, **rng_arrays}
+    return write_checkpoint(path, meta, arrays, {"params": model.get_parameters(), **rng_tensors})
 
 
-def load_checkpoint(model: PaperDDPG, directory: Path) -> dict[str, Any]:
+def _read(path: Path, *, tensors: bool = True) -> Checkpoint:
+    ckpt = read_checkpoint(Path(path), tensors=tensors)
+    if ckpt.meta.get("family") != "tactile":
+        raise CheckpointError(f"checkpoint {path} is not a tactile agent checkpoint "
+                              f"(family {ckpt.meta.get('family')!r})")
+    return ckpt
+
+
+def load_checkpoint(model: PaperDDPG, path: Path) -> dict[str, Any]:
     """Restore ``model`` (built by :func:`make_agent` with the same settings) from a
-    checkpoint folder; returns the saved state (``epochs_done``, ``extra`` …)."""
-    directory = Path(directory)
-    previous = directory.with_name(directory.name + ".old")
-    if not (directory / "state.pt").is_file() and (previous / "state.pt").is_file():
-        directory = previous  # the crash fell between the two renames of save_checkpoint
-    if not (directory / "state.pt").is_file():
-        raise FileNotFoundError(f"{directory} is not a tactile agent checkpoint (no state.pt)")
-    state = th.load(directory / "state.pt", weights_only=False)
-    if state.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"checkpoint format {state.get('format')!r} is not {CHECKPOINT_FORMAT}")
-    model.set_parameters(state["params"], exact_match=True, device=model.device)
-    with open(directory / "replay_buffer.pkl", "rb") as f:
-        buffer = pickle.load(f)
-    mine = model.replay_buffer
-    if (buffer.obs.shape, buffer.replay) != (mine.obs.shape, mine.replay):
-        raise ValueError("checkpoint replay buffer does not match these settings (buffer size, replay, envs or obs dim)")
-    buffer.set_env(model.env)
-    buffer.device = model.device
-    model.replay_buffer = buffer
-    model.num_timesteps = state["num_timesteps"]
-    model._n_updates = state["n_updates"]
-    model._episode_num = state["episode_num"]
-    model.norm_rows = state["norm_rows"]
-    rng = state["rng"]
-    random.setstate(rng["python"])
-    np.random.set_state(rng["numpy"])
-    th.set_rng_state(rng["torch"])
-    model.explore_rng.bit_generator.state = rng["explore"]
-    return state
+    checkpoint file; returns its metadata (``epochs_done``, ``extra`` …)."""
+    ckpt = _read(path)
+    meta = ckpt.meta
+    buffer = model.replay_buffer
+    stored = {k[len("replay/"):]: v for k, v in ckpt.arrays.items() if k.startswith("replay/")}
+    try:
+        buffer.load_arrays(meta["replay"], stored)
+    except ValueError as exc:
+        raise CheckpointError(f"checkpoint {path}: {exc}") from None
+    model.set_parameters(ckpt.tensors["params"], exact_match=True, device=model.device)
+    model.num_timesteps = int(meta["num_timesteps"])
+    model._n_updates = int(meta["n_updates"])
+    model._episode_num = int(meta["episode_num"])
+    model.norm_rows = int(meta["norm_rows"])
+    restore_global_rng(ckpt)
+    model.explore_rng.bit_generator.state = meta["explore_rng"]
+    return meta
 
 
-def checkpoint_settings(directory: Path) -> dict[str, Any]:
+def checkpoint_settings(path: Path) -> dict[str, Any]:
     """The settings a checkpoint's agent was trained with (as :func:`train` saved them)."""
-    state = th.load(Path(directory) / "state.pt", weights_only=False, map_location="cpu")
-    return dict(state["extra"]["settings"])
+    settings = dict(_read(path, tensors=False).meta["extra"]["settings"])
+    # JSON has no tuples: give tuple-typed fields back their type.
+    for f in dataclasses.fields(TactileSettings):
+        if isinstance(settings.get(f.name), list):
+            settings[f.name] = tuple(settings[f.name])
+    return settings
 
 
-def load_weights(model: PaperDDPG, directory: Path) -> dict[str, Any]:
+def load_weights(model: PaperDDPG, path: Path) -> dict[str, Any]:
     """Only the networks, normaliser statistics and optimiser states of a checkpoint: for
     probing or testing a trained agent (E11) without its replay buffer. ``model`` may be
-    built with a small ``buffer_size``; returns the saved state."""
-    state = th.load(Path(directory) / "state.pt", weights_only=False)
-    model.set_parameters(state["params"], exact_match=True, device=model.device)
-    return state
+    built with a small ``buffer_size``; returns the checkpoint's metadata."""
+    ckpt = _read(path)
+    model.set_parameters(ckpt.tensors["params"], exact_match=True, device=model.device)
+    return ckpt.meta
 
 
 # --- the training entry point -----------------------------------------------------------
@@ -460,8 +442,9 @@ def train(
     ``test/mean_q``, ``train/success_rate``, ``train/critic_loss``, ``train/actor_loss``,
     ``train/episodes`` and ``train/timesteps`` (cumulative), ``time/epoch_s`` (wall) and
     ``time/epoch_cpu_s`` (CPU seconds of this process, all its threads); writes the
-    checkpoint ``run_dir/checkpoint-<epochs done>`` (a new folder each epoch; the older one is
-    removed once the new one is recorded) and records it as artifact ``checkpoint``.
+    checkpoint file ``run_dir/checkpoint-<epochs done>.ckpt`` (a new file each epoch; the
+    runner keeps the two newest once the new one is recorded) and records it as artifact
+    ``checkpoint``.
     ``resume_from``: such a checkpoint; training continues after its last epoch and, with
     the same settings and seed, reproduces the uninterrupted run bit for bit.
     ``stop_after_epochs``: return after that many epochs of this call (tests, scripts).
@@ -510,13 +493,12 @@ def train(
                 "time/epoch_cpu_s": time.process_time() - c0,
             }
             recorder.log(epoch, values)
-            # A new folder per epoch, recorded, then the older one removed: the recorded
-            # checkpoint and its metric mark always agree (a crash between save and record
-            # leaves the previous, recorded one in place).
+            # A new file per epoch, recorded; the runner then prunes the older ones: the
+            # recorded checkpoint and its metric mark always agree (a crash between save and
+            # record leaves the previous, recorded one in place).
             path = save_checkpoint(model, checkpoint_path(run_dir, epoch + 1), epoch + 1,
                                    {"settings": dataclasses.asdict(s), "seed": seed})
             recorder.artifact("checkpoint", path)
-            drop_older_checkpoints(path)
             recorder.progress((epoch + 1) * s.cycles, s.epochs * s.cycles, "cycle",
                               test_success=test["success_rate"])
     finally:

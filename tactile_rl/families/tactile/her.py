@@ -29,7 +29,7 @@ workers write at the same rate). Per worker, sample ``i`` of a batch comes from 
 
 Storage is allocated with ``np.zeros``, whose pages the OS maps only when first written:
 resident memory grows with the episodes stored, up to the full size above. Checkpoints
-(pickle) hold only the rows written.
+hold only the rows written, as plain arrays (:meth:`EpisodeReplayBuffer.to_arrays`).
 """
 
 from __future__ import annotations
@@ -77,7 +77,7 @@ class EpisodeReplayBuffer(BaseBuffer):
     every episode must last exactly T steps on every env (the hand envs truncate at T and
     never terminate); ``workers``: how the ``n_envs`` envs group into baselines' workers
     (``n_envs / workers`` consecutive envs each); ``env``: the VecEnv whose first env's
-    ``compute_reward`` rewards relabelled goals (not pickled; see :meth:`set_env`).
+    ``compute_reward`` rewards relabelled goals (not checkpointed; see :meth:`set_env`).
     """
 
     def __init__(
@@ -248,18 +248,36 @@ class EpisodeReplayBuffer(BaseBuffer):
         rows = recent[np.random.randint(0, n_rows, size=n)]
         return self._transitions(rows, self._envs_for(n))[0]
 
-    # -- pickling (checkpoints) ------------------------------------------------------------
+    # -- checkpoints (plain arrays, no pickle) ----------------------------------------------
 
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state["env"] = None
-        for key in ("obs", "ag", "g", "actions"):
-            state[key] = state[key][: self.filled]
-        return state
+    _ARRAYS = ("obs", "ag", "g", "actions")
 
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        stored = {key: state.pop(key) for key in ("obs", "ag", "g", "actions")}
-        self.__dict__.update(state)
+    def to_arrays(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """The stored rows (only those written) and the counters, as JSON and arrays."""
+        meta = {"rows": self.rows, "n_envs": self.n_envs, "T": self.T, "obs_dim": self.obs_dim,
+                "goal_dim": self.goal_dim, "action_dim": int(self.action_dim), "replay": self.replay,
+                "workers": self.workers, "pos": int(self.pos), "t": int(self.t),
+                "filled": int(self.filled), "full": bool(self.full),
+                "rows_written": int(self.rows_written)}
+        return meta, {key: getattr(self, key)[: self.filled] for key in self._ARRAYS}
+
+    def load_arrays(self, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        """Restore what :meth:`to_arrays` gave, into a buffer built with the same settings
+        (``ValueError`` naming the first difference otherwise)."""
+        mine, _ = self.to_arrays()
+        for key in ("rows", "n_envs", "T", "obs_dim", "goal_dim", "action_dim", "replay", "workers"):
+            if meta.get(key) != mine[key]:
+                raise ValueError(f"its replay buffer has {key} = {meta.get(key)!r}, this run's has "
+                                 f"{mine[key]!r} (buffer size, replay, envs or obs dim differ)")
+        filled = int(meta["filled"])
+        for key in self._ARRAYS:
+            value = arrays.get(key)
+            want = (filled, *getattr(self, key).shape[1:])
+            if value is None or value.shape != want or value.dtype != np.float32:
+                raise ValueError(f"its replay array {key} is {None if value is None else value.shape}, "
+                                 f"expected float32 {want}")
         self._allocate()
-        for key, value in stored.items():
-            getattr(self, key)[: len(value)] = value
+        for key in self._ARRAYS:
+            getattr(self, key)[:filled] = arrays[key]
+        self.pos, self.t, self.filled = int(meta["pos"]), int(meta["t"]), filled
+        self.full, self.rows_written = bool(meta["full"]), int(meta["rows_written"])

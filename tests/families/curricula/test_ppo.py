@@ -14,6 +14,8 @@ import torch as th
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from tactile_rl.families.base import MemoryRecorder
+from tactile_rl.families.checkpoint import CheckpointError
+from tactile_rl.families.checkpoint import read_checkpoint as read_checkpoint_file
 from tactile_rl.families.curricula import policy as net
 from tactile_rl.families.curricula.ppo import (
     ChainState,
@@ -112,7 +114,7 @@ def test_the_whole_chain_logs_every_phase_and_checkpoints(tmp_path: Path) -> Non
                     "fps", "learning_rate", "ent_coef", "approx_kl"):
             assert f"{phase}/{key}" in keys, (phase, key)
         assert any(k.startswith(f"{phase}/terms/") for k in keys)
-        assert (tmp_path / f"phase_{phase}" / "state.pt").is_file()
+        assert read_checkpoint_file(tmp_path / f"phase_{phase}.ckpt").meta["phase"] == phase
     # the reward terms' per-episode sums add up to the mean episode reward
     last = frame.drop_duplicates("key", keep="last").set_index("key")["value"]
     terms = sum(v for k, v in last.items() if str(k).startswith("pick_place/terms/"))
@@ -129,8 +131,8 @@ def test_the_whole_chain_logs_every_phase_and_checkpoints(tmp_path: Path) -> Non
     assert [k for k, _ in rec.artifacts].count("checkpoint") == 4
     assert [k for k, _ in rec.artifacts].count("model") == 4
     # developed: the CNN stays frozen through grasp; grasp's new inputs start from zero
-    reach = th.load(tmp_path / "phase_reach" / "state.pt", weights_only=False)["policy"]
-    grasp = th.load(tmp_path / "phase_grasp" / "state.pt", weights_only=False)["policy"]
+    reach = read_checkpoint_file(tmp_path / "phase_reach.ckpt").tensors["policy"]
+    grasp = read_checkpoint_file(tmp_path / "phase_grasp.ckpt").tensors["policy"]
     cnn = [k for k in reach if k.startswith("features_extractor.cnn.")]
     assert cnn and all(th.equal(reach[k], grasp[k]) for k in cnn)
     new_cols = grasp["features_extractor.vector.0.weight"][:, 19:27].abs().max()
@@ -146,8 +148,9 @@ def _split_run(s: CurriculaSettings, tmp: Path, stops: list[int | None]) -> tupl
         frames.append(rec.frame())
         resume = [p for kind, p in rec.artifacts if kind == "checkpoint"][-1]
     assert resume is not None
-    # only the last recorded checkpoint is left on disk, under its own name
-    assert sorted(tmp.glob("checkpoint-*")) == [resume]
+    # the last two recorded checkpoints are left on disk, each under its own name
+    left = sorted(tmp.glob("checkpoint-*"))
+    assert left[-1] == resume and len(left) == 2 and all(p.suffix == ".ckpt" for p in left)
     return pd.concat(frames, ignore_index=True), resume
 
 
@@ -159,25 +162,26 @@ def test_a_killed_chain_resumes_mid_phase_and_at_a_boundary_bit_identically(tmp_
     parts, parts_ckpt = _split_run(s, tmp_path / "parts", [1, 1, None])
     pd.testing.assert_frame_equal(comparable(whole), comparable(parts))
     assert comparable(parts).duplicated(["step", "key"]).sum() == 0
-    a = th.load(whole_ckpt / "state.pt", weights_only=False)
-    b = th.load(parts_ckpt / "state.pt", weights_only=False)
-    assert a["policy"].keys() == b["policy"].keys()
-    assert all(th.equal(a["policy"][k], b["policy"][k]) for k in a["policy"])
-    assert (a["vecnorm"]["obs_rms"]["vector"].mean == b["vecnorm"]["obs_rms"]["vector"].mean).all()
+    a, b = read_checkpoint_file(whole_ckpt), read_checkpoint_file(parts_ckpt)
+    assert a.tensors["policy"].keys() == b.tensors["policy"].keys()
+    assert all(th.equal(a.tensors["policy"][k], b.tensors["policy"][k]) for k in a.tensors["policy"])
+    assert (a.arrays["vecnorm/obs/vector/mean"] == b.arrays["vecnorm/obs/vector/mean"]).all()
+    assert a.meta["vecnorm"]["obs"]["keys"]["vector"] == b.meta["vecnorm"]["obs"]["keys"]["vector"] > 0
 
 
 def test_a_checkpoint_of_other_settings_or_seed_is_refused(tmp_path: Path) -> None:
     s = tiny(phases=("reach",))
     venv = DummyVecEnv([lambda: make_env("reach", "developed", 0.15)])
     model = build_model(s, "reach", venv, seed=0, chain_timesteps_before=0)
-    save_checkpoint(tmp_path / "checkpoint", model, None, ChainState(), s, seed=0)
+    path = save_checkpoint(tmp_path / "checkpoint", model, None, ChainState(), s, seed=0)
     venv.close()
-    assert read_checkpoint(tmp_path / "checkpoint", s, 0)["phase"] == "reach"
+    assert path == tmp_path / "checkpoint.ckpt"
+    assert read_checkpoint(path, s, 0)["phase"] == "reach"
     with pytest.raises(ValueError, match="n_envs = 1, this run has 4"):
-        read_checkpoint(tmp_path / "checkpoint", dataclasses.replace(s, n_envs=4), 0)
+        read_checkpoint(path, dataclasses.replace(s, n_envs=4), 0)
     with pytest.raises(ValueError, match="seed 0, this run is seed 1"):
-        train_chain(s, 1, MemoryRecorder(), tmp_path, resume_from=tmp_path / "checkpoint")
-    with pytest.raises(FileNotFoundError, match="not a curricula checkpoint"):
+        train_chain(s, 1, MemoryRecorder(), tmp_path, resume_from=path)
+    with pytest.raises(CheckpointError, match="does not exist"):
         read_checkpoint(tmp_path / "nothing", s, 0)
 
 

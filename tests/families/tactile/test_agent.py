@@ -13,6 +13,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from torch import nn
 
 from tactile_rl.families.base import MemoryRecorder
+from tactile_rl.families.checkpoint import CheckpointError, read_checkpoint
 from tactile_rl.families.tactile.agent import (
     GoalObsExtractor,
     gradient_batch_size,
@@ -152,7 +153,8 @@ def test_resume_after_an_epoch_is_bit_identical(tmp_path: Path):
     first, second = MemoryRecorder(), MemoryRecorder()
     train(fetch_reach, TINY, 3, first, tmp_path / "split", stop_after_epochs=2)
     checkpoint = first.artifacts[-1][1]
-    assert first.artifacts[-1][0] == "checkpoint" and (checkpoint / "replay_buffer.pkl").is_file()
+    assert first.artifacts[-1][0] == "checkpoint" and checkpoint.is_file() and checkpoint.suffix == ".ckpt"
+    assert "replay/obs" in read_checkpoint(checkpoint).arrays  # the replay buffer, as plain arrays
     resumed = train(fetch_reach, TINY, 3, second, tmp_path / "split", resume_from=checkpoint)
     split = MemoryRecorder()
     split.rows = first.rows + second.rows
@@ -168,8 +170,8 @@ def test_resume_after_an_epoch_is_bit_identical(tmp_path: Path):
     assert whole.frame().query("key == 'train/timesteps'")["value"].tolist() == [40.0, 80.0, 120.0]
     # The last checkpoint's weights alone, into an agent with a small buffer (E11's use).
     probe = tiny_agent(dataclasses.replace(TINY, buffer_size=100))
-    last = second.artifacts[-1][1]  # each epoch's checkpoint is a new folder
-    assert last != checkpoint and not checkpoint.exists()  # the older one went once it was recorded
+    last = second.artifacts[-1][1]  # each epoch's checkpoint is a new file (the runner prunes)
+    assert last != checkpoint and last.name == "checkpoint-00000003.ckpt"
     assert load_weights(probe, last)["epochs_done"] == 3
     obs = probe.env.reset()
     assert isinstance(obs, dict)
@@ -178,18 +180,22 @@ def test_resume_after_an_epoch_is_bit_identical(tmp_path: Path):
 
 
 def test_load_checkpoint_rejects_a_plain_folder(tmp_path: Path):
-    with pytest.raises(FileNotFoundError, match="state.pt"):
+    with pytest.raises(CheckpointError, match="is a folder, not a checkpoint file"):
         load_checkpoint(tiny_agent(), tmp_path)
 
 
-def test_checkpoint_survives_a_crash_between_renames(tmp_path: Path):
+def test_a_checkpoint_restores_an_agent_from_one_file(tmp_path: Path):
     model = tiny_agent()
     collect_one_cycle(model)
-    path = save_checkpoint(model, tmp_path / "checkpoint", 4, {"note": "x"})
-    path.rename(tmp_path / "checkpoint.old")  # as if the new one had not been renamed in yet
+    path = save_checkpoint(model, tmp_path / "checkpoint-00000004.ckpt", 4, {"note": "x"})
+    assert path.is_file() and not list(tmp_path.glob("*.tmp"))
     other = tiny_agent(seed=1)
-    state = load_checkpoint(other, tmp_path / "checkpoint")
+    state = load_checkpoint(other, path)
     assert state["epochs_done"] == 4 and state["extra"] == {"note": "x"}
+    assert np.array_equal(other.replay_buffer.obs, model.replay_buffer.obs)
+    assert other.explore_rng.random() == model.explore_rng.random()
+    with pytest.raises(CheckpointError, match="replay buffer has rows"):
+        load_checkpoint(tiny_agent(dataclasses.replace(TINY, buffer_size=10 * T)), path)
     assert other.num_timesteps == model.num_timesteps == 2 * T
     for a, b in zip(model.policy.state_dict().values(), other.policy.state_dict().values(), strict=True):
         assert th.equal(a, b)

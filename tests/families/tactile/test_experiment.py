@@ -71,9 +71,10 @@ def test_a_run_records_test_success_per_epoch_and_a_checkpoint(
     kinds = [kind for kind, _ in recorder.artifacts]
     assert kinds == ["checkpoint"] * 3
     checkpoint = recorder.artifacts[-1][1]
-    assert checkpoint == tmp / "E1" / "checkpoint-00000003" and (checkpoint / "state.pt").is_file()
-    # each epoch wrote a new folder; the older ones went once the newer one was recorded
-    assert [p.name for p in (tmp / "E1").iterdir() if p.name.startswith("checkpoint")] == [checkpoint.name]
+    assert checkpoint == tmp / "E1" / "checkpoint-00000003.ckpt" and checkpoint.is_file()
+    # each epoch wrote a new file; only the two newest stay once the newer one was recorded
+    assert sorted(p.name for p in (tmp / "E1").iterdir() if p.name.startswith("checkpoint")) == [
+        "checkpoint-00000002.ckpt", checkpoint.name]
     assert recorder.last_progress is not None and recorder.last_progress[:2] == (6, 6)
 
 
@@ -172,7 +173,7 @@ def test_a_crash_between_writing_and_recording_a_checkpoint_resumes_from_what_wa
     and the record left a newer file behind the recorded path than its metric mark says, and
     the resumed run skipped that epoch's metrics. Now the recorded checkpoint is on disk as
     it was recorded, and the resumed run redoes exactly the epochs after it."""
-    import torch as th
+    from tactile_rl.families.checkpoint import read_checkpoint
 
     settings = dataclasses.replace(FAST, epochs=3)
     crashing = _CrashBeforeRecording(crash_at=2)
@@ -181,7 +182,7 @@ def test_a_crash_between_writing_and_recording_a_checkpoint_resumes_from_what_wa
         FAMILY.run(_job(tmp_path, "E1", settings), crashing)
     ((kind, recorded),) = crashing.artifacts
     assert kind == "checkpoint"
-    assert th.load(recorded / "state.pt", weights_only=False)["epochs_done"] == 1  # as recorded
+    assert read_checkpoint(recorded, tensors=False).meta["epochs_done"] == 1  # as recorded
     # The store keeps the rows up to the checkpoint's mark (epoch 0) and rewinds epoch 1's.
     rest, _ = _run(_job(tmp_path, "E1", settings, resume_from=recorded))
     assert sorted(set(rest["step"])) == [1, 2]  # epoch 1 again, then 2: no epoch lost

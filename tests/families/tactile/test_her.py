@@ -84,19 +84,21 @@ def test_per_worker_batches_take_each_workers_share():
     np.testing.assert_array_equal(obs[:, 2], np.arange(400) % 2)
 
 
-def test_old_rows_leave_first_and_pickles_keep_only_what_was_written():
-    import pickle
-
+def test_old_rows_leave_first_and_checkpoints_keep_only_what_was_written():
     buffer = filled_buffer(episodes=6, buffer_size=40)  # 4 rows: episodes 2–5 remain
     assert buffer.filled == 4 and buffer.full
     np.random.seed(5)
     seen = set(buffer.sample(2000).observations["observation"].numpy()[:, 1])
     assert seen == {2.0, 3.0, 4.0, 5.0}
     partial = filled_buffer(episodes=2)  # 2 of 20 rows written
-    clone = pickle.loads(pickle.dumps(partial))
-    assert len(pickle.dumps(partial)) < partial.nbytes / 4
+    meta, arrays = partial.to_arrays()
+    assert sum(a.nbytes for a in arrays.values()) == partial.nbytes // 10
+    clone = filled_buffer(episodes=0)
+    clone.load_arrays(meta, arrays)
     np.testing.assert_array_equal(clone.obs, partial.obs)
-    assert clone.env is None and clone.filled == 2
+    assert (clone.filled, clone.pos, clone.rows_written) == (2, 2, 2)
+    with pytest.raises(ValueError, match="replay array obs"):
+        clone.load_arrays(meta, {**arrays, "obs": arrays["obs"][:1]})
 
 
 def test_relabel_probability_and_future_goals():

@@ -1,0 +1,130 @@
+"""The store's schema: its version as one number, and one ordered list of migrations.
+
+A new store gets every table at once (``Base.metadata.create_all``) and the current
+version. An older store is brought up to date when it is opened, one migration at a time,
+each in one transaction that holds the schema lock (SQLite's write lock; a
+transaction-scoped advisory lock on PostgreSQL) and first re-reads the version, so many
+processes opening an old store at once upgrade it exactly once. A store newer than this
+trl is refused. (The layout follows sqlite-utils' ``migrations``: a list of numbered
+steps, applied in order, each recorded.)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from sqlalchemy import Connection, Engine, case, func, insert, inspect, select, text, update
+
+from tactile_rl.store.models import (
+    ENDED_STATUSES,
+    Attempt,
+    AttemptStatus,
+    Base,
+    Run,
+    RunStatus,
+    SchemaVersion,
+    utcnow,
+)
+
+SCHEMA_LOCK_KEY = 0x74726C00
+"""PostgreSQL advisory-lock key that schema creation and migrations hold."""
+
+
+class SchemaError(RuntimeError):
+    """The database holds no trl store, or one this trl cannot read."""
+
+
+@dataclass(frozen=True)
+class Migration:
+    version: int
+    """The version a store has after this step."""
+    what: str
+    apply: Callable[[Connection], None]
+
+
+def lock(conn: Connection, engine: Engine) -> None:
+    """Hold the schema lock until the transaction ends (SQLite: its write lock already)."""
+    if engine.dialect.name == "postgresql":
+        conn.execute(select(func.pg_advisory_xact_lock(SCHEMA_LOCK_KEY)))
+
+
+def _add_columns(conn: Connection, table: str, columns: dict[str, str]) -> None:
+    have = {c["name"] for c in inspect(conn).get_columns(table)}
+    for name, sql_type in columns.items():
+        if name not in have:
+            conn.execute(text(f"ALTER TABLE {table} ADD COLUMN {name} {sql_type}"))
+
+
+def _to_2(conn: Connection) -> None:
+    """``runs.attempt_id`` and the ``attempts`` table, with one attempt row per run that
+    ever started (its last attempt; earlier ones were not recorded)."""
+    _add_columns(conn, "runs", {"attempt_id": "INTEGER"})
+    Attempt.__table__.create(conn, checkfirst=True)  # type: ignore[attr-defined]
+    ended = case((Run.status == RunStatus.RUNNING, None), else_=func.coalesce(Run.finished_at, Run.heartbeat_at))
+    status = case((Run.status.in_(list(ENDED_STATUSES)), Run.status), else_=AttemptStatus.LOST.value)
+    conn.execute(insert(Attempt).from_select(
+        ["run_id", "number", "worker", "started_at", "ended_at", "status"],
+        select(Run.id, func.coalesce(Run.attempts, 1), func.coalesce(Run.worker, "unknown"),
+               Run.started_at, ended, status).where(Run.started_at.is_not(None)),
+    ))
+    latest = select(func.max(Attempt.id)).where(Attempt.run_id == Run.id).scalar_subquery()
+    conn.execute(update(Run).where(Run.status == RunStatus.RUNNING).values(attempt_id=latest))
+
+
+def _to_3(conn: Connection) -> None:
+    """Verified checkpoints: ``artifacts.size`` and ``artifacts.sha256`` (what was written;
+    rows from before stay NULL and are trusted as before), ``runs.warning`` (what a resume
+    had to fall back on); and every table this version has that the store lacks
+    (``run_needs`` in stores written before dependencies, ``calibrations``)."""
+    _add_columns(conn, "artifacts", {"size": "BIGINT", "sha256": "VARCHAR(64)"})
+    _add_columns(conn, "runs", {"warning": "TEXT"})
+    Base.metadata.create_all(conn)  # checkfirst: only the missing tables
+
+
+MIGRATIONS: tuple[Migration, ...] = (
+    Migration(2, "attempts: one row per claim", _to_2),
+    Migration(3, "artifact size and sha256, run warnings, run_needs and calibrations tables", _to_3),
+)
+SCHEMA_VERSION = MIGRATIONS[-1].version
+
+
+def _version(conn: Connection) -> int | None:
+    return conn.scalar(select(func.max(SchemaVersion.version)))
+
+
+def ensure_schema(engine: Engine, name: str, create: bool) -> bool:
+    """Create the schema in a new store (``create``) or migrate an older one to
+    :data:`SCHEMA_VERSION`; returns whether the store now has a schema. ``name``: how
+    errors name the store (its URL without password)."""
+    with engine.connect() as conn:
+        has_runs = engine.dialect.has_table(conn, "runs")
+        has_version = engine.dialect.has_table(conn, "schema_version")
+    if has_runs and not has_version:
+        raise SchemaError(f"--db {name}: holds a 'runs' table but no schema_version; not a trl store")
+    if not has_version:
+        if not create:
+            return False
+        with engine.begin() as conn:
+            lock(conn, engine)
+            Base.metadata.create_all(conn)  # checkfirst: a process that waited creates nothing
+            if conn.scalar(select(func.count()).select_from(SchemaVersion)) == 0:
+                conn.execute(insert(SchemaVersion).values(version=SCHEMA_VERSION, applied_at=utcnow()))
+    with engine.connect() as conn:
+        version = _version(conn)
+    if version is None or version > SCHEMA_VERSION:
+        raise SchemaError(f"--db {name}: store schema version {version}, this trl reads up to "
+                          f"{SCHEMA_VERSION}; use the trl version that wrote it")
+    for step in MIGRATIONS:
+        if step.version <= version:
+            continue
+        with engine.begin() as conn:
+            lock(conn, engine)
+            if (_version(conn) or 0) >= step.version:
+                continue  # another process applied it while we waited for the lock
+            step.apply(conn)
+            conn.execute(insert(SchemaVersion).values(version=step.version, applied_at=utcnow()))
+    return True
+
+
+__all__ = ["MIGRATIONS", "SCHEMA_LOCK_KEY", "SCHEMA_VERSION", "Migration", "SchemaError", "ensure_schema", "lock"]

@@ -581,6 +581,8 @@ def show_cmd(ctx: typer.Context, run: Annotated[int, typer.Argument(help="Run id
         c.print(f"needed by run {dep.id} {dep.label} ({dep.status})", markup=False, highlight=False)
     if info.error:
         c.print("error: " + info.error, markup=False, highlight=False)
+    for line in (info.warning or "").splitlines():
+        c.print("warning: " + line, style="yellow", markup=False, highlight=False)
     for a in attempts:
         ended = f"{a.ended_at:%Y-%m-%d %H:%M:%S}" if a.ended_at else "…"
         c.print(f"attempt {a.number}: {a.status} on {a.worker}, {a.started_at:%Y-%m-%d %H:%M:%S} → {ended} "

@@ -180,3 +180,33 @@ class Artifact(Base):
     """sha256 of what was written (a folder: of its manifest); checked before a resume loads it."""
     """For checkpoints: the run's highest metric id when it was written. A resumed attempt
     deletes the run's metrics above it, so no step is ever recorded twice."""
+
+
+class Calibration(Base):
+    """One measurement ``trl plan`` took: the CPU-seconds of one item of a family's cost part
+    in one cost class (``families/costs.py``), on one machine, with one code version. Plans
+    reuse it on the same machine and package version (``store/calibrations.py``)."""
+
+    __tablename__ = "calibrations"
+    __table_args__ = (Index("ix_calibrations_class", "family", "part", "class_hash"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    family: Mapped[str] = mapped_column(String(32))
+    part: Mapped[str] = mapped_column(String(64))
+    """What an item is (``env step``, ``learner cycle``)."""
+    cost_class: Mapped[str] = mapped_column(Text)
+    """The settings that change an item's cost, as canonical JSON."""
+    class_hash: Mapped[str] = mapped_column(String(16))
+    """sha256 of ``cost_class`` (indexed; the JSON can be long)."""
+    cpu_s_per_item: Mapped[float] = mapped_column(Float)
+    detail: Mapped[str] = mapped_column(Text)
+    """What was timed, in words."""
+    hostname: Mapped[str] = mapped_column(String(128))
+    cpu: Mapped[str] = mapped_column(String(256))
+    """CPU model and count."""
+    platform: Mapped[str] = mapped_column(String(128))
+    package_version: Mapped[str] = mapped_column(String(32))
+    git_revision: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    load_average: Mapped[float | None] = mapped_column(Float, nullable=True)
+    """The machine's 1-minute load average when it was measured (how busy it was)."""
+    measured_at: Mapped[datetime] = mapped_column(DateTime)

@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar, runtime_checkable
 
 if TYPE_CHECKING:  # pandas loads only where frames are built: keeps `trl list` instant
     import pandas as pd
+
+    from tactile_rl.families.costs import CostPart
 
 S = TypeVar("S")
 
@@ -333,7 +335,12 @@ class Family:
     """``calibration(settings, n)``: short settings of about ``n`` work units at the run's
     own per-unit cost. ``trl plan`` times n = 1 and n = 2 when the store holds no finished
     run to measure, and takes the difference (set-up costs cancel); None: it times the
-    settings themselves."""
+    settings themselves. Used only by families without ``costs``."""
+    costs: Callable[[str, Any], Sequence[CostPart]] | None = None
+    """``costs(task, settings)``: one run's cost parts, each with its cost class (the
+    settings that change what one item costs) and a way to time a few items
+    (``families/costs.py``). ``trl plan`` measures each class once, keeps it in the store
+    and reuses it; None: ``calibration``'s short runs, one class per experiment and task."""
 
     @property
     def runnable(self) -> bool:

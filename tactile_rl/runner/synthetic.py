@@ -12,6 +12,7 @@ resumed run must reproduce exactly.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import os
 import time
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from tactile_rl.families.base import Family, Job, Recorder
+from tactile_rl.families.costs import CostPart, short_runs
 
 
 @dataclass(frozen=True)
@@ -72,10 +74,23 @@ def run(job: Job, recorder: Recorder) -> None:
             recorder.artifact("checkpoint", path)
 
 
+def cost_parts(task: str, s: SyntheticSettings) -> list[CostPart]:
+    """One part: a step, whose cost class is its work (``steps`` only counts them); timed
+    by two short runs of 5 and 10 steps (``families/costs.py``)."""
+    def settings_for(n: int) -> SyntheticSettings:
+        return dataclasses.replace(s, steps=5 * n, checkpoint_every=0, fail_at_step=-1, crash_at_step=-1)
+
+    job = {"experiment": "calibration", "family": "synthetic", "task": task, "seed": 0, "budget": "calibration"}
+    measure = functools.partial(short_runs, run, job, settings_for, lambda x: float(x.steps), "step")
+    return [CostPart("step", {"work": s.work, "step_s": s.step_s}, float(s.steps), measure, parallel=True)]
+
+
 FAMILY = Family(
     name="synthetic", settings_type=SyntheticSettings, run=run, tasks=("work", "rest"),
     summary_keys=(("value", "value"),),
     resources=lambda s: {"CPU": s.cpus},
     work=lambda s: float(s.steps),
     calibration=lambda s, n: dataclasses.replace(s, steps=min(s.steps, 5 * n), fail_at_step=-1, crash_at_step=-1),
+    costs=cost_parts,
 )
+

@@ -36,4 +36,5 @@ FAMILY = Family(
     report_keys=REPORT_KEYS,
     tasks=("bag",),
     summary_keys=(("reward", "learning/cumulative_reward"),),
+    costs=lazy("tactile_rl.families.contour.costs:cost_parts"),
 )

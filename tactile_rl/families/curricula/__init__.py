@@ -32,4 +32,5 @@ FAMILY = Family(
     resources=run_resources,
     work=run_work,
     calibration=calibration_settings,
+    costs=lazy("tactile_rl.families.curricula.costs:cost_parts"),
 )

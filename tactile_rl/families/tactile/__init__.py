@@ -34,4 +34,5 @@ FAMILY = Family(
     resources=run_resources,
     work=run_work,
     calibration=calibration_settings,
+    costs=lazy("tactile_rl.families.tactile.costs:cost_parts"),
 )

@@ -437,35 +437,56 @@ def plan_cmd(
     task: TaskOpt = None,
     nodes: Annotated[int, typer.Option("--nodes", help="Nodes of the cluster to plan for.")] = 1,
     cpus_per_node: Annotated[int | None, typer.Option("--cpus-per-node", help="CPUs per node; default this machine's.")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output: a list of objects.")] = False,
+    recalibrate: Annotated[bool, typer.Option("--recalibrate", help="Measure every cost class again (after a change to the code or the machine).")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output: one object (totals, rows, calibrations).")] = False,
 ) -> None:
     """What runs would cost: CPU-hours per run and in total, and the wall-clock on a cluster.
 
-    Throughput comes from finished runs in the store, else from a short calibration run
-    performed here (the output says which). Nothing is queued.
+    Each cost class (the settings that change what a run's steps cost) is measured once on
+    this machine, on the CPU clock, and kept in the store for the next plan; finished runs
+    with the same settings are used as they are. The output lists the calibrations it used.
+    Nothing is queued.
 
     Example: trl plan tactile --seeds 5 --budget paper --nodes 8 --cpus-per-node 64
     """
-    from tactile_rl.runner.plan import PlanError, make_plan, rows_json, summary_line
+    from tactile_rl.runner.plan import PlanError, compact, make_plan, source_text, summary_line
 
     state: AppState = ctx.obj
     keys = state.registry().expand(ids, _seeds(seeds, seed), budget, task)
-    store = state.store(must_exist=True)
+    per_node = cpus_per_node or os.cpu_count() or 1
+    if nodes < 1 or per_node < 1:
+        raise UsageError(f"--nodes and --cpus-per-node must be at least 1, got {nodes} and {per_node}")
+    store = state.store()  # calibrations are kept there
     log = (lambda text: print(text, file=sys.stderr)) if as_json else state.console.print
     try:
-        plan = make_plan(keys, store, nodes, cpus_per_node or os.cpu_count() or 1, log=log)
+        plan = make_plan(keys, store, nodes, per_node, log=log, recalibrate=recalibrate)
     except PlanError as exc:
         raise UsageError(str(exc)) from None
+    finally:
+        store.close()
     if as_json:
-        print(json.dumps(rows_json(plan), indent=2))
+        print(json.dumps(plan.as_json(), indent=2))
         return
     table = Table(title=f"Plan: budget {budget}, {len({k.seed for k in keys})} seed(s), store {state.shown_db}")
     for col in ("experiment", "task", "runs", "CPUs/run", "CPU-h/run", "CPU-h", "h/run", "basis"):
         table.add_column(col, overflow="fold")
     for r in plan.rows:
+        hours = f"{r.wall_hours_per_run:.3g}" if r.fits else \
+            f"[yellow]needs {r.cpus_per_run:g} CPUs, a node has {plan.cpus_per_node}[/] ({r.wall_hours_per_run:.3g} h on {r.cpus_per_run:g})"
         table.add_row(r.experiment, r.task, str(r.runs), f"{r.cpus_per_run:g}", f"{r.cpu_hours_per_run:.3g}",
-                      f"{r.cpu_hours:.3g}", f"{r.wall_hours_per_run:.3g}", r.basis)
+                      f"{r.cpu_hours:.3g}", hours, r.basis)
     state.console.print(table)
+    if plan.calibrations:
+        from tactile_rl.store.store import git_revision
+
+        revision = git_revision()
+        cal = Table(title=f"Calibrations: CPU-seconds per item on {plan.machine}")
+        for col in ("#", "family", "part", "cost class", "CPU-s/item", "CPU-h in plan", "source"):
+            cal.add_column(col, overflow="fold")
+        for c in plan.calibrations:
+            cal.add_row(str(c.index), c.family, c.part, compact(c.cost_class), f"{c.cpu_s_per_item:.4g}",
+                        f"{c.cpu_hours:.3g}", source_text(c, revision))
+        state.console.print(cal)
     state.console.print(summary_line(plan))
 
 

@@ -1,48 +1,92 @@
 """``trl plan``: what a study costs before it is queued — CPU-hours per run and in total,
 and the wall-clock on a given cluster.
 
-Cost model. A family states the size of a run in its own work units (``Family.work``:
-tactile training cycles, curricula timesteps, synthetic steps) and the CPUs a run keeps
-busy (``Family.resources``). A run's cost is ``CPU-seconds per unit × units``; the
-CPU-seconds per unit are measured:
+Cost model. A family lists what one run does as cost parts (``Family.costs``,
+``families/costs.py``): items (env steps, learner cycles, classifier iterations), how many
+of them, and their **cost class** — the settings that change what one item costs. A run
+costs ``Σ items × CPU-seconds per item``. The CPU-seconds per item come from:
 
-1. from the finished runs of the same experiment and task in the store (the same budget
-   first, else any budget: wall seconds of the run's last attempt × its CPUs / its units;
-   the median over runs), else
-2. from two short calibration runs that ``plan`` performs itself, in a temporary folder,
-   on this machine (``Family.calibration(settings, n)`` gives their settings: the run's own
-   network, batch and worker sizes, n = 1 and 2 units); the difference of their times is a
-   unit's cost with the set-up (imports, building environments) cancelled. It says so.
+1. finished runs in the store with the very same settings (experiment, task, budget and
+   settings hash): the median wall-clock of their last attempt × the CPUs they reserved;
+   else
+2. the ``calibrations`` table (``store/calibrations.py``): a measurement of the class taken
+   earlier on this machine (hostname, CPU model, OS) with this package version; else
+3. a measurement now: ``CostPart.measure()`` times a few items with the family's own code
+   at the run's sizes on the process's CPU clock, and the plan stores it for the next plan.
 
-Both assume a run's cost grows linearly with its units and that a run with N CPUs
-(environment processes) runs N times faster than with one; neither is exact (replay
-buffers fill, episodes lengthen as agents learn), so a plan is an estimate, not a promise.
+So a plan measures each class once, however many runs share it (tactile: 8 env classes and
+5 learner classes for E1–E11 × 4 tasks), and the next plan measures nothing. A family
+without ``costs`` gets one part per experiment and task, measured by two short runs
+(``Family.calibration(settings, n)`` at n = 1 and 2; the difference cancels set-up).
+
+A run's wall-clock is its serial parts plus its parallel parts (``CostPart.parallel``: env
+steps in subprocesses) over its CPUs (``Family.resources``). The cluster's wall-clock packs
+every run onto ``nodes × cpus_per_node`` (:func:`pack`); runs that need more CPUs than a
+node has are named instead, and the CPU-hours are given all the same.
+
+Everything scales linearly with the items, and measured items cost what they cost early in
+a run (replay buffers fill, episodes change as agents learn), so a plan is an estimate:
+``docs/results.md`` compares one with measured epochs.
 """
 
 from __future__ import annotations
 
+import functools
 import heapq
+import json
 import math
+import os
 import statistics
-import tempfile
-import time
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
-from pathlib import Path
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from datetime import datetime
 from typing import Any
 
 from tactile_rl.families import get_family
-from tactile_rl.families.base import Job, MemoryRecorder, run_resources, run_work
+from tactile_rl.families.base import run_resources, run_work
+from tactile_rl.families.costs import CostPart, Measurement, short_runs
 from tactile_rl.specs import RunKey, settings_from_json
 from tactile_rl.store import RunInfo, RunStatus, Store
 
 
-@dataclass(frozen=True)
-class Throughput:
-    cpu_s_per_unit: float
-    """CPU-seconds one work unit costs."""
-    basis: str
-    """Where it comes from: ``measured: …`` or ``calibrated: …``."""
+class PlanError(ValueError):
+    """A plan cannot be made (bad cluster size, a family that cannot run)."""
+
+
+@dataclass
+class ClassCost:
+    """One cost class a plan used, and where its CPU-seconds per item came from."""
+
+    index: int
+    """Its number in the plan's output (``#1`` …)."""
+    family: str
+    part: str
+    cost_class: str
+    """Canonical JSON."""
+    cpu_s_per_item: float
+    detail: str
+    source: str
+    """``measured now`` or ``cached``."""
+    measured_at: datetime | None = None
+    machine: str = ""
+    package_version: str = ""
+    git_revision: str | None = None
+    load_average: float | None = None
+    items: float = 0.0
+    """Items of this class in the whole plan."""
+
+    @property
+    def cpu_hours(self) -> float:
+        return self.items * self.cpu_s_per_item / 3600.0
+
+    def as_json(self) -> dict[str, Any]:
+        return {
+            "index": self.index, "family": self.family, "part": self.part, "cost_class": json.loads(self.cost_class),
+            "cpu_s_per_item": self.cpu_s_per_item, "items": self.items, "cpu_hours": self.cpu_hours,
+            "source": self.source, "measured_at": self.measured_at.isoformat() + "Z" if self.measured_at else None,
+            "machine": self.machine, "package_version": self.package_version, "git_revision": self.git_revision,
+            "load_average": self.load_average, "detail": self.detail,
+        }
 
 
 @dataclass(frozen=True)
@@ -61,13 +105,19 @@ class PlanRow:
     cpu_hours: float
     wall_hours_per_run: float
     """Hours one run takes with its CPUs."""
+    fits: bool
+    """Whether a run fits on one node (its CPUs ≤ the node's)."""
     basis: str
+    classes: tuple[int, ...] = ()
+    """The cost classes its runs used (``ClassCost.index``)."""
 
     def as_json(self) -> dict[str, Any]:
         return {
             "experiment": self.experiment, "task": self.task, "budget": self.budget, "runs": self.runs,
-            "cpus_per_run": self.cpus_per_run, "cpu_hours_per_run": self.cpu_hours_per_run,
-            "cpu_hours": self.cpu_hours, "wall_hours_per_run": self.wall_hours_per_run, "basis": self.basis,
+            "cpus_per_run": self.cpus_per_run, "units_per_run": self.units_per_run,
+            "cpu_hours_per_run": self.cpu_hours_per_run, "cpu_hours": self.cpu_hours,
+            "wall_hours_per_run": self.wall_hours_per_run, "fits_on_a_node": self.fits, "basis": self.basis,
+            "calibrations": list(self.classes),
         }
 
 
@@ -76,16 +126,31 @@ class Plan:
     rows: list[PlanRow]
     nodes: int
     cpus_per_node: int
-    wall_hours: float
-    """Projected wall-clock of every run on ``nodes × cpus_per_node`` (greedy packing)."""
+    wall_hours: float | None
+    """Projected wall-clock of the runs that fit on a node, on ``nodes × cpus_per_node``
+    (greedy packing); None when no run fits."""
+    calibrations: list[ClassCost] = field(default_factory=list)
+    machine: str = ""
 
     @property
     def cpu_hours(self) -> float:
         return sum(r.cpu_hours for r in self.rows)
 
+    @property
+    def too_large(self) -> list[PlanRow]:
+        """Rows whose runs need more CPUs than a node has."""
+        return [r for r in self.rows if not r.fits]
 
-class PlanError(ValueError):
-    """A plan cannot be made (a run that fits on no node, a family that cannot run)."""
+    def as_json(self) -> dict[str, Any]:
+        large = self.too_large
+        return {
+            "cpu_hours": self.cpu_hours, "cpu_days": self.cpu_hours / 24, "nodes": self.nodes,
+            "cpus_per_node": self.cpus_per_node, "wall_hours": self.wall_hours,
+            "runs_too_large": sum(r.runs for r in large),
+            "cpus_per_node_needed": max((math.ceil(r.cpus_per_run) for r in self.rows), default=1),
+            "machine": self.machine, "rows": [r.as_json() for r in self.rows],
+            "calibrations": [c.as_json() for c in self.calibrations],
+        }
 
 
 def with_needs(keys: Sequence[RunKey]) -> list[RunKey]:
@@ -102,29 +167,35 @@ def with_needs(keys: Sequence[RunKey]) -> list[RunKey]:
     return list(out.values())
 
 
-def measured_throughput(store: Store | None, family: str, experiment: str, task: str, budget: str) -> Throughput | None:
-    """CPU-seconds per unit from finished runs of ``experiment`` on ``task`` (same budget first)."""
+def cost_parts(key: RunKey) -> list[CostPart]:
+    """The cost parts of one run: its family's ``costs``, else one part for the whole run
+    (its work units), timed by short runs (:func:`~tactile_rl.families.costs.short_runs`)."""
+    fam = get_family(key.family)
+    if fam.run is None:
+        raise PlanError(f"{key.experiment} ({key.family}) cannot run yet, so it cannot be calibrated")
+    settings = settings_from_json(key.family, key.settings)
+    declared = getattr(fam, "costs", None)
+    if declared is not None:
+        return list(declared(key.task, settings))
+    units = run_work(fam, settings)
+    shorten = getattr(fam, "calibration", None)
+    job = {"experiment": key.experiment, "family": key.family, "task": key.task, "seed": key.seed, "budget": key.budget}
+    measure = functools.partial(short_runs, fam.run, job,
+                                (lambda n: shorten(settings, n)) if shorten is not None else (lambda n: settings),
+                                functools.partial(run_work, fam))
+    class_key = {"experiment": key.experiment, "task": key.task, "settings": key.settings_hash}
+    return [CostPart("run unit", class_key, units, measure, parallel=True)]
+
+
+def finished_runs(store: Store | None, family: str) -> dict[tuple[str, str, str, str], list[RunInfo]]:
+    """Done runs of ``family`` by (experiment, task, budget, settings hash)."""
+    out: dict[tuple[str, str, str, str], list[RunInfo]] = {}
     if store is None:
-        return None
-    runs = [r for r in store.list_runs(family=family)
-            if r.experiment == experiment and r.task == task and r.status == RunStatus.DONE
-            and r.started_at is not None and r.finished_at is not None]
-    same = [r for r in runs if r.budget == budget]
-    chosen = same or runs
-    if not chosen:
-        return None
-    fam = get_family(family)
-    rates = []
-    for r in chosen:
-        settings = settings_from_json(family, r.settings)
-        seconds = _seconds(r)
-        units = run_work(fam, settings)
-        if seconds > 0 and units > 0:
-            rates.append(seconds * run_resources(fam, settings)["CPU"] / units)
-    if not rates:
-        return None
-    budgets = ", ".join(sorted({r.budget for r in chosen}))
-    return Throughput(statistics.median(rates), f"measured: {len(rates)} finished run(s) at {budgets}")
+        return out
+    for r in store.list_runs(family=family):
+        if r.status == RunStatus.DONE and r.started_at is not None and r.finished_at is not None:
+            out.setdefault((r.experiment, r.task, r.budget, r.settings_hash), []).append(r)
+    return out
 
 
 def _seconds(run: RunInfo) -> float:
@@ -132,77 +203,123 @@ def _seconds(run: RunInfo) -> float:
     return (run.finished_at - run.started_at).total_seconds()
 
 
-def calibrate(key: RunKey, log: Callable[[str], None]) -> Throughput:
-    """Time short runs of ``key``'s settings on this machine (``Family.calibration`` at 1 and
-    2 units): the difference is the cost of a unit without the run's set-up."""
-    fam = get_family(key.family)
-    if fam.run is None:
-        raise PlanError(f"{key.experiment} ({key.family}) cannot run yet, so it cannot be calibrated")
-    settings = settings_from_json(key.family, key.settings)
-    shorten = getattr(fam, "calibration", None)
-    if shorten is None:
-        seconds, units, cpus = _time_run(key, settings, log)
-        return Throughput(seconds * cpus / max(units, 1e-12),
-                          f"calibrated: a {seconds:.1f} s run here (no finished runs in the store)")
-    (t1, u1, c1), (t2, u2, c2) = (_time_run(key, shorten(settings, n), log) for n in (1, 2))
-    if t2 > t1 and u2 > u1:
-        return Throughput((t2 * c2 - t1 * c1) / (u2 - u1),
-                          f"calibrated: short runs of {u1:g} and {u2:g} unit(s) here took {t1:.1f} and {t2:.1f} s "
-                          "(no finished runs in the store)")
-    # Noise larger than a unit (a loaded machine): the longer run, set-up included, as a bound.
-    return Throughput(t2 * c2 / max(u2, 1e-12),
-                      f"calibrated: a {t2:.1f} s run of {u2:g} unit(s) here, set-up included (no finished runs in the store)")
-
-
-def _time_run(key: RunKey, settings: Any, log: Callable[[str], None]) -> tuple[float, float, float]:
-    """(seconds, work units, CPUs) of one run of ``settings`` in a temporary folder."""
-    fam = get_family(key.family)
-    assert fam.run is not None
-    units = run_work(fam, settings)
-    log(f"calibrating {key.experiment}/{key.task}/{key.budget}: a short run of {units:g} work unit(s) on this machine …")
-    with tempfile.TemporaryDirectory(prefix="trl-plan-") as tmp:
-        job = Job(experiment=key.experiment, family=key.family, task=key.task, seed=key.seed,
-                  budget=key.budget, settings=settings, run_dir=Path(tmp) / "run", cache_dir=Path(tmp) / "cache")
-        job.run_dir.mkdir()
-        job.cache_dir.mkdir()
-        t0 = time.perf_counter()
-        fam.run(job, MemoryRecorder())
-        seconds = time.perf_counter() - t0
-    return seconds, units, run_resources(fam, settings)["CPU"]
+@dataclass
+class _RunCost:
+    key: RunKey
+    cpus: float
+    units: float
+    cpu_s: float = 0.0
+    wall_s: float = 0.0
+    basis: str = ""
+    classes: list[int] = field(default_factory=list)
 
 
 def make_plan(keys: Sequence[RunKey], store: Store | None, nodes: int, cpus_per_node: int,
-              log: Callable[[str], None] = lambda _: None,
-              calibrator: Callable[[RunKey, Callable[[str], None]], Throughput] = calibrate) -> Plan:
-    """The plan of ``keys`` (and the runs they need) on ``nodes × cpus_per_node`` CPUs."""
+              log: Callable[[str], None] = lambda _: None, *, recalibrate: bool = False) -> Plan:
+    """The plan of ``keys`` (and the runs they need) on ``nodes × cpus_per_node`` CPUs,
+    measuring the cost classes the store does not hold yet (all with ``recalibrate``) and
+    storing what it measures."""
+    from tactile_rl import __version__
+    from tactile_rl.store.calibrations import add_calibration, find_calibrations, this_machine
+    from tactile_rl.store.store import git_revision
+
     if nodes < 1 or cpus_per_node < 1:
         raise PlanError(f"--nodes and --cpus-per-node must be at least 1, got {nodes} and {cpus_per_node}")
-    groups: dict[tuple[str, str, str], list[RunKey]] = {}
+    machine = this_machine()
+    revision = git_revision()
+    runs: list[_RunCost] = []
+    finished: dict[str, dict[tuple[str, str, str, str], list[RunInfo]]] = {}
+    parts_of: dict[int, list[CostPart]] = {}
     for key in with_needs(keys):
-        groups.setdefault((key.experiment, key.task, key.budget), []).append(key)
+        fam = get_family(key.family)
+        settings = settings_from_json(key.family, key.settings)
+        rc = _RunCost(key, run_resources(fam, settings)["CPU"], run_work(fam, settings))
+        if key.family not in finished:
+            finished[key.family] = finished_runs(store, key.family)
+        done = finished[key.family].get((key.experiment, key.task, key.budget, key.settings_hash), [])
+        seconds = [_seconds(r) for r in done if _seconds(r) > 0]
+        if seconds:
+            rc.wall_s = statistics.median(seconds)
+            rc.cpu_s = rc.wall_s * rc.cpus
+            rc.basis = f"measured: {len(seconds)} finished run(s) of these settings (wall-clock × CPUs)"
+        else:
+            parts_of[len(runs)] = cost_parts(key)
+        runs.append(rc)
+
+    # Every cost class the plan needs: cached, else measured now (once) and stored.
+    cached = {} if store is None or recalibrate else find_calibrations(store, machine, __version__)
+    classes: dict[tuple[str, str, str], ClassCost] = {}
+    for i, parts in parts_of.items():
+        family = runs[i].key.family
+        for part in parts:
+            ident = (family, part.name, part.class_json)
+            if ident in classes:
+                continue
+            info = cached.get(ident)
+            if info is None:
+                log(f"calibrating {family} {part.name} ({compact(part.class_json)}) on this machine …")
+                load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+                m: Measurement = part.measure()
+                if store is not None:
+                    info = add_calibration(store, family, part.name, part.class_json, m.cpu_s_per_item, m.detail,
+                                           machine, __version__, revision, load)
+                classes[ident] = ClassCost(len(classes) + 1, family, part.name, part.class_json, m.cpu_s_per_item,
+                                           m.detail, "measured now", info.measured_at if info else None,
+                                           machine.describe(), __version__, revision, load)
+            else:
+                classes[ident] = ClassCost(len(classes) + 1, family, part.name, part.class_json, info.cpu_s_per_item,
+                                           info.detail, "cached", info.measured_at, info.machine.describe(),
+                                           info.package_version, info.git_revision, info.load_average)
+
+    shared_done: set[tuple[str, str, int, str, str]] = set()
+    for i, parts in parts_of.items():
+        rc = runs[i]
+        serial = parallel = 0.0
+        for part in parts:
+            cc = classes[(rc.key.family, part.name, part.class_json)]
+            if part.shared is not None:
+                once = (rc.key.family, part.shared, rc.key.seed, part.name, part.class_json)
+                if once in shared_done:
+                    continue
+                shared_done.add(once)
+            cc.items += part.items
+            part_s = part.items * cc.cpu_s_per_item
+            if part.parallel:
+                parallel += part_s
+            else:
+                serial += part_s
+            if cc.index not in rc.classes:
+                rc.classes.append(cc.index)
+        rc.cpu_s = serial + parallel
+        rc.wall_s = serial + parallel / max(rc.cpus, 1.0)
+        rc.classes.sort()
+        rc.basis = "calibrated: " + ", ".join(f"#{n}" for n in rc.classes)
+
     rows: list[PlanRow] = []
-    durations: list[tuple[float, float]] = []  # (wall hours, CPUs) of every run
+    groups: dict[tuple[str, str, str], list[_RunCost]] = {}
+    for rc in runs:
+        groups.setdefault((rc.key.experiment, rc.key.task, rc.key.budget), []).append(rc)
     for (experiment, task, budget), group in groups.items():
-        first = group[0]
-        fam = get_family(first.family)
-        settings = settings_from_json(first.family, first.settings)
-        cpus = run_resources(fam, settings)["CPU"]
-        if cpus > cpus_per_node:
-            raise PlanError(f"{experiment}/{task} at {budget}: a run needs {cpus:g} CPUs but a node has "
-                            f"{cpus_per_node}; give --cpus-per-node ≥ {math.ceil(cpus)}")
-        rate = measured_throughput(store, first.family, experiment, task, budget) or calibrator(first, log)
-        units = run_work(fam, settings)
-        cpu_h = rate.cpu_s_per_unit * units / 3600.0
-        wall_h = cpu_h / cpus
-        rows.append(PlanRow(experiment, task, budget, len(group), cpus, units, cpu_h, cpu_h * len(group), wall_h, rate.basis))
-        durations.extend((wall_h, cpus) for _ in group)
-    return Plan(rows, nodes, cpus_per_node, pack(durations, nodes, cpus_per_node))
+        n = len(group)
+        cpu_h = sum(r.cpu_s for r in group) / 3600.0
+        cpus = group[0].cpus
+        bases = list(dict.fromkeys(r.basis for r in group))
+        row_classes = tuple(sorted({c for r in group for c in r.classes}))
+        if len(bases) > 1 and row_classes:
+            bases = ["calibrated: " + ", ".join(f"#{c}" for c in row_classes)]
+        rows.append(PlanRow(experiment, task, budget, n, cpus, group[0].units, cpu_h / n, cpu_h,
+                            sum(r.wall_s for r in group) / 3600.0 / n, cpus <= cpus_per_node, "; ".join(bases),
+                            row_classes))
+    fitting = [(rc.wall_s / 3600.0, rc.cpus) for rc in runs if rc.cpus <= cpus_per_node]
+    wall = pack(fitting, nodes, cpus_per_node) if fitting else None
+    return Plan(rows, nodes, cpus_per_node, wall, sorted(classes.values(), key=lambda c: c.index), machine.describe())
 
 
 def pack(runs: Sequence[tuple[float, float]], nodes: int, cpus_per_node: int) -> float:
     """Wall-clock hours of ``(hours, CPUs)`` runs on ``nodes`` nodes of ``cpus_per_node`` CPUs:
     longest runs first, each started as soon as a node has its CPUs free (Ray's packing
-    is no better than this greedy schedule; dependencies between runs are ignored)."""
+    is no better than this greedy schedule; dependencies between runs are ignored). Every
+    run must fit on a node."""
     pending = sorted(runs, key=lambda r: -r[0])
     free = [float(cpus_per_node)] * nodes
     ends: list[tuple[float, int, float]] = []  # (time, node, cpus) of running runs
@@ -218,14 +335,47 @@ def pack(runs: Sequence[tuple[float, float]], nodes: int, cpus_per_node: int) ->
                 started = True
                 break
         if not started:
+            if not ends:
+                raise ValueError(f"a run of {pending[0][1]:g} CPUs fits on no node of {cpus_per_node}")
             now, node, cpus = heapq.heappop(ends)
             free[node] += cpus
     return max((t for t, _, _ in ends), default=now)
 
 
+def compact(cost_class: str) -> str:
+    """``{"hand":"92 sensors","task":"Egg"}`` → ``hand=92 sensors, task=Egg``."""
+    return ", ".join(f"{k}={v}" for k, v in json.loads(cost_class).items())
+
+
+def wall_text(plan: Plan) -> str:
+    """Where the wall-clock goes: the packed hours, and the runs that fit on no node."""
+    large = plan.too_large
+    need = max((math.ceil(r.cpus_per_run) for r in large), default=0)
+    parts = []
+    if plan.wall_hours is not None:
+        parts.append(f"{_hours_text(plan.wall_hours)} wall-clock" + (" for the runs that fit" if large else ""))
+    if large:
+        n = sum(r.runs for r in large)
+        parts.append(f"{n} run(s) need up to {need} CPUs, more than a node's {plan.cpus_per_node}: no wall-clock "
+                     f"for them (give --cpus-per-node ≥ {need})")
+    return "; ".join(parts)
+
+
 def summary_line(plan: Plan) -> str:
     return (f"total {_num(plan.cpu_hours)} CPU-hours ({_num(plan.cpu_hours / 24)} CPU-days); on {plan.nodes} node(s) × "
-            f"{plan.cpus_per_node} CPUs: {_hours_text(plan.wall_hours)} wall-clock")
+            f"{plan.cpus_per_node} CPUs: {wall_text(plan)}")
+
+
+def source_text(c: ClassCost, revision: str | None = None) -> str:
+    """``measured now`` or ``cached: measured 2026-12-16 16:30 UTC (code 0.1.0 @ 09b60dc, load 3.2)``."""
+    when = f"{c.measured_at:%Y-%m-%d %H:%M} UTC" if c.measured_at else "?"
+    code = c.package_version + (f" @ {c.git_revision}" if c.git_revision else "")
+    load = f", load {c.load_average:.1f}" if c.load_average is not None else ""
+    text = "measured now" if c.source == "measured now" else f"cached: measured {when}"
+    text += f" (code {code}{load})"
+    if c.source == "cached" and revision and c.git_revision and c.git_revision != revision:
+        text += f"; code now at {revision}"
+    return text
 
 
 def _num(x: float) -> str:
@@ -234,7 +384,3 @@ def _num(x: float) -> str:
 
 def _hours_text(hours: float) -> str:
     return f"{_num(hours / 24)} days" if hours >= 48 else f"{_num(hours)} h"
-
-
-def rows_json(plan: Plan) -> list[Mapping[str, Any]]:
-    return [r.as_json() for r in plan.rows]

@@ -1,4 +1,5 @@
-"""``trl plan``: cost from finished runs in the store, else from a calibration run; packing onto nodes."""
+"""``trl plan``: one measurement per cost class, kept in the store and reused; finished runs of
+the same settings; runs larger than a node; packing onto nodes; the JSON output."""
 
 from __future__ import annotations
 
@@ -10,6 +11,13 @@ import pytest
 from tactile_rl.cli import main
 from tactile_rl.runner.plan import pack
 from tactile_rl.store import Store
+from tactile_rl.store.calibrations import calibration_count, find_calibrations, this_machine
+
+
+def plan_json(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[dict, str]:
+    assert main(["plan", *args, "--json"]) == 0
+    out = capsys.readouterr()
+    return json.loads(out.out), out.err
 
 
 def test_packing_fills_every_node_longest_runs_first() -> None:
@@ -19,50 +27,121 @@ def test_packing_fills_every_node_longest_runs_first() -> None:
     assert pack([], nodes=3, cpus_per_node=8) == 0.0
 
 
-def test_plan_measures_finished_runs_and_scales_them_by_work(
+def test_one_calibration_per_cost_class_kept_in_the_store_and_reused(
+        synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # S1, S2 and CRASH differ in settings that do not change what a step costs: one class.
+    plan, err = plan_json(capsys, "S1", "S2", "CRASH", "--seeds", "3", "--budget", "paper")
+    assert err.count("calibrating synthetic step") == 1
+    (cal,) = plan["calibrations"]
+    assert (cal["family"], cal["part"], cal["cost_class"], cal["source"]) == (
+        "synthetic", "step", {"work": 0, "step_s": 0.0}, "measured now")
+    assert cal["items"] == 3 * 3 * 60 and cal["machine"] == this_machine().describe()
+    assert [(r["experiment"], r["runs"], r["basis"], r["calibrations"]) for r in plan["rows"]] == [
+        (e, 3, "calibrated: #1", [1]) for e in ("S1", "S2", "CRASH")]
+    assert plan["cpu_hours"] == pytest.approx(cal["cpu_hours"])
+    assert plan["rows"][0]["cpu_hours_per_run"] == pytest.approx(60 * cal["cpu_s_per_item"] / 3600)
+
+    store = Store.open(f"sqlite:///{tmp_path / 'results.db'}")
+    assert calibration_count(store) == 1 and store.list_runs() == []  # a calibration kept, nothing queued
+    (stored,) = find_calibrations(store, this_machine(), cal["package_version"]).values()
+
+    # The second plan measures nothing: same row, same numbers, said to be cached.
+    again, err = plan_json(capsys, "S1", "S2", "CRASH", "--seeds", "3", "--budget", "paper")
+    assert "calibrating" not in err
+    assert calibration_count(store) == 1
+    (cached,) = again["calibrations"]
+    assert cached["source"] == "cached" and cached["cpu_s_per_item"] == stored.cpu_s_per_item
+    assert cached["measured_at"] == stored.measured_at.isoformat() + "Z"
+    assert again["cpu_hours"] == plan["cpu_hours"]
+
+    # Another cost class (small: work = 5) is measured once more; --recalibrate measures again.
+    small, err = plan_json(capsys, "S1", "--budget", "small")
+    assert small["calibrations"][0]["cost_class"] == {"work": 5, "step_s": 0.0}
+    assert err.count("calibrating") == 1 and calibration_count(store) == 2
+    _, err = plan_json(capsys, "S1", "S2", "--budget", "paper", "--recalibrate")
+    assert err.count("calibrating") == 1 and calibration_count(store) == 3
+
+    # The text output names the calibration and where it came from.
+    assert main(["plan", "S1", "--budget", "paper"]) == 0
+    out = capsys.readouterr().out
+    assert "Calibrations: CPU-seconds per item on" in out and "cached: measured" in out
+    store.close()
+
+
+def test_finished_runs_of_the_same_settings_are_used_as_measured(
         synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", "S1", "--seeds", "2", "--budget", "tiny"]) == 0
     capsys.readouterr()
     store = Store.open(f"sqlite:///{tmp_path / 'results.db'}")
     runs = store.list_runs()
-    assert all(r.finished_at is not None and r.started_at is not None for r in runs)
-    seconds = sorted((r.finished_at - r.started_at).total_seconds() for r in runs)  # type: ignore[operator]
+    seconds = sorted((r.finished_at - r.started_at).total_seconds()
+                     for r in runs if r.finished_at is not None and r.started_at is not None)
+    assert len(seconds) == 2
     before = store.metric_count()
 
-    assert main(["plan", "S1", "--seeds", "5", "--budget", "paper", "--json"]) == 0
-    out = capsys.readouterr()
-    (row,) = json.loads(out.out)
-    assert {"experiment", "task", "runs", "cpu_hours_per_run", "cpu_hours"} <= row.keys()
+    plan, err = plan_json(capsys, "S1", "--seeds", "5", "--budget", "tiny")
+    (row,) = plan["rows"]
     assert (row["experiment"], row["task"], row["runs"]) == ("S1", "work", 5)
-    assert row["basis"] == "measured: 2 finished run(s) at tiny"
-    # median seconds per step of the tiny runs (10 steps) × the paper run's 60 steps
-    assert row["cpu_hours_per_run"] == pytest.approx(sum(seconds) / 2 / 10 * 60 / 3600)
-    assert row["cpu_hours"] == pytest.approx(5 * row["cpu_hours_per_run"])
-    assert "calibrating" not in out.err
+    assert row["basis"] == "measured: 2 finished run(s) of these settings (wall-clock × CPUs)"
+    assert row["cpu_hours_per_run"] == pytest.approx(sum(seconds) / 2 / 3600)  # the median of two
+    assert plan["calibrations"] == [] and "calibrating" not in err
+    # Another budget has other settings: those runs say nothing about it, so it is calibrated.
+    plan, err = plan_json(capsys, "S1", "--budget", "paper")
+    assert plan["rows"][0]["basis"] == "calibrated: #1" and "calibrating" in err
     assert store.metric_count() == before and len(store.list_runs()) == 2  # nothing queued
+    store.close()
 
 
-def test_plan_calibrates_when_the_store_has_no_finished_run_and_says_so(
+def _with_cpus(registry: Path, experiment: str, cpus: int) -> None:
+    head = f'id = "{experiment}"\nfamily = "synthetic"\ntasks = ["work"]\n'
+    text = registry.read_text()
+    assert head in text
+    registry.write_text(text.replace(head, head + f"budgets.paper = {{ cpus = {cpus} }}\n"))
+
+
+def test_runs_larger_than_a_node_get_cpu_hours_and_a_note_instead_of_a_wall_clock(
+        synthetic: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    _with_cpus(synthetic, "S1", 19)
+    plan, _ = plan_json(capsys, "S1", "--seeds", "2", "--budget", "paper", "--cpus-per-node", "16")
+    (row,) = plan["rows"]
+    assert row["cpus_per_run"] == 19 and row["fits_on_a_node"] is False and row["cpu_hours"] > 0
+    assert plan["wall_hours"] is None and plan["runs_too_large"] == 2 and plan["cpus_per_node_needed"] == 19
+    assert plan["cpu_hours"] == pytest.approx(row["cpu_hours"])
+
+    assert main(["plan", "S1", "--seeds", "2", "--budget", "paper", "--cpus-per-node", "16"]) == 0
+    out = capsys.readouterr().out
+    assert "needs 19 CPUs, a node has 16" in out
+    assert ("2 run(s) need up to 19 CPUs, more than a node's 16: no wall-clock for them "
+            "(give --cpus-per-node ≥ 19)") in " ".join(out.split())
+    assert "CPU-hours" in out
+
+    # With runs that fit beside it, those get their wall-clock and the large ones are named.
+    plan, _ = plan_json(capsys, "S1", "S2", "--seeds", "2", "--budget", "paper", "--cpus-per-node", "16")
+    fits = {r["experiment"]: r["fits_on_a_node"] for r in plan["rows"]}
+    assert fits == {"S1": False, "S2": True}
+    assert plan["wall_hours"] is not None and plan["wall_hours"] > 0 and plan["runs_too_large"] == 2
+
+
+def test_bad_cluster_sizes_are_a_one_line_error_and_create_no_store(
         synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    args = ["plan", "S1", "--seeds", "3", "--budget", "paper", "--nodes", "2", "--cpus-per-node", "1"]
-    assert main([*args, "--json"]) == 0
-    out = capsys.readouterr()
-    assert "calibrating S1/work/paper: a short run of 5 work unit(s)" in out.err
-    assert "calibrating S1/work/paper: a short run of 10 work unit(s)" in out.err
-    (row,) = json.loads(out.out)
-    assert row["basis"].startswith("calibrated: ") and row["basis"].endswith("(no finished runs in the store)")
-    assert row["runs"] == 3 and row["cpu_hours"] > 0
-    assert main(args) == 0
-    assert "on 2 node(s) × 1 CPUs" in capsys.readouterr().out
-    assert not (tmp_path / "results.db").exists()  # planning stores nothing
+    assert main(["plan", "S1", "--nodes", "0", "--cpus-per-node", "4"]) == 2
+    assert capsys.readouterr().err == "error: --nodes and --cpus-per-node must be at least 1, got 0 and 4\n"
+    assert not (tmp_path / "results.db").exists()
 
 
-def test_a_run_larger_than_a_node_is_a_one_line_error(
-        synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    registry = synthetic.read_text().replace('id = "S1"\nfamily = "synthetic"\ntasks = ["work"]',
-                                             'id = "S1"\nfamily = "synthetic"\ntasks = ["work"]\nsettings = { cpus = 19 }')
-    synthetic.write_text(registry)
-    code = main(["plan", "S1", "--budget", "paper", "--cpus-per-node", "16"])
-    err = capsys.readouterr().err
-    assert code == 2
-    assert err == "error: S1/work at paper: a run needs 19 CPUs but a node has 16; give --cpus-per-node ≥ 19\n"
+def test_the_json_output_holds_totals_rows_and_calibrations(
+        synthetic: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    plan, _ = plan_json(capsys, "S1", "--seeds", "4", "--budget", "paper", "--nodes", "2", "--cpus-per-node", "1")
+    assert set(plan) == {"cpu_hours", "cpu_days", "nodes", "cpus_per_node", "wall_hours", "runs_too_large",
+                         "cpus_per_node_needed", "machine", "rows", "calibrations"}
+    assert (plan["nodes"], plan["cpus_per_node"], plan["runs_too_large"]) == (2, 1, 0)
+    (row,) = plan["rows"]
+    assert set(row) == {"experiment", "task", "budget", "runs", "cpus_per_run", "units_per_run", "cpu_hours_per_run",
+                        "cpu_hours", "wall_hours_per_run", "fits_on_a_node", "basis", "calibrations"}
+    assert row["units_per_run"] == 60 and row["wall_hours_per_run"] == pytest.approx(row["cpu_hours_per_run"])
+    # 4 equal runs on 2 one-CPU nodes: two after one another on each.
+    assert plan["wall_hours"] == pytest.approx(2 * row["wall_hours_per_run"])
+    assert plan["cpu_days"] == pytest.approx(plan["cpu_hours"] / 24)
+    (cal,) = plan["calibrations"]
+    assert set(cal) == {"index", "family", "part", "cost_class", "cpu_s_per_item", "items", "cpu_hours", "source",
+                        "measured_at", "machine", "package_version", "git_revision", "load_average", "detail"}

@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 
 from tests.pg import PostgresServer, PostgresUnavailable
+from tests.s3 import CREDENTIALS as S3_CREDENTIALS
+from tests.s3 import MotoServer, S3Unavailable
 
 SYNTHETIC_REGISTRY = """
 schema = 1
@@ -84,3 +86,23 @@ def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
     if request.param == "sqlite":
         return f"sqlite:///{tmp_path / 'results.db'}"
     return str(request.getfixturevalue("pg_url"))
+
+
+# ---------------------------------------------------------------- S3 (moto)
+@pytest.fixture(scope="session")
+def moto_server() -> Iterator[MotoServer]:
+    """One real S3 endpoint (moto_server on loopback) for the session; fails, never skips."""
+    try:
+        server = MotoServer()
+    except S3Unavailable as exc:
+        pytest.fail(str(exc), pytrace=False)
+    with server:
+        yield server
+
+
+@pytest.fixture
+def s3_uri(moto_server: MotoServer, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Run storage in a fresh bucket of the session's S3 endpoint, credentials in the environment."""
+    for key, value in S3_CREDENTIALS.items():
+        monkeypatch.setenv(key, value)
+    return moto_server.uri(moto_server.create_bucket())

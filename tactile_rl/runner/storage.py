@@ -39,6 +39,22 @@ class StorageError(ValueError):
     """The run storage location cannot be used."""
 
 
+def display_location(location: str) -> str:
+    """The location with any password in it (``s3://KEY:SECRET@bucket/…``, ``?secret_key=…``)
+    replaced by ``***``: for messages and records."""
+    import re
+
+    if not is_uri(location):
+        return location
+    scheme, _, rest = location.partition("://")
+    authority, slash, path = rest.partition("/")
+    if "@" in authority:
+        user = authority.rsplit("@", 1)[0].split(":", 1)[0]
+        authority = f"{user}:***@{authority.rsplit('@', 1)[1]}"
+    out = f"{scheme}://{authority}{slash}{path}"
+    return re.sub(r"((?:secret_key|session_token|password|token)=)[^&]*", r"\1***", out, flags=re.I)
+
+
 def is_uri(location: str) -> bool:
     """``s3://…``, ``file:///…``: a URI (the filesystem layer); anything else is a plain path."""
     scheme, sep, _ = location.partition("://")
@@ -72,6 +88,19 @@ class RunStorage:
         return is_uri(self.location)
 
     @property
+    def shown(self) -> str:
+        """The location for messages: any secret in it masked."""
+        return display_location(self.location)
+
+    @property
+    def base(self) -> str:
+        """What recorded artifact URIs start with: the location without its query (endpoint,
+        options) and without credentials, so a store names no secret and no host setting."""
+        scheme, _, rest = self.location.split("?", 1)[0].partition("://")
+        authority, slash, path = rest.partition("/")
+        return f"{scheme}://{authority.rsplit('@', 1)[-1]}{slash}{path}".rstrip("/")
+
+    @property
     def local_root(self) -> Path:
         """Parent of the run folders on this node."""
         return self.scratch if self.synced else Path(self.location)
@@ -83,7 +112,7 @@ class RunStorage:
             fs, root = pafs.FileSystem.from_uri(self.location)
         except (ValueError, OSError) as exc:  # pyarrow: unknown scheme, unreachable bucket …
             raise StorageError(
-                f"--runs-dir {self.location}: not a storage location pyarrow can open ({exc}); "
+                f"--runs-dir {self.shown}: not a storage location pyarrow can open ({exc}); "
                 "use a directory, file:///abs/path, s3://bucket/prefix, gs://… or hdfs://…"
             ) from None
         return fs, root.rstrip("/")
@@ -96,18 +125,26 @@ class RunStorage:
             while not probe.exists() and probe != probe.parent:
                 probe = probe.parent
             if not probe.is_dir() or not os.access(probe, os.W_OK):
-                raise StorageError(f"--runs-dir {self.location}: {probe} is not a writable directory; choose another")
+                raise StorageError(f"--runs-dir {self.shown}: {probe} is not a writable directory; choose another")
             return
         import pyarrow.fs as pafs
 
         fs, root = self._fs()
+        marker = f"{root}/.trl-write-probe-{uuid.uuid4().hex[:8]}"
         try:
             fs.create_dir(root, recursive=True)
             info = fs.get_file_info(root)
+            if info.type not in (pafs.FileType.Directory, pafs.FileType.NotFound):
+                raise StorageError(f"--runs-dir {self.shown}: exists and is not a directory")
+            # A bucket that lists but refuses writes fails here, not at a run's first checkpoint.
+            with fs.open_output_stream(marker) as out:
+                out.write(b"trl")
+            fs.delete_file(marker)
         except OSError as exc:
-            raise StorageError(f"--runs-dir {self.location}: cannot create it ({exc})") from None
-        if info.type != pafs.FileType.Directory:
-            raise StorageError(f"--runs-dir {self.location}: exists and is not a directory")
+            reason = " ".join(str(exc).split())
+            raise StorageError(f"--runs-dir {self.shown}: cannot write there ({reason[:300]}); check the "
+                               "bucket or folder exists, the endpoint is reachable and the credentials "
+                               "may write") from None
 
     # -------------------------------------------------------------- artifacts
     def publish(self, path: Path) -> Published:
@@ -142,8 +179,8 @@ class RunStorage:
             else:
                 self._upload(fs, path, dest)
         except OSError as exc:
-            raise StorageError(f"cannot upload {path.name} to {self.location} ({exc})") from exc
-        return Published(f"{self.location.rstrip('/')}/{relative.as_posix()}", *digest)
+            raise StorageError(f"cannot upload {path.name} to {self.shown} ({exc})") from exc
+        return Published(f"{self.base}/{relative.as_posix()}", *digest)
 
     def _upload(self, fs: pafs.FileSystem, local: Path, dest: str) -> None:
         fs.create_dir(dest.rsplit("/", 1)[0], recursive=True)
@@ -176,9 +213,9 @@ class RunStorage:
                 raise ArtifactMismatch(f"{ref} is missing")
             _verify(local, size, sha256, ref)
             return local
-        prefix = self.location.rstrip("/") + "/"
+        prefix = self.base + "/"
         if not ref.startswith(prefix):
-            raise StorageError(f"artifact {ref} is not under the run storage {self.location}; "
+            raise StorageError(f"artifact {ref} is not under the run storage {self.base}; "
                                "resume with the --runs-dir the run was started with")
         relative = ref[len(prefix):]
         local = self.scratch / relative
@@ -233,7 +270,7 @@ class RunStorage:
             return
         import pyarrow.fs as pafs
 
-        prefix = self.location.rstrip("/") + "/"
+        prefix = self.base + "/"
         if not kept.startswith(prefix):
             return
         fs, root = self._fs()

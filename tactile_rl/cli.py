@@ -111,6 +111,8 @@ app = typer.Typer(
 )
 report_app = typer.Typer(help="Tables and figures of the papers, ours beside theirs.\n\nExample: trl report tables --format markdown", no_args_is_help=True)
 app.add_typer(report_app, name="report")
+checkpoint_app = typer.Typer(help="Checkpoints of stored runs.\n\nExample: trl checkpoint convert 3", no_args_is_help=True)
+app.add_typer(checkpoint_app, name="checkpoint")
 
 
 @app.callback()
@@ -529,6 +531,54 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
     state.console.print(table)
     assert store is not None  # it holds runs
     _print_held(state, store, None, lease_s)
+
+
+@checkpoint_app.command("convert")
+def checkpoint_convert_cmd(
+    ctx: typer.Context,
+    runs: Annotated[list[int] | None, typer.Argument(help="Run ids whose old checkpoints to convert.", show_default=False)] = None,
+    every: Annotated[bool, typer.Option("--all", help="Every stored run that has an old checkpoint.")] = False,
+) -> None:
+    """Convert checkpoints written by trl before checkpoint files (folders with pickles) once,
+    so their runs resume. Reading them unpickles them, which runs code: convert only
+    checkpoints you trust (your own runs). Each becomes ``<folder>.ckpt`` and the store
+    records it with its size and sha256; the old folder is then removed.
+
+    Example: trl checkpoint convert 3 7  (or: trl checkpoint convert --all)
+    """
+    import shutil
+
+    from tactile_rl.families.checkpoint import file_digest, is_legacy
+    from tactile_rl.families.legacy import convert
+
+    state: AppState = ctx.obj
+    if bool(runs) == every:
+        raise UsageError("give run ids or --all (e.g. trl checkpoint convert 3, trl checkpoint convert --all)")
+    store = state.store(must_exist=True)
+    if store is None:
+        raise UsageError(f"the store {state.shown_db} holds no runs yet; nothing to convert")
+    found = {r.id: r for r in store.list_runs(list(dict.fromkeys(runs)) if runs else None)}
+    missing = [i for i in (runs or []) if i not in found]
+    if missing:
+        raise UsageError(f"no run with id {', '.join(map(str, missing))} in {state.shown_db}; `trl status` lists what is stored")
+    converted = 0
+    for run in found.values():
+        for ref in store.checkpoints(run.id):
+            folder = Path(ref.path)
+            if ref.sha256 is not None or not is_legacy(folder):
+                continue
+            if run.status == "running":
+                raise UsageError(f"run {run.id} {run.label} is running; convert its checkpoints once it stopped")
+            new = convert(folder)
+            if not store.replace_checkpoint(ref.id, str(new), *file_digest(new)):
+                new.unlink(missing_ok=True)
+                raise UsageError(f"run {run.id} {run.label} started while converting; convert it once it stopped")
+            shutil.rmtree(folder, ignore_errors=True)
+            shutil.rmtree(folder.with_name(folder.name + ".old"), ignore_errors=True)
+            state.console.print(f"run {run.id} {run.label}: {folder.name} → {new.name}", highlight=False)
+            converted += 1
+    if not converted:
+        state.console.print("nothing to convert: no old checkpoint folders among these runs.")
 
 
 @app.command("requeue")

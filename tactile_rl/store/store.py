@@ -690,6 +690,17 @@ class Store:
                 out.append(CheckpointRef(row.id, row.path, row.size, row.sha256, row.metric_mark))
         return out
 
+    def replace_checkpoint(self, artifact_id: int, path: str, size: int, sha256: str) -> bool:
+        """Point a recorded checkpoint at a converted file (``trl checkpoint convert``), keeping
+        its metric mark; refused (False) while its run is running."""
+        with Session(self.engine) as s, s.begin():
+            art = s.get(Artifact, artifact_id)
+            run = s.get(Run, art.run_id) if art is not None else None
+            if art is None or run is None or run.status == RunStatus.RUNNING:
+                return False
+            art.path, art.size, art.sha256 = path, size, sha256
+            return True
+
     def add_warning(self, lease: Lease, text: str) -> None:
         """Append a line to the run's warnings (``trl show``); :class:`RunLost` if it lost the run."""
         with Session(self.engine) as s, s.begin():

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from sqlalchemy import insert, update
+from sqlalchemy import delete, insert, update
 
 from tactile_rl.cli import main
 from tactile_rl.families.checkpoint import CheckpointError, file_digest, read_checkpoint
@@ -197,3 +197,58 @@ def test_a_full_disk_leaves_no_partial_checkpoint_and_the_run_resumes_once_space
         assert steps == [0, 1]  # each epoch once
     finally:
         subprocess.run(["umount", "-l", str(runs)], check=False)
+
+
+def _as_old_folder(ckpt_file: Path, folder: Path) -> None:
+    """Write ``ckpt_file``'s state in the layout trl 0.1 used: ``state.pt`` and a pickled buffer."""
+    import pickle
+
+    import torch as th
+
+    from tactile_rl.families.tactile.her import EpisodeReplayBuffer
+
+    ckpt = read_checkpoint(ckpt_file)
+    meta = ckpt.meta
+    version, internal, gauss = meta["rng"]["python"]
+    n = meta["rng"]["numpy"]
+    folder.mkdir()
+    th.save({"format": 2, "epochs_done": meta["epochs_done"], "num_timesteps": meta["num_timesteps"],
+             "n_updates": meta["n_updates"], "episode_num": meta["episode_num"], "norm_rows": meta["norm_rows"],
+             "params": ckpt.tensors["params"], "extra": meta["extra"],
+             "rng": {"python": (version, tuple(internal), gauss),
+                     "numpy": (n["name"], ckpt.arrays["rng/numpy_keys"], n["pos"], n["has_gauss"], n["cached"]),
+                     "torch": ckpt.tensors["rng/torch"], "explore": meta["explore_rng"]}}, folder / "state.pt")
+    buffer = object.__new__(EpisodeReplayBuffer)  # as 0.1 pickled it: its attributes, rows written only
+    buffer.__dict__.update({**meta["replay"], "env": None,
+                            **{k[len("replay/"):]: v for k, v in ckpt.arrays.items() if k.startswith("replay/")}})
+    with open(folder / "replay_buffer.pkl", "wb") as f:
+        pickle.dump(buffer, f)
+
+
+def test_trl_checkpoint_convert_makes_an_old_checkpoint_resumable(
+        finished: tuple[Store, int, pd.DataFrame, list[Path]], capsys: pytest.CaptureFixture[str]) -> None:
+    store, run_id, rows, (first, last) = finished
+    ref_first = store.checkpoints(run_id)[-1]
+    old = first.with_name("checkpoint-00000001")
+    _as_old_folder(first, old)
+    first.unlink()
+    last.unlink()
+    with store.engine.begin() as conn:  # what trl 0.1 recorded: the folder, no digest
+        conn.execute(delete(Artifact).where(Artifact.run_id == run_id))
+        conn.execute(insert(Artifact).values(run_id=run_id, kind="checkpoint", path=str(old),
+                                             created_at=datetime(2026, 1, 1), metric_mark=ref_first.metric_mark))
+    _interrupted(store, run_id)
+    assert main(["worker"]) == 1  # refused, with how to convert
+    capsys.readouterr()
+    assert "trl checkpoint convert" in (store.get_run(run_id).error or "")
+    assert main(["checkpoint", "convert", str(run_id)]) == 0
+    assert "checkpoint-00000001 → checkpoint-00000001.ckpt" in capsys.readouterr().out
+    assert not old.exists() and first.is_file()
+    (ref,) = store.checkpoints(run_id)
+    assert (ref.path, ref.metric_mark) == (str(first), ref_first.metric_mark) and ref.sha256 is not None
+    assert main(RUN) == 0  # the same command resumes it from the converted checkpoint
+    capsys.readouterr()
+    assert store.get_run(run_id).status == RunStatus.DONE
+    pd.testing.assert_frame_equal(_rows(store, run_id), rows)
+    assert main(["checkpoint", "convert", "--all"]) == 0
+    assert "nothing to convert" in capsys.readouterr().out

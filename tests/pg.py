@@ -64,6 +64,7 @@ class PostgresServer:
         self.bindir = server_bindir()
         self.durable = durable
         self.port = 0
+        self._options = ""
         self.root: Path | None = None
         self._as_user = os.geteuid() == 0
         self._names = itertools.count()
@@ -96,11 +97,21 @@ class PostgresServer:
                 capture_output=True, text=True, timeout=START_TIMEOUT_S + 30,
             )
             if result.returncode == 0:
+                self._options = " ".join([f"-p {self.port}", *options])
                 atexit.register(self.stop)
                 return self
             last_error = (result.stdout + result.stderr).strip() + "\n" + self._log_tail()
         self._remove()
         raise RuntimeError(f"PostgreSQL did not start: {last_error}")
+
+    def restart(self) -> None:
+        """``pg_ctl restart -m fast``: every connection is cut, the server comes back on its port."""
+        assert self.root is not None
+        subprocess.run(
+            self._cmd(str(self.bindir / "pg_ctl"), "-D", str(self.root / "data"), "-l", str(self.root / "server.log"),
+                      "-m", "fast", "-w", "-t", str(START_TIMEOUT_S), "-o", self._options, "restart"),
+            check=True, capture_output=True, text=True, timeout=START_TIMEOUT_S + 30,
+        )
 
     def stop(self) -> None:
         if self.root is None:

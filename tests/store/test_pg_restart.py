@@ -1,0 +1,41 @@
+"""The PostgreSQL server restarted mid-run (`pg_ctl restart -m fast`, every connection cut):
+`trl run Q --budget small --seeds 4 --workers 2` as a real process on its own throwaway
+server. Every run finishes, and every run has exactly the rows an undisturbed run has."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from tactile_rl.store import RunStatus, Store
+from tests.pg import PostgresServer
+
+
+def test_a_postgresql_restart_mid_run_loses_and_doubles_no_row(tmp_path: Path) -> None:
+    with PostgresServer() as server:
+        url = server.create_database()
+        command = [sys.executable, "-m", "tactile_rl.cli", "--db", url, "--runs-dir", str(tmp_path / "runs"),
+                   "run", "Q", "--budget", "small", "--seeds", "4", "--workers", "2"]
+        proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                env={**os.environ, "COLUMNS": "200"}, cwd=tmp_path)
+        store = Store.open(url)
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not store.metric_count():
+            time.sleep(0.2)  # metrics are arriving: the runs are in the middle
+        assert sum(r.status == RunStatus.DONE for r in store.list_runs()) < 4  # restarted mid-command
+        store.close()
+        server.restart()
+        out, _ = proc.communicate(timeout=300)
+        assert proc.returncode == 0, out
+        assert "Traceback" not in out
+        store = Store.open(url)
+        runs = store.list_runs()
+        assert len(runs) == 4 and all(r.status == RunStatus.DONE for r in runs)
+        frame = store.metrics_frame([r.id for r in runs])
+        assert frame.duplicated(["run_id", "step", "key"]).sum() == 0
+        # Q at small logs 3,919 rows a run (as measured undisturbed, on SQLite and PostgreSQL alike).
+        assert frame.groupby("run_id").size().tolist() == [3919] * 4
+        store.close()

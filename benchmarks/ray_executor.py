@@ -53,7 +53,8 @@ def run_batch(root: Path, url: str, executor: Executor, runs: int, steps: int, w
     store = Store.open(url)
     ids = store.enqueue(registry.expand(["B0"], list(range(runs)), "tiny")).queued
     config = WorkerConfig(db_url=url, runs_root=str(root / "runs"))
-    seconds = timed(lambda: executor.execute(config, ids, lambda e: None))
+    with executor:
+        seconds = timed(lambda: executor.execute(config, ids, lambda e: None))
     assert all(r.status == "done" for r in store.list_runs(ids)), [r.status for r in store.list_runs(ids)]
     store.close()
     return seconds

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import sys
 from dataclasses import dataclass
 from enum import StrEnum
@@ -243,11 +242,11 @@ def run_cmd(
     """
     state: AppState = ctx.obj
     _check_workers(workers)
-    engine = _make_executor(state, executor, ray_address, workers)  # refuses a bad setup before queuing
-    store, result, keys = _queue(state, ids, _seeds(seeds, seed), budget, task, force)
-    if result.skipped_done:
-        state.console.print(f"{len(result.skipped_done)} run(s) already done, skipped (use --force to redo).")
-    code = _execute(state, store, result.all_ids, engine)
+    with _make_executor(state, executor, ray_address, workers) as engine:  # refuses a bad setup before queuing
+        store, result, keys = _queue(state, ids, _seeds(seeds, seed), budget, task, force)
+        if result.skipped_done:
+            state.console.print(f"{len(result.skipped_done)} run(s) already done, skipped (use --force to redo).")
+        code = _execute(state, store, result.all_ids, engine)
     raise typer.Exit(code)
 
 
@@ -287,10 +286,11 @@ def worker_cmd(
     """
     state: AppState = ctx.obj
     _check_workers(workers)
-    engine = _make_executor(state, executor, ray_address, workers)
-    store = state.store()
-    _check_runs_dir(state)
-    raise typer.Exit(_execute(state, store, None, engine))
+    with _make_executor(state, executor, ray_address, workers) as engine:
+        store = state.store()
+        _check_runs_dir(state)
+        code = _execute(state, store, None, engine)
+    raise typer.Exit(code)
 
 
 def _make_executor(state: AppState, executor: ExecutorName, ray_address: str | None, workers: int) -> Executor:
@@ -300,95 +300,53 @@ def _make_executor(state: AppState, executor: ExecutorName, ray_address: str | N
     if executor is ExecutorName.local:
         if ray_address is not None:
             raise UsageError("--ray-address needs --executor ray")
-        return make_executor(workers)
-    from tactile_rl.runner.ray_executor import RayExecutor
+        engine = make_executor(workers)
+    else:
+        from tactile_rl.runner.ray_executor import RayExecutor
 
-    engine = RayExecutor(ray_address, num_cpus=workers if workers > 1 and ray_address is None else None)
+        engine = RayExecutor(ray_address, num_cpus=workers if workers > 1 and ray_address is None else None)
     engine.connect(state.db)
     return engine
 
 
-class _Terminated(KeyboardInterrupt):
-    """SIGTERM (timeout, systemd, a batch scheduler): stop like Ctrl-C."""
-
-    received = False
-    """Set by the handler: some libraries (Ray's wait) re-raise it as a plain KeyboardInterrupt."""
-
-
-def _on_sigterm(signum: int, frame: object) -> None:
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one clean stop; a second TERM must not cut it short
-    _Terminated.received = True
-    raise _Terminated
-
-
 def _execute(state: AppState, store: Store, run_ids: list[int] | None, engine: Executor) -> int:
-    """Run the queued runs among ``run_ids`` (all queued runs if None), then print a summary.
-
-    Exit code: 0 when every run is done, 1 when one failed or is still not done, 130 after
-    Ctrl-C, 143 after SIGTERM (runs marked interrupted either way).
-    """
+    """Run the queued runs among ``run_ids`` (all queued runs if None), then print a summary;
+    returns the exit code :func:`~tactile_rl.runner.orchestrate.execute_runs` decided."""
+    from tactile_rl.runner.orchestrate import execute_runs
     from tactile_rl.runner.progress import ProgressDisplay
     from tactile_rl.runner.worker import WorkerConfig
-    from tactile_rl.store import RunStatus
 
     config = WorkerConfig(db_url=store.url, runs_root=state.runs_root())
-    store.requeue_stale(config.lease_s, config.max_attempts)
-    _print_held(state, store, run_ids, config.lease_s)
-    pending = [r for r in store.list_runs(run_ids) if r.status == RunStatus.QUEUED]
-    if not pending:
-        _close(engine)
+    outcome = execute_runs(
+        store, run_ids, engine,
+        lambda total: ProgressDisplay(state.console, total_runs=total, live=state.console.is_terminal),
+        config, on_held=lambda held: _show_held(state, held),
+    )
+    if not outcome.queued:
         state.console.print("nothing to run: no queued runs.")
-        _summary(state, store, run_ids or [])
-        return EXIT_OK
-    interrupted: KeyboardInterrupt | None = None
-    _Terminated.received = False
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if _main_thread() else None
-    try:
-        with ProgressDisplay(state.console, total_runs=len(pending), live=state.console.is_terminal) as display:
-            try:
-                engine.execute(config, run_ids, display)
-            except KeyboardInterrupt as exc:
-                interrupted = exc
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
-    ids = run_ids if run_ids is not None else sorted(display.outcomes)
-    _summary(state, store, ids, {i: o.values for i, o in display.outcomes.items()})
-    if interrupted is not None:
-        terminated = isinstance(interrupted, _Terminated) or _Terminated.received
-        what = "terminated (SIGTERM)" if terminated else "interrupted"
+    _summary(state, store, outcome.run_ids, outcome.values)
+    if outcome.stopped is not None:
+        what = "terminated (SIGTERM)" if outcome.stopped == "terminated" else "interrupted"
         state.console.print(f"{what}: running runs are marked interrupted; repeat the command to resume them.")
-        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
-    runs = store.list_runs(ids)
-    failed = [r for r in runs if r.status == RunStatus.FAILED]
-    unfinished = [r for r in runs if r.status not in (RunStatus.DONE, RunStatus.FAILED)]
-    if unfinished:
-        state.console.print(f"{len(unfinished)} run(s) not done ({', '.join(sorted({r.status for r in unfinished}))}); "
-                            "repeat the command to finish them.")
-    return EXIT_RUN_FAILED if failed or unfinished else EXIT_OK
-
-
-def _main_thread() -> bool:
-    import threading
-
-    return threading.current_thread() is threading.main_thread()
-
-
-def _close(engine: Executor) -> None:
-    close = getattr(engine, "close", None)
-    if callable(close):
-        close()
+    elif outcome.unfinished:
+        statuses = ", ".join(sorted({r.status for r in outcome.unfinished}))
+        state.console.print(f"{len(outcome.unfinished)} run(s) not done ({statuses}); repeat the command to finish them.")
+    return int(outcome.code)
 
 
 def _print_held(state: AppState, store: Store, run_ids: list[int] | None, lease_s: float) -> list[HeldRun]:
     """Say which runs are held by workers that went silent but are still inside their lease."""
+    held = store.held_runs(run_ids, default_lease_s=lease_s)
+    _show_held(state, held)
+    return held
+
+
+def _show_held(state: AppState, held: list[HeldRun]) -> None:
     from tactile_rl.store.store import utcnow
 
-    held = store.held_runs(run_ids, default_lease_s=lease_s)
     now = utcnow()
     for h in held:
         state.console.print(f"[yellow]stale:[/] {h.describe(now)}", highlight=False, soft_wrap=True)
-    return held
 
 
 def _summary(state: AppState, store: Store, run_ids: list[int], values: dict[int, dict[str, float]] | None = None) -> None:

@@ -1,9 +1,12 @@
 """Executors: where claimed runs execute. The local process pool is the embedded default.
 
-A distributed engine plugs in beside it by implementing :class:`Executor` — it gets
-the same :class:`WorkerConfig` (whose ``db_url`` may then point at a server database)
-and must call :func:`tactile_rl.runner.worker.work_loop` (or claim and
-``execute_run`` itself) wherever its workers live.
+Every executor implements :class:`Executor`: ``connect`` (check, before anything is queued,
+that it can serve the store), ``execute`` (run queued runs until none are left) and
+``close``; it is a context manager that closes on exit, as a VecEnv is closed. A distributed
+engine plugs in beside the local ones by subclassing it — it gets the same
+:class:`WorkerConfig` (whose ``db_url`` may then point at a server database) and must call
+:func:`tactile_rl.runner.worker.work_loop` (or claim and ``execute_run`` itself) wherever its
+workers live, and :func:`requeue_dead_worker` when it knows one of them is gone.
 """
 
 from __future__ import annotations
@@ -14,22 +17,52 @@ import os
 import queue
 import signal
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from multiprocessing.process import BaseProcess
-from typing import Protocol
+from typing import Self
 
 from tactile_rl.runner.events import EmitFn, Event, WorkerLog
 from tactile_rl.runner.worker import WorkerConfig, work_loop
 from tactile_rl.store import RunStatus, Store, worker_name
 
 
-class Executor(Protocol):
+class Executor(ABC):
+    """Where runs execute: ``with make_executor(2) as ex: ex.connect(url); ex.execute(config, ids, emit)``."""
+
+    def connect(self, db_url: str) -> None:  # noqa: B027 — optional: most executors have nothing to check
+        """Check that this executor can serve the store at ``db_url`` (join its cluster, refuse a
+        store its workers cannot share) before anything is queued; a bad setup raises a
+        one-line error. Idempotent; ``execute`` connects if this was not called."""
+
+    @abstractmethod
     def execute(self, config: WorkerConfig, run_ids: Sequence[int] | None, emit: EmitFn) -> None:
         """Run queued runs (only ``run_ids`` if given) until none are left; forward events to ``emit``.
-        Raises KeyboardInterrupt after a clean stop when the user interrupts."""
+        Raises KeyboardInterrupt after a clean stop when the user interrupts. May be called again."""
+
+    def close(self) -> None:  # noqa: B027 — optional: most executors hold nothing between calls
+        """Release what ``connect`` or ``execute`` acquired (a Ray instance started here). Idempotent."""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
-class InlineExecutor:
+def requeue_dead_worker(store: Store, worker: str, reason: str, max_attempts: int, emit: EmitFn) -> list[int]:
+    """The runs held by ``worker``, known to be gone (its process or node died): requeued now,
+    without the lease wait, or failed past ``max_attempts``; each said in one line. Returns the
+    ids requeued."""
+    requeued, failed = store.requeue_worker(worker, max_attempts, reason)
+    for run_id in requeued:
+        emit(WorkerLog(f"run {run_id}: {reason}; requeued"))
+    for run_id in failed:
+        emit(WorkerLog(f"run {run_id}: {reason}; failed after {max_attempts} attempts"))
+    return requeued
+
+
+class InlineExecutor(Executor):
     """One worker in the calling process: no start-up cost, easiest to debug."""
 
     def execute(self, config: WorkerConfig, run_ids: Sequence[int] | None, emit: EmitFn) -> None:
@@ -54,7 +87,7 @@ def _child(config: WorkerConfig, run_ids: Sequence[int] | None, events: mp.Queue
         events.put(WorkerLog(f"worker failed: {type(exc).__name__}: {exc}"))
 
 
-class LocalPoolExecutor:
+class LocalPoolExecutor(Executor):
     """``workers`` processes on this machine, each claiming runs from the shared store.
 
     The parent watches its children: one that dies (``kill -9``, out of memory, a crash in
@@ -122,12 +155,7 @@ class LocalPoolExecutor:
                       proc: BaseProcess, emit: EmitFn) -> bool:
         """Requeue the runs of a worker that died; True when a replacement should start."""
         worker = worker_name(proc.pid)
-        reason = f"worker {worker} died (exit code {proc.exitcode})"
-        requeued, failed = store.requeue_worker(worker, config.max_attempts, reason)
-        for run_id in requeued:
-            emit(WorkerLog(f"run {run_id}: {reason}; requeued"))
-        for run_id in failed:
-            emit(WorkerLog(f"run {run_id}: {reason}; failed after {config.max_attempts} attempts"))
+        requeue_dead_worker(store, worker, f"worker {worker} died (exit code {proc.exitcode})", config.max_attempts, emit)
         return any(r.status == RunStatus.QUEUED for r in store.list_runs(run_ids))
 
 

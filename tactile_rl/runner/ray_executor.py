@@ -23,6 +23,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from tactile_rl.runner.events import EmitFn, Event, WorkerLog
+from tactile_rl.runner.executor import Executor, requeue_dead_worker
 from tactile_rl.runner.worker import WorkerConfig, work_loop
 from tactile_rl.store import RunStatus, Store
 
@@ -95,7 +96,7 @@ def ray_options(resources: Mapping[str, float]) -> dict[str, Any]:
     return options
 
 
-class RayExecutor:
+class RayExecutor(Executor):
     """Runs on a Ray cluster (``address``) or on a local Ray instance (``address=None``)."""
 
     def __init__(self, address: str | None = None, num_cpus: int | None = None, poll_s: float = 0.05) -> None:
@@ -103,10 +104,12 @@ class RayExecutor:
         self.num_cpus = num_cpus
         """CPUs of a local instance (None: all of this machine's)."""
         self.poll_s = poll_s
+        self.info: ClusterInfo | None = None
+        """The cluster as ``connect`` found it."""
         self._started_here = False
 
     # ------------------------------------------------------------- connecting
-    def connect(self, db_url: str) -> ClusterInfo:
+    def connect(self, db_url: str) -> None:
         """Start or join Ray and check the store can serve it; idempotent."""
         ray = import_ray()
         if not ray.is_initialized():
@@ -122,9 +125,8 @@ class RayExecutor:
                 where = self.address or "a local instance"
                 raise RayUnavailable(f"--ray-address {where}: cannot start or reach Ray ({exc})") from None
             self._started_here = True
-        info = cluster_info(ray)
-        check_store_for_cluster(db_url, info)
-        return info
+        self.info = cluster_info(ray)
+        check_store_for_cluster(db_url, self.info)
 
     def close(self) -> None:
         if self._started_here:
@@ -134,7 +136,9 @@ class RayExecutor:
     # -------------------------------------------------------------- executing
     def execute(self, config: WorkerConfig, run_ids: Sequence[int] | None, emit: EmitFn) -> None:
         ray = import_ray()
-        info = self.connect(config.db_url)
+        self.connect(config.db_url)
+        info = self.info
+        assert info is not None
         store = Store.open(config.db_url)
         events = ray.remote(num_cpus=0)(_Events).remote()
         remote_run = ray.remote(max_retries=0)(_run_task)
@@ -199,11 +203,7 @@ class RayExecutor:
                     except ray.exceptions.RayError as exc:  # the task's worker or node died
                         tries[run_id] = tries.get(run_id, 0) + 1
                         reason = f"Ray task of worker {worker} died ({type(exc).__name__})"
-                        requeued, failed = store.requeue_worker(worker, config.max_attempts, reason)
-                        for rid in requeued:
-                            emit(WorkerLog(f"run {rid}: {reason}; requeued"))
-                        for rid in failed:
-                            emit(WorkerLog(f"run {rid}: {reason}; failed after {config.max_attempts} attempts"))
+                        requeue_dead_worker(store, worker, reason, config.max_attempts, emit)
                 if run_ids is None and time.monotonic() - last_scan > RESCAN_S:
                     submit_queued()  # `trl worker`: runs queued meanwhile by other commands
                 elif finished:
@@ -217,7 +217,6 @@ class RayExecutor:
             except Exception:  # noqa: BLE001 — the cluster may be gone; the store holds the truth
                 pass
             store.close()
-            self.close()
         if interrupted is not None:
             raise interrupted
 

@@ -158,7 +158,8 @@ def test_a_removed_node_requeues_its_run_which_resumes_from_its_checkpoint_elsew
     remover = threading.Thread(target=remove_a_node)
     remover.start()
     events: list[Event] = []
-    RayExecutor(cluster.address).execute(config, ids, events.append)
+    with RayExecutor(cluster.address) as executor:
+        executor.execute(config, ids, events.append)
     remover.join()
     assert victim, "the node was never removed"
     runs = {r.id: r for r in store.list_runs(ids)}

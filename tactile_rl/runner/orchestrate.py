@@ -1,0 +1,137 @@
+"""One command's runs, start to end: what ``trl run`` and ``trl worker`` do between queuing
+and printing, as a library call that needs no command line.
+
+:func:`execute_runs` requeues the runs of workers that died, names the ones held by a worker
+gone silent inside its lease, hands the queued runs to an executor while a display shows their
+progress, turns SIGTERM into the same clean stop as Ctrl-C, and decides the exit code from
+what the store holds afterwards. The CLI prints what the :class:`Outcome` says.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Callable, Sequence
+from contextlib import AbstractContextManager
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import TYPE_CHECKING, Literal
+
+from tactile_rl.runner.events import EmitFn, Event, RunEnded, RunProgress, RunStarted
+from tactile_rl.store.models import RunStatus
+
+if TYPE_CHECKING:
+    from tactile_rl.runner.executor import Executor
+    from tactile_rl.runner.worker import WorkerConfig
+    from tactile_rl.store import HeldRun, RunInfo, Store
+
+
+class ExitCode(IntEnum):
+    """What a command that executes runs exits with."""
+
+    OK = 0
+    """Every run of the command is done."""
+    RUN_FAILED = 1
+    """A run failed, or is still not done (held by a silent worker, lost and not yet rerun)."""
+    INTERRUPTED = 130
+    """Ctrl-C: running runs were marked interrupted; the same command resumes them."""
+    TERMINATED = 143
+    """SIGTERM (timeout, systemd, a batch scheduler): as Ctrl-C."""
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised by the SIGTERM handler :func:`execute_runs` installs: executors stop on it as on
+    Ctrl-C (their ``except KeyboardInterrupt`` catches it)."""
+
+
+DisplayFactory = Callable[[int], AbstractContextManager[EmitFn]]
+"""Opens the progress display for ``n`` queued runs; inside it, events go to what it yields."""
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What became of a command's runs."""
+
+    code: ExitCode
+    run_ids: list[int]
+    """The runs the command covered, for its summary: the ones it was given, or (``trl worker``,
+    given none) the ones its workers touched."""
+    values: dict[int, dict[str, float]]
+    """The last values each run showed while it ran here."""
+    held: list[HeldRun]
+    """Runs held by a worker that went silent inside its lease, when the command started."""
+    queued: int
+    """Runs queued when the command started; 0: there was nothing to run."""
+    stopped: Literal["interrupted", "terminated"] | None
+    """Ctrl-C or SIGTERM stopped the command."""
+    unfinished: list[RunInfo]
+    """Runs neither done nor failed at the end (none after a stop is counted here)."""
+
+
+class _Tally:
+    """The runs the events name and the last values each showed."""
+
+    def __init__(self) -> None:
+        self.values: dict[int, dict[str, float]] = {}
+
+    def __call__(self, event: Event) -> None:
+        match event:
+            case RunStarted(run_id):
+                self.values.setdefault(run_id, {})
+            case RunProgress(run_id, values=values) if run_id in self.values:
+                self.values[run_id] = dict(values)
+            case RunEnded(run_id, values=values):
+                self.values[run_id] = dict(values) or self.values.get(run_id, {})
+
+
+def execute_runs(store: Store, run_ids: Sequence[int] | None, executor: Executor, display: DisplayFactory,
+                 config: WorkerConfig, on_held: Callable[[list[HeldRun]], None] | None = None) -> Outcome:
+    """Execute the queued runs among ``run_ids`` (every queued run if None) on ``executor``.
+
+    Before anything runs, stale runs (silent past their lease) are requeued and the runs
+    held by a worker silent inside its lease are passed to ``on_held``. With no queued run,
+    nothing starts. SIGTERM, while this runs in the main thread, stops like Ctrl-C. The
+    executor is used, not closed: whoever opened it closes it.
+    """
+    ids = list(run_ids) if run_ids is not None else None
+    store.requeue_stale(config.lease_s, config.max_attempts)
+    held = store.held_runs(ids, default_lease_s=config.lease_s)
+    if on_held is not None and held:
+        on_held(held)
+    pending = [r for r in store.list_runs(ids) if r.status == RunStatus.QUEUED]
+    if not pending:
+        return Outcome(ExitCode.OK, ids or [], {}, held, 0, None, [])
+
+    tally = _Tally()
+    stopped: Literal["interrupted", "terminated"] | None = None
+    terminated = threading.Event()
+
+    def on_sigterm(signum: int, frame: object) -> None:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one clean stop; a second TERM must not cut it short
+        terminated.set()  # some libraries (Ray's wait) re-raise it as a plain KeyboardInterrupt
+        raise Terminated
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, on_sigterm) if main else None
+    try:
+        with display(len(pending)) as show:
+            def emit(event: Event) -> None:
+                tally(event)
+                show(event)
+
+            try:
+                executor.execute(config, ids, emit)
+            except KeyboardInterrupt as exc:
+                stopped = "terminated" if isinstance(exc, Terminated) or terminated.is_set() else "interrupted"
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    covered = ids if ids is not None else sorted(tally.values)
+    if stopped is not None:
+        code = ExitCode.TERMINATED if stopped == "terminated" else ExitCode.INTERRUPTED
+        return Outcome(code, covered, tally.values, held, len(pending), stopped, [])
+    runs = store.list_runs(covered)
+    failed = [r for r in runs if r.status == RunStatus.FAILED]
+    unfinished = [r for r in runs if r.status not in (RunStatus.DONE, RunStatus.FAILED)]
+    code = ExitCode.RUN_FAILED if failed or unfinished else ExitCode.OK
+    return Outcome(code, covered, tally.values, held, len(pending), None, unfinished)

@@ -1,0 +1,147 @@
+"""``execute_runs`` without the command line: the pending check, held runs, SIGTERM and Ctrl-C,
+and the exit code, with real executors and the real progress display."""
+
+from __future__ import annotations
+
+import _thread
+import io
+import os
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+from rich.console import Console
+
+from tactile_rl.runner.events import EmitFn
+from tactile_rl.runner.executor import Executor, InlineExecutor, LocalPoolExecutor, make_executor
+from tactile_rl.runner.orchestrate import ExitCode, execute_runs
+from tactile_rl.runner.progress import ProgressDisplay
+from tactile_rl.runner.worker import WorkerConfig
+from tactile_rl.specs import load_registry
+from tactile_rl.store import HeldRun, RunStatus, Store
+
+LONG = """
+[[experiments]]
+id = "LONG"
+family = "synthetic"
+tasks = ["work"]
+settings = { steps = 400, step_s = 0.02, checkpoint_every = 20 }
+"""
+
+
+class Shown:
+    """The real progress display, printing into a string, and the totals it was opened with."""
+
+    def __init__(self) -> None:
+        self.out = io.StringIO()
+        self.totals: list[int] = []
+
+    @contextmanager
+    def __call__(self, total: int) -> Iterator[EmitFn]:
+        self.totals.append(total)
+        with ProgressDisplay(Console(file=self.out, width=160), total_runs=total, live=False) as display:
+            yield display
+
+
+def _setup(tmp_path: Path, registry: Path, ids: list[str], seeds: int = 1) -> tuple[Store, list[int], WorkerConfig]:
+    registry.write_text(registry.read_text() + LONG)
+    store = Store.open(f"sqlite:///{tmp_path / 'results.db'}")
+    queued = store.enqueue(load_registry(registry).expand(ids, list(range(seeds)), "tiny")).queued
+    return store, queued, WorkerConfig(db_url=store.url, runs_root=str(tmp_path / "runs"), flush_s=0.0)
+
+
+def test_every_run_done_exits_0_with_the_values_the_runs_showed(synthetic: Path, tmp_path: Path) -> None:
+    store, ids, config = _setup(tmp_path, synthetic, ["S1"], 2)
+    shown = Shown()
+    with InlineExecutor() as executor:
+        outcome = execute_runs(store, ids, executor, shown, config)
+    assert outcome.code == ExitCode.OK and outcome.stopped is None and not outcome.unfinished
+    assert outcome.queued == 2 and shown.totals == [2] and outcome.run_ids == ids
+    assert [r.status for r in store.list_runs(ids)] == ["done", "done"]
+    assert set(outcome.values) == set(ids) and all("value" in v for v in outcome.values.values())
+    assert "S1/work/seed0/tiny: done" in shown.out.getvalue()
+
+
+def test_nothing_queued_opens_no_display_and_exits_0(synthetic: Path, tmp_path: Path) -> None:
+    store, ids, config = _setup(tmp_path, synthetic, ["S1"])
+    with InlineExecutor() as executor:
+        assert execute_runs(store, ids, executor, Shown(), config).code == ExitCode.OK
+        shown = Shown()
+        again = execute_runs(store, ids, executor, shown, config)
+    assert again.code == ExitCode.OK and again.queued == 0 and shown.totals == [] and again.run_ids == ids
+
+
+def test_a_failed_run_exits_1_and_a_worker_covers_the_runs_it_touched(synthetic: Path, tmp_path: Path) -> None:
+    store, ids, config = _setup(tmp_path, synthetic, ["S1", "S2"])
+    with make_executor(2) as executor:
+        assert isinstance(executor, LocalPoolExecutor)
+        outcome = execute_runs(store, None, executor, Shown(), config)  # `trl worker`: every queued run
+    assert outcome.code == ExitCode.RUN_FAILED and sorted(outcome.run_ids) == sorted(ids)
+    assert sorted(r.status for r in store.list_runs(ids)) == ["done", "failed"]
+    assert not outcome.unfinished  # failed is finished: exit 1 for the failure itself
+
+
+def test_a_run_held_by_a_silent_worker_is_named_before_running_and_exits_1(synthetic: Path, tmp_path: Path) -> None:
+    store, ids, config = _setup(tmp_path, synthetic, ["S1"], 2)
+    held = store.claim_next("node7:4242", [ids[0]], lease_s=config.lease_s)
+    assert held is not None
+    with store.engine.begin() as con:  # the worker went quiet 40 s ago: past half its 60 s lease
+        con.exec_driver_sql("UPDATE runs SET heartbeat_at = datetime(heartbeat_at, '-40 seconds') WHERE id = ?",
+                            (held.id,))
+    named: list[list[HeldRun]] = []
+    shown = Shown()
+    with InlineExecutor() as executor:
+        outcome = execute_runs(store, ids, executor, shown, config, on_held=named.append)
+    assert [[h.run_id for h in n] for n in named] == [[held.id]] and named[0][0].worker == "node7:4242"
+    assert outcome.held == named[0] and outcome.queued == 1 and shown.totals == [1]
+    assert outcome.code == ExitCode.RUN_FAILED
+    assert [(r.id, r.status) for r in outcome.unfinished] == [(held.id, RunStatus.RUNNING)]
+
+
+@pytest.mark.parametrize("executor_kind", ["inline", "pool"])
+def test_sigterm_stops_like_ctrl_c_exits_143_and_restores_the_handler(
+        synthetic: Path, tmp_path: Path, executor_kind: str) -> None:
+    store, ids, config = _setup(tmp_path, synthetic, ["LONG"])
+    executor: Executor = InlineExecutor() if executor_kind == "inline" else LocalPoolExecutor(1)
+    before = signal.getsignal(signal.SIGTERM)
+    timer = _when_past_a_checkpoint(store, ids[0], lambda: os.kill(os.getpid(), signal.SIGTERM))
+    with executor:
+        outcome = execute_runs(store, ids, executor, Shown(), config)
+    timer.join()
+    assert outcome.code == ExitCode.TERMINATED and outcome.stopped == "terminated"
+    assert [r.status for r in store.list_runs(ids)] == ["interrupted"]
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_ctrl_c_exits_130_and_the_same_call_resumes(synthetic: Path, tmp_path: Path) -> None:
+    store, ids, config = _setup(tmp_path, synthetic, ["LONG"])
+    timer = _when_past_a_checkpoint(store, ids[0], lambda: _thread.interrupt_main(signal.SIGINT))
+    with InlineExecutor() as executor:
+        outcome = execute_runs(store, ids, executor, Shown(), config)
+        timer.join()
+        assert outcome.code == ExitCode.INTERRUPTED and outcome.stopped == "interrupted"
+        assert [r.status for r in store.list_runs(ids)] == ["interrupted"]
+        store.enqueue(load_registry(synthetic).expand(["LONG"], [0], "tiny"))  # what repeating `trl run` does
+        again = execute_runs(store, ids, executor, Shown(), config)
+    assert again.code == ExitCode.OK
+    steps = store.metrics_frame(ids, keys=["value"])["step"]
+    assert steps.size == steps.nunique() == 400
+    assert store.metrics_frame(ids, keys=["resumed_from"])["value"].tolist()  # resumed, not redone
+
+
+def _when_past_a_checkpoint(store: Store, run_id: int, act: Callable[[], None]) -> threading.Thread:
+    """Call ``act`` from another thread once the run is running past its first checkpoint."""
+    def watch() -> None:
+        waiter = threading.Event()
+        for _ in range(1200):
+            run = store.get_run(run_id)
+            if run is not None and run.status == RunStatus.RUNNING and store.last_checkpoint_ref(run_id):
+                act()
+                return
+            waiter.wait(0.1)
+    thread = threading.Thread(target=watch, daemon=True)
+    thread.start()
+    return thread

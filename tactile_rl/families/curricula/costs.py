@@ -16,10 +16,10 @@ Each phase of a run's chain is three parts:
   ``n_envs`` envs per forward, and SB3's per-step bookkeeping. Cost class: the same image
   mode and vector size, the widths and ``n_envs``.
 
-Both PPO parts come from one short probe per class (the phase's own model on one env, one
-rollout of ``batch_size × 2`` steps and its update; :func:`probe_ppo`). Not counted: the
-pipes between the run and its env processes with ``vec_env = "subproc"``, VecNormalize's
-arithmetic, and writing checkpoints.
+Both PPO parts come from one short probe per class (the phase's own model on one env: one
+rollout of ``batch_size`` steps and its update, after an untimed one; :func:`probe_ppo`).
+Not counted: the pipes between the run and its env processes with ``vec_env = "subproc"``,
+VecNormalize's arithmetic, and writing checkpoints.
 """
 
 from __future__ import annotations
@@ -155,7 +155,7 @@ def probe_ppo(s: CurriculaSettings, phase: Phase, forwards: int = 5) -> tuple[fl
     """CPU-seconds of a PPO epoch's share of one timestep and of collecting one timestep.
 
     The phase's model (``ppo.build_model``, its CNN frozen or trained as in the run, its
-    VecNormalize) on one env collects one rollout of ``2 × batch_size`` steps and updates on
+    VecNormalize) on one env collects one rollout of ``batch_size`` steps and updates on
     it (``learn``); the update's CPU time over (steps × epochs run) is an epoch-step. The
     collection's CPU time without the env steps and the forward passes is SB3's per-step
     bookkeeping; to it is added the forward pass at ``n_envs`` envs (the median of
@@ -178,7 +178,7 @@ def probe_ppo(s: CurriculaSettings, phase: Phase, forwards: int = 5) -> tuple[fl
         make_env,
     )
 
-    steps = 2 * s.batch_size
+    steps = s.batch_size  # one minibatch per epoch: the update is ``n_epochs`` gradient steps
     probe = dataclasses.replace(s, n_envs=1, vec_env="dummy", n_steps=steps, timesteps={**s.timesteps, phase: steps})
     raw = DummyVecEnv([functools.partial(make_env, phase, s.curriculum, s.dropout_p)])
     venv = _wrap_normalize(raw, probe, phase, None)

@@ -145,3 +145,21 @@ def test_the_json_output_holds_totals_rows_and_calibrations(
     (cal,) = plan["calibrations"]
     assert set(cal) == {"index", "family", "part", "cost_class", "cpu_s_per_item", "items", "cpu_hours", "source",
                         "measured_at", "machine", "package_version", "git_revision", "load_average", "detail"}
+
+
+def test_a_family_without_costs_is_timed_by_short_runs_per_experiment_and_task(
+        synthetic: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "costless_synthetic.py").write_text(
+        "import dataclasses\nfrom tactile_rl.runner.synthetic import FAMILY as _FAMILY\n"
+        "FAMILY = dataclasses.replace(_FAMILY, costs=None)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("TRL_FAMILY_MODULES", "synthetic=costless_synthetic")
+    plan, err = plan_json(capsys, "S1", "S2", "--seeds", "2", "--budget", "paper")
+    assert err.count("calibrating synthetic run unit") == 2  # one class per experiment and task
+    assert [c["cost_class"]["experiment"] for c in plan["calibrations"]] == ["S1", "S2"]
+    assert all(c["detail"].startswith(("short runs of 5 and 10 run unit(s)", "a short run of 10 run unit(s)"))
+               for c in plan["calibrations"])
+    assert [r["calibrations"] for r in plan["rows"]] == [[1], [2]]
+    assert plan["rows"][0]["cpu_hours_per_run"] == pytest.approx(60 * plan["calibrations"][0]["cpu_s_per_item"] / 3600)
+    again, err = plan_json(capsys, "S1", "S2", "--seeds", "2", "--budget", "paper")
+    assert "calibrating" not in err and {c["source"] for c in again["calibrations"]} == {"cached"}

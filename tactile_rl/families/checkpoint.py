@@ -97,6 +97,33 @@ class _HashingWriter(io.RawIOBase):
         return len(view)
 
 
+class _HashingReader(io.RawIOBase):
+    """Pass-through reader that counts and hashes what is read through it."""
+
+    def __init__(self, src: IO[bytes]) -> None:
+        self._src = src
+        self.sha = hashlib.sha256()
+        self.size = 0
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, b: Any) -> int:
+        view = memoryview(b).cast("B")
+        data = self._src.read(len(view))
+        n = len(data)
+        view[:n] = data
+        self.sha.update(data)
+        self.size += n
+        return n
+
+    def drain(self) -> None:
+        """Read (and hash) whatever the consumer left, so the whole member is checked."""
+        while chunk := self._src.read(_CHUNK):
+            self.sha.update(chunk)
+            self.size += len(chunk)
+
+
 # --- writing ------------------------------------------------------------------------------
 
 
@@ -210,9 +237,14 @@ def read_checkpoint(path: Path, *, tensors: bool = True) -> Checkpoint:
         try:
             for name, expected in members.items():
                 if name.startswith("arrays/") and name.endswith(".npy"):
-                    data = _member_bytes(zf, name, expected, path)
-                    out.arrays[name[len("arrays/"):-len(".npy")]] = np.lib.format.read_array(
-                        io.BytesIO(data), allow_pickle=False)
+                    # Streamed (a replay buffer may be GBs): one copy, hashed as it is read.
+                    with zf.open(name) as raw:
+                        reader = _HashingReader(raw)
+                        array = np.lib.format.read_array(reader, allow_pickle=False)
+                        reader.drain()
+                    if reader.size != expected["size"] or reader.sha.hexdigest() != expected["sha256"]:
+                        raise CheckpointError(f"checkpoint {path}: {name} does not match its manifest (damaged)")
+                    out.arrays[name[len("arrays/"):-len(".npy")]] = array
                 elif name == TENSORS:
                     if tensors:
                         data = _member_bytes(zf, name, expected, path)

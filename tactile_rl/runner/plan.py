@@ -24,8 +24,9 @@ steps in subprocesses) over its CPUs (``Family.resources``). The cluster's wall-
 every run onto ``nodes × cpus_per_node`` (:func:`pack`); runs that need more CPUs than a
 node has are named instead, and the CPU-hours are given all the same.
 
-Everything scales linearly with the items, and measured items cost what they cost early in
-a run (replay buffers fill, episodes change as agents learn), so a plan is an estimate:
+Everything scales linearly with the items, measured items cost what they cost early in a
+run (replay buffers fill, episodes change as agents learn), and a run's set-up (imports,
+building environments: seconds) is not counted, so a plan is an estimate for long runs:
 ``docs/results.md`` compares one with measured epochs.
 """
 

@@ -133,7 +133,9 @@ class CurriculaSettings:
 
 def validate(s: CurriculaSettings) -> None:
     """Raise ``ValueError`` naming the fault: phases out of the chain's order, an unknown
-    phase, a trained phase with timesteps ≤ 0, or a non-positive size."""
+    phase, a trained phase with timesteps ≤ 0, a non-positive size, a ``target_kl`` ≤ 0, or a
+    rollout (``n_steps × n_envs``) that ``batch_size`` does not divide (SB3 would warn and
+    train on a truncated last minibatch every epoch)."""
     if not s.phases:
         raise ValueError("phases is empty; name at least one of " + ", ".join(PHASES))
     unknown = [p for p in s.phases if p not in PHASES]
@@ -160,6 +162,22 @@ def validate(s: CurriculaSettings) -> None:
     for name in ("n_envs", "n_eval_envs", "eval_episodes", "evals_per_phase", "n_steps", "batch_size"):
         if getattr(s, name) <= 0:
             raise ValueError(f"{name} = {getattr(s, name)}: must be > 0")
+    for p, kl in s.target_kl.items():
+        if not kl > 0:  # also refuses nan
+            raise ValueError(
+                f"target_kl.{p} = {kl}: must be > 0 (SB3 stops an update's epochs once approx_kl "
+                f"> 1.5 × target_kl: 0 would stop every update after its first minibatch, a "
+                f"negative value before it)"
+            )
+    if s.batch_size < 2:
+        raise ValueError(f"batch_size = {s.batch_size}: must be > 1 (SB3 normalises advantages per minibatch)")
+    rollout = s.n_steps * s.n_envs
+    if rollout % s.batch_size:
+        raise ValueError(
+            f"the rollout n_steps × n_envs = {s.n_steps} × {s.n_envs} = {rollout} "
+            f"is not a multiple of batch_size = {s.batch_size} (every epoch would end on a truncated "
+            f"minibatch of {rollout % s.batch_size}); choose n_envs, n_steps or batch_size so that it is"
+        )
     lo, hi = s.ent_decay_steps
     if not 0 <= lo <= hi:
         raise ValueError(f"ent_decay_steps = {s.ent_decay_steps}: need 0 ≤ start ≤ end")

@@ -45,6 +45,16 @@ def test_budgets_and_scratch_match_the_chains_length() -> None:
         ({"timesteps": {"reach": 0, "reach_hold": 1, "grasp": 1, "pick_place": 1}}, "timesteps.reach = 0"),
         ({"timesteps": {"reach": 5, "reach_hold": 1, "grasp": -3, "pick_place": 1}}, "timesteps.grasp = -3"),
         ({"n_envs": 0}, "n_envs = 0"),
+        ({"target_kl": {"reach": 0.0, "reach_hold": 0.15, "grasp": 0.15, "pick_place": 0.15}},
+         r"target_kl.reach = 0.0: must be > 0"),
+        ({"target_kl": {"reach": 0.05, "reach_hold": 0.15, "grasp": -0.1, "pick_place": 0.15}},
+         r"target_kl.grasp = -0.1: must be > 0"),
+        ({"target_kl": {"reach": float("nan"), "reach_hold": 0.15, "grasp": 0.15, "pick_place": 0.15}},
+         r"target_kl.reach = nan"),
+        ({"n_envs": 3, "n_steps": 100, "batch_size": 64},
+         r"the rollout n_steps × n_envs = 100 × 3 = 300 is not a multiple of batch_size = 64 "
+         r"\(every epoch would end on a truncated minibatch of 44\)"),
+        ({"batch_size": 1}, "batch_size = 1: must be > 1"),
     ],
 )
 def test_bad_settings_name_what_is_wrong(changes: dict[str, object], message: str) -> None:
@@ -93,3 +103,42 @@ def test_registry_faults_exit_2_at_load_and_leave_the_store(
     assert code == 2 and err.startswith("error: ") and err.count("\n") == 1
     assert "developed" in err
     assert db.read_bytes() == before
+
+
+def test_table_4_sizes_at_every_budget_divide_into_minibatches() -> None:
+    registry = load_registry(PACKAGED_REGISTRY)
+    for budget in ("tiny", "small", "paper"):
+        for exp in ("all", "random", "developed", "scratch"):
+            task = registry.experiments[exp].tasks[0]
+            s = registry.resolve_settings(registry.experiments[exp], task, budget)
+            assert (s.n_steps * s.n_envs) % s.batch_size == 0 and min(s.target_kl.values()) > 0
+
+
+@pytest.mark.parametrize(
+    ("added", "message"),
+    [
+        ("n_envs = 7\nbatch_size = 1_024\n",
+         "the rollout n_steps × n_envs = 512 × 7 = 3584 is not a multiple of batch_size = 1024 "
+         "(every epoch would end on a truncated minibatch of 512)"),
+        ("n_envs = 8\nn_steps = 100\n", "the rollout n_steps × n_envs = 100 × 8 = 800 is not a multiple of batch_size = 256"),
+        ("n_envs = 8\ntarget_kl = { reach = 0.0, reach_hold = 0.15, grasp = 0.15, pick_place = 0.15 }\n",
+         "target_kl.reach = 0.0: must be > 0"),
+    ],
+    ids=["n_envs-vs-batch", "short-rollout-vs-batch", "target_kl-zero"],
+)
+def test_ppo_sizes_and_target_kl_refused_at_load_by_the_cli(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, added: str, message: str) -> None:
+    """The small budget given 7 envs and minibatches of 1,024, rollouts of 100 steps (SB3
+    would warn and train on a truncated minibatch every epoch), or a target KL of 0: `trl
+    list` and `trl run` refuse the registry at load with the reason, one line, exit 2."""
+    small = REGISTRY.index("[families.curricula.budgets.small]")
+    assert REGISTRY[small:].count("\nn_envs = 8\n") == 1
+    bad = tmp_path / "bad.toml"
+    bad.write_text(REGISTRY[:small] + REGISTRY[small:].replace("\nn_envs = 8\n", "\n" + added))
+    db = tmp_path / "results.db"
+    for argv in (["list"], ["run", "developed", "--budget", "small", "--seeds", "1"]):
+        code = main(["--experiments", str(bad), "--db", f"sqlite:///{db}", *argv])
+        err = capsys.readouterr().err
+        assert code == 2 and err.startswith("error: ") and err.count("\n") == 1, err
+        assert message in err and "experiment 'all', budget small" in err
+    assert not db.exists()

@@ -21,20 +21,28 @@ runs the phases of one run in order:
    ``checkpoint`` (one file, ``families/checkpoint.py``). A phase's last checkpoint is also
    kept as ``phase_<name>.ckpt`` (artifact ``model``).
 
-Metrics (step = the chain's cumulative training timesteps), per phase ``P``:
-``P/success_rate``, ``P/mean_reward``, ``P/mean_length`` (evaluation episodes),
-``P/terms/<term>`` (mean per-episode sum of each reward term of ``info["reward_terms"]``,
-they add up to ``P/mean_reward``), ``P/timesteps`` (phase-local), ``P/train_s`` (phase-
-local training wall-clock: collection + updates, no evaluation), ``P/train_cpu_s`` (the
-same span's CPU time of this process, all its threads: with ``vec_env = "subproc"`` the env
-workers' CPU is not in it; unlike wall-clock it does not grow when other jobs share the
-machine), ``P/fps`` (the chunk's
-training steps per second), ``P/learning_rate``, ``P/ent_coef``, and SB3's update
-statistics ``P/approx_kl``, ``P/clip_fraction``, ``P/entropy_loss``, ``P/policy_loss``,
-``P/value_loss``, ``P/std``, ``P/n_epochs_run``; chain-wide ``chain/timesteps``,
-``chain/train_s`` (cumulative training wall-clock: the x axis of Figures 4–5),
-``chain/train_cpu_s`` (cumulative training CPU time) and
+Metrics (step = the chain's cumulative training timesteps), per phase ``P``.
+
+At every evaluation (the end of each chunk): ``P/success_rate`` (the success criterion held
+at some step of the episode), ``P/success_final_step`` (it holds at the episode's last
+step), ``P/mean_reward``, ``P/mean_length`` (evaluation episodes), ``P/terms/<term>`` (mean
+per-episode sum of each reward term of ``info["reward_terms"]``, they add up to
+``P/mean_reward``), ``P/timesteps`` (phase-local), ``P/train_s`` (phase-local training
+wall-clock: collection + updates, no evaluation), ``P/train_cpu_s`` (the same span's CPU
+time of this process, all its threads: with ``vec_env = "subproc"`` the env workers' CPU is
+not in it; unlike wall-clock it does not grow when other jobs share the machine),
+``P/fps`` (the chunk's training steps per second), ``P/eval_s``; chain-wide
+``chain/timesteps``, ``chain/train_s`` (cumulative training wall-clock: the x axis of
+Figures 4–5), ``chain/train_cpu_s`` (cumulative training CPU time) and
 ``chain/phase_index``.
+
+At every PPO update (one rollout), at the chain timestep where the update ran (the last
+update of a chunk shares the evaluation's step): :data:`UPDATE_STATS` as
+:meth:`CurriculaPPO.train` measures them — ``P/epochs_run``, ``P/approx_kl``,
+``P/clip_fraction``, ``P/explained_variance``, ``P/grad_norm``, ``P/grad_norm_max``,
+``P/log_std``, ``P/std``, ``P/entropy_loss``, ``P/policy_loss``, ``P/value_loss``,
+``P/learning_rate``, ``P/ent_coef``. That is one row per key and rollout: 11 updates of
+Reach at ``paper`` (96 × 512 steps each), 123 at ``small`` (8 × 512).
 """
 
 from __future__ import annotations
@@ -95,8 +103,64 @@ def entropy_coef(c0: float, timesteps: int, window: tuple[int, int] | None) -> f
     return c0 * (1.0 - (timesteps - lo) / (hi - lo))
 
 
+class GradNormMeter:
+    """The policy's gradient norm before clipping, at every optimiser step of an update.
+
+    SB3's ``train`` clips the gradients (``clip_grad_norm_`` over the policy's parameters)
+    between ``backward`` and ``optimizer.step``, and keeps the norm it computed to itself.
+    This meter squares each trainable parameter's gradient as ``backward`` accumulates it
+    (``register_post_accumulate_grad_hook``: before the clip) and, when the optimiser is
+    about to step, closes that step's sum into one norm — the total 2-norm that
+    ``clip_grad_norm_`` measured. ``steps`` counts the optimiser steps, so the minibatch that
+    tripped SB3's KL stop (no backward, no step) is not counted. Use as a context manager
+    around ``train``; the hooks are removed on exit.
+    """
+
+    def __init__(self, policy: th.nn.Module, optimizer: th.optim.Optimizer) -> None:
+        self.norms: list[float] = []
+        self._squares: list[th.Tensor] = []
+        self._params = [p for p in policy.parameters() if p.requires_grad]
+        self._optimizer = optimizer
+        self._handles: list[Any] = []
+
+    def _accumulated(self, param: th.Tensor) -> None:
+        if param.grad is not None:
+            self._squares.append(th.linalg.vector_norm(param.grad.detach()) ** 2)
+
+    def _stepping(self, *_: Any) -> None:
+        total = th.stack(self._squares).sum() if self._squares else th.zeros(())
+        self.norms.append(float(th.sqrt(total)))
+        self._squares = []
+
+    @property
+    def steps(self) -> int:
+        return len(self.norms)
+
+    def __enter__(self) -> GradNormMeter:
+        self._handles = [p.register_post_accumulate_grad_hook(self._accumulated) for p in self._params]
+        self._handles.append(self._optimizer.register_step_pre_hook(self._stepping))
+        return self
+
+    def __exit__(self, *_: Any) -> None:
+        for handle in self._handles:
+            handle.remove()
+        self._handles = []
+
+
+UPDATE_STATS = ("epochs_run", "approx_kl", "clip_fraction", "explained_variance", "grad_norm",
+                "grad_norm_max", "log_std", "std", "entropy_loss", "policy_loss", "value_loss",
+                "learning_rate", "ent_coef")
+"""What :meth:`CurriculaPPO.train` measures of every PPO update (see its docstring)."""
+
+_SB3_KEYS = {"approx_kl": "train/approx_kl", "clip_fraction": "train/clip_fraction",
+             "explained_variance": "train/explained_variance", "std": "train/std",
+             "entropy_loss": "train/entropy_loss", "policy_loss": "train/policy_gradient_loss",
+             "value_loss": "train/value_loss", "learning_rate": "train/learning_rate"}
+
+
 class CurriculaPPO(PPO):
-    """SB3 PPO that knows its phase: progress against the phase's length, entropy schedule."""
+    """SB3 PPO that knows its phase: progress against the phase's length, entropy schedule;
+    and that measures every update (:attr:`update_log`)."""
 
     def __init__(self, *args: Any, phase_timesteps: int, ent_coef0: float,
                  ent_window: tuple[int, int] | None, ent_clock_offset: int = 0,
@@ -106,6 +170,9 @@ class CurriculaPPO(PPO):
         self.ent_coef0 = float(ent_coef0)
         self.ent_window = ent_window
         self.ent_clock_offset = int(ent_clock_offset)
+        self.update_log: list[tuple[int, dict[str, float]]] = []
+        """``(num_timesteps, stats)`` of every update since the list was last emptied
+        (:func:`train_chain` empties it after each chunk, once it has logged them)."""
         kwargs["ent_coef"] = ent_coef0
         super().__init__(*args, **kwargs)
 
@@ -114,6 +181,15 @@ class CurriculaPPO(PPO):
         self._current_progress_remaining = 1.0 - float(num_timesteps) / float(self.phase_timesteps)
 
     def train(self) -> None:
+        """One PPO update (SB3's), measured. Appends to :attr:`update_log`: ``epochs_run``
+        (optimiser steps over minibatches per epoch: ``n_epochs`` unless SB3's KL stop —
+        approx_kl > 1.5 × target_kl — ended the update early, then the complete epochs plus
+        the stopped epoch's fraction), ``grad_norm`` and ``grad_norm_max`` (mean and largest
+        gradient 2-norm before clipping over the update's steps), ``log_std`` (the mean of
+        the policy's log σ after the update), SB3's ``approx_kl`` (its last epoch's mean,
+        the stopping minibatch included), ``clip_fraction``, ``explained_variance`` (of the
+        rollout's values for its returns, before the update), ``std``, ``entropy_loss``,
+        ``policy_loss``, ``value_loss``, ``learning_rate``, and ``ent_coef``."""
         self.ent_coef = entropy_coef(self.ent_coef0, self.num_timesteps + self.ent_clock_offset,
                                      self.ent_window)
         fe = net.extractor(self.policy)
@@ -124,7 +200,19 @@ class CurriculaPPO(PPO):
             # collected step here instead of in every minibatch of every epoch. The buffer
             # is rebuilt (image included) at the next rollout's reset.
             observations["image_features"] = net.frozen_image_features(self.policy, observations.pop("image"))
-        super().train()
+        with GradNormMeter(self.policy, self.policy.optimizer) as meter:
+            super().train()
+        batches = math.ceil(self.rollout_buffer.buffer_size * self.rollout_buffer.n_envs / self.batch_size)
+        logged = self.logger.name_to_value
+        stats = {name: float(logged[key]) for name, key in _SB3_KEYS.items() if key in logged}
+        stats.update({
+            "epochs_run": meter.steps / batches,
+            "grad_norm": float(np.mean(meter.norms)) if meter.norms else float("nan"),
+            "grad_norm_max": max(meter.norms) if meter.norms else float("nan"),
+            "log_std": float(self.policy.log_std.detach().mean()),
+            "ent_coef": float(self.ent_coef),
+        })
+        self.update_log.append((int(self.num_timesteps), stats))
 
 
 # --- environments ------------------------------------------------------------------------
@@ -163,9 +251,11 @@ def evaluate(model: PPO, env: VecEnv, episodes: int, normalizer: VecNormalize | 
     """``episodes`` deterministic episodes spread evenly over ``env``'s envs (a raw VecEnv;
     observations go through ``normalizer``'s statistics without updating them).
 
-    Returns ``success_rate`` (the phase's ``info["is_success"]`` at the episode's end),
-    ``mean_reward`` and ``mean_length`` (raw rewards), and ``terms/<name>``: each reward
-    term's per-episode sum, averaged over episodes.
+    Returns ``success_rate`` (the phase's ``info["is_success"]`` at the episode's end: the
+    success criterion held at some step of the episode), ``success_final_step`` (it holds at
+    the episode's last step, ``info["success_now"]``: in Reach, the grasp point is within
+    5 cm when the episode ends), ``mean_reward`` and ``mean_length`` (raw rewards), and
+    ``terms/<name>``: each reward term's per-episode sum, averaged over episodes.
     """
     n = env.num_envs
     targets = np.array([(episodes + i) // n for i in range(n)])
@@ -174,6 +264,7 @@ def evaluate(model: PPO, env: VecEnv, episodes: int, normalizer: VecNormalize | 
     length = np.zeros(n, dtype=int)
     term_sums: list[dict[str, float]] = [{} for _ in range(n)]
     successes: list[float] = []
+    final_step: list[float] = []
     returns: list[float] = []
     lengths: list[int] = []
     terms_total: dict[str, float] = {}
@@ -193,13 +284,15 @@ def evaluate(model: PPO, env: VecEnv, episodes: int, normalizer: VecNormalize | 
                 sums[k] = sums.get(k, 0.0) + float(v)
             if dones[i]:
                 successes.append(float(infos[i].get("is_success", False)))
+                final_step.append(float(infos[i].get("success_now", False)))
                 returns.append(float(ret[i]))
                 lengths.append(int(length[i]))
                 for k, v in sums.items():
                     terms_total[k] = terms_total.get(k, 0.0) + v
                 counts[i] += 1
                 ret[i], length[i], term_sums[i] = 0.0, 0, {}
-    out = {"success_rate": float(np.mean(successes)), "mean_reward": float(np.mean(returns)),
+    out = {"success_rate": float(np.mean(successes)), "success_final_step": float(np.mean(final_step)),
+           "mean_reward": float(np.mean(returns)),
            "mean_length": float(np.mean(lengths))}
     for k, v in terms_total.items():
         out[f"terms/{k}"] = v / len(returns)
@@ -415,16 +508,6 @@ def _restore_rng(ckpt: Checkpoint) -> None:
     restore_global_rng(ckpt)
 
 
-def _update_stats(model: PPO) -> dict[str, float]:
-    values = model.logger.name_to_value
-    out = {}
-    for key in ("approx_kl", "clip_fraction", "entropy_loss", "policy_loss", "value_loss", "std",
-                "learning_rate"):
-        if f"train/{key}" in values:
-            out[key] = float(values[f"train/{key}"])
-    return out
-
-
 def train_chain(
     settings: CurriculaSettings,
     seed: int,
@@ -494,6 +577,7 @@ def train_chain(
                 venv_for_seed = venv if venv is not None else train_raw
                 venv_for_seed.seed(stream_seed(seed, index, k, 1))
                 model._last_obs = None  # learn() resets with the seeds above
+                model.update_log.clear()
                 t0, c0 = time.perf_counter(), time.process_time()
                 model.learn(total_timesteps=steps, reset_num_timesteps=False, progress_bar=False)
                 dt = time.perf_counter() - t0
@@ -505,15 +589,22 @@ def train_chain(
                 ev = evaluate(model, eval_env, s.eval_episodes, venv)
                 eval_s = time.perf_counter() - t1
                 chain_steps = state.chain_timesteps_before + model.num_timesteps
+                # Every update of the chunk at its own chain timestep; the last one's step is
+                # the evaluation's, so its statistics join the evaluation's row.
+                updates = [(state.chain_timesteps_before + n, {f"{phase}/{key}": v for key, v in u.items()})
+                           for n, u in model.update_log]
+                for update_step, update_values in updates[:-1]:
+                    recorder.log(update_step, update_values)
                 values = {f"{phase}/{key}": v for key, v in ev.items()}
-                values.update({f"{phase}/{key}": v for key, v in _update_stats(model).items()})
+                if updates:
+                    assert updates[-1][0] == chain_steps
+                    values.update(updates[-1][1])
                 values.update({
                     f"{phase}/timesteps": float(model.num_timesteps),
                     f"{phase}/train_s": state.phase_train_s,
                     f"{phase}/train_cpu_s": state.phase_train_cpu_s,
                     f"{phase}/fps": steps / dt,
                     f"{phase}/eval_s": eval_s,
-                    f"{phase}/ent_coef": float(model.ent_coef),
                     "chain/timesteps": float(chain_steps),
                     "chain/train_s": state.train_s_before + state.phase_train_s,
                     "chain/train_cpu_s": state.train_cpu_before + state.phase_train_cpu_s,

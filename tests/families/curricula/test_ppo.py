@@ -110,8 +110,9 @@ def test_the_whole_chain_logs_every_phase_and_checkpoints(tmp_path: Path) -> Non
     frame = rec.frame()
     keys = set(frame["key"])
     for phase in PHASES:
-        for key in ("success_rate", "mean_reward", "mean_length", "timesteps", "train_s", "train_cpu_s",
-                    "fps", "learning_rate", "ent_coef", "approx_kl"):
+        for key in ("success_rate", "success_final_step", "mean_reward", "mean_length", "timesteps", "train_s",
+                    "train_cpu_s", "fps", "learning_rate", "ent_coef", "approx_kl", "clip_fraction",
+                    "epochs_run", "explained_variance", "grad_norm", "log_std", "policy_loss", "value_loss"):
             assert f"{phase}/{key}" in keys, (phase, key)
         assert any(k.startswith(f"{phase}/terms/") for k in keys)
         assert read_checkpoint_file(tmp_path / f"phase_{phase}.ckpt").meta["phase"] == phase
@@ -210,3 +211,70 @@ def test_frozen_cnn_features_once_per_step_train_like_every_minibatch(
     assert all(th.allclose(cached[k], plain[k], atol=1e-5) for k in cached)
     moved = [k for k in cached if k.startswith("mlp_extractor.")]
     assert moved
+
+
+def test_every_update_is_logged_at_its_own_chain_timestep(tmp_path: Path) -> None:
+    # Reach alone, 2 evaluations of 2 updates each (rollouts of 64 steps, minibatches of 32)
+    s = tiny(phases=("reach",), n_steps=64, batch_size=32, evals_per_phase=2,
+             timesteps={"reach": 256, "reach_hold": 1, "grasp": 1, "pick_place": 1})
+    rec = MemoryRecorder()
+    model = train_chain(s, 0, rec, tmp_path)
+    assert model is not None
+    frame = rec.frame()
+    assert frame.duplicated(["step", "key"]).sum() == 0
+    by_key = {k: g.set_index("step")["value"] for k, g in frame.groupby("key")}
+    # diagnostics at every update, evaluations at the end of each chunk
+    for key in ("epochs_run", "approx_kl", "clip_fraction", "explained_variance", "grad_norm",
+                "grad_norm_max", "log_std", "std", "value_loss", "policy_loss", "learning_rate"):
+        assert by_key[f"reach/{key}"].index.tolist() == [64, 128, 192, 256], key
+    for key in ("success_rate", "success_final_step", "mean_reward", "timesteps"):
+        assert by_key[f"reach/{key}"].index.tolist() == [128, 256], key
+    epochs = by_key["reach/epochs_run"]
+    assert ((epochs > 0) & (epochs <= s.n_epochs["reach"])).all()
+    assert np.isfinite(by_key["reach/explained_variance"]).all()
+    norms, peaks = by_key["reach/grad_norm"], by_key["reach/grad_norm_max"]
+    assert np.isfinite(norms).all() and (norms > 0).all() and (peaks >= norms).all()
+    # log σ and σ after the last update are the policy's own
+    log_std = model.policy.log_std.detach()
+    assert by_key["reach/log_std"][256] == pytest.approx(float(log_std.mean()), abs=1e-7)
+    assert by_key["reach/std"][256] == pytest.approx(float(th.exp(log_std).mean()), abs=1e-6)
+    assert by_key["reach/log_std"][64] != by_key["reach/log_std"][256]  # it moves with the updates
+    assert by_key["reach/learning_rate"][64] == pytest.approx(3e-4)
+    # success at the last step implies success at some step
+    assert (by_key["reach/success_final_step"] <= by_key["reach/success_rate"]).all()
+
+
+def test_grad_norm_is_the_norm_sb3_clips(monkeypatch: pytest.MonkeyPatch) -> None:
+    s = CurriculaSettings(n_steps=32, batch_size=16, max_grad_norm=0.5)
+    venv = DummyVecEnv([lambda: make_env("reach", "developed", 0.15)])
+    model = build_model(s, "reach", venv, seed=1, chain_timesteps_before=0)
+    clipped: list[float] = []
+    real = th.nn.utils.clip_grad_norm_
+
+    def recording(parameters: object, max_norm: float, *args: object, **kwargs: object) -> th.Tensor:
+        total = real(parameters, max_norm, *args, **kwargs)  # type: ignore[arg-type]
+        clipped.append(float(total))
+        return total
+
+    monkeypatch.setattr(th.nn.utils, "clip_grad_norm_", recording)
+    model.learn(64)  # two updates of 5 epochs × 2 minibatches, unless the KL stop ends one early
+    venv.close()
+    (_, first), (_, second) = model.update_log
+    steps = [round(u["epochs_run"] * 2) for u in (first, second)]
+    assert len(clipped) == sum(steps) and all(1 <= n <= 10 for n in steps)
+    assert first["grad_norm"] == pytest.approx(float(np.mean(clipped[:steps[0]])), rel=1e-5)
+    assert second["grad_norm_max"] == pytest.approx(max(clipped[steps[0]:]), rel=1e-5)
+    assert max(clipped) > s.max_grad_norm  # the norm before the clip, not after it
+
+
+def test_the_kl_stop_shows_in_epochs_run(capsys: pytest.CaptureFixture[str]) -> None:
+    s = CurriculaSettings(n_steps=64, batch_size=16, target_kl={p: 1e-9 for p in PHASES})
+    venv = DummyVecEnv([lambda: make_env("reach", "developed", 0.15)])
+    model = build_model(s, "reach", venv, seed=2, chain_timesteps_before=0)
+    model.verbose = 1  # SB3 prints its early stop
+    model.learn(64)
+    venv.close()
+    assert "Early stopping at step 0 due to reaching max kl" in capsys.readouterr().out
+    ((_, stats),) = model.update_log
+    # stopped in the first of 5 epochs, after at least one of its 4 minibatches stepped
+    assert 0.25 <= stats["epochs_run"] < 1.0 and stats["epochs_run"] * 4 == int(stats["epochs_run"] * 4)

@@ -22,6 +22,13 @@ def test_scratch_tiny_end_to_end_and_again_skips(capsys: pytest.CaptureFixture[s
     kinds = [k for (k,) in con.execute("SELECT kind FROM artifacts")]
     con.close()
     assert "pick_place/success_rate" in keys and not any(k.startswith("reach") for k in keys)
+    # the PPO diagnostics of each of the 4 updates (128 timesteps, rollouts of 32), at its step
+    con = sqlite3.connect(tmp_path / "results.db")
+    epochs = con.execute("SELECT step, value FROM metrics WHERE key = 'pick_place/epochs_run' ORDER BY step").fetchall()
+    grad = [v for (v,) in con.execute("SELECT value FROM metrics WHERE key = 'pick_place/grad_norm'")]
+    con.close()
+    assert [step for step, _ in epochs] == [32, 64, 96, 128]
+    assert all(0 < v <= 5 for _, v in epochs) and len(grad) == 4 and all(v > 0 for v in grad)
     assert kinds.count("checkpoint") == 1 and kinds.count("model") == 1
     assert main(["--db", db, "run", "scratch", "--budget", "tiny", "--seeds", "1"]) == 0
     assert "already done" in capsys.readouterr().out
@@ -32,10 +39,15 @@ def test_scratch_tiny_end_to_end_and_again_skips(capsys: pytest.CaptureFixture[s
     assert tables[0]["provenance"] == f"experiments scratch · budget tiny · seeds 0 · store {db}"
     row = tables[0]["records"][0]  # read from the store: every column the table reads is there
     assert row["train_s"] > 0 and row["train_cpu_s"] > 0 and row["timesteps"] == 128
+    assert 0 <= row["success_final_step"] <= row["success"] and "paper" not in row
+    assert "paper, Phase 3 (Pick-and-Place): " in tables[0]["note"]
     figures = tmp_path / "figures"
     assert main(["--db", db, "report", "figures", "--family", "curricula", "--out", str(figures),
                  "--format", "svg"]) == 0
     assert [p.name for p in figures.glob("*.svg")] == ["curricula_fig6_scratch_tiny.svg"]
+    svg = (figures / "curricula_fig6_scratch_tiny.svg").read_text()
+    assert ">Fig. 6 — Pick-and-Place from scratch beside the chains" in svg and ">paper: from scratch" in svg
+    assert f"experiments scratch · budget tiny · seeds 0 · store {db}" in svg
 
     # a run cut off mid-chain keeps its metrics: reported only when asked, and named so
     con = sqlite3.connect(tmp_path / "results.db")

@@ -15,9 +15,9 @@ from tactile_rl.families.curricula.settings import (
 )
 
 REPORT_KEYS: tuple[str, ...] = tuple(
-    f"{phase}/{key}" for phase in PHASES for key in ("success_rate", "mean_reward", "timesteps", "train_s",
-                                                   "train_cpu_s")
-) + ("chain/timesteps", "chain/train_s")
+    f"{phase}/{key}" for phase in PHASES for key in ("success_rate", "success_final_step", "mean_reward",
+                                                   "timesteps", "train_s", "train_cpu_s")
+) + ("chain/timesteps", "chain/train_s", "chain/train_cpu_s")
 """What the tables and figures read (``report.py``)."""
 
 # A run trains the whole transfer chain ("chain") or one phase alone (scratch: pick_place).

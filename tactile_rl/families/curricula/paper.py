@@ -37,15 +37,28 @@ FINAL_SUCCESS_STATEMENTS: dict[str, str] = {
 }
 """Results on each phase's final success, in the paper's words."""
 
+SCRATCH_STATEMENT = "pick-and-place from scratch: no successes and negligible reward gain (Fig. 6)"
+"""Results, Figure 6: "a pick-and-place model initialized from scratch with no prior
+training achieves no successes and negligible reward gain, even if trained for as many total
+timesteps as all phases combined"."""
+
 FIGURES: dict[int, str] = {
-    1: "Phase 1A and 1B: success over time; developed trains in ≈ 1/5 (1A) and ≈ 1/4 (1B) of all's time",
-    2: "Phase 2: close final successes, developed slightly below; < 1/4 of all's time",
-    3: "Phase 3: all and developed similar final success, random far below; developed's initial reward above all's",
-    4: "Phase 3 offset by each curriculum's cumulative prior training time: developed reaches its successes much sooner",
-    5: "Reward with total training time matched (developed extended): developed reaches the same reward as all (symlog y)",
-    6: "Scratch vs the chain: from scratch no successes and negligible reward gain, even with as many timesteps as all phases",
+    1: "all three curricula have similar final success rates, but developed trains in ≈ 1/5 (1A) "
+       "and ≈ 1/4 (1B) of the time all takes",
+    2: "close final successes, developed slightly below random and all; developed trained in "
+       "< 1/4 of all's time",
+    3: "all and developed reach a similar final success, random far below both; developed's "
+       "initial reward above all's",
+    4: "with each curriculum's Phase 3 offset by its prior training time, developed reaches its "
+       "successes much sooner",
+    5: "with total training time matched (developed extended), developed reaches the same reward "
+       "as all (symlog y)",
+    6: "from scratch: no successes and negligible reward gain, even with as many timesteps as all "
+       "phases together",
 }
-"""What the text says each figure shows (Results, Figures 1–6)."""
+"""What the Results' text claims for each of its Figures 1–6 (the figures themselves are
+images absent from the text). Our figures print these on a line of their own, marked
+``paper:``; their titles say what our plot shows."""
 
 ALL_TRAINING_TIME = "roughly one day"
 """Results: "the all-sensors condition in this work trains in roughly one day" (96 envs,

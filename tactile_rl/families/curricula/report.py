@@ -16,6 +16,7 @@ Plot functions take data and an ``Axes``; only :func:`figures` writes files.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -31,6 +32,7 @@ from tactile_rl.report.figures import pyplot, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 CHAIN = paper.CURRICULA
 EXPERIMENTS = (*paper.CURRICULA, paper.SCRATCH)
@@ -40,30 +42,36 @@ paper names no level)."""
 COLORS = {"all": "tab:blue", "random": "tab:orange", "developed": "tab:green", "scratch": "tab:gray"}
 
 # ------------------------------------------------------------------ frames
+EVAL_COLUMNS = ("success_rate", "success_final_step", "mean_reward", "timesteps", "train_s", "train_cpu_s")
+"""Per-phase metrics of an evaluation that the report reads (``P/<column>``)."""
+CHAIN_COLUMNS = {"chain/train_s": "chain_train_s", "chain/train_cpu_s": "chain_train_cpu_s",
+                 "chain/timesteps": "chain_timesteps"}
+
+
 def evaluations(data: ReportData, phase: str) -> pd.DataFrame:
-    """One row per evaluation of ``phase`` in every run: ``experiment, seed, run_id, step,
-    timesteps, train_s, train_cpu_s, chain_train_s, chain_timesteps, success_rate, mean_reward``
+    """One row per evaluation of ``phase`` in every run: ``experiment, seed, run_id, step,``
+    :data:`EVAL_COLUMNS` ``, chain_train_s, chain_train_cpu_s, chain_timesteps``
     (``timesteps``, ``train_s`` and ``train_cpu_s`` phase-local; ``step`` the chain's
-    timesteps; ``train_cpu_s`` nan in stores from before it was logged)."""
+    timesteps; a column a store did not log — ``train_cpu_s`` or ``success_final_step`` in
+    stores from before they were — is nan). Steps of ``phase`` without an evaluation (the
+    per-update rows) are left out."""
     joined = data.joined()
-    keys = {f"{phase}/success_rate": "success_rate", f"{phase}/mean_reward": "mean_reward",
-            f"{phase}/timesteps": "timesteps", f"{phase}/train_s": "train_s",
-            f"{phase}/train_cpu_s": "train_cpu_s"}
+    keys = {f"{phase}/{c}": c for c in EVAL_COLUMNS}
     rows = joined[joined["key"].isin(list(keys))]
-    columns = ["experiment", "seed", "run_id", "step", "timesteps", "train_s", "train_cpu_s", "chain_train_s",
-               "chain_timesteps", "success_rate", "mean_reward"]
+    columns = ["experiment", "seed", "run_id", "step", *EVAL_COLUMNS, *CHAIN_COLUMNS.values()]
     if rows.empty:
         return pd.DataFrame({c: pd.Series(dtype=float) for c in columns})
     wide = rows.pivot_table(index=["experiment", "seed", "run_id", "step"], columns="key",
                             values="value", aggfunc="last").rename(columns=keys).reset_index()
-    chain = joined[joined["key"].isin(["chain/train_s", "chain/timesteps"])]
-    chain = chain.pivot_table(index=["run_id", "step"], columns="key", values="value",
-                              aggfunc="last").reset_index()
-    chain = chain.rename(columns={"chain/train_s": "chain_train_s", "chain/timesteps": "chain_timesteps"})
-    wide = wide.merge(chain, on=["run_id", "step"], how="left")
+    chain = joined[joined["key"].isin(list(CHAIN_COLUMNS))]
+    if not chain.empty:
+        chain = chain.pivot_table(index=["run_id", "step"], columns="key", values="value",
+                                  aggfunc="last").reset_index().rename(columns=CHAIN_COLUMNS)
+        wide = wide.merge(chain, on=["run_id", "step"], how="left")
     for c in columns:
         if c not in wide:
             wide[c] = np.nan
+    wide = wide[wide["success_rate"].notna()]
     return wide[columns].sort_values(["experiment", "seed", "step"]).reset_index(drop=True)
 
 
@@ -85,8 +93,10 @@ def _first_crossing(run: pd.DataFrame, level: float, column: str) -> float:
 
 
 def phase_rows(data: ReportData, level: float = SUCCESS_LEVEL) -> pd.DataFrame:
-    """Per experiment and phase: seeds, final success (median, q25, q75), final mean reward
-    (median), phase timesteps and training seconds, wall and CPU (median), and the median
+    """Per experiment and phase: seeds, final success (the last evaluation's any-step
+    success rate: median, q25, q75; and the median of its success at the episode's last
+    step), final mean reward (median), phase timesteps and training seconds, wall and CPU
+    (median), and the median
     over seeds of the first timesteps / wall seconds / CPU seconds at which the success rate
     reached ``level`` (nan where a seed never did: the median then counts it as never, i.e.
     nan if half or more never did)."""
@@ -99,6 +109,7 @@ def phase_rows(data: ReportData, level: float = SUCCESS_LEVEL) -> pd.DataFrame:
                 continue
             finals = sel.groupby("seed").tail(1)
             q25, med, q75 = quartiles(finals["success_rate"])
+            last_step = finals["success_final_step"].dropna()
             t_level, s_level, c_level = [], [], []
             for _, run in sel.groupby("seed"):
                 t_level.append(_first_crossing(run, level, "timesteps"))
@@ -107,6 +118,7 @@ def phase_rows(data: ReportData, level: float = SUCCESS_LEVEL) -> pd.DataFrame:
             out.append({
                 "experiment": exp, "phase": phase, "seeds": int(finals["seed"].nunique()),
                 "success": med, "q25": q25, "q75": q75,
+                "success_final_step": float(np.median(last_step)) if len(last_step) else float("nan"),
                 "reward": float(np.median(finals["mean_reward"])),
                 "timesteps": float(np.median(finals["timesteps"])),
                 "train_s": float(np.median(finals["train_s"])),
@@ -114,8 +126,6 @@ def phase_rows(data: ReportData, level: float = SUCCESS_LEVEL) -> pd.DataFrame:
                 f"timesteps_to_{level:g}": _median_never(t_level),
                 f"s_to_{level:g}": _median_never(s_level),
                 f"cpu_s_to_{level:g}": _median_never(c_level),
-                "paper": paper.FINAL_SUCCESS_STATEMENTS[phase] if exp in CHAIN else
-                ("no successes, negligible reward gain (Fig. 6)" if phase == "pick_place" else ""),
             })
     return pd.DataFrame(out)
 
@@ -157,35 +167,151 @@ def _ratio(a: float, b: float) -> float:
 
 
 # ------------------------------------------------------------------ tables
+def paper_notes(phases: Sequence[str], experiments: Sequence[str]) -> list[str]:
+    """The paper's statements on final success, one line per phase in ``phases`` (in the
+    chain's order), and the scratch statement where scratch is in ``experiments``."""
+    lines = []
+    for phase in PHASES:
+        if phase not in phases:
+            continue
+        text = paper.FINAL_SUCCESS_STATEMENTS[phase]
+        if phase == "pick_place" and paper.SCRATCH in experiments:
+            text += "; " + paper.SCRATCH_STATEMENT
+        lines.append(f"paper, {paper.PHASE_TITLES[phase]}: {text}.")
+    return lines
+
+
 def tables(data: ReportData) -> list[ReportTable]:
     """Per budget: final success and time to a success level per curriculum and phase;
-    the wall-clock ratio developed / all per phase."""
+    the wall-clock ratio developed / all per phase. The paper's statements are in each
+    table's note, once per phase (not a column repeated on every row)."""
     out: list[ReportTable] = []
     for budget, part in data.by_budget(EXPERIMENTS):
         rows = phase_rows(part)
         if rows.empty:
             continue
-        prov = part.provenance(sorted(set(rows["experiment"])))
-        out.append(ReportTable(
-            f"Curricula — final success per curriculum and phase ({budget})", rows, prov,
-            note=f"success: the phase's last evaluation, median across seeds (q25, q75: IQR); reward: "
-                 f"mean episode reward there; *_to_{SUCCESS_LEVEL:g}: first evaluation with success ≥ {SUCCESS_LEVEL:g}, median "
-                 "over seeds (nan: half or more never got there); train_s: training wall-clock "
-                 "(collection + updates) of the phase, train_cpu_s its CPU time; paper: the "
-                 "Results' own words."))
+        experiments = sorted(set(rows["experiment"]))
+        prov = part.provenance(experiments)
+        level = f"{SUCCESS_LEVEL:g}"
+        note = "\n".join([
+            "success: the phase's last evaluation, the fraction of episodes in which the phase's "
+            "success criterion held at some step (median across seeds; q25, q75: IQR); "
+            "success_final_step: the fraction in which it held at the episode's last step (median); "
+            "reward: mean episode reward there; "
+            f"*_to_{level}: first evaluation with success ≥ {level}, median over seeds (nan: half "
+            "or more never got there); train_s: training wall-clock (collection + updates) of the "
+            "phase, train_cpu_s its CPU time.",
+            *paper_notes(list(dict.fromkeys(rows["phase"])), experiments),
+        ])
+        out.append(ReportTable(f"Curricula — final success per curriculum and phase ({budget})",
+                               rows, prov, note=note))
         ratios = ratio_rows(rows)
         if not ratios.empty:
             out.append(ReportTable(
                 f"Curricula — wall-clock ratio developed / all per phase ({budget})", ratios,
                 part.provenance(["all", "developed"]),
                 note="ratio_phase: the phase's training seconds, developed over all (medians over "
-                     f"seeds); ratio_to_{SUCCESS_LEVEL:g}: the same for the time to reach success "
-                     f"{SUCCESS_LEVEL:g}; cpu_*: the same ratios of training CPU time (robust to "
-                     "other jobs sharing the machine); paper: Results, Figures 1–2."))
+                     f"seeds); ratio_to_{level}: the same for the time to reach success "
+                     f"{level}; cpu_*: the same ratios of training CPU time (robust to "
+                     "other jobs sharing the machine); paper_ratio: the paper's developed / all "
+                     "time per phase (Results, Figures 1–2)."))
     return out
 
 
 # ------------------------------------------------------------------ plots
+SECONDS = {"train_s": "training wall-clock (s)", "train_cpu_s": "training CPU time (s)",
+           "chain_train_s": "chain's training wall-clock (s)",
+           "chain_train_cpu_s": "chain's training CPU time (s)"}
+LOAD_SPREAD = 1.25
+"""CPU ÷ wall-clock ratios of the drawn runs more than this factor apart: the runs did not
+share one load, and the caption says to read the CPU panels."""
+
+
+@dataclass(frozen=True)
+class Panel:
+    """One axes of a figure: ``y`` of ``phase``'s evaluations against ``x``
+    (a column of :func:`evaluations`)."""
+
+    phase: str
+    y: str
+    x: str
+    xlabel: str
+    ylabel: str
+
+
+@dataclass(frozen=True)
+class FigureSpec:
+    """One figure: its file ``name``, panel grid, the experiments it may draw, its ``title``
+    (what the plot shows), and ``claim`` (the paper's, printed on a line marked ``paper:``)."""
+
+    name: str
+    panels: tuple[tuple[Panel, ...], ...]
+    experiments: tuple[str, ...]
+    title: str
+    claim: str
+    symlog: bool = False
+
+
+@dataclass
+class Drawn:
+    """A drawn figure before it is saved: the figure, its provenance line (only the runs
+    drawn), and its caption lines."""
+
+    figure: Figure
+    provenance: str
+    caption: list[str]
+
+
+def _success(phase: str, x: str, xlabel: str) -> Panel:
+    return Panel(phase, "success_rate", x, xlabel, "success rate (any step)")
+
+
+def _reward(phase: str, x: str, xlabel: str, symlog: bool = False) -> Panel:
+    return Panel(phase, "mean_reward", x, xlabel, "mean episode reward" + (" (symlog)" if symlog else ""))
+
+
+def figure_specs() -> list[FigureSpec]:
+    """Figures 1–6 as the paper's Results describe them; every time axis is drawn twice,
+    in training CPU time and in wall-clock."""
+    ts = "timesteps"
+    phase1 = tuple(
+        (_success(p, "timesteps", ts), _success(p, "train_cpu_s", SECONDS["train_cpu_s"]),
+         _success(p, "train_s", SECONDS["train_s"])) for p in ("reach", "reach_hold"))
+    specs = [FigureSpec(
+        "fig1_phase1", phase1, CHAIN,
+        "Fig. 1 — Phase 1A (top) and 1B (bottom): success rate against timesteps, training CPU time "
+        "and wall-clock; median and IQR across seeds", paper.FIGURES[1])]
+    for n, phase in ((2, "grasp"), (3, "pick_place")):
+        specs.append(FigureSpec(
+            f"fig{n}_{phase}",
+            ((_success(phase, "timesteps", ts), _success(phase, "train_cpu_s", SECONDS["train_cpu_s"]),
+              _success(phase, "train_s", SECONDS["train_s"]), _reward(phase, "timesteps", ts)),),
+            CHAIN, f"Fig. {n} — {paper.PHASE_TITLES[phase]}: success rate against timesteps, CPU time "
+                   "and wall-clock, and mean episode reward; median and IQR across seeds",
+            paper.FIGURES[n]))
+    specs.append(FigureSpec(
+        "fig4_offset",
+        tuple((_success("pick_place", x, SECONDS[x]), _reward("pick_place", x, SECONDS[x]))
+              for x in ("chain_train_cpu_s", "chain_train_s")),
+        CHAIN, "Fig. 4 — Phase 3 (Pick-and-Place) against the chain's cumulative training time (each "
+               "curriculum offset by its earlier phases), CPU (top) and wall-clock (bottom)",
+        paper.FIGURES[4]))
+    specs.append(FigureSpec(
+        "fig5_matched_time",
+        ((_reward("pick_place", "chain_train_cpu_s", SECONDS["chain_train_cpu_s"], True),
+          _reward("pick_place", "chain_train_s", SECONDS["chain_train_s"], True)),),
+        CHAIN, "Fig. 5 — Phase 3 (Pick-and-Place) mean episode reward against the chain's cumulative "
+               "training time, symlog y; developed is not extended to all's time here",
+        paper.FIGURES[5], symlog=True))
+    specs.append(FigureSpec(
+        "fig6_scratch",
+        ((_success("pick_place", "chain_timesteps", "cumulative timesteps"),
+          _reward("pick_place", "chain_timesteps", "cumulative timesteps")),),
+        EXPERIMENTS, "Fig. 6 — Pick-and-Place from scratch beside the chains' Phase 3, against "
+                     "cumulative timesteps", paper.FIGURES[6]))
+    return specs
+
+
 def plot_curves(ax: Axes, curves: dict[str, pd.DataFrame], xlabel: str, ylabel: str,
                 offsets: dict[str, float] | None = None) -> None:
     """Median curve and IQR band per experiment; ``offsets`` shift an experiment's x."""
@@ -203,63 +329,162 @@ def plot_curves(ax: Axes, curves: dict[str, pd.DataFrame], xlabel: str, ylabel: 
     ax.grid(alpha=0.3)
 
 
-def _panels(part: ReportData, specs: list[tuple[str, str, str, str, str]], experiments: Sequence[str],
-            title: str, path: Path, *, symlog: bool = False) -> Path | None:
-    """One row of panels; spec = (phase, y, x, xlabel, ylabel)."""
+def si_label(value: float, _pos: object = None) -> str:
+    """A tick label with an SI multiplier for thousands and up (200k, 1.5M), plain below
+    (0.15, 500): no milli- prefix on seconds, no ×10⁵ offset."""
+    text = f"{value:.4g}"
+    for scale, suffix in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
+        if abs(value) >= scale:
+            text = f"{value / scale:.4g}{suffix}"
+            break
+    return text.replace("-", "−")
+
+
+def engineering_ticks(ax: Axes, *, y: bool) -> None:
+    """At most 4 ticks per axis, labelled by :func:`si_label`: long plain numbers (200000)
+    or an offset (×10⁵) crowd and overlap in a 4-inch panel."""
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
+
+    axes = [ax.xaxis, ax.yaxis] if y else [ax.xaxis]
+    for axis in axes:
+        axis.set_major_locator(MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10]))
+        axis.set_major_formatter(FuncFormatter(si_label))
+
+
+def goal_captions(evals: dict[str, pd.DataFrame], drawn: Sequence[str], level: float = SUCCESS_LEVEL) -> list[str]:
+    """One caption line per phase whose drawn runs never reached its goal: no evaluation
+    episode succeeded, or no evaluation reached success ``level`` (the tables' level)."""
+    lines = []
+    for phase, frame in evals.items():
+        sel = frame[frame["experiment"].isin(list(drawn))]
+        if sel.empty:
+            continue
+        best = float(sel["success_rate"].max())
+        title = paper.PHASE_TITLES[phase]
+        if best <= 0.0:
+            lines.append(f"{title}: no run reached the phase's goal — success 0 at every evaluation.")
+        elif best < level:
+            lines.append(f"{title}: no run reached success {level:g} at any evaluation (best {best:.2f}).")
+    return lines
+
+
+def load_caption(evals: dict[str, pd.DataFrame], drawn: Sequence[str], wall: bool) -> list[str]:
+    """Where a figure has wall-clock panels: the drawn runs' training CPU ÷ wall-clock per
+    run and phase, and whether they shared a load (the CPU panels compare like for like)."""
+    if not wall:
+        return []
+    ratios: list[float] = []
+    for frame in evals.values():
+        sel = frame[frame["experiment"].isin(list(drawn))]
+        finals = sel.groupby("run_id").tail(1)
+        r = (finals["train_cpu_s"] / finals["train_s"]).replace([np.inf, -np.inf], np.nan).dropna()
+        ratios.extend(float(v) for v in r if v > 0)
+    if not ratios:
+        return ["wall-clock panels: no CPU time logged for these runs, so whether they shared one "
+                "machine load is unknown."]
+    lo, hi = min(ratios), max(ratios)
+    verdict = ("unequal: the runs did not share one load (or one vec-env kind); compare them in the "
+               "CPU panels" if hi > LOAD_SPREAD * lo else "similar loads")
+    return [f"training CPU ÷ wall-clock per run and phase {lo:.2f}–{hi:.2f}: {verdict}."]
+
+
+def draw(part: ReportData, spec: FigureSpec) -> Drawn | None:
+    """Draw ``spec`` from ``part`` (one budget); None when no panel has a curve."""
     plt = pyplot()
-    present = [e for e in experiments if e in set(part.runs["experiment"])]
-    if not present:
+    runs = part.runs[part.runs["experiment"].isin(list(spec.experiments))]
+    if runs.empty:
         return None
-    fig, axes = plt.subplots(1, len(specs), figsize=(4.3 * len(specs), 3.8), squeeze=False)
-    drew = False
-    for ax, (phase, y, x, xlabel, ylabel) in zip(axes[0], specs, strict=True):
-        evals = evaluations(part, phase)
-        curves = {e: curve(evals, e, y, x) for e in present}
-        drew |= any(not c.empty for c in curves.values())
-        plot_curves(ax, curves, xlabel, ylabel)
-        if symlog:
-            ax.set_yscale("symlog")
-        if y == "success_rate":
-            ax.set_ylim(-0.02, 1.02)
-        ax.set_title(paper.PHASE_TITLES[phase], fontsize=9)
-    if not drew:
-        plt.close(fig)
+    phases = list(dict.fromkeys(p.phase for row in spec.panels for p in row))
+    evals = {phase: evaluations(part, phase) for phase in phases}
+    drawn = [e for e in spec.experiments
+             if any(not f[f["experiment"] == e].empty for f in evals.values())]
+    if not drawn:
         return None
-    axes[0][0].legend(fontsize=7, loc="best")
-    fig.suptitle(title, fontsize=9)
-    return save_figure(fig, path, part.provenance(present), layout=(0, 0.03, 1, 0.92))
+    n_rows, n_cols = len(spec.panels), max(len(row) for row in spec.panels)
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(3.6 * n_cols, 2.9 * n_rows + 0.9), squeeze=False)
+    for r, row in enumerate(spec.panels):
+        for c in range(n_cols):
+            ax = axes[r][c]
+            if c >= len(row):
+                ax.set_visible(False)
+                continue
+            panel = row[c]
+            frame = evals[panel.phase]
+            curves = {e: curve(frame, e, panel.y, panel.x) for e in drawn}
+            curves = {e: k.dropna(subset=["x"]) for e, k in curves.items()}
+            plot_curves(ax, curves, panel.xlabel, panel.ylabel)
+            if all(k.empty for k in curves.values()):
+                ax.text(0.5, 0.5, f"no {panel.xlabel.split(' (')[0]} logged", ha="center", va="center",
+                        transform=ax.transAxes, fontsize=8, color="0.4")
+            if spec.symlog:
+                ax.set_yscale("symlog")
+            if panel.y == "success_rate":
+                ax.set_ylim(-0.02, 1.02)
+            engineering_ticks(ax, y=panel.y != "success_rate" and not spec.symlog)
+            ax.set_title(paper.PHASE_TITLES[panel.phase], fontsize=9)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    if handles:
+        axes[0][0].legend(fontsize=7, loc="best")
+    wall = any(p.x in ("train_s", "chain_train_s") for row in spec.panels for p in row)
+    caption = goal_captions(evals, drawn) + load_caption(evals, drawn, wall)
+    ids = set()
+    for f in evals.values():
+        ids |= set(f[f["experiment"].isin(drawn)]["run_id"])
+    drawn_runs = ReportData(part.runs[part.runs["run_id"].isin(ids)], part.metrics, part.artifacts, part.source)
+    figure_texts(fig, spec.title, spec.claim, caption)
+    return Drawn(fig, drawn_runs.provenance(), caption)
+
+
+def _wrap(text: str, width_in: float, points: float) -> list[str]:
+    """``text`` in lines that fit ``width_in`` inches at ``points`` (DejaVu Sans averages
+    about 0.6 em per character)."""
+    import textwrap
+
+    return textwrap.wrap(text, width=max(30, int(width_in * 72 / (0.6 * points)) - 4))
+
+
+def figure_texts(fig: Figure, title: str, claim: str, caption: list[str]) -> None:
+    """Title and the ``paper:`` line(s) at the top, each wrapped to the figure's width and
+    each line its own text; caption lines at the bottom, above the provenance stamp; the
+    panels laid out between them."""
+    width, height = fig.get_figwidth(), fig.get_figheight()
+    line = 0.16 / height  # one line of 8-point text, in figure fractions
+    y = 1 - 0.4 * line
+    for text in _wrap(title, width, 9):
+        fig.text(0.5, y, text, ha="center", va="top", fontsize=9, weight="bold")
+        y -= 1.15 * line
+    y -= 0.15 * line
+    for text in _wrap(f"paper: {claim}", width, 8):
+        fig.text(0.5, y, text, ha="center", va="top", fontsize=8, style="italic", color="0.25")
+        y -= line
+    lines = [part for text in caption for part in _wrap(text, width, 7)]
+    for i, text in enumerate(lines):  # top to bottom, so that the file reads in order
+        fig.text(0.01, (1.6 + len(lines) - 1 - i) * line, text, ha="left", va="bottom", fontsize=7)
+    fig.tight_layout(rect=(0, (1.8 + len(lines)) * line, 1, y - 0.3 * line))
+
+
+def write_figure(fig: Figure, path: Path, provenance: str) -> Path:
+    """Write a figure laid out by :func:`figure_texts`, with its provenance (SVG text kept
+    as text, so a file's title, ``paper:`` line and caption can be read back and searched)."""
+    import matplotlib
+
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        return save_figure(fig, path, provenance, layout=None)
+
+
+def save(drawn: Drawn, path: Path) -> Path:
+    """Write a :class:`Drawn` figure to ``path``."""
+    return write_figure(drawn.figure, path, drawn.provenance)
 
 
 def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
-    """The paper's Figures 1–6 from the store, per budget (see :data:`.paper.FIGURES`)."""
+    """The paper's Figures 1–6 from the store, per budget (:func:`figure_specs`; the
+    paper's claims in :data:`.paper.FIGURES`)."""
     out_dir = Path(out_dir)
-    written: list[Path | None] = []
+    written: list[Path] = []
     for budget, part in data.by_budget(EXPERIMENTS):
-        stem = out_dir / "curricula_fig{n}_{name}_" f"{budget}.{fmt}"
-        sec, ts = "training wall-clock (s)", "timesteps"
-        written.append(_panels(part, [
-            ("reach", "success_rate", "timesteps", ts, "success rate"),
-            ("reach", "success_rate", "train_s", sec, "success rate"),
-            ("reach_hold", "success_rate", "timesteps", ts, "success rate"),
-            ("reach_hold", "success_rate", "train_s", sec, "success rate"),
-        ], CHAIN, "Fig. 1 — " + paper.FIGURES[1], Path(str(stem).format(n=1, name="phase1"))))
-        for n, phase in ((2, "grasp"), (3, "pick_place")):
-            written.append(_panels(part, [
-                (phase, "success_rate", "timesteps", ts, "success rate"),
-                (phase, "success_rate", "train_s", sec, "success rate"),
-                (phase, "mean_reward", "timesteps", ts, "mean episode reward"),
-            ], CHAIN, f"Fig. {n} — " + paper.FIGURES[n], Path(str(stem).format(n=n, name=phase))))
-        chain_sec = "cumulative training wall-clock of the chain (s)"
-        written.append(_panels(part, [
-            ("pick_place", "success_rate", "chain_train_s", chain_sec, "success rate"),
-            ("pick_place", "mean_reward", "chain_train_s", chain_sec, "mean episode reward"),
-        ], CHAIN, "Fig. 4 — " + paper.FIGURES[4], Path(str(stem).format(n=4, name="offset"))))
-        written.append(_panels(part, [
-            ("pick_place", "mean_reward", "chain_train_s", chain_sec, "mean episode reward (symlog)"),
-        ], CHAIN, "Fig. 5 — reward against the chain's total training time (developed not extended here)",
-            Path(str(stem).format(n=5, name="matched_time")), symlog=True))
-        written.append(_panels(part, [
-            ("pick_place", "success_rate", "chain_timesteps", "cumulative timesteps", "success rate"),
-            ("pick_place", "mean_reward", "chain_timesteps", "cumulative timesteps", "mean episode reward"),
-        ], EXPERIMENTS, "Fig. 6 — " + paper.FIGURES[6], Path(str(stem).format(n=6, name="scratch"))))
-    return [p for p in written if p is not None]
+        for spec in figure_specs():
+            drawn = draw(part, spec)
+            if drawn is not None:
+                written.append(save(drawn, out_dir / f"curricula_{spec.name}_{budget}.{fmt}"))
+    return written

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import html
+import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -10,6 +13,10 @@ import pytest
 
 from tactile_rl.families.base import ReportData
 from tactile_rl.families.curricula import paper, report
+from tactile_rl.report.figures import pyplot
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def _data(budget: str = "small") -> ReportData:
@@ -60,7 +67,7 @@ def test_phase_rows_give_final_success_and_time_to_level() -> None:
     assert dev["s_to_0.8"] == pytest.approx(25.0)
     assert dev["cpu_s_to_0.8"] == pytest.approx(25.0) and al["train_cpu_s"] == pytest.approx(120.0)
     assert np.isnan(al["timesteps_to_0.8"])  # seed 1 never reaches 0.8: the median is 'never'
-    assert dev["paper"] == paper.FINAL_SUCCESS_STATEMENTS["reach"]
+    assert "paper" not in rows.columns  # the paper's words are in the table's note, once per phase
     assert rows.loc[("scratch", "pick_place")]["success"] == 0.0
     assert np.isnan(rows.loc[("scratch", "pick_place")]["train_cpu_s"])  # not logged: nan, no error
 
@@ -84,6 +91,11 @@ def test_tables_and_figures_name_experiments_budget_seeds_and_store(tmp_path: Pa
     # no grasp or pick-and-place evaluations of the chain: Figures 2–5 are left out
     assert names == ["curricula_fig1_phase1_small.svg", "curricula_fig6_scratch_small.svg"]
     assert all("budget small" in p.read_text() for p in written)
+    note = tables[0].note.splitlines()
+    assert note[1:] == [
+        f"paper, Phase 1A (Reach): {paper.FINAL_SUCCESS_STATEMENTS['reach']}.",
+        f"paper, Phase 3 (Pick-and-Place): {paper.FINAL_SUCCESS_STATEMENTS['pick_place']}; "
+        f"{paper.SCRATCH_STATEMENT}."]
 
 
 def test_curve_takes_median_and_iqr_per_evaluation_and_median_seconds() -> None:
@@ -92,3 +104,156 @@ def test_curve_takes_median_and_iqr_per_evaluation_and_median_seconds() -> None:
     assert c["x"].tolist() == [10.0, 20.0, 30.0]
     assert c["median"].tolist() == pytest.approx([0.425, 0.825, 0.925])
     assert c["n"].tolist() == [2, 2, 2]
+
+
+# ---------------------------------------------------------------- realistic magnitudes
+
+EVAL_STEP = 49_152
+
+
+def realistic(budget: str = "small") -> ReportData:
+    """Stores as a `small` comparison leaves them: Reach evaluated 10 times at multiples of
+    49,152 timesteps, Reach-Hold 5 times; all and developed 2 seeds, random 1; developed's
+    Pick-and-Place evaluated 4 times with success 0 throughout (all and random never got
+    there). Per-update rows (``reach/epochs_run`` …) between evaluations, as the chain logs
+    them. all ran at half the CPU ÷ wall-clock of developed (a busier machine)."""
+    runs: list[dict[str, object]] = []
+    rows: list[dict[str, object]] = []
+
+    def add(run_id: int, step: int, values: dict[str, float]) -> None:
+        rows.extend({"run_id": run_id, "step": step, "key": k, "value": v, "wall_s": 0.0}
+                    for k, v in values.items())
+
+    run_id = 0
+    for exp, seeds in (("all", (0, 1)), ("random", (0,)), ("developed", (0, 1))):
+        cost = {"all": 2.1, "random": 2.0, "developed": 0.8}[exp]  # CPU ms per step
+        load = 0.5 if exp == "all" else 0.95  # CPU ÷ wall
+        for seed in seeds:
+            run_id += 1
+            runs.append({"run_id": run_id, "experiment": exp, "task": "chain", "seed": seed,
+                         "budget": budget, "status": "done", "settings": {}})
+            chain, chain_cpu = 0, 0.0
+            for phase, evals, gain in (("reach", 10, 0.09), ("reach_hold", 5, 0.02)):
+                for i in range(1, evals + 1):
+                    for u in range(11):  # per-update rows between evaluations
+                        add(run_id, chain + (i - 1) * EVAL_STEP + 4096 * (u + 1) - 4096 * 12,
+                            {f"{phase}/epochs_run": 5.0, f"{phase}/grad_norm": 3.0}) if i > 1 else None
+                    ts = i * EVAL_STEP
+                    cpu = cost * ts / 1000
+                    success = min(0.95, gain * i + 0.05 * seed + (0.6 if phase == "reach_hold" else 0.0))
+                    add(run_id, chain + ts, {
+                        f"{phase}/success_rate": success, f"{phase}/success_final_step": success / 2,
+                        f"{phase}/mean_reward": 40.0 * i - 80, f"{phase}/timesteps": ts,
+                        f"{phase}/train_s": cpu / load, f"{phase}/train_cpu_s": cpu,
+                        "chain/timesteps": chain + ts, "chain/train_s": (chain_cpu + cpu) / load,
+                        "chain/train_cpu_s": chain_cpu + cpu})
+                chain += evals * EVAL_STEP
+                chain_cpu += cost * evals * EVAL_STEP / 1000
+            if exp == "developed":
+                for i in range(1, 5):
+                    ts = i * EVAL_STEP
+                    cpu = 5 * ts / 1000
+                    add(run_id, chain + ts, {
+                        "pick_place/success_rate": 0.0, "pick_place/success_final_step": 0.0,
+                        "pick_place/mean_reward": -183.0 + 25 * i, "pick_place/timesteps": ts,
+                        "pick_place/train_s": cpu / load, "pick_place/train_cpu_s": cpu,
+                        "chain/timesteps": chain + ts, "chain/train_s": (chain_cpu + cpu) / load,
+                        "chain/train_cpu_s": chain_cpu + cpu})
+    return ReportData(pd.DataFrame(runs), pd.DataFrame(rows),
+                      pd.DataFrame(columns=["run_id", "kind", "path"]), "sqlite:///small.db")
+
+
+def overlapping_tick_labels(fig: Figure) -> list[tuple[str, str]]:
+    """Pairs of visible tick labels of one axis whose drawn boxes intersect."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    clashes = []
+    for ax in fig.axes:
+        if not ax.get_visible():
+            continue
+        for axis in (ax.xaxis, ax.yaxis):
+            lo, hi = sorted(axis.get_view_interval())
+            labels = [t for loc, t in zip(axis.get_majorticklocs(), axis.get_majorticklabels(), strict=True)
+                      if lo <= loc <= hi and t.get_visible() and t.get_text()]
+            boxes = [t.get_window_extent(renderer) for t in labels]
+            for i in range(len(boxes)):
+                for j in range(i + 1, len(boxes)):
+                    if boxes[i].overlaps(boxes[j]):
+                        clashes.append((labels[i].get_text(), labels[j].get_text()))
+    return clashes
+
+
+def test_evaluations_skip_the_per_update_rows_and_read_the_last_step_success() -> None:
+    evals = report.evaluations(realistic(), "reach")
+    assert (evals["timesteps"] % EVAL_STEP == 0).all() and len(evals) == 5 * 10
+    assert (evals["success_final_step"] == evals["success_rate"] / 2).all()
+    rows = report.phase_rows(realistic()).set_index(["experiment", "phase"])
+    assert rows.loc[("developed", "reach"), "success_final_step"] == pytest.approx(
+        rows.loc[("developed", "reach"), "success"] / 2)
+
+
+def svg_text(path: Path) -> str:
+    """The text a figure shows (SVG written with its text kept as text), its lines joined
+    by spaces, and its metadata's description (the provenance) after them."""
+    svg = path.read_text()
+    shown = " ".join(html.unescape(t) for t in re.findall(r"<text[^>]*>([^<]*)</text>", svg))
+    return shown
+
+
+def test_figures_say_what_they_show(tmp_path: Path) -> None:
+    written = {p.name: svg_text(p) for p in report.figures(realistic(), tmp_path, "svg")}
+    assert sorted(written) == ["curricula_fig1_phase1_small.svg", "curricula_fig3_pick_place_small.svg",
+                               "curricula_fig4_offset_small.svg", "curricula_fig5_matched_time_small.svg",
+                               "curricula_fig6_scratch_small.svg"]
+    fig1, fig3 = written["curricula_fig1_phase1_small.svg"], written["curricula_fig3_pick_place_small.svg"]
+    # the title describes the plot; the paper's claim follows on its own line, marked paper:
+    assert ("Fig. 1 — Phase 1A (top) and 1B (bottom): success rate against timesteps, "
+                           "training CPU time and wall-clock; median and IQR across seeds paper: ") in fig1
+    assert f"paper: {paper.FIGURES[1]}" in fig1
+    assert "Fig. 3 — Phase 3 (Pick-and-Place): success rate against timesteps" in fig3
+    assert f"paper: {paper.FIGURES[3]}" in fig3 and "similar final success" not in fig3.split("paper: ")[0]
+    # both time axes; all ran at half the CPU ÷ wall of the others: the caption says so
+    assert "training CPU time (s)" in fig1 and "training wall-clock (s)" in fig1
+    assert "training CPU ÷ wall-clock per run and phase 0.50–0.95: unequal" in fig1
+    assert "0.95–0.95: similar loads" in fig3
+    # only developed reached Pick-and-Place: the provenance names it alone, and the caption
+    # says no run reached the phase's goal
+    assert fig3.endswith("experiments developed · budget small · seeds 0–1 · store sqlite:///small.db")
+    assert "Phase 3 (Pick-and-Place): no run reached the phase's goal — success 0 at every evaluation." in fig3
+    assert "random (n=1)" in fig1 and "random (n=" not in fig3 and "all (n=" not in fig3
+    assert fig1.endswith("experiments all, developed, random · budget small · seeds 0–1 · store sqlite:///small.db")
+    assert "Phase 1B (Reach-Hold): no run reached success 0.8 at any evaluation (best 0.75)." in fig1
+    assert "Phase 1A (Reach): no run" not in fig1
+    # SI tick labels (200k), not 200000 or an offset
+    assert " 200k " in fig1 and "200000" not in fig1 and "1e5" not in fig1
+
+
+def test_no_figure_has_overlapping_tick_labels() -> None:
+    part = realistic()
+    drawn = [d for spec in report.figure_specs() if (d := report.draw(part, spec)) is not None]
+    assert len(drawn) == 5
+    for d in drawn:
+        assert overlapping_tick_labels(d.figure) == []
+        pyplot().close(d.figure)
+
+
+def test_engineering_ticks_part_labels_that_overlap() -> None:
+    fig, ax = pyplot().subplots(figsize=(2.0, 2.0))  # half a panel: 200000 and 400000 collide
+    ax.plot([0, 540_672], [0, 1])
+    assert ("200000", "400000") in overlapping_tick_labels(fig)
+    report.engineering_ticks(ax, y=False)
+    assert overlapping_tick_labels(fig) == []
+    assert [t.get_text() for t in ax.get_xticklabels()][1:4] == ["0", "200k", "400k"]
+    pyplot().close(fig)
+
+
+def test_a_phase_never_reaching_the_tables_level_is_named_in_the_caption() -> None:
+    evals = {"reach": report.evaluations(realistic(), "reach")}
+    assert report.goal_captions(evals, ["random"], level=0.99) == [
+        "Phase 1A (Reach): no run reached success 0.99 at any evaluation (best 0.90)."]
+    assert report.goal_captions(evals, ["random"]) == []
+
+
+def test_si_labels_have_no_milli_prefix_and_no_offset() -> None:
+    labels = [report.si_label(v) for v in (0.0, 0.15, 500.0, 1_250.0, 200_000.0, 1_500_000.0, -200_000.0)]
+    assert labels == ["0", "0.15", "500", "1.25k", "200k", "1.5M", "−200k"]

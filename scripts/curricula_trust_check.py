@@ -12,6 +12,11 @@ runs the paper's: the same timesteps in 10 rollouts of 96 × 512 instead of 122 
     python scripts/curricula_trust_check.py                       # seeds 0 1 2
     python scripts/curricula_trust_check.py --seeds 0 --out docs/results/curricula-trust.csv
     python scripts/curricula_trust_check.py --plot 'trust*.csv' docs/img/curricula_trust_check.png
+    python scripts/curricula_trust_check.py --plot 'all-vs-dev*.csv' fig.png --wall-clock   # runs side by side
+
+The figure's seconds panel is training CPU time, from rows that carry it (``train_cpu_s``;
+rows written before it was logged do not): wall-clock is drawn only with ``--wall-clock``,
+which states that the runs shared one machine load.
 
 Stops a seed at its first evaluation with success ≥ 0.9 (``--full`` trains all 5·10⁵).
 ``--curriculum all`` (or ``random``) trains the same Phase 1A with that curriculum's sensors
@@ -63,44 +68,72 @@ def run(seed: int, evals: int, episodes: int, stop_early: bool = True,
         train_chain(settings(evals, episodes, curriculum, n_envs), seed, recorder, Path(run_dir),
                     stop_when=reached)
     frame = recorder.frame()
-    frame = frame[frame["key"].isin(["reach/timesteps", "reach/success_rate", "reach/mean_reward",
-                                     "reach/train_s", "reach/fps"])]
+    columns = ["timesteps", "success_rate", "success_final_step", "mean_reward", "train_s", "train_cpu_s", "fps"]
+    frame = frame[frame["key"].isin([f"reach/{c}" for c in columns])]
     wide = frame.pivot(index="step", columns="key", values="value").reset_index(drop=True)
     wide.columns = [c.split("/", 1)[1] for c in wide.columns]
     wide.insert(0, "seed", seed)
     wide.insert(0, "n_envs", n_envs)
     wide.insert(0, "curriculum", curriculum)
-    return wide[["curriculum", "n_envs", "seed", "timesteps", "success_rate", "mean_reward", "train_s", "fps"]]
+    return wide[["curriculum", "n_envs", "seed", *columns]]
 
 
-def plot(frames: pd.DataFrame, path: Path) -> Path:
-    """Success rate against timesteps and against training wall-clock seconds, one line per
-    curriculum and seed, the 0.9 threshold dashed."""
-    from tactile_rl.report.figures import pyplot, save_figure
+def plot(frames: pd.DataFrame, path: Path, sources: list[str] | None = None,
+         wall_clock: bool = False) -> Path:
+    """Success rate against timesteps and, where every row has it, against training CPU
+    time; one line per curriculum, env count and seed, the 0.9 bar dashed. Wall-clock is
+    drawn only with ``wall_clock`` (the caller states the runs shared one machine load: the
+    rows do not say); without CPU time and without it, the caption says why there is no
+    seconds panel. ``sources``: the names of the CSV files the rows came from, for the
+    provenance line."""
+    from tactile_rl.families.curricula.report import engineering_ticks, figure_texts, write_figure
+    from tactile_rl.report.figures import pyplot
 
     frames = frames.copy()
     # rows of CSVs written before --curriculum / --n-envs existed: developed, 8 envs
     frames["curriculum"] = frames.get("curriculum", pd.Series(index=frames.index, dtype=object)).fillna("developed")
     frames["n_envs"] = frames.get("n_envs", pd.Series(index=frames.index, dtype=float)).fillna(8).astype(int)
-    fig, axes = pyplot().subplots(1, 2, figsize=(9.0, 3.4), sharey=True)
+    cpu = "train_cpu_s" in frames and bool(frames["train_cpu_s"].notna().all())
+    xs = [("timesteps", "timesteps")]
+    if cpu:
+        xs.append(("train_cpu_s", "training CPU time (s)"))
+    if wall_clock:
+        xs.append(("train_s", "training wall-clock (s), one machine load (as run)"))
+    fig, axes = pyplot().subplots(1, len(xs), figsize=(4.2 * len(xs) + 2.2, 4.3), sharey=True, squeeze=False)
+    never = []
     for (curriculum, n_envs, seed), frame in frames.groupby(["curriculum", "n_envs", "seed"]):
         label = f"{curriculum}, {n_envs} envs, seed {seed}"
-        axes[0].plot(frame["timesteps"], frame["success_rate"], marker="o", ms=3, label=label)
-        axes[1].plot(frame["train_s"], frame["success_rate"], marker="o", ms=3, label=label)
-    for ax, xlabel in zip(axes, ("timesteps", "training wall-clock (s)"), strict=True):
+        for ax, (x, _) in zip(axes[0], xs, strict=True):
+            ax.plot(frame[x], frame["success_rate"], marker="o", ms=3, label=label)
+        best = float(frame["success_rate"].max())
+        if best < THRESHOLD:
+            never.append(f"{label} (best {best:.2f})")
+    for ax, (_, xlabel) in zip(axes[0], xs, strict=True):
         ax.axhline(THRESHOLD, color="0.4", ls="--", lw=0.8)
         ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3)
-    axes[0].set_xlim(0, 1.03 * max(TIMESTEPS, float(frames["timesteps"].max())))
-    axes[0].set_ylim(-0.02, 1.02)
-    axes[0].set_ylabel("reach success rate")
-    axes[0].legend(fontsize=7)
+        engineering_ticks(ax, y=False)
+    axes[0][0].set_xlim(0, 1.03 * max(TIMESTEPS, float(frames["timesteps"].max())))
+    axes[0][0].set_ylim(-0.02, 1.02)
+    axes[0][0].set_ylabel("Reach success rate (any step)")
+    axes[0][-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
     curricula = ", ".join(sorted(frames["curriculum"].unique()))
-    fig.suptitle(f"PPO, Phase 1A (Reach), {curricula} sensors", fontsize=9)
+    over = "timesteps" + (" and training CPU time" if cpu else "") + (" and wall-clock" if wall_clock else "")
+    caption = []
+    if never:
+        caption.append(f"never reached the {THRESHOLD:g} bar within the run: " + "; ".join(never) + ".")
+    if not cpu and not wall_clock:
+        caption.append("no seconds panel: these rows carry wall-clock only, measured under different "
+                       "machine loads, so their seconds compare nothing.")
+    figure_texts(fig, f"Phase 1A (Reach): PPO success rate against {over}, {curricula} sensors; one line "
+                      f"per curriculum, env count and seed; dashed: the trust check's bar {THRESHOLD:g}",
+                 "Table 4 trains Reach for 5·10⁵ timesteps on 96 envs; the Results give no Reach "
+                 "success rate in numbers", caption)
     seeds = ", ".join(str(s) for s in sorted(frames["seed"].unique()))
     envs = ", ".join(str(n) for n in sorted(frames["n_envs"].unique()))
-    return save_figure(fig, path, f"scripts/curricula_trust_check.py · {curricula} · seeds {seeds} · "
-                                  f"{envs} envs, {TIMESTEPS:,} timesteps budget")
+    origin = " · from " + ", ".join(sources) if sources else ""
+    return write_figure(fig, path, f"scripts/curricula_trust_check.py · {curricula} · seeds {seeds} · "
+                                   f"{envs} envs, {TIMESTEPS:,} timesteps budget{origin}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -117,11 +150,17 @@ def main(argv: list[str] | None = None) -> int:
                         help="train all 5e5 timesteps instead of stopping at the first evaluation ≥ 0.9")
     parser.add_argument("--plot", type=Path, nargs=2, metavar=("CSVS", "FIGURE"), default=None,
                         help="only draw FIGURE from earlier --out CSVs (a glob, e.g. 'trust*.csv')")
+    parser.add_argument("--wall-clock", action="store_true",
+                        help="with --plot: also draw wall-clock seconds (only for runs that shared one machine load)")
     args = parser.parse_args(argv)
     if args.plot is not None:
         pattern, figure = args.plot
         files = sorted(Path(pattern).parent.glob(Path(pattern).name))
-        print(plot(pd.concat([pd.read_csv(f) for f in files]), figure))
+        if not files:
+            print(f"error: no CSV matches {pattern}", file=sys.stderr)
+            return 2
+        print(plot(pd.concat([pd.read_csv(f) for f in files]), figure, [f.name for f in files],
+                   wall_clock=args.wall_clock))
         return 0
     frames, ok = [], True
     for seed in args.seeds:

@@ -6,7 +6,7 @@ grad-norm 0.5; the paper's network) on the developed curriculum's Phase-1A senso
 (proprioception, EE position, target position, distance; no camera, so the frozen CNN's
 constant output on a blank image stands in for the image branch), for the paper's 5·10⁵
 timesteps. The scale is this machine's: 8 envs in one process instead of 96 (``--n-envs 96``
-runs the paper's: the same timesteps in 10 rollouts of 96 × 512 instead of 122 of 8 × 512), and
+runs the paper's: the same timesteps in 11 rollouts of 96 × 512 instead of 123 of 8 × 512 (rounded up to whole rollouts)), and
 ``--evals`` evaluations of ``--episodes`` deterministic episodes on 10 eval envs.
 
     python scripts/curricula_trust_check.py                       # seeds 0 1 2

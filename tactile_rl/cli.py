@@ -342,11 +342,13 @@ def _print_held(state: AppState, store: Store, run_ids: list[int] | None, lease_
 
 
 def _show_held(state: AppState, held: list[HeldRun]) -> None:
+    from tactile_rl.runner.ray_executor import describe_ray_worker
     from tactile_rl.store.store import utcnow
 
     now = utcnow()
     for h in held:
-        state.console.print(f"[yellow]stale:[/] {h.describe(now)}", highlight=False, soft_wrap=True)
+        line = h.describe(now, describe_ray_worker(h.worker))
+        state.console.print(f"[yellow]stale:[/] {line}", highlight=False, soft_wrap=True)
 
 
 def _summary(state: AppState, store: Store, run_ids: list[int], values: dict[int, dict[str, float]] | None = None) -> None:

@@ -4,7 +4,15 @@
   with one (``--ray-address auto`` or ``ray://head:10001`` …) the runs go to that cluster.
 - Each task asks for the resources its run needs (``Family.resources``), so Ray packs
   runs onto nodes; the task claims exactly its run, under a worker name the driver chose.
-- Progress events travel back through one small actor the driver drains.
+- Progress events travel back through one small actor the driver drains, placed on the
+  driver's own node (the driver dies with that node anyway), so that no worker node's death
+  takes it along; one that is lost all the same is rebuilt.
+- Before joining a cluster the driver probes its address: nothing listening, or a token the
+  cluster refuses, is a one-line error in seconds instead of Ray's minutes of GCS warnings.
+  Ray's own log lines (the workers' output, the raylets' ``[state-dump]``) stay in Ray's log
+  folder on each node (``log_to_driver`` off), and what the cluster publishes to drivers (a
+  raylet that died, with its log's last lines) goes to ``trl-driver-<pid>.log`` there; trl's
+  progress display and its one line per lost task are all the terminal shows.
 - A task that dies with its worker or node has its run requeued at once (the driver
   knows the task is gone) and resubmitted; the new attempt resumes from the run's last
   checkpoint, which the run storage makes reachable from any node.
@@ -14,24 +22,37 @@
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
 import socket
+import sys
+import tempfile
 import time
 import uuid
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
 from tactile_rl.runner.events import EmitFn, Event, WorkerLog
 from tactile_rl.runner.executor import Executor, requeue_dead_worker
 from tactile_rl.runner.worker import WorkerConfig, work_loop
-from tactile_rl.store import RunStatus, Store
+from tactile_rl.store import RunStatus, Store, worker_name
 
 RESCAN_S = 5.0
 """How often ``trl worker --executor ray`` looks for runs queued after it started."""
 
 CANCEL_GRACE_S = 30.0
 """How long a cancelled task may take to mark its run interrupted."""
+
+PROBE_TIMEOUT_S = 5.0
+"""How long the driver waits for a TCP answer from the cluster's address."""
+
+DRAIN_TIMEOUT_S = 30.0
+"""How long one drain of the events actor may wait; a slower one is asked again next time."""
+
+AUTH_HELP = ("run trl with RAY_AUTH_MODE=token and the head's token: RAY_AUTH_TOKEN_PATH=<a copy of the "
+             "head's ~/.ray/auth_token> or RAY_AUTH_TOKEN=<its contents> (see docs/cluster.md, step 4)")
 
 FORWARDED_ENV = ("TRL_FAMILY_MODULES", "TRL_SCRATCH", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
                  "OPENBLAS_NUM_THREADS")
@@ -96,6 +117,155 @@ def ray_options(resources: Mapping[str, float]) -> dict[str, Any]:
     return options
 
 
+class _Said:
+    """What went to file descriptor 2 inside :func:`_quiet_stderr`."""
+
+    text = ""
+
+    def last_line(self) -> str:
+        lines = [line.strip() for line in self.text.splitlines() if line.strip()]
+        return lines[-1] if lines else ""
+
+
+@contextlib.contextmanager
+def _quiet_stderr() -> Iterator[_Said]:
+    """Route this process's file descriptor 2 into a temporary file while Ray connects: what its
+    C++ core and its loggers write there (retry warnings, a line per second) stays off the
+    terminal; the caller reads it back when it needs the cause."""
+    said = _Said()
+    sys.stderr.flush()
+    saved = os.dup(2)
+    quiet = logging.getLogger("ray")
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield said
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            quiet.setLevel(level)
+            sink.seek(0)
+            said.text = sink.read().decode(errors="replace")
+
+
+def auth_error_message(address: str, exc: BaseException | None = None) -> str:
+    """One line: the cluster at ``address`` refused this driver's authentication, why, and how to fix it."""
+    mode = os.environ.get("RAY_AUTH_MODE", "")
+    if mode.lower() != "token":
+        return (f"--ray-address {address}: the Ray cluster there requires token authentication and this driver "
+                f"sent no token (RAY_AUTH_MODE is {mode or 'not set'}); {AUTH_HELP}")
+    if os.environ.get("RAY_AUTH_TOKEN"):
+        source = "RAY_AUTH_TOKEN"
+    elif os.environ.get("RAY_AUTH_TOKEN_PATH"):
+        source = f"RAY_AUTH_TOKEN_PATH={os.environ['RAY_AUTH_TOKEN_PATH']}"
+    else:
+        source = "~/.ray/auth_token"
+    said = str(getattr(exc, "message", "") or "")
+    if "no authentication token was found" in said or "cannot be opened" in said:
+        return f"--ray-address {address}: RAY_AUTH_MODE=token but this driver has no token ({source} is missing or empty); {AUTH_HELP}"
+    return f"--ray-address {address}: the Ray cluster refused this driver's authentication token (from {source}); {AUTH_HELP}"
+
+
+def _is_auth_failure(exc: BaseException) -> bool:
+    """Whether ``exc`` or its causes are Ray refusing the token (``ray.init`` wraps it in a ConnectionError)."""
+    seen: BaseException | None = exc
+    while seen is not None:
+        if type(seen).__name__ == "AuthenticationError" or "InvalidAuthToken" in str(seen):
+            return True
+        seen = seen.__cause__ or seen.__context__
+    return False
+
+
+def _tcp_answers(address: str, host: str, port: int) -> None:
+    try:
+        with socket.create_connection((host, port), timeout=PROBE_TIMEOUT_S):
+            pass
+    except OSError as exc:
+        why = exc.strerror or str(exc) or type(exc).__name__
+        where = "there" if address != "auto" else f"at {host}:{port}, the cluster found on this machine"
+        raise RayUnavailable(
+            f"--ray-address {address}: no Ray cluster answers {where} ({why}); start its head with "
+            f"`ray start --head --port={port}` or give the head's address (see docs/cluster.md, step 4)"
+        ) from None
+
+
+def probe_cluster(address: str) -> None:
+    """Before ``ray.init``: a one-line :class:`RayUnavailable` when nothing answers at ``address`` or
+    when the cluster refuses this driver's token, in seconds (``ray.init`` itself retries for 20 s
+    against a wrong token and for minutes against a closed port, printing a warning each second).
+    Anything else is left to ``ray.init`` to report."""
+    if address.startswith("ray://"):  # Ray Client: its server authenticates the same way, once connected
+        host, _, port = address.removeprefix("ray://").partition("/")[0].rpartition(":")
+        _tcp_answers(address, host or "127.0.0.1", int(port or 10001))
+        return
+    from ray._private.services import canonicalize_bootstrap_address
+
+    try:
+        with _quiet_stderr():
+            gcs = canonicalize_bootstrap_address(address)  # auto: the cluster `ray start` left on this machine
+    except ConnectionError as exc:
+        raise RayUnavailable(f"--ray-address {address}: {exc} (see docs/cluster.md, step 4)") from None
+    except ValueError as exc:
+        raise RayUnavailable(f"--ray-address {address}: not a cluster address ({exc}); give host:port, "
+                             "e.g. --ray-address head.internal:6379, or auto") from None
+    if gcs is None:
+        return
+    host, _, port = gcs.rpartition(":")
+    _tcp_answers(address, host, int(port))
+    try:
+        from ray._private.authentication.authentication_token_setup import (
+            ensure_token_if_auth_enabled,
+            maybe_enable_token_auth_if_token_available,
+        )
+        from ray._raylet import GcsClient  # type: ignore[attr-defined]
+        from ray.exceptions import AuthenticationError
+    except ImportError:  # another Ray release: ray.init reports what it finds
+        return
+    try:
+        with _quiet_stderr():
+            if address == "auto":  # as ray.init does for a cluster found on this machine
+                maybe_enable_token_auth_if_token_available(warn_if_disabled=False)
+            ensure_token_if_auth_enabled(None, create_token_if_missing=False)
+            GcsClient(gcs)
+    except AuthenticationError as exc:
+        raise RayUnavailable(auth_error_message(address, exc)) from None
+    except Exception:  # noqa: BLE001 — not ours to word: ray.init reports it
+        return
+
+
+def _route_ray_messages() -> Any:
+    """Ray's driver prints the messages the cluster publishes to it (a raylet that died, with
+    the last 20 lines of its ``[state-dump]`` log; a worker killed for memory) to stdout from a
+    thread of its own, through the terminal trl's display owns. Write them to a file in Ray's
+    log folder of this node instead (``<session>/logs/trl-driver-<pid>.log``); trl says in one
+    line of its own what became of each run. Returns the undo, or None where this Ray release
+    prints differently."""
+    try:
+        import ray._private.worker as ray_worker
+
+        original = ray_worker.print_to_stdstream
+        node: Any = ray_worker._global_node
+        logs = node.get_logs_dir_path()
+    except Exception:  # noqa: BLE001 — another Ray release: its messages stay where it puts them
+        return None
+    path = os.path.join(logs, f"trl-driver-{os.getpid()}.log")
+
+    def to_file(data: Mapping[str, Any], ignore_prefix: bool = False) -> None:
+        with contextlib.suppress(OSError), open(path, "a", encoding="utf-8") as log:
+            for line in data.get("lines", []):
+                log.write(f"({data.get('pid', 'ray')}) {line}\n")
+
+    ray_worker.print_to_stdstream = to_file
+
+    def undo() -> None:
+        ray_worker.print_to_stdstream = original
+
+    return undo
+
+
 class RayExecutor(Executor):
     """Runs on a Ray cluster (``address``) or on a local Ray instance (``address=None``)."""
 
@@ -107,6 +277,7 @@ class RayExecutor(Executor):
         self.info: ClusterInfo | None = None
         """The cluster as ``connect`` found it."""
         self._started_here = False
+        self._unroute: Any = None
 
     # ------------------------------------------------------------- connecting
     def connect(self, db_url: str) -> None:
@@ -114,17 +285,29 @@ class RayExecutor(Executor):
         ray = import_ray()
         if not ray.is_initialized():
             env = {k: os.environ[k] for k in FORWARDED_ENV if k in os.environ}
-            kwargs: dict[str, Any] = {"runtime_env": {"env_vars": env}, "log_to_driver": True,
+            # log_to_driver off: the workers' output and the raylets' [state-dump] lines stay in
+            # Ray's log folder on each node (docs/cluster.md says where), not in the terminal.
+            kwargs: dict[str, Any] = {"runtime_env": {"env_vars": env}, "log_to_driver": False,
                                       "include_dashboard": False, "configure_logging": False}
             if self.address is None and self.num_cpus is not None:
                 kwargs["num_cpus"] = self.num_cpus
+            if self.address is not None:
+                probe_cluster(self.address)
+            where = self.address or "a local instance"
+            said = _Said()
             try:
-                # "local": always a new instance, never a cluster some other program left running.
-                ray.init(address=self.address or "local", **kwargs)
-            except (ConnectionError, RuntimeError, ValueError) as exc:
-                where = self.address or "a local instance"
-                raise RayUnavailable(f"--ray-address {where}: cannot start or reach Ray ({exc})") from None
+                with _quiet_stderr() as said:
+                    # "local": always a new instance, never a cluster some other program left running.
+                    ray.init(address=self.address or "local", **kwargs)
+            except Exception as exc:
+                if self.address is not None and (_is_auth_failure(exc) or "InvalidAuthToken" in said.text):
+                    raise RayUnavailable(auth_error_message(self.address, exc)) from None
+                if not isinstance(exc, (ConnectionError, RuntimeError, ValueError)):
+                    raise
+                why = f"{exc}; Ray said: {said.last_line()}" if said.last_line() else f"{exc}"
+                raise RayUnavailable(f"--ray-address {where}: cannot start or reach Ray ({why})") from None
             self._started_here = True
+            self._unroute = _route_ray_messages()
         self.info = cluster_info(ray)
         check_store_for_cluster(db_url, self.info)
 
@@ -132,6 +315,9 @@ class RayExecutor(Executor):
         if self._started_here:
             import_ray().shutdown()
             self._started_here = False
+        if self._unroute is not None:
+            self._unroute()
+            self._unroute = None
 
     # -------------------------------------------------------------- executing
     def execute(self, config: WorkerConfig, run_ids: Sequence[int] | None, emit: EmitFn) -> None:
@@ -140,12 +326,14 @@ class RayExecutor(Executor):
         info = self.info
         assert info is not None
         store = Store.open(config.db_url)
-        events = ray.remote(num_cpus=0)(_Events).remote()
+        events = _events_actor(ray)
         remote_run = ray.remote(max_retries=0)(_run_task)
         inflight: dict[Any, tuple[int, str]] = {}
         tries: dict[int, int] = {}
         """Tasks lost per run: a run whose tasks keep dying is not resubmitted for ever."""
-        driver = socket.gethostname()
+        driver = worker_name()
+        """``host:pid`` of this driver: its tasks' worker names start with it, so `trl status`
+        says whose tasks went silent when a driver is killed."""
 
         def submit(run: Any) -> None:
             from tactile_rl.families import get_family
@@ -157,7 +345,7 @@ class RayExecutor(Executor):
             if options["num_cpus"] > info.max_node_cpus and info.max_node_cpus > 0:
                 emit(WorkerLog(f"run {run.id}: needs {options['num_cpus']:g} CPUs but the largest node has "
                                f"{info.max_node_cpus:g}; Ray holds it until such a node joins"))
-            worker = f"{driver}:ray-{run.id}-{uuid.uuid4().hex[:8]}"
+            worker = ray_worker_name(driver, run.id)
             ref = remote_run.options(**options, name=f"trl-{run.label}").remote(config, run.id, worker, events)
             inflight[ref] = (run.id, worker)
 
@@ -184,10 +372,22 @@ class RayExecutor(Executor):
                     waiting.add(run.id)
 
         def drain() -> None:
-            for event in ray.get(events.drain.remote()):
+            nonlocal events
+            try:
+                batch = ray.get(events.drain.remote(), timeout=DRAIN_TIMEOUT_S)
+            except (ray.exceptions.ActorUnavailableError, ray.exceptions.GetTimeoutError):
+                return  # unreachable for now (restarting, a network blip, a loaded node): asked again next time
+            except ray.exceptions.RayActorError as exc:
+                # Gone for good: a new one for the tasks submitted from now on. The tasks running
+                # keep the old one, so their progress bars stop; the store records them as ever.
+                emit(WorkerLog(f"progress events lost ({type(exc).__name__}); runs go on, "
+                               "the summary reads the store"))
+                events = _events_actor(ray)
+                return
+            for event in batch:
                 emit(event)
 
-        interrupted: KeyboardInterrupt | None = None
+        stop: BaseException | None = None
         try:
             store.requeue_stale(config.lease_s, config.max_attempts)
             submit_queued()
@@ -208,22 +408,25 @@ class RayExecutor(Executor):
                     submit_queued()  # `trl worker`: runs queued meanwhile by other commands
                 elif finished:
                     submit_queued(waiting | finished)  # a lost run again; runs that needed a finished one
-        except KeyboardInterrupt as exc:  # re-raised as it came: SIGTERM's kind is kept
-            interrupted = exc
-            self._cancel(ray, store, inflight, drain)
+        except BaseException as exc:  # re-raised as it came: SIGTERM's kind is kept
+            stop = exc
+            # Ctrl-C, SIGTERM, or a failure of this driver: no run it submitted stays `running`
+            # until its lease runs out — each is marked interrupted, and the same command resumes it.
+            why = ("interrupted by the user (Ctrl-C); the same command resumes it" if isinstance(exc, KeyboardInterrupt)
+                   else f"interrupted: the driver failed ({type(exc).__name__}: {exc}); the same command resumes it")
+            self._cancel(ray, store, inflight, drain, why)
         finally:
-            try:
+            with contextlib.suppress(Exception):  # the cluster may be gone; the store holds the truth
                 drain()
-            except Exception:  # noqa: BLE001 — the cluster may be gone; the store holds the truth
-                pass
             store.close()
-        if interrupted is not None:
-            raise interrupted
+        if stop is not None:
+            raise stop
 
-    def _cancel(self, ray: Any, store: Store, inflight: dict[Any, tuple[int, str]], drain: Any) -> None:
-        """Ctrl-C: KeyboardInterrupt inside every task; wait for them to mark their runs."""
+    def _cancel(self, ray: Any, store: Store, inflight: dict[Any, tuple[int, str]], drain: Any, why: str) -> None:
+        """KeyboardInterrupt inside every task; wait for them to mark their runs interrupted."""
         for ref in inflight:
-            ray.cancel(ref, force=False)
+            with contextlib.suppress(Exception):  # a task whose node is gone
+                ray.cancel(ref, force=False)
         deadline = time.monotonic() + CANCEL_GRACE_S
         pending = list(inflight)
         while pending and time.monotonic() < deadline:
@@ -238,8 +441,44 @@ class RayExecutor(Executor):
         held = dict(inflight.values())
         for run in store.list_runs(list(held)):
             if run.status == RunStatus.RUNNING and run.worker == held[run.id]:
-                store.finish(run.lease, RunStatus.INTERRUPTED,
-                             "interrupted by the user (Ctrl-C); the same command resumes it")
+                store.finish(run.lease, RunStatus.INTERRUPTED, why)
+
+
+def ray_worker_name(driver: str, run_id: int) -> str:
+    """The worker name a task claims its run under: ``<driver host:pid>/ray-<run>-<nonce>``."""
+    return f"{driver}/ray-{run_id}-{uuid.uuid4().hex[:8]}"
+
+
+def ray_task_driver(worker: str) -> str | None:
+    """The driver (``host:pid``) of a worker name :func:`ray_worker_name` made; None for other names."""
+    driver, sep, task = worker.rpartition("/")
+    return driver if sep and task.startswith("ray-") else None
+
+
+def describe_ray_worker(worker: str) -> str | None:
+    """For `trl status`: whose Ray task a worker name is, and whether that driver still runs
+    (known when it ran on this machine). None for a worker that is not a Ray task."""
+    driver = ray_task_driver(worker)
+    if driver is None:
+        return None
+    host, _, pid = driver.rpartition(":")
+    if host != socket.gethostname() or not pid.isdigit():
+        return f"a Ray task of the trl driver {driver}"
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return f"a Ray task of the trl driver {driver}, which is gone: its tasks went with it"
+    except PermissionError:
+        pass  # another user's process: it exists
+    return f"a Ray task of the trl driver {driver}, which still runs"
+
+
+def _events_actor(ray: Any) -> Any:
+    """The events actor, on this driver's own node: a worker node's death cannot take it along."""
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+    here = NodeAffinitySchedulingStrategy(node_id=ray.get_runtime_context().get_node_id(), soft=False)
+    return ray.remote(num_cpus=0)(_Events).options(scheduling_strategy=here).remote()
 
 
 class _Events:

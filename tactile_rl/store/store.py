@@ -105,10 +105,12 @@ class HeldRun:
     requeue_at: datetime
     """When the next worker or command to look requeues it, unless its worker beats again."""
 
-    def describe(self, now: datetime) -> str:
+    def describe(self, now: datetime, whose: str | None = None) -> str:
+        """One line; ``whose`` says more about the worker (the driver of a Ray task)."""
         quiet = (now - self.heartbeat_at).total_seconds()
         left = (self.requeue_at - now).total_seconds()
-        head = f"run {self.run_id} {self.label} is held by worker {self.worker}, silent for {quiet:.0f} s; "
+        worker = f"{self.worker} ({whose})" if whose else self.worker
+        head = f"run {self.run_id} {self.label} is held by worker {worker}, silent for {quiet:.0f} s; "
         if left <= 0:
             when = f"its lease ran out at {self.requeue_at:%H:%M:%S} UTC: the next worker or command requeues it"
         else:

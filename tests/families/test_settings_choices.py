@@ -31,6 +31,9 @@ def test_tactile_choices_match_the_conditions_and_env_versions() -> None:
     from tactile_rl.families.tactile.her import REPLAYS
 
     assert typing.get_args(settings.ReplayKind) == REPLAYS
+    from tactile_rl.families.tactile.conditions import E3_NOISE
+
+    assert typing.get_args(settings.E3Noise) == E3_NOISE
 
 
 def test_curricula_choices_match_the_sensor_curricula_and_phases() -> None:

@@ -80,7 +80,15 @@ NOISE_SIGMA_N: dict[str, float] = {
 """E3's σ per task, in newtons: ``NOISE_SIGMA`` × the median of the non-zero raw readings
 of every sensor over the calibration episodes of :func:`~.envs.calibrate_noise_sigma`
 (``python scripts/tactile_calibrate_e3.py`` prints this table). Fixed per task and
-applied at every step, contact or not."""
+applied at every step, contact or not (``E3_NOISE``)."""
+E3_NOISE: tuple[str, ...] = ("every", "touched")
+"""Where E3's noise falls (setting ``e3_noise``): ``every`` sensor at every step, contact
+or not (the default, the paper's reading: §3 puts the noise on the whole vector V, and its
+"V values are always greater or equal to zero" bites mostly where noise meets a zero
+reading — half of those, against 3–4.5 % of touched ones), or only the ``touched``
+sensors, those whose value after the neighbour smoothing is greater than zero (a contact
+of their own or a neighbour's share of one). Both draw the same 92 normal numbers per
+step, so for one seed they agree on every touched sensor (docs/tactile.md, E3)."""
 
 
 def spread_to_neighbours(touch: np.ndarray, spread: float = NOISE_SPREAD) -> np.ndarray:
@@ -93,14 +101,21 @@ def spread_to_neighbours(touch: np.ndarray, spread: float = NOISE_SPREAD) -> np.
 
 
 def noisy(touch: np.ndarray, proprio: np.ndarray, rng: np.random.Generator,
-          sigma: float = float("nan")) -> np.ndarray:
+          sigma: float = float("nan"), on: str = "every") -> np.ndarray:
     """E3: neighbour smoothing, then Gaussian noise of the task's fixed σ (newtons,
-    :data:`NOISE_SIGMA_N`) on every sensor at every step, clipped at 0 since forces are
-    non-negative, then ``log(V + 1)`` (§3)."""
+    :data:`NOISE_SIGMA_N`) on every sensor at every step (``on="every"``) or only where
+    the smoothed value is > 0 (``on="touched"``; :data:`E3_NOISE`), clipped at 0 since
+    forces are non-negative, then ``log(V + 1)`` (§3). One normal number per sensor is
+    drawn either way."""
     if not sigma >= 0.0:
         raise ValueError(f"E3 needs a noise sigma >= 0 (newtons), got {sigma!r}")
+    if on not in E3_NOISE:
+        raise ValueError(f"E3 noise falls on one of {', '.join(E3_NOISE)}, got {on!r}")
     smoothed = spread_to_neighbours(touch)
-    return np.log1p(np.maximum(smoothed + rng.normal(0.0, sigma, size=smoothed.shape), 0.0))
+    noise = rng.normal(0.0, sigma, size=smoothed.shape)
+    if on == "touched":
+        noise = np.where(smoothed > 0.0, noise, 0.0)
+    return np.log1p(np.maximum(smoothed + noise, 0.0))
 
 
 def zeros(touch: np.ndarray, proprio: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -140,7 +155,7 @@ class Condition:
     paper_dim: int = 160
     """Observation + desired goal, as the paper counts it (Table 1, §2.2)."""
     noise: bool = False
-    """Its transform takes the task's noise ``sigma`` (E3)."""
+    """Its transform takes the task's noise ``sigma`` and where it falls, ``on`` (E3)."""
 
 
 CONDITIONS: dict[str, Condition] = {
@@ -190,19 +205,25 @@ class TouchCondition(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     poses — is the same in every condition for the same seed).
     """
 
-    def __init__(self, env: gym.Env, condition: str, noise_sigma: float | None = None) -> None:
+    def __init__(self, env: gym.Env, condition: str, noise_sigma: float | None = None,
+                 noise_on: str = "every") -> None:
         """``condition``: an id of :data:`CONDITIONS`; ``noise_sigma``: E3's σ in newtons
-        (:data:`NOISE_SIGMA_N` of the task; required for E3, unused otherwise). Both are
-        recorded in the env's spec, so ``env.spec.make()`` rebuilds the same env."""
-        gym.utils.RecordConstructorArgs.__init__(self, condition=condition, noise_sigma=noise_sigma)
+        (:data:`NOISE_SIGMA_N` of the task; required for E3, unused otherwise);
+        ``noise_on``: where E3's noise falls (:data:`E3_NOISE`; unused by the other
+        conditions). All are recorded in the env's spec, so ``env.spec.make()`` rebuilds
+        the same env."""
+        gym.utils.RecordConstructorArgs.__init__(self, condition=condition, noise_sigma=noise_sigma,
+                                                 noise_on=noise_on)
         gym.ObservationWrapper.__init__(self, env)
         self.condition = get_condition(condition)
         self._touch: TouchTransform = self.condition.touch
+        if noise_on not in E3_NOISE:
+            raise ValueError(f"noise_on must be one of {', '.join(E3_NOISE)}, got {noise_on!r}")
         if self.condition.noise:
             if noise_sigma is None:
                 raise ValueError(f"{condition} needs the task's noise_sigma (conditions.NOISE_SIGMA_N)")
             noise: Callable[..., np.ndarray] = self.condition.touch
-            self._touch = functools.partial(noise, sigma=float(noise_sigma))
+            self._touch = functools.partial(noise, sigma=float(noise_sigma), on=noise_on)
         self._rng = np.random.default_rng()
         upstream = env.observation_space
         assert isinstance(upstream, gym.spaces.Dict)

@@ -188,18 +188,20 @@ class FastRobotObs:
 
 
 def make_env(task: str, condition: str, seed: int | None = None, env_version: str = "v1",
-             max_episode_steps: int = 100) -> gym.Env:
+             max_episode_steps: int = 100, e3_noise: str = "every") -> gym.Env:
     """The env of ``condition`` (E1–E10) on ``task`` (Egg, BlockRotateXYZ, PenRotate, Block).
 
     ``seed``: when given, the env is reset once here with it (seeding the upstream goal and
     pose stream and the condition's own noise stream) and its action space is seeded, so
     the same seed replays the same episodes; later ``reset()`` calls continue the streams.
-    ``max_episode_steps``: the time limit T (paper: 100 steps at 25 Hz).
+    ``max_episode_steps``: the time limit T (paper: 100 steps at 25 Hz). ``e3_noise``:
+    where E3's noise falls, ``every`` sensor or the ``touched`` ones
+    (:data:`~.conditions.E3_NOISE`; the setting of the same name).
     """
     spec = get_condition(condition)
     sigma = NOISE_SIGMA_N[task] if spec.noise else None
     env = TouchCondition(make_upstream(task, env_version, max_episode_steps, dense=spec.dense),
-                         spec.id, noise_sigma=sigma)
+                         spec.id, noise_sigma=sigma, noise_on=e3_noise)
     if seed is not None:
         env.reset(seed=seed)
         env.action_space.seed(seed)

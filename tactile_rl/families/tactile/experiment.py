@@ -63,7 +63,8 @@ def run(job: Job, recorder: Recorder) -> None:
     # functools.partial of importable names: it also travels to subprocess envs.
     env_fn = functools.partial(make_env, job.task, settings.condition,
                                env_version=settings.env_version,
-                               max_episode_steps=settings.max_episode_steps)
+                               max_episode_steps=settings.max_episode_steps,
+                               e3_noise=settings.e3_noise)
     train(env_fn, settings, job.seed, recorder, job.run_dir, resume_from=job.resume_from)
 
 
@@ -86,7 +87,8 @@ def probe_needed(job: Job, settings: TactileSettings, recorder: Recorder) -> dic
     trained = dataclasses.replace(trained, buffer_size=trained.max_episode_steps)
     env_fn = functools.partial(make_env, job.task, trained.condition,
                                env_version=trained.env_version,
-                               max_episode_steps=trained.max_episode_steps)
+                               max_episode_steps=trained.max_episode_steps,
+                               e3_noise=trained.e3_noise)
     vec = DummyVecEnv([env_fn])
     try:
         model = make_agent(vec, trained, job.seed)

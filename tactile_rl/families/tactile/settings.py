@@ -18,6 +18,8 @@ EnvVersion = Literal["v1"]
 VecEnvKind = Literal["dummy", "subproc"]
 ReplayKind = Literal["per_worker", "pooled"]
 """The replay layouts of :data:`~tactile_rl.families.tactile.her.REPLAYS`."""
+E3Noise = Literal["every", "touched"]
+"""Where E3's Gaussian noise falls: :data:`~tactile_rl.families.tactile.conditions.E3_NOISE`."""
 
 
 @dataclass(frozen=True)
@@ -84,6 +86,8 @@ class TactileSettings:
     of the MPI workers' gradients in baselines; False: one batch of ``batch_size``."""
     vec_env: VecEnvKind = "dummy"
     """How the workers' environments are stepped: ``dummy`` (in process) or ``subproc``."""
+    e3_noise: E3Noise = "every"
+    """E3: noise on ``every`` sensor at every step (the paper's reading) or on ``touched`` ones (> 0 after smoothing)."""
 
 
 def run_resources(settings: TactileSettings) -> dict[str, float]:

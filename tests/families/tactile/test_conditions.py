@@ -38,17 +38,19 @@ def raw_trajectory(task: str = "Block") -> list[dict[str, np.ndarray]]:
 
 
 @cache
-def wrapper(condition: str, seed: int = 0) -> TouchCondition:
+def wrapper(condition: str, seed: int = 0, noise_on: str = "every") -> TouchCondition:
     """A condition wrapper over a raw env, its noise stream seeded; applied to the recorded
     trajectory through ``observation()`` so every condition sees the same states."""
     env = TouchCondition(make_upstream("Block"), condition,
-                         noise_sigma=NOISE_SIGMA_N["Block"] if condition == "E3" else None)
+                         noise_sigma=NOISE_SIGMA_N["Block"] if condition == "E3" else None,
+                         noise_on=noise_on)
     env.reset(seed=seed)
     return env
 
 
-def seen(condition: str) -> np.ndarray:
-    env = wrapper(condition)
+@cache
+def seen(condition: str, noise_on: str = "every") -> np.ndarray:
+    env = wrapper(condition, noise_on=noise_on)
     return np.stack([env.observation(o)["observation"] for o in raw_trajectory()])
 
 
@@ -200,9 +202,58 @@ def test_e3_sigma_is_calibrated_per_task_from_non_zero_readings() -> None:
 
     c = calibrate_noise_sigma("PenRotate", episodes=20)
     assert c["sigma"] == pytest.approx(NOISE_SIGMA_N["PenRotate"]) == NOISE_SIGMA * c["median"]
-    assert make_env("Egg", "E3").get_wrapper_attr("_touch").keywords == {"sigma": NOISE_SIGMA_N["Egg"]}
+    assert make_env("Egg", "E3").get_wrapper_attr("_touch").keywords == {
+        "sigma": NOISE_SIGMA_N["Egg"], "on": "every"}
     with pytest.raises(ValueError, match="noise_sigma"):
         TouchCondition(make_upstream("Egg"), "E3")
+
+
+def test_e3_noise_on_every_sensor_lights_half_the_untouched_ones() -> None:
+    """The default (``every``) on real readings: a sensor with nothing on it after the
+    smoothing reads log(1 + max(N(0, σ), 0)), i.e. 0 half the time and up to a few σ else."""
+    e3, touch = seen("E3")[:, 61:], raw()[:, 61:]
+    smoothed = np.stack([spread_to_neighbours(t) for t in touch])
+    untouched = e3[smoothed == 0.0]
+    assert untouched.size > 5_000  # most sensor-steps carry no force (Block, random actions)
+    lit = untouched[untouched > 0.0]
+    assert lit.size / untouched.size == pytest.approx(0.5, abs=0.03)
+    sigma = NOISE_SIGMA_N["Block"]
+    # a half-normal: median 0.674 σ (0.016 N on Block), none beyond 6 σ
+    assert np.median(np.expm1(lit)) == pytest.approx(0.674 * sigma, rel=0.1)
+    assert lit.max() <= np.log1p(6 * sigma)
+
+
+def test_e3_noise_on_touched_sensors_only_leaves_the_rest_at_zero() -> None:
+    """``touched`` on the same readings and the same noise stream: zero wherever the smoothed
+    value is zero (every contact-free step reads all zeros), and on touched sensors exactly
+    the values of ``every``."""
+    every, touched, touch = seen("E3")[:, 61:], seen("E3", "touched")[:, 61:], raw()[:, 61:]
+    smoothed = np.stack([spread_to_neighbours(t) for t in touch])
+    on = smoothed > 0.0
+    assert on.any() and (~on).any()
+    np.testing.assert_array_equal(touched[~on], 0.0)
+    np.testing.assert_array_equal(touched[on], every[on])
+    free = ~(touch > 0).any(axis=1)
+    assert free.any() and (touched[free] == 0.0).all() and (every[free] > 0.0).any()
+    # the rest of the observation is the same
+    np.testing.assert_array_equal(seen("E3", "touched")[:, :61], seen("E3")[:, :61])
+    # on touched sensors the noise is still N(0, σ) where clipping cannot bite
+    residual = (np.expm1(touched) - smoothed)[smoothed > 6 * NOISE_SIGMA_N["Block"]]
+    assert residual.std() == pytest.approx(NOISE_SIGMA_N["Block"], rel=0.15)
+
+
+def test_e3_noise_choice_is_checked_and_reaches_the_env() -> None:
+    from tactile_rl.families.tactile.conditions import E3_NOISE, noisy
+    from tactile_rl.families.tactile.envs import make_env
+
+    assert E3_NOISE == ("every", "touched")
+    env = make_env("Egg", "E3", e3_noise="touched")
+    assert env.get_wrapper_attr("_touch").keywords == {"sigma": NOISE_SIGMA_N["Egg"], "on": "touched"}
+    assert env.spec is not None and env.spec.make().get_wrapper_attr("_touch").keywords["on"] == "touched"
+    with pytest.raises(ValueError, match="every, touched"):
+        TouchCondition(make_upstream("Egg"), "E3", noise_sigma=0.03, noise_on="contact")
+    with pytest.raises(ValueError, match="every, touched"):
+        noisy(np.zeros(92), np.zeros(48), np.random.default_rng(0), sigma=0.03, on="contact")
 
 
 def test_e3_spread_equals_the_matrix_form() -> None:

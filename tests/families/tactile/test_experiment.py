@@ -4,15 +4,17 @@ needs, a run resumes from its checkpoint at the next epoch (tiny settings, short
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
 
 from tactile_rl.families.base import Job, MemoryRecorder
 from tactile_rl.families.tactile import FAMILY, sensors
-from tactile_rl.families.tactile.settings import TactileSettings
+from tactile_rl.families.tactile.settings import E3Noise, TactileSettings
 from tactile_rl.specs import default_registry_path, load_registry
 
 FAST = TactileSettings(epochs=2, workers=1, rollouts_per_worker=1, cycles=2, batches_per_cycle=2,
@@ -148,6 +150,37 @@ def test_the_curve_runs_are_the_paper_budget_with_a_replay_that_fits_3_gb() -> N
         transitions = ours.buffer_size * ours.workers
         assert transitions == 20 * 190_000  # 20 paper epochs of data
         assert transitions * bytes_per_transition(obs_dim, 7, 20, 100) < 3.0e9
+
+
+def test_e3_noise_is_a_registry_choice_that_reaches_the_run_env(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from tactile_rl.families.tactile import agent
+    from tactile_rl.specs import SpecError
+
+    registry = load_registry(default_registry_path(None))
+    assert registry.resolve_settings(registry.experiments["E3"], "Egg", "paper").e3_noise == "every"
+    text = default_registry_path(None).read_text()
+    for choice, ok in (("touched", True), ("contact", False)):
+        path = tmp_path / f"{choice}.toml"
+        path.write_text(text.replace('settings = { condition = "E3" }',
+                                     f'settings = {{ condition = "E3", e3_noise = "{choice}" }}'))
+        if ok:
+            mine = load_registry(path)
+            assert mine.resolve_settings(mine.experiments["E3"], "Egg", "tiny").e3_noise == choice
+        else:
+            with pytest.raises(SpecError, match="e3_noise: expected Literal\\['every', 'touched'\\], got str 'contact'"):
+                load_registry(path)
+    # the run builds its envs with the setting (train itself is replaced: no training here)
+    seen: list[str] = []
+
+    def fake_train(env_fn: Callable[[], gym.Env], *args: object, **kwargs: object) -> None:
+        seen.append(env_fn().get_wrapper_attr("_touch").keywords["on"])
+
+    monkeypatch.setattr(agent, "train", fake_train)
+    choices: tuple[E3Noise, ...] = ("every", "touched")
+    for noise in choices:
+        _run(_job(tmp_path, "E3", dataclasses.replace(FAST, condition="E3", e3_noise=noise)))
+    assert seen == ["every", "touched"]
 
 
 class _Crash(BaseException):

@@ -30,7 +30,7 @@ import sys
 import tempfile
 import time
 import uuid
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -197,9 +197,15 @@ def probe_cluster(address: str) -> None:
     when the cluster refuses this driver's token, in seconds (``ray.init`` itself retries for 20 s
     against a wrong token and for minutes against a closed port, printing a warning each second).
     Anything else is left to ``ray.init`` to report."""
-    if address.startswith("ray://"):  # Ray Client: its server authenticates the same way, once connected
-        host, _, port = address.removeprefix("ray://").partition("/")[0].rpartition(":")
-        _tcp_answers(address, host or "127.0.0.1", int(port or 10001))
+    if address.startswith("ray://"):  # Ray Client: only whether its server listens
+        netloc = address.removeprefix("ray://").partition("/")[0]
+        host, sep, port = netloc.rpartition(":")
+        if not sep:
+            host, port = netloc, "10001"
+        if not port.isdigit():
+            raise RayUnavailable(f"--ray-address {address}: not a cluster address; give ray://host:port, "
+                                 "e.g. --ray-address ray://head.internal:10001")
+        _tcp_answers(address, host or "127.0.0.1", int(port))
         return
     from ray._private.services import canonicalize_bootstrap_address
 
@@ -236,7 +242,7 @@ def probe_cluster(address: str) -> None:
         return
 
 
-def _route_ray_messages() -> Any:
+def _route_ray_messages() -> Callable[[], None] | None:
     """Ray's driver prints the messages the cluster publishes to it (a raylet that died, with
     the last 20 lines of its ``[state-dump]`` log; a worker killed for memory) to stdout from a
     thread of its own, through the terminal trl's display owns. Write them to a file in Ray's
@@ -277,7 +283,7 @@ class RayExecutor(Executor):
         self.info: ClusterInfo | None = None
         """The cluster as ``connect`` found it."""
         self._started_here = False
-        self._unroute: Any = None
+        self._unroute: Callable[[], None] | None = None
 
     # ------------------------------------------------------------- connecting
     def connect(self, db_url: str) -> None:

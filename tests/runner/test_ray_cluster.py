@@ -257,7 +257,9 @@ def test_a_driver_without_the_cluster_token_gets_one_line_and_exit_2_and_the_sto
     assert _snapshot(db) == before
 
 
-def test_a_ray_address_with_no_cluster_gets_one_line_and_exit_2_and_the_store_is_untouched(tmp_path: Path) -> None:
+@pytest.mark.parametrize("scheme", ["", "ray://"])
+def test_a_ray_address_with_no_cluster_gets_one_line_and_exit_2_and_the_store_is_untouched(
+        tmp_path: Path, scheme: str) -> None:
     db = tmp_path / "results.db"
     env = {k: v for k, v in os.environ.items() if k not in OWN_ENV} | {"TRL_DB": f"sqlite:///{db}"}
     run = [*TRL, "run", "Q", "--seeds", "2", "--executor", "ray"]
@@ -267,10 +269,10 @@ def test_a_ray_address_with_no_cluster_gets_one_line_and_exit_2_and_the_store_is
         closed.bind(("127.0.0.1", 0))
         port = closed.getsockname()[1]
         started = time.monotonic()
-        result = subprocess.run([*run, "--ray-address", f"127.0.0.1:{port}"], cwd=tmp_path, env=env,
+        result = subprocess.run([*run, "--ray-address", f"{scheme}127.0.0.1:{port}"], cwd=tmp_path, env=env,
                                 capture_output=True, text=True, timeout=120)
     assert result.returncode == 2, result.stdout + result.stderr
-    assert result.stderr == (f"error: --ray-address 127.0.0.1:{port}: no Ray cluster answers there (Connection refused); "
+    assert result.stderr == (f"error: --ray-address {scheme}127.0.0.1:{port}: no Ray cluster answers there (Connection refused); "
                              f"start its head with `ray start --head --port={port}` or give the head's address "
                              "(see docs/cluster.md, step 4)\n")
     assert not result.stdout and time.monotonic() - started < 30  # Ray alone waits minutes here

@@ -18,11 +18,12 @@ One run is one experiment on one task and one seed:
   step 0, for every one of the 92 sensors under its paper name ``<name>`` (Table 8's,
   e.g. ``IF DP Tip``), all from those same episodes:
 
-  - ``e11/activations/<name>`` — states at which the sensor was active (> 0);
+  - ``e11/activations/<name>`` — states at which the sensor was active (> 0), the probe's
+    ``active_steps``: the count of Table 8 and the denominator of its mean;
   - ``e11/q_difference/<name>`` — mean ``|Q(s, a) − Q(s with the sensor set to 0, a)|``
     over those states (nan where never active; :func:`~.probes.probe_agent`);
-  - ``e11/q_active_steps/<name>`` and ``e11/q_total_abs_dq/<name>`` — the probe's sums,
-    so that several seeds pool exactly as the paper's five trained weights;
+  - ``e11/q_total_abs_dq/<name>`` — the sum of those ``|ΔQ|``, so that several seeds pool
+    exactly as the paper's five trained weights (total / activations);
   - ``e11/probe_episodes`` and ``e11/probe_states`` (state–action pairs probed).
 
 Resume: ``job.resume_from`` (the last checkpoint artifact) continues training bit-identically
@@ -121,9 +122,7 @@ def probe(model: PaperDDPG, vec: VecEnv, trained: TactileSettings, episodes: int
     for i, name in enumerate(names):
         values[f"e11/activations/{name}"] = float(dq.active_steps[i])
         values[f"e11/q_difference/{name}"] = float(mean[i])
-        values[f"e11/q_active_steps/{name}"] = float(dq.active_steps[i])
         values[f"e11/q_total_abs_dq/{name}"] = float(dq.total_abs_dq[i])
     recorder.log(0, values)
     recorder.progress(1, 1, "probe")
-    return {"activations": dq.active_steps, "q_difference": mean, "q_active_steps": dq.active_steps,
-            "q_total_abs_dq": dq.total_abs_dq}
+    return {"activations": dq.active_steps, "q_difference": mean, "q_total_abs_dq": dq.total_abs_dq}

@@ -226,8 +226,7 @@ def e11_frame(data: ReportData) -> tuple[pd.DataFrame, int]:
     joined = joined[(joined["experiment"] == PROBE) & joined["key"].str.startswith("e11/")]
     names = list(sensor_map().paper_names)
     tasks = [t for t in TASKS if t in set(joined["task"])]
-    counts: dict[str, np.ndarray] = {}
-    active: dict[str, np.ndarray] = {}
+    counts: dict[str, np.ndarray] = {}  # e11/activations: also the probe's active steps
     total: dict[str, np.ndarray] = {}
     episodes: list[int] = []
 
@@ -239,10 +238,10 @@ def e11_frame(data: ReportData) -> tuple[pd.DataFrame, int]:
     for task in tasks:
         rows = joined[joined["task"] == task]
         counts[task] = per_sensor(rows, "e11/activations/").astype(np.int64)
-        active[task] = per_sensor(rows, "e11/q_active_steps/")
         total[task] = per_sensor(rows, "e11/q_total_abs_dq/")
         episodes.append(int(rows[rows["key"] == "e11/probe_episodes"]["value"].sum()))
     count_frame = activation_frame(counts)
+    active = {task: c.astype(float) for task, c in counts.items()}
     with np.errstate(invalid="ignore", divide="ignore"):
         dq = {task: np.where(active[task] > 0, total[task] / active[task], np.nan) for task in tasks}
         all_active, all_total = sum(active.values()), sum(total.values())

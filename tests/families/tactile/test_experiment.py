@@ -108,21 +108,25 @@ def test_e11_probes_the_e4_agent_it_needs_for_92_sensors(tmp_path: Path) -> None
     names = sensors.sensor_map().paper_names
     assert len(names) == 92
     values = frame.set_index("key")["value"]
-    for metric in ("activations", "q_difference", "q_active_steps", "q_total_abs_dq"):
-        keys = [f"e11/{metric}/{name}" for name in names]
-        assert all(k in values.index for k in keys), metric
+    # One key per value: per sensor its activations, mean |ΔQ| and summed |ΔQ|, and no more.
+    metrics = ("activations", "q_difference", "q_total_abs_dq")
+    expected = {f"e11/{metric}/{name}" for metric in metrics for name in names}
+    assert set(values.index) == expected | {"e11/probe_episodes", "e11/probe_states"}
+    assert len(values) == 3 * 92 + 2
     activations = np.array([values[f"e11/activations/{n}"] for n in names])
-    active = np.array([values[f"e11/q_active_steps/{n}"] for n in names])
     total = np.array([values[f"e11/q_total_abs_dq/{n}"] for n in names])
     mean = np.array([values[f"e11/q_difference/{n}"] for n in names])
     steps = settings.probe_episodes * settings.max_episode_steps
     assert values["e11/probe_episodes"] == 2 and values["e11/probe_states"] == steps
-    # Activations are counted in the very states the Q-difference probe uses.
-    np.testing.assert_array_equal(activations, active)
-    assert active.max() <= steps and active.sum() > 0
-    # the mean is total / active where the sensor was active, nan where it never was
-    np.testing.assert_allclose(mean[active > 0], total[active > 0] / active[active > 0])
-    assert np.isnan(mean[active == 0]).all() and (total[active == 0] == 0).all()
+    # Activations are whole counts of the probed states, and some sensor was active.
+    np.testing.assert_array_equal(activations, np.round(activations))
+    assert activations.max() <= steps and activations.sum() > 0
+    # They are the probe's own active states: the mean is total / activations where the
+    # sensor was active, and nan (with nothing summed) exactly where it never was.
+    active = activations > 0
+    np.testing.assert_allclose(mean[active], total[active] / activations[active])
+    assert np.isnan(mean[~active]).all() and (total[~active] == 0).all()
+    assert np.isfinite(mean[active]).all()
 
     # Died while probing: the next attempt probes the same weights on the same episodes.
     again, _ = _run(_job(tmp_path, "E11", settings, needs={"E4": checkpoint}, name="E11-again"))

@@ -117,6 +117,16 @@ def test_table_8_pools_the_probe_and_applies_the_nan_rule(data: ReportData) -> N
     assert frame["paper_activations_Egg"].notna().sum() == 76
     probe = data.metrics[data.metrics["key"].str.startswith("e11/activations/")]
     assert frame["activations_Egg"].sum() == probe["value"].sum() > 0
+    # mean |ΔQ| pools the seeds as summed |ΔQ| over summed activations (the one count key)
+    def summed(prefix: str) -> pd.Series:
+        rows = data.metrics[data.metrics["key"].str.startswith(prefix)]
+        return rows.groupby(rows["key"].str.slice(len(prefix)))["value"].sum()
+
+    pooled = (summed("e11/q_total_abs_dq/") / summed("e11/activations/")).reindex(frame.index)
+    shown = frame["q_difference_Egg"].notna()
+    assert shown.any()
+    np.testing.assert_allclose(frame.loc[shown, "q_difference_Egg"], pooled[shown])
+    assert not data.metrics["key"].str.startswith("e11/q_active_steps/").any()
     # nan rule at 2 episodes of one task: fewer than 25 · 2/100 = 0.5 activations → nan
     never = frame["activations_Egg"] == 0
     assert frame.loc[never, "q_difference_Egg"].isna().all()

@@ -11,7 +11,10 @@ Definitions (tactile-ddpg-her §2.5, discussion in §4):
   level of the reference experiment E1 "No sensors" (Table 5/7 columns 2–8 / 2–5): the
   first smoothed value ``>=`` the level (curves rise from 0); nan if never. The earlier
   rule of this project, reaching E1's fullest *bin* (half a bin below the level), is kept
-  as ``reach="bin"``.
+  as ``reach="bin"``. The paper does not say where its five-epoch window sits: centred on
+  the epoch (``align="centred"``, default: no lag, so the epoch dated is the epoch the
+  curve got there) or trailing it (``align="trailing"``: only past epochs, two epochs
+  later on a rising curve).
 * **No learning** — a curve that never leaves 0 (every ``tiny`` run) has no level to
   compare: :func:`convergence_table` gives it nan level, epoch and ratios and
   ``learned = False``; when the reference never learned, every epoch and ratio is nan
@@ -36,7 +39,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
 
-from tactile_rl.analysis.curves import median_smooth
+from tactile_rl.analysis.curves import SmoothingAlign, median_smooth
 
 __all__ = [
     "REACH_RULES",
@@ -73,7 +76,9 @@ def convergence_bin(
 
     ``values``: the points of a curve in any order; non-finite values are ignored. The
     bins span ``[min, max]`` of the finite values (``numpy.histogram`` bins: each
-    half-open ``[low, high)``, the last one closed). Ties as in :func:`convergence_level`.
+    half-open ``[low, high)``, the last one closed). Ties as in :func:`convergence_level`:
+    ``"highest"`` (default) takes the largest-valued of the bins that share the largest
+    count, ``"lowest"`` the smallest-valued.
     A constant curve gives ``(c, c)``; empty or all-nan input gives ``(nan, nan)``.
     """
     if int(bins) != bins or bins < 1:
@@ -104,11 +109,16 @@ def convergence_level(
     Returns the centre ``(a + b) / 2`` of the bin holding the most values
     (:func:`convergence_bin` gives its edges).
 
-    * Ties: ``"highest"`` (default) picks the tied bin with the largest values. A learning
-      curve spends its early epochs on the way up; when the rise and the plateau hold
-      equally many epochs, the plateau is the convergence level (§4 explains the
-      histogram was chosen so that "the duration of the initial slope" does not move the
-      level). ``"lowest"`` picks the smallest-valued tied bin.
+    * Ties — when several bins hold the same, largest number of values: ``"highest"``
+      (default) picks the tied bin with the largest values, ``"lowest"`` the one with the
+      smallest; bins are compared by their counts alone, however far apart they lie, and
+      a value on an inner edge counts in the bin above it (the maximum in the last bin).
+      The paper does not say which it took. Why the highest: a learning curve spends its
+      early epochs on the way up; when the rise and the plateau hold equally many epochs,
+      the plateau is the convergence level (§4 explains the histogram was chosen so that
+      "the duration of the initial slope" does not move the level). On coarse success
+      rates (means of 10 or 380 test episodes) ties are common: a curve that sits at 0 for
+      as many epochs as at its plateau would otherwise get the level 0.
     * A constant curve (min == max) returns that constant exactly.
     * Empty or all-nan input returns nan.
     """
@@ -140,6 +150,7 @@ def convergence_epoch(
     window: int = 5,
     smooth: bool = True,
     tolerance: float = 0.0,
+    align: SmoothingAlign = "centred",
 ) -> float:
     """The first step at which the (median-smoothed) curve reaches ``level`` (§2.5).
 
@@ -147,7 +158,9 @@ def convergence_epoch(
     ``steps``: the epoch number of each value; when None, a ``pandas.Series`` curve uses
     its index and an array uses positions ``0, 1, …, n-1``. With ``smooth`` the curve is
     first passed through :func:`~tactile_rl.analysis.curves.median_smooth` with
-    ``window`` (the paper: five epochs). "Reaches" means
+    ``window`` (the paper: five epochs) and ``align`` (``"centred"``, default, or
+    ``"trailing"``; the first ``(window-1)//2`` values of a trailing window are nan and
+    never count). "Reaches" means
     ``smoothed >= level - tolerance`` (plus a relative 1e-9 of slack for levels computed
     from bin edges); :func:`convergence_table` passes half a bin width so that entering
     the level's bin counts. Returns that step as a float; nan if the curve never
@@ -157,7 +170,7 @@ def convergence_epoch(
     values, positions = _curve_and_steps(curve, steps)
     if not np.isfinite(level) or values.size == 0:
         return float("nan")
-    smoothed = median_smooth(values, window) if smooth else values
+    smoothed = median_smooth(values, window, align) if smooth else values
     if not tolerance >= 0.0:
         raise ValueError(f"tolerance must be >= 0, got {tolerance!r}")
     threshold = float(level) - float(tolerance) - _REACH_RTOL * max(1.0, abs(float(level)))
@@ -200,6 +213,7 @@ def convergence_table(
     smooth: bool = True,
     ties: Literal["highest", "lowest"] = "highest",
     reach: Literal["intersect", "bin"] = "intersect",
+    align: SmoothingAlign = "centred",
 ) -> pd.DataFrame:
     """One task's row of Tables 4/5 (or 6/7), turned into one row per experiment.
 
@@ -221,7 +235,8 @@ def convergence_table(
       which puts every epoch earlier: on coarse success rates (means of 10 test episodes)
       a plateau at 0.8 on a curve spanning 0 … 0.9 has the fullest bin ``[0.792, 0.81)``
       and its smoothed curve never touches the centre 0.801, so ``intersect`` gives nan
-      where ``bin`` gives the plateau's first epoch;
+      where ``bin`` gives the plateau's first epoch. ``align`` places the smoothing
+      window (:func:`convergence_epoch`);
     * ``performance_ratio`` = level / reference level, ``sample_efficiency_ratio`` =
       reference epoch / epoch (1.0 on the reference row unless its epoch is nan);
     * ``learned`` — :func:`learned`; a curve that never leaves 0 has nan level, epoch and
@@ -249,7 +264,8 @@ def convergence_table(
     if not np.isfinite(tolerance):
         tolerance = 0.0  # reference curve empty: its level is nan and every epoch nan
     epochs = {
-        name: convergence_epoch(curve, reference_level, steps_of(name), window, smooth, tolerance)
+        name: convergence_epoch(curve, reference_level, steps_of(name), window, smooth, tolerance,
+                                align)
         if moved[name] else float("nan")
         for name, curve in curves.items()
     }

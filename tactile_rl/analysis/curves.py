@@ -17,12 +17,19 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable, Sequence
+from typing import Literal
 
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
 
-__all__ = ["cumulative", "median_iqr", "median_smooth", "moving_average", "segment_sums"]
+__all__ = ["SMOOTHING_ALIGNS", "SmoothingAlign", "cumulative", "median_iqr", "median_smooth",
+           "moving_average", "segment_sums"]
+
+SmoothingAlign = Literal["centred", "trailing"]
+"""Where a smoothing window sits: around its epoch, or ending at it (:func:`median_smooth`)."""
+SMOOTHING_ALIGNS: tuple[str, ...] = ("centred", "trailing")
+"""The values of :data:`SmoothingAlign` (a test keeps them equal)."""
 
 
 def median_iqr(
@@ -74,25 +81,30 @@ def median_iqr(
     return out
 
 
-def _window_bounds(window: int) -> tuple[int, int]:
-    """Points taken before and after the centre of a window of ``window`` points.
+def _window_bounds(window: int, align: str = "centred") -> tuple[int, int]:
+    """Points taken before and after the epoch itself by a window of ``window`` points.
 
-    Odd windows are symmetric (5 → 2 before, 2 after); even windows take one more point
-    before than after (4 → 2 before, 1 after), the same convention as pandas'
-    ``rolling(window, center=True)``.
+    Centred: odd windows are symmetric (5 → 2 before, 2 after); even windows take one more
+    point before than after (4 → 2 before, 1 after), the same convention as pandas'
+    ``rolling(window, center=True)``. Trailing: ``window - 1`` before, none after.
     """
     if int(window) != window or window < 1:
         raise ValueError(f"window must be a positive integer, got {window!r}")
+    if align not in SMOOTHING_ALIGNS:
+        raise ValueError(f"align must be one of {', '.join(SMOOTHING_ALIGNS)}, got {align!r}")
+    if align == "trailing":
+        return int(window) - 1, 0
     before = int(window) // 2
     return before, int(window) - 1 - before
 
 
-def _centered(values: ArrayLike, window: int, reduce: Callable[..., np.ndarray]) -> np.ndarray:
-    """Apply ``reduce`` over a centred window that is cut off at the ends of the array."""
+def _centered(values: ArrayLike, window: int, reduce: Callable[..., np.ndarray],
+              align: str = "centred") -> np.ndarray:
+    """Apply ``reduce`` over a window (centred or trailing) cut off at the ends of the array."""
     arr = np.asarray(values, dtype=float)
     if arr.ndim != 1:
         raise ValueError(f"expected a 1-D curve, got shape {arr.shape}")
-    before, after = _window_bounds(window)
+    before, after = _window_bounds(window, align)
     if arr.size == 0:
         return arr.copy()
     # Pad with nan and reduce with a nan-ignoring function: at the edges the window is
@@ -101,28 +113,43 @@ def _centered(values: ArrayLike, window: int, reduce: Callable[..., np.ndarray])
     windows = np.lib.stride_tricks.sliding_window_view(padded, before + after + 1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-nan windows → nan, on purpose
-        return np.asarray(reduce(windows, axis=1), dtype=float)
+        out = np.asarray(reduce(windows, axis=1), dtype=float)
+    if align == "trailing":
+        # As few points as the centred window holds at the first epoch, never fewer.
+        _, centred_after = _window_bounds(window)
+        out[:centred_after] = np.nan
+    return out
 
 
-def median_smooth(values: ArrayLike, window: int = 5) -> np.ndarray:
-    """Running median over a centred window of ``window`` points (tactile-ddpg-her §2.5).
+def median_smooth(values: ArrayLike, window: int = 5, align: SmoothingAlign = "centred") -> np.ndarray:
+    """Running median over a window of ``window`` points (tactile-ddpg-her §2.5).
 
-    ``values``: 1-D curve (one value per epoch). Returns an array of the same length:
-    element ``i`` is the median of ``values[i - window//2 : i + (window-1)//2 + 1]``
-    clipped to the array, so the window *shrinks at the edges* (3 points at the first
-    and last epoch for ``window=5``, 4 at the second and second-to-last).
+    ``values``: 1-D curve (one value per epoch). Returns an array of the same length.
+
+    ``align="centred"`` (default): element ``i`` is the median of
+    ``values[i - window//2 : i + (window-1)//2 + 1]`` clipped to the array, so the window
+    *shrinks at the edges* (3 points at the first and last epoch for ``window=5``, 4 at
+    the second and second-to-last); it uses the next ``(window-1)//2`` epochs.
+
+    ``align="trailing"``: element ``i`` is the median of ``values[i - window + 1 : i + 1]``,
+    the epoch and the ones before it, as a curve known only up to epoch ``i`` allows. At
+    the start it holds no fewer points than the centred window at its first epoch
+    (``window - window//2``: 3 for ``window=5``), so its first ``(window-1)//2`` values are
+    nan. It lags the centred window by ``(window-1)//2`` epochs (2 for ``window=5``): on a
+    monotone curve exactly, since a window's median is then its middle point.
 
     Why clipped rather than symmetric shrinking (1, 3, 5, …) or reflected padding: the
     paper smooths "to avoid early single-epoch spikes" before taking the first epoch at
     which the curve reaches a level. A clipped window of 3 still removes a single-epoch
     spike at the very first epoch, whereas a symmetric shrink leaves the first value raw,
-    and reflection would count edge values twice. The centred window adds no lag, so
-    the epoch at which a smoothed curve crosses a level is not shifted systematically.
+    and reflection would count edge values twice (the trailing window's leading nan keep
+    it to 3 points for the same reason). The centred window adds no lag, so the epoch at
+    which a smoothed curve crosses a level is not shifted systematically.
     With an even window the median of an even count is the mean of the middle two.
 
     nan values are ignored inside a window; a window without any finite value gives nan.
     """
-    return _centered(values, window, np.nanmedian)
+    return _centered(values, window, np.nanmedian, align)
 
 
 def moving_average(values: ArrayLike, window: int) -> np.ndarray:

@@ -63,6 +63,26 @@ def test_histogram_ties_pick_the_highest_bin_by_default() -> None:
     assert convergence_bin(values, bins=4, ties="lowest") == (1.0, 2.0)
 
 
+def test_tied_bins_are_decided_by_count_alone_and_the_highest_wins() -> None:
+    """The documented tie rule (docs/tactile.md, Histogram ties): of the bins that share the
+    largest count the highest-valued is the level, however far apart they lie; ``lowest``
+    takes the other end. A curve as long at 0 as on its plateau gets the plateau."""
+    curve = [0.0] * 10 + [0.5] * 10  # two bins of 10: [0, 0.01) and [0.49, 0.5]
+    assert convergence_bin(curve) == pytest.approx((0.49, 0.5))
+    assert convergence_level(curve) == pytest.approx(0.495)
+    assert convergence_level(curve, ties="lowest") == pytest.approx(0.005)
+    # three tied bins of 3: the highest of the three; the fourth bin holds one fewer
+    curve = [0.0] * 3 + [0.2] * 3 + [0.7] * 2 + [1.0] * 3
+    assert convergence_level(curve, bins=10) == pytest.approx(0.95)
+    assert convergence_level(curve, bins=10, ties="lowest") == pytest.approx(0.05)
+    # one value more in the lower bin breaks the tie: counts decide, not position
+    assert convergence_level([0.0] * 11 + [0.5] * 10) == pytest.approx(0.005)
+    # a value on an inner edge counts in the bin above it: 0.25 joins [0.25, 0.5)
+    assert convergence_bin([0.0, 0.25, 0.3, 1.0], bins=4) == (0.25, 0.5)
+    table = convergence_table({"E1": [0.0] * 10 + [0.5] * 10}, "E1")
+    assert table["level"].item() == pytest.approx(0.495)  # the tables' default
+
+
 def test_the_maximum_belongs_to_the_last_bin() -> None:
     assert convergence_level([0.0, 0.0, 1.0], bins=2) == 0.25
     assert convergence_level([0.0, 1.0, 1.0], bins=2) == 0.75
@@ -100,6 +120,25 @@ def test_epoch_of_an_oscillating_curve_with_and_without_half_a_bin_of_tolerance(
     # smoothed: 0.25, 0.35, 0.45, 0.5, 0.5, … — it sits on 0.5, below the bin centre 0.5005
     assert math.isnan(convergence_epoch(curve, 0.5005))
     assert convergence_epoch(curve, 0.5005, tolerance=0.0055) == 3.0
+
+
+def test_a_trailing_window_dates_the_same_curve_two_epochs_later() -> None:
+    rise = [0.0, 0.0, 0.1, 0.3, 0.6, 0.8, 0.9] + [0.9] * 8
+    assert convergence_epoch(rise, 0.9) == 6.0
+    assert convergence_epoch(rise, 0.9, align="trailing") == 8.0
+    # noisy curves too: the trailing window is the centred one two epochs on
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        curve = np.clip(np.linspace(0.0, 1.0, 60) + rng.normal(0.0, 0.1, 60), 0.0, 1.0)
+        centred, trailing = (convergence_epoch(curve, 0.8, align=a) for a in ("centred", "trailing"))
+        assert trailing == centred + 2.0
+    # only a curve that gets there in its last two epochs (a clipped centred window, one
+    # the trailing window never has) is dated by the centred window alone
+    late = [0.0] * 11 + [1.0] * 2  # the last centred window: [0, 1, 1]
+    assert convergence_epoch(late, 1.0) == 12.0
+    assert math.isnan(convergence_epoch(late, 1.0, align="trailing"))
+    table = convergence_table({"E1": rise, "E2": rise[1:]}, "E1", align="trailing")
+    assert table["epoch"].tolist() == [8.0, 7.0]
 
 
 def test_epoch_is_nan_when_the_level_is_never_reached_or_nan() -> None:

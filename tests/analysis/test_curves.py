@@ -7,6 +7,8 @@ import pandas as pd
 import pytest
 
 from tactile_rl.analysis.curves import (
+    SMOOTHING_ALIGNS,
+    SmoothingAlign,
     cumulative,
     median_iqr,
     median_smooth,
@@ -69,6 +71,45 @@ def test_median_smooth_window_one_is_identity_and_empty_stays_empty() -> None:
 def test_median_smooth_rejects_bad_windows(window: float) -> None:
     with pytest.raises(ValueError, match="window"):
         median_smooth([1.0, 2.0], window)  # type: ignore[arg-type]
+
+
+def test_trailing_window_takes_the_epoch_and_the_four_before() -> None:
+    curve = [5.0, 1.0, 4.0, 2.0, 3.0, 9.0, 0.0]
+    got = median_smooth(curve, 5, align="trailing")
+    # nan until the window holds 3 points (as many as the centred one at the first epoch)
+    np.testing.assert_array_equal(got, [nan, nan, 4.0, 3.0, 3.0, 3.0, 3.0])
+    np.testing.assert_array_equal(median_smooth(curve, 5), [4.0, 3.0, 3.0, 3.0, 3.0, 2.5, 3.0])
+
+
+def test_trailing_is_the_centred_window_two_epochs_later_on_any_curve() -> None:
+    """The trailing window at epoch i holds the points the centred one holds at i - 2
+    (edges included), so on every curve the trailing median is the centred one moved by
+    (window - 1) // 2 epochs, and it never sees the centred window's last clipped ones."""
+    rng = np.random.default_rng(7)
+    for window in (3, 4, 5, 6, 7):
+        lag = (window - 1) // 2
+        for _ in range(20):
+            curve = rng.random(40)
+            curve[rng.random(40) < 0.1] = nan
+            trailing, centred = median_smooth(curve, window, "trailing"), median_smooth(curve, window)
+            np.testing.assert_array_equal(trailing[lag:], centred[: curve.size - lag])
+            assert np.isnan(trailing[:lag]).all()
+
+
+def test_trailing_window_still_removes_an_early_single_epoch_spike() -> None:
+    for at in range(5):
+        curve = np.zeros(8)
+        curve[at] = 1.0
+        got = median_smooth(curve, 5, align="trailing")
+        assert np.nanmax(got) == 0.0
+
+
+def test_window_alignments_are_the_literal_and_others_are_refused() -> None:
+    import typing
+
+    assert typing.get_args(SmoothingAlign) == SMOOTHING_ALIGNS == ("centred", "trailing")
+    with pytest.raises(ValueError, match="align must be one of centred, trailing"):
+        median_smooth([1.0, 2.0], 5, align="leading")  # type: ignore[arg-type]
 
 
 def test_median_smooth_rejects_2d_input() -> None:

@@ -19,6 +19,7 @@ Plot functions take data and an ``Axes``; only :func:`figures` writes files.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +34,7 @@ from tactile_rl.analysis.convergence import (
     learned,
     mean_over_tasks,
 )
-from tactile_rl.analysis.curves import median_iqr, median_smooth
+from tactile_rl.analysis.curves import SMOOTHING_ALIGNS, SmoothingAlign, median_iqr, median_smooth
 from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.families.tactile import paper
 from tactile_rl.report.figures import pyplot, save_figure
@@ -52,6 +53,34 @@ GROUPS: tuple[tuple[str, tuple[str, ...], str, str, str], ...] = (
 )
 SMOOTHING_WINDOW = 5
 """Figures 4–6: "the median smoothing window of plotted curves is equal to five epochs"."""
+ALIGN_WORDS: dict[str, str] = {"centred": "centred window: the epoch ± 2",
+                               "trailing": "trailing window: the epoch and the 4 before"}
+"""How a table note or figure caption names the smoothing window."""
+SMOOTHING_ENV = "TRL_TACTILE_SMOOTHING"
+"""Environment variable that places the smoothing window of the tables and figures:
+``centred`` (default) or ``trailing`` (:func:`smoothing_align`)."""
+
+
+def smoothing_align() -> SmoothingAlign:
+    """Where the five-epoch smoothing window sits, from ``TRL_TACTILE_SMOOTHING``.
+
+    ``centred`` (default): the epoch, the two before and the two after; ``trailing``: the
+    epoch and the four before (:func:`~tactile_rl.analysis.curves.median_smooth`). The
+    paper does not say which it used; centred adds no lag, so a convergence epoch is the
+    epoch the curve got there, while trailing dates it two epochs later on a rising curve
+    (``docs/tactile.md``). A report choice, not a run setting: it changes no run, so it is
+    kept out of the runs' settings (and their identity). Anything else is refused, naming
+    the choices (``trl`` exits 2 with that line).
+    """
+    from tactile_rl.specs import SpecError
+
+    value = os.environ.get(SMOOTHING_ENV, "centred")
+    if value == "centred":
+        return "centred"
+    if value == "trailing":
+        return "trailing"
+    raise SpecError(f"{SMOOTHING_ENV}={value!r}: the smoothing window is one of "
+                    f"{', '.join(SMOOTHING_ALIGNS)}")
 COLORS: dict[str, str] = {
     "E1": "tab:blue", "E2": "black", "E3": "tab:olive", "E4": "tab:red", "E5": "tab:green",
     "E6": "tab:purple", "E7": "tab:brown", "E8": "black", "E9": "tab:green", "E10": "tab:red",
@@ -84,13 +113,16 @@ def _seed_counts(data: ReportData) -> dict[tuple[str, str], int]:
     return {(str(t), str(e)): int(g["seed"].nunique()) for (t, e), g in runs.groupby(["task", "experiment"])}
 
 
-def convergence_rows(data: ReportData, experiments: Sequence[str]) -> pd.DataFrame:
+def convergence_rows(data: ReportData, experiments: Sequence[str],
+                     align: SmoothingAlign | None = None) -> pd.DataFrame:
     """Per task (paper order) and experiment: level, epoch and both ratios against E1.
 
     Columns ``task, experiment, seeds, epochs, level, epoch, performance_ratio,
     sample_efficiency_ratio, learned``. Where a task has no E1 runs the ratios and epochs
-    are nan; a curve that never leaves 0 has ``learned`` False and nan values.
+    are nan; a curve that never leaves 0 has ``learned`` False and nan values. ``align``:
+    where the smoothing window sits for the epochs (None: :func:`smoothing_align`).
     """
+    align = smoothing_align() if align is None else align
     curves = learning_curves(data)
     seeds = _seed_counts(data)
     rows: list[dict[str, object]] = []
@@ -101,7 +133,8 @@ def convergence_rows(data: ReportData, experiments: Sequence[str]) -> pd.DataFra
         series = {e: pd.Series(curves[(task, e)]["median"].to_numpy(), index=curves[(task, e)]["epoch"].to_numpy())
                   for e in present}
         if REFERENCE in series:
-            table = convergence_table(series, REFERENCE, window=SMOOTHING_WINDOW).set_index("experiment")
+            table = convergence_table(series, REFERENCE, window=SMOOTHING_WINDOW,
+                                      align=align).set_index("experiment")
         else:
             table = pd.DataFrame({"level": {e: convergence_level(s) if learned(s) else np.nan
                                             for e, s in series.items()}})
@@ -150,7 +183,8 @@ class _ConvergenceMeasure:
 def _convergence_table(
     data: ReportData, experiments: Sequence[str], title: str, m: _ConvergenceMeasure
 ) -> ReportTable:
-    rows = convergence_rows(data, experiments)
+    align = smoothing_align()
+    rows = convergence_rows(data, experiments, align)
     out: list[dict[str, object]] = []
     for r in rows.itertuples(index=False):
         row = r._asdict()
@@ -168,7 +202,7 @@ def _convergence_table(
     columns = ["task", "experiment", "legend", "seeds", "epochs", m.value, f"paper_{m.value}",
                m.ratio, f"paper_{m.ratio}"]
     flat = [f"{r.experiment}/{r.task}" for r in rows.itertuples(index=False) if not r.learned]
-    note = m.note
+    note = m.note.format(align=ALIGN_WORDS[align])
     if flat:
         note += (f" No learning (test success never left 0; nan, not a level or a ratio): "
                  f"{', '.join(flat)}.")
@@ -186,7 +220,7 @@ LEVELS = _ConvergenceMeasure(
     paper_mean_ratios=paper.MEAN_PERFORMANCE_RATIOS,
     heading="success-rate convergence level and performance ratio (level / E1's)",
     note="ours: level = centre of the fullest of 50 histogram bins of the median test "
-    "success curve across seeds (§2.5), over our epochs (paper: 1,000 / 300 / 1,000 / "
+    "success curve across seeds (§2.5; of tied bins the highest-valued), over our epochs (paper: 1,000 / 300 / 1,000 / "
     "2,000); Mean over the tasks present (paper: all four).",
 )
 EPOCHS = _ConvergenceMeasure(
@@ -195,8 +229,8 @@ EPOCHS = _ConvergenceMeasure(
     paper_mean_ratios=paper.MEAN_SAMPLE_EFFICIENCY_RATIOS,
     heading="convergence epoch and sample-efficiency ratio (E1's epoch / epoch)",
     note="ours: first epoch (counted from 1) at which the median curve, median-smoothed "
-    "over 5 epochs, intersects E1's convergence level (§2.5); nan: never reached, or no E1 "
-    "runs for the task. Mean over the tasks present, nan if any is nan.",
+    "over 5 epochs ({align}), intersects E1's convergence level (§2.5); nan: never reached, "
+    "or no E1 runs for the task. Mean over the tasks present, nan if any is nan.",
 )
 
 
@@ -280,6 +314,7 @@ def table_e11(data: ReportData) -> ReportTable:
 
 def tables(data: ReportData) -> list[ReportTable]:
     """Tables 4–7 for the experiment groups present, and Table 8 when E11 ran, per budget."""
+    smoothing_align()  # a bad TRL_TACTILE_SMOOTHING stops here, before any table
     out: list[ReportTable] = []
     for _, part in data.by_budget():
         present = set(part.runs["experiment"])
@@ -297,19 +332,20 @@ def tables(data: ReportData) -> list[ReportTable]:
 # ------------------------------------------------------------------ plots
 def plot_curves(ax: Axes, curves: dict[str, pd.DataFrame], ylabel: str,
                 levels: dict[str, float] | None = None, reference_epochs: dict[str, float] | None = None,
-                paper_levels: dict[str, float] | None = None) -> None:
+                paper_levels: dict[str, float] | None = None, align: SmoothingAlign = "centred") -> None:
     """Fig. 4/5/6 on one task: per experiment the median curve across seeds and its IQR,
-    both median-smoothed over five epochs; dotted lines at each curve's convergence level
-    (``levels``), E1's dashed, vertical dashed lines at the convergence epochs
-    (``reference_epochs``), and the paper's levels as triangles at the right edge."""
+    both median-smoothed over five epochs (window ``align``); dotted lines at each curve's
+    convergence level (``levels``), E1's dashed, vertical dashed lines at the convergence
+    epochs (``reference_epochs``), and the paper's levels as triangles at the right edge."""
     last = max((int(c["epoch"].max()) for c in curves.values() if len(c)), default=1)
     for exp, curve in curves.items():
         color = COLORS.get(exp, "gray")
         x = curve["epoch"].to_numpy()
-        ax.plot(x, median_smooth(curve["median"].to_numpy(), SMOOTHING_WINDOW), color=color, lw=1.5,
+        ax.plot(x, median_smooth(curve["median"].to_numpy(), SMOOTHING_WINDOW, align), color=color, lw=1.5,
                 label=f"{exp} {paper.LEGEND.get(exp, '')} (n={int(curve['n'].max())})")
-        ax.fill_between(x, median_smooth(curve["q25"].to_numpy(), SMOOTHING_WINDOW),
-                        median_smooth(curve["q75"].to_numpy(), SMOOTHING_WINDOW), color=color, alpha=0.15, lw=0)
+        ax.fill_between(x, median_smooth(curve["q25"].to_numpy(), SMOOTHING_WINDOW, align),
+                        median_smooth(curve["q75"].to_numpy(), SMOOTHING_WINDOW, align), color=color,
+                        alpha=0.15, lw=0)
         if levels and np.isfinite(levels.get(exp, np.nan)):
             ax.axhline(levels[exp], color=color, lw=0.8, ls="--" if exp == REFERENCE else ":")
         if reference_epochs and np.isfinite(reference_epochs.get(exp, np.nan)):
@@ -322,7 +358,8 @@ def plot_curves(ax: Axes, curves: dict[str, pd.DataFrame], ylabel: str,
 
 
 def _figure(curves: dict[tuple[str, str], pd.DataFrame], experiments: Sequence[str], title: str,
-            caption: str, ylabel: str, prov: str, rows: pd.DataFrame | None, path: Path) -> Path | None:
+            caption: str, ylabel: str, prov: str, rows: pd.DataFrame | None, path: Path,
+            align: SmoothingAlign = "centred") -> Path | None:
     plt = pyplot()
     tasks = [t for t in TASKS if any((t, e) in curves for e in experiments)]
     if not tasks:
@@ -336,7 +373,7 @@ def _figure(curves: dict[tuple[str, str], pd.DataFrame], experiments: Sequence[s
             levels = sel["level"].to_dict()
             epochs = sel["epoch"].to_dict()
             paper_levels = {e: paper.LEVELS[task][e] for e in task_curves}
-        plot_curves(ax, task_curves, ylabel, levels, epochs, paper_levels)
+        plot_curves(ax, task_curves, ylabel, levels, epochs, paper_levels, align)
         ax.set_title(task, fontsize=10)
     axes[0][0].legend(loc="best", fontsize=6)
     fig.suptitle(title, fontsize=10)
@@ -347,6 +384,7 @@ def _figure(curves: dict[tuple[str, str], pd.DataFrame], experiments: Sequence[s
 def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
     """Fig. 4 (E1–E7) and Fig. 6 (E1, E8–E10): median test success rate per epoch with IQR
     and convergence lines; Fig. 5: mean test Q of E1–E7 (as the paper's); per budget."""
+    align = smoothing_align()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
@@ -357,22 +395,24 @@ def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
         for figure, experiments, level_title, _, stem in GROUPS:
             if not present & set(experiments) - ({REFERENCE} if figure == "Fig. 6" else set()):
                 continue
-            rows = convergence_rows(part, experiments)
+            rows = convergence_rows(part, experiments, align)
             path = _figure(success, experiments,
                            f"{figure} — median test success rate across seeds",
-                           f"IQR shaded; curves median-smoothed over {SMOOTHING_WINDOW} epochs. Dotted: "
+                           f"IQR shaded; curves median-smoothed over {SMOOTHING_WINDOW} epochs "
+                           f"({ALIGN_WORDS[align]}). Dotted: "
                            f"each curve's convergence level; dashed: E1's level and the convergence "
                            f"epochs; ◁: the paper's level ({level_title}).",
                            "success rate", part.provenance(experiments), rows,
-                           out_dir / f"tactile_{stem}_success_rate_{budget}.{fmt}")
+                           out_dir / f"tactile_{stem}_success_rate_{budget}.{fmt}", align)
             if path is not None:
                 written.append(path)
         trained = [e for e in paper.FIGURE4_EXPERIMENTS if e in present]  # Fig. 5: E1–E7
         path = _figure(mean_q, trained,
                        "Fig. 5 — median mean test Q across seeds",
-                       f"IQR shaded; curves median-smoothed over {SMOOTHING_WINDOW} epochs.",
+                       f"IQR shaded; curves median-smoothed over {SMOOTHING_WINDOW} epochs "
+                       f"({ALIGN_WORDS[align]}).",
                        "mean Q", part.provenance(trained), None,
-                       out_dir / f"tactile_fig5_mean_q_{budget}.{fmt}")
+                       out_dir / f"tactile_fig5_mean_q_{budget}.{fmt}", align)
         if path is not None:
             written.append(path)
     return written

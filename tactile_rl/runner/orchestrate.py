@@ -99,8 +99,8 @@ def execute_runs(store: Store, run_ids: Sequence[int] | None, executor: Executor
     if on_held is not None and held:
         on_held(held)
     pending = [r for r in store.list_runs(ids) if r.status == RunStatus.QUEUED]
-    if not pending:
-        return Outcome(ExitCode.OK, ids or [], {}, held, 0, None, [])
+    if not pending:  # `trl run` whose runs are done or held elsewhere; `trl worker` with nothing queued
+        return _settled(store, ids or [], {}, held, 0)
 
     tally = _Tally()
     stopped: Literal["interrupted", "terminated"] | None = None
@@ -130,8 +130,14 @@ def execute_runs(store: Store, run_ids: Sequence[int] | None, executor: Executor
     if stopped is not None:
         code = ExitCode.TERMINATED if stopped == "terminated" else ExitCode.INTERRUPTED
         return Outcome(code, covered, tally.values, held, len(pending), stopped, [])
-    runs = store.list_runs(covered)
+    return _settled(store, covered, tally.values, held, len(pending))
+
+
+def _settled(store: Store, covered: list[int], values: dict[int, dict[str, float]], held: list[HeldRun],
+             queued: int) -> Outcome:
+    """The outcome once nothing of this command runs any more: 0 only when every run it covers is done."""
+    runs = store.list_runs(covered) if covered else []
     failed = [r for r in runs if r.status == RunStatus.FAILED]
     unfinished = [r for r in runs if r.status not in (RunStatus.DONE, RunStatus.FAILED)]
     code = ExitCode.RUN_FAILED if failed or unfinished else ExitCode.OK
-    return Outcome(code, covered, tally.values, held, len(pending), None, unfinished)
+    return Outcome(code, covered, values, held, queued, None, unfinished)

@@ -101,6 +101,23 @@ def test_a_run_held_by_a_silent_worker_is_named_before_running_and_exits_1(synth
     assert [(r.id, r.status) for r in outcome.unfinished] == [(held.id, RunStatus.RUNNING)]
 
 
+def test_nothing_queued_but_a_run_held_by_a_silent_worker_exits_1_not_0(synthetic: Path, tmp_path: Path) -> None:
+    """Repeating `trl run` while its only run is held by a worker gone silent (a dead driver's, inside
+    the lease) runs nothing, names it, and exits 1: not every run of the command is done."""
+    store, ids, config = _setup(tmp_path, synthetic, ["S1"])
+    held = store.claim_next("node7:4242", ids, lease_s=config.lease_s)
+    assert held is not None
+    with store.engine.begin() as con:
+        con.exec_driver_sql("UPDATE runs SET heartbeat_at = datetime(heartbeat_at, '-40 seconds') WHERE id = ?",
+                            (held.id,))
+    named: list[list[HeldRun]] = []
+    shown = Shown()
+    with InlineExecutor() as executor:
+        outcome = execute_runs(store, ids, executor, shown, config, on_held=named.append)
+    assert outcome.queued == 0 and shown.totals == [] and [h.run_id for h in named[0]] == ids
+    assert outcome.code == ExitCode.RUN_FAILED and [r.id for r in outcome.unfinished] == ids
+
+
 @pytest.mark.parametrize("executor_kind", ["inline", "pool"])
 def test_sigterm_stops_like_ctrl_c_exits_143_and_restores_the_handler(
         synthetic: Path, tmp_path: Path, executor_kind: str) -> None:

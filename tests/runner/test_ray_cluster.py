@@ -218,11 +218,14 @@ def test_a_killed_driver_leaves_its_runs_to_their_lease_and_status_names_that_dr
     driver = f"{socket.gethostname()}:{proc.pid}"
     assert f"run {run.id} Q/bag/seed0/small is held by worker {driver}/ray-{run.id}-" in line
     assert f"(a Ray task of the trl driver {driver}, which is gone: its tasks went with it)" in line
+    same = ["run", "Q", "--budget", "small", "--seeds", "1", "--executor", "ray", "--ray-address", ray_cluster.address]
+    inside = _trl(ray_cluster, tmp_path, *same, env=env)  # inside the lease: nothing to run, and not done
+    assert inside.returncode == 1, inside.stdout + inside.stderr
+    assert "which is gone" in inside.stdout and "1 run(s) not done (running)" in inside.stdout
     with store.engine.begin() as con:  # and past the lease: the same command requeues it and finishes
         con.execute(text("UPDATE runs SET heartbeat_at = heartbeat_at - interval '31 seconds' WHERE id = :id"),
                     {"id": run.id})
-    again = _trl(ray_cluster, tmp_path, "run", "Q", "--budget", "small", "--seeds", "1", "--executor", "ray",
-                 "--ray-address", ray_cluster.address, env=env)
+    again = _trl(ray_cluster, tmp_path, *same, env=env)
     assert again.returncode == 0, again.stdout + again.stderr
     done = store.get_run(run.id)
     assert done.status == "done" and [a.status for a in store.attempts_of(run.id)] == ["lost", "done"]

@@ -123,7 +123,7 @@ class StoreRecorder:
             except StorageError as exc:
                 if time.monotonic() + wait > deadline:
                     raise
-                self._emit(WorkerLog(f"{self._run.label}: {exc}; retrying in {wait:.0f} s"))
+                self._emit(WorkerLog(f"{self._run.label}: {exc}; retrying in {wait:g} s"))
                 time.sleep(wait)
                 self._check_held()
                 wait = min(wait * 2, 15.0)

@@ -493,6 +493,15 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
     _print_held(state, store, None, lease_s)
 
 
+def _stored_runs(state: AppState, store: Store, ids: list[int]) -> dict[int, RunInfo]:
+    """The runs with these ids; a usage error naming the ids the store does not hold."""
+    found = {r.id: r for r in store.list_runs(list(dict.fromkeys(ids)))}
+    missing = [i for i in ids if i not in found]
+    if missing:
+        raise UsageError(f"no run with id {', '.join(map(str, missing))} in {state.shown_db}; `trl status` lists what is stored")
+    return found
+
+
 @checkpoint_app.command("convert")
 def checkpoint_convert_cmd(
     ctx: typer.Context,
@@ -517,10 +526,7 @@ def checkpoint_convert_cmd(
     store = state.store(must_exist=True)
     if store is None:
         raise UsageError(f"the store {state.shown_db} holds no runs yet; nothing to convert")
-    found = {r.id: r for r in store.list_runs(list(dict.fromkeys(runs)) if runs else None)}
-    missing = [i for i in (runs or []) if i not in found]
-    if missing:
-        raise UsageError(f"no run with id {', '.join(map(str, missing))} in {state.shown_db}; `trl status` lists what is stored")
+    found = _stored_runs(state, store, runs) if runs else {r.id: r for r in store.list_runs()}
     converted = 0
     for run in found.values():
         for ref in store.checkpoints(run.id):
@@ -568,10 +574,7 @@ def requeue_cmd(
             return
     else:
         ids = list(dict.fromkeys(runs or []))
-        found = {r.id: r for r in store.list_runs(ids)}
-        missing = [i for i in ids if i not in found]
-        if missing:
-            raise UsageError(f"no run with id {', '.join(map(str, missing))} in {state.shown_db}; `trl status` lists what is stored")
+        found = _stored_runs(state, store, ids)
         done = [i for i in ids if found[i].status == RunStatus.DONE]
         if done:
             raise UsageError(f"run {', '.join(map(str, done))} is done; `trl run … --force` redoes a done run")

@@ -73,6 +73,23 @@ def cpu_seconds() -> float:
     return time.process_time() + children.ru_utime + children.ru_stime
 
 
+def meter_env_cpu(vec: Any) -> list[float]:
+    """Wrap ``vec.step_wait`` (an SB3 VecEnv) so that the CPU seconds spent stepping its envs
+    add up in the returned one-element list (reset it to 0 to start a new span)."""
+    env_cpu = [0.0]
+    step_wait = vec.step_wait
+
+    def timed_step_wait() -> Any:
+        t0 = cpu_seconds()
+        try:
+            return step_wait()
+        finally:
+            env_cpu[0] += cpu_seconds() - t0
+
+    vec.step_wait = timed_step_wait
+    return env_cpu
+
+
 def median_cpu_seconds(fn: Callable[[], object], repeats: int, warmup: int = 1) -> float:
     """The median CPU-seconds of ``repeats`` calls of ``fn`` after ``warmup`` untimed ones
     (the median: a call slowed by another job's burst does not move it)."""

@@ -35,6 +35,7 @@ from tactile_rl.families.costs import (
     Measurement,
     canonical_json,
     cpu_seconds,
+    meter_env_cpu,
     single_torch_thread,
 )
 from tactile_rl.families.curricula.settings import CurriculaSettings, Phase
@@ -182,17 +183,7 @@ def probe_ppo(s: CurriculaSettings, phase: Phase, forwards: int = 5) -> tuple[fl
     probe = dataclasses.replace(s, n_envs=1, vec_env="dummy", n_steps=steps, timesteps={**s.timesteps, phase: steps})
     raw = DummyVecEnv([functools.partial(make_env, phase, s.curriculum, s.dropout_p)])
     venv = _wrap_normalize(raw, probe, phase, None)
-    env_cpu = [0.0]
-    step_wait = raw.step_wait
-
-    def timed_step_wait() -> Any:
-        t0 = cpu_seconds()
-        try:
-            return step_wait()
-        finally:
-            env_cpu[0] += cpu_seconds() - t0
-
-    raw.step_wait = timed_step_wait  # type: ignore[method-assign]
+    env_cpu = meter_env_cpu(raw)
     try:
         with single_torch_thread():
             model = build_model(probe, phase, venv if venv is not None else raw, seed=0, chain_timesteps_before=0)

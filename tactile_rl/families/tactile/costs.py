@@ -39,6 +39,7 @@ from tactile_rl.families.costs import (
     Measurement,
     cpu_seconds,
     median_cpu_seconds,
+    meter_env_cpu,
     single_torch_thread,
 )
 from tactile_rl.families.tactile.settings import TactileSettings
@@ -162,17 +163,7 @@ def measure_learner_cycle(task: str, settings: TactileSettings, repeats: int = 5
                                 replay="pooled", buffer_size=2 * T, batches_per_cycle=0, vec_env="dummy")
     vec = DummyVecEnv([functools.partial(make_env, task, s.condition, env_version=s.env_version,
                                          max_episode_steps=T)])
-    env_cpu = [0.0]
-    step_wait = vec.step_wait
-
-    def timed_step_wait() -> Any:
-        t0 = cpu_seconds()
-        try:
-            return step_wait()
-        finally:
-            env_cpu[0] += cpu_seconds() - t0
-
-    vec.step_wait = timed_step_wait  # type: ignore[method-assign]
+    env_cpu = meter_env_cpu(vec)
     gc.collect()
     gc.freeze()  # as agent.train does
     try:

@@ -174,18 +174,7 @@ def _queue(
     state: AppState, ids: list[str], seeds: list[int], budget: str, tasks: list[str] | None, force: bool
 ) -> tuple[Store, EnqueueResult, list[RunKey]]:
     """Validate everything, then enqueue: a bad request leaves the store untouched."""
-    from tactile_rl.families import get_family
-    from tactile_rl.specs import SpecError
-
-    registry = state.registry()
-    keys = registry.expand(ids, seeds, budget, tasks)
-    blocked = sorted({k.experiment for k in keys if not get_family(k.family).runnable})
-    if blocked:
-        fams = sorted({registry.experiments[e].family for e in blocked})
-        raise SpecError(
-            f"{', '.join(blocked)} ({', '.join(fams)}) cannot run yet: the family's run entry point is not built; "
-            "see `trl list` for runnable experiments"
-        )
+    keys = state.registry().expand(ids, seeds, budget, tasks)
     store = state.store()
     _check_runs_dir(state)
     return store, store.enqueue(keys, force=force), keys
@@ -197,26 +186,20 @@ def _check_runs_dir(state: AppState) -> None:
     RunStorage.of(state.runs_root()).check()
 
 
-def _runnable_text(runnable: bool) -> str:
-    return "[green]yes[/]" if runnable else "[yellow]not yet[/]"
-
-
 # ----------------------------------------------------------------------- commands
 @app.command("list")
 def list_cmd(ctx: typer.Context) -> None:
-    """Every registered experiment: id, family, tasks, whether it can run yet.
+    """Every registered experiment: id, family, tasks, title; then the groups.
 
     Example: trl list
     """
-    from tactile_rl.families import get_family
-
     state: AppState = ctx.obj
     registry = state.registry()
     table = Table(title=f"Experiments in {registry.path}")
-    for col in ("id", "family", "tasks", "runnable", "title"):
+    for col in ("id", "family", "tasks", "title"):
         table.add_column(col)
     for exp in registry.experiments.values():
-        table.add_row(exp.id, exp.family, ", ".join(exp.tasks), _runnable_text(get_family(exp.family).runnable), exp.title)
+        table.add_row(exp.id, exp.family, ", ".join(exp.tasks), exp.title)
     state.console.print(table)
     groups = registry.groups()
     state.console.print("groups: " + "; ".join(f"{g} = {' '.join(m)}" for g, m in groups.items()))

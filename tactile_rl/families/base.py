@@ -277,8 +277,8 @@ class FamilyContract(Protocol):
         """Frozen dataclass of the family's settings; every field has a default."""
 
     @property
-    def run(self) -> RunFn | None:
-        """Execute one run; None while the family cannot run yet."""
+    def run(self) -> RunFn:
+        """Execute one run."""
 
     @property
     def tables(self) -> TablesFn | None:
@@ -301,10 +301,6 @@ class FamilyContract(Protocol):
         """What the run summary shows of a stored run: ``(label, metric key)`` pairs, each
         shown as the key's last value (what the run showed live when it ended)."""
 
-    @property
-    def runnable(self) -> bool:
-        """Whether ``run`` exists."""
-
 
 @dataclass(frozen=True)
 class Family:
@@ -313,8 +309,8 @@ class Family:
     name: str
     settings_type: type
     """Frozen dataclass of the family's settings (the registry's keys)."""
-    run: RunFn | None
-    """Execute one run; None while the family cannot run yet (listed as not runnable)."""
+    run: RunFn
+    """Execute one run: ``run(job, recorder)``."""
     tables: TablesFn | None = None
     figures: FiguresFn | None = None
     """``figures(data, out_dir, fmt)`` writes files and returns their paths."""
@@ -341,11 +337,6 @@ class Family:
     settings that change what one item costs) and a way to time a few items
     (``families/costs.py``). ``trl plan`` measures each class once, keeps it in the store
     and reuses it; None: ``calibration``'s short runs, one class per experiment and task."""
-
-    @property
-    def runnable(self) -> bool:
-        return self.run is not None
-
 
 
 def run_resources(family: object, settings: Any) -> dict[str, float]:
@@ -427,8 +418,7 @@ def check_family(family: object, name: str | None = None, *, resolve_lazy: bool 
 
     label = f"family {name or getattr(family, 'name', family)!r}"
     if not isinstance(family, FamilyContract):
-        wanted = ("name", "settings_type", "run", "tables", "figures", "report_keys", "tasks", "summary_keys",
-                  "runnable")
+        wanted = ("name", "settings_type", "run", "tables", "figures", "report_keys", "tasks", "summary_keys")
         missing = [a for a in wanted if not hasattr(family, a)]
         raise FamilyError(f"{label}: {type(family).__name__} lacks {', '.join(missing)}; "
                           "define FAMILY = tactile_rl.families.base.Family(...)")
@@ -464,6 +454,8 @@ def check_family(family: object, name: str | None = None, *, resolve_lazy: bool 
     for attr, n_args in _CALLABLES:
         fn = getattr(family, attr)
         if fn is None:
+            if attr == "run":
+                problems.append("run is None; a family needs run(job, recorder)")
             continue
         if not callable(fn):
             problems.append(f"{attr} is not callable")
@@ -485,8 +477,6 @@ def check_family(family: object, name: str | None = None, *, resolve_lazy: bool 
         except TypeError:
             params = ", ".join(signature.parameters)
             problems.append(f"{attr}({params}) cannot be called with {n_args} positional argument(s)")
-    if family.runnable != (family.run is not None):
-        problems.append("runnable must be true exactly when run is set")
     if problems:
         raise FamilyError(f"{label}: " + "; ".join(problems))
     return family

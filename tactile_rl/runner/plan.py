@@ -172,8 +172,6 @@ def cost_parts(key: RunKey) -> list[CostPart]:
     """The cost parts of one run: its family's ``costs``, else one part for the whole run
     (its work units), timed by short runs (:func:`~tactile_rl.families.costs.short_runs`)."""
     fam = get_family(key.family)
-    if fam.run is None:
-        raise PlanError(f"{key.experiment} ({key.family}) cannot run yet, so it cannot be calibrated")
     settings = settings_from_json(key.family, key.settings)
     declared = getattr(fam, "costs", None)
     if declared is not None:

@@ -240,8 +240,6 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
     error: str | None = None
     stop: KeyboardInterrupt | None = None
     try:
-        if family.run is None:
-            raise RuntimeError(f"family {run.family} cannot run yet")
         with _Heartbeat(store, lease, config.heartbeat_s, lost):
             recorder._check_held()
             family.run(job, recorder)

@@ -54,11 +54,11 @@ def test_python_cli_py_is_the_same_app() -> None:
     assert app.info.name == "trl"
 
 
-def test_list_shows_every_family_runnable(capsys: pytest.CaptureFixture[str]) -> None:
+def test_list_shows_every_family_s_experiments(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = trl(capsys, "list")
     assert code == 0
     assert "CLUP" in out and "E11" in out and "developed" in out and "scratch" in out
-    assert "not yet" not in out and "yes" in out
+    assert "contour" in out and "tactile" in out and "curricula" in out and "groups:" in out
 
 
 def test_run_status_show_export(capsys: pytest.CaptureFixture[str], synthetic: Path, tmp_path: Path) -> None:
@@ -125,7 +125,7 @@ def test_bad_input_is_one_line_exit_2_and_leaves_the_store_unchanged(
     assert snapshot(tmp_path / "results.db") == before
 
 
-NOT_YET = """
+NO_RUN = """
 schema = 1
 [families.later]
 [families.later.budgets.tiny]
@@ -138,7 +138,10 @@ tasks = ["work"]
 """
 
 
-def test_not_yet_runnable_family_exits_2(capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("command", [["run", "L1", "--budget", "tiny"], ["list"]])
+def test_a_plugin_family_without_run_is_refused_in_one_line(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch, command: list[str]
+) -> None:
     module = tmp_path / "later_family.py"
     module.write_text(
         "from dataclasses import dataclass\n"
@@ -148,11 +151,13 @@ def test_not_yet_runnable_family_exits_2(capsys: pytest.CaptureFixture[str], tmp
     )
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setenv("TRL_FAMILY_MODULES", "later=later_family")
-    (tmp_path / "later.toml").write_text(NOT_YET)
+    (tmp_path / "later.toml").write_text(NO_RUN)
     monkeypatch.chdir(tmp_path)
     code, _, err = trl(capsys, "--experiments", str(tmp_path / "later.toml"),
-                       "--db", f"sqlite:///{tmp_path / 'r.db'}", "run", "L1", "--budget", "tiny")
-    assert code == 2 and "cannot run yet" in err
+                       "--db", f"sqlite:///{tmp_path / 'r.db'}", *command)
+    assert code == 2
+    assert err == ("error: TRL_FAMILY_MODULES entry later=later_family: family 'later': "
+                   "run is None; a family needs run(job, recorder)\n")
     assert not (tmp_path / "r.db").exists()
 
 

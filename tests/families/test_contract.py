@@ -47,13 +47,15 @@ def _one_arg(job: object) -> None:
 
 
 @pytest.mark.parametrize(("family", "message"), [
-    (Family("x", _Mutable, None, tasks=("t",)), "settings_type _Mutable is not frozen"),
-    (Family("x", _NoDefault, None, tasks=("t",)), "settings steps of _NoDefault have no default"),
-    (Family("x", SyntheticSettings, None, tasks=("../up",)), "tasks ['../up'] are not safe names"),
-    (Family("x", SyntheticSettings, None, tasks=()), "tasks must be a non-empty tuple"),
+    (Family("x", _Mutable, synthetic_run, tasks=("t",)), "settings_type _Mutable is not frozen"),
+    (Family("x", _NoDefault, synthetic_run, tasks=("t",)), "settings steps of _NoDefault have no default"),
+    (Family("x", SyntheticSettings, synthetic_run, tasks=("../up",)), "tasks ['../up'] are not safe names"),
+    (Family("x", SyntheticSettings, synthetic_run, tasks=()), "tasks must be a non-empty tuple"),
     (Family("x", SyntheticSettings, _one_arg, tasks=("t",)), "run(job) cannot be called with 2"),  # type: ignore[arg-type]
-    (Family("x", SyntheticSettings, None, tasks=("t",), report_keys=["a"]), "report_keys must be None or a tuple"),  # type: ignore[arg-type]
-    (Family("y", SyntheticSettings, None, tasks=("t",)), "registered as 'x' but its name is 'y'"),
+    (Family("x", SyntheticSettings, None, tasks=("t",)), "run is None; a family needs run(job, recorder)"),  # type: ignore[arg-type]
+    (Family("x", SyntheticSettings, synthetic_run, tasks=("t",), report_keys=["a"]),  # type: ignore[arg-type]
+     "report_keys must be None or a tuple"),
+    (Family("y", SyntheticSettings, synthetic_run, tasks=("t",)), "registered as 'x' but its name is 'y'"),
     (object(), "object lacks name, settings_type"),
 ])
 def test_check_family_names_what_is_wrong(family: object, message: str) -> None:

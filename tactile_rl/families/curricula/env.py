@@ -38,8 +38,6 @@ from gymnasium import spaces
 
 from tactile_rl.families.curricula import rewards
 from tactile_rl.families.curricula.robot import (
-    ACTION_HALF_RANGE_RAD,
-    ACTION_MID_RAD,
     DEFAULT_URDF,
     GRIPPER_CONTACT_RAD,
     GRIPPER_OPEN_RAD,
@@ -48,6 +46,7 @@ from tactile_rl.families.curricula.robot import (
     JOINT_UPPER_RAD,
     WARM_START_Q234_RAD,
     Arm,
+    action_to_joint_targets,
 )
 from tactile_rl.families.curricula.sensors import (
     DROPOUT_P,
@@ -236,7 +235,7 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         a = np.asarray(action, dtype=np.float64)
         a = np.minimum(np.maximum(a, -1.0), 1.0)
         arm = self.arm
-        arm.set_joint_targets(ACTION_MID_RAD + a * ACTION_HALF_RANGE_RAD)
+        arm.set_joint_targets(action_to_joint_targets(a))
         self.world.step()
         self._steps += 1
 

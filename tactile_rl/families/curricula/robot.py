@@ -66,11 +66,6 @@ def action_to_joint_targets(action: np.ndarray) -> np.ndarray:
     return ACTION_MID_RAD + a * ACTION_HALF_RANGE_RAD
 
 
-def joint_targets_to_action(q_rad: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`action_to_joint_targets` for (q1 … q4, gripper) in radians, shape (5,)."""
-    return (np.asarray(q_rad, dtype=np.float64) - ACTION_MID_RAD) / ACTION_HALF_RANGE_RAD
-
-
 class Arm:
     """The arm inside a :class:`World` (body name ``arm``): commands, joint and link readings.
 
@@ -119,12 +114,6 @@ class Arm:
 
     # -- commands --------------------------------------------------------------
 
-    def set_action(self, action: np.ndarray) -> np.ndarray:
-        """Apply a ∈ [−1, 1]^5 (clipped) as joint position targets; returns the five targets (rad)."""
-        targets = action_to_joint_targets(action)
-        self.set_joint_targets(targets)
-        return targets
-
     def set_joint_targets(self, q_rad: np.ndarray) -> None:
         """Position targets (q1 … q4, gripper) in rad, shape (5,); the mimic finger gets −gripper.
         Each motor runs at most ω_max = 1.5 rad/s."""
@@ -152,15 +141,6 @@ class Arm:
         states = pb.getJointStates(self.uid, self.joints, physicsClientId=self.client)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
-    def gripper_angle(self) -> float:
-        """θ_g (rad): 0 closed, π/2 fully open."""
-        return float(pb.getJointState(self.uid, self.joints[4], physicsClientId=self.client)[0])
-
-    def pad_positions(self) -> np.ndarray:
-        """Centres of the left and right pads' inner faces (m, world), shape (2, 3)."""
-        states = pb.getLinkStates(self.uid, self.pads, physicsClientId=self.client)
-        return np.array([states[0][4], states[1][4]])
-
     def grasp_point(self) -> np.ndarray:
         """x_grasp: the middle of the two finger pads (m, world), shape (3,). The
         end-effector position of every sensor and reward."""
@@ -172,12 +152,6 @@ class Arm:
         """x_grasp recomputed from the current joint positions (after a reset, before any step)."""
         states = pb.getLinkStates(self.uid, self.pads, computeForwardKinematics=1, physicsClientId=self.client)
         return 0.5 * (np.array(states[0][4]) + np.array(states[1][4]))
-
-    def link_frame(self, link: str) -> tuple[np.ndarray, np.ndarray]:
-        """World position (m) and 3×3 rotation of ``link``'s URDF frame (columns: its x, y, z axes)."""
-        state = pb.getLinkState(self.uid, self.link_index[link], physicsClientId=self.client)
-        rot = np.array(pb.getMatrixFromQuaternion(state[5])).reshape(3, 3)
-        return np.array(state[4]), rot
 
     def finger_contacts(self, other: str) -> tuple[int, int, float, float]:
         """Contact points with body ``other``: (c_L, c_R, normal force left N, right N)."""

@@ -16,7 +16,6 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
@@ -49,14 +48,6 @@ FRICTION_SPINNING = 0.3
 """μ_spin of the finger pads and the cube (paper)."""
 FRICTION_ROLLING = 0.05
 """μ_roll of the finger pads and the cube (paper)."""
-
-
-@dataclass(frozen=True)
-class BodyPose:
-    """A body's base position (m) and orientation quaternion (x, y, z, w), world frame."""
-
-    position: np.ndarray
-    orientation: np.ndarray
 
 
 class World:
@@ -168,10 +159,6 @@ class World:
         """Base position of ``body`` (m, world), shape (3,)."""
         pos, _ = pb.getBasePositionAndOrientation(self.bodies[body], physicsClientId=self.client)
         return np.array(pos)
-
-    def base_pose(self, body: str) -> BodyPose:
-        pos, quat = pb.getBasePositionAndOrientation(self.bodies[body], physicsClientId=self.client)
-        return BodyPose(np.array(pos), np.array(quat))
 
     def base_velocity(self, body: str) -> np.ndarray:
         """Linear velocity of ``body``'s base (m/s, world), shape (3,)."""

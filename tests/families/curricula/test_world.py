@@ -17,7 +17,6 @@ from tactile_rl.families.curricula.robot import (
     WARM_START_Q234_RAD,
     Arm,
     action_to_joint_targets,
-    joint_targets_to_action,
 )
 from tactile_rl.families.curricula.world import (
     CUBE_SPAWN_Z_M,
@@ -81,7 +80,7 @@ def test_action_rescaling_is_the_papers_formula() -> None:
     np.testing.assert_allclose(action_to_joint_targets(np.ones(5)), hi)
     np.testing.assert_allclose(action_to_joint_targets(np.zeros(5)), 0.5 * (lo + hi))
     a = np.array([0.3, -0.2, 0.9, -1.0, 0.5])
-    np.testing.assert_allclose(joint_targets_to_action(action_to_joint_targets(a)), a)
+    np.testing.assert_allclose(action_to_joint_targets(a), lo + 0.5 * (a + 1.0) * (hi - lo))
     # out-of-range actions are clipped to the joint limits
     np.testing.assert_allclose(action_to_joint_targets(np.full(5, 3.0)), hi)
 

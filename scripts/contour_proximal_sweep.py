@@ -8,15 +8,18 @@ upward moves are modelled in the testbed and off by default: they slip more
 with the pad (``testbed.PROXIMAL_LIFT``: drag κ × (1 + l·sin²θ)); a narrower proximal pad
 (``testbed.PAD_PROXIMAL_MM``) is the third. For each setting, on the calibration seeds
 only: the expected immediate reward of 135° and 155° in the true "high" state under random
-moves (``calibration.reward_table``), the paper's policy's closure rate on the industrial
-and test bags (truth states, 100 trials each) and the center fraction of random moves.
+moves (``reward_table`` of ``scripts/contour_calibration.py``), the paper's policy's
+closure rate on the industrial and test bags (truth states, 100 trials each) and the center
+fraction of random moves.
 """
 
 from __future__ import annotations
 
 import argparse
 
-from tactile_rl.families.contour import calibration, testbed
+from contour_calibration import policy_stats, reward_table
+
+from tactile_rl.families.contour import testbed
 
 SETTINGS: tuple[tuple[float, float, float], ...] = (
     # (slip gain g, lift l, proximal pad edge mm); the first row is the model as kept
@@ -35,11 +38,11 @@ def measure(gain: float, lift: float, pad: float, steps: int, trials: int) -> di
     kept = testbed.PROXIMAL_SLIP_GAIN, testbed.PROXIMAL_LIFT, testbed.PAD_PROXIMAL_MM
     testbed.PROXIMAL_SLIP_GAIN, testbed.PROXIMAL_LIFT, testbed.PAD_PROXIMAL_MM = gain, lift, pad
     try:
-        mean, _ = calibration.reward_table(steps=steps)
+        mean, _ = reward_table(steps=steps)
         policy = (1, 2, 3)  # the paper's: high → 155°, center → 180°, low → 225°
-        industrial = calibration.policy_stats("industrial_bag", policy, trials=trials)
-        test = calibration.policy_stats("test_bag", policy, trials=trials)
-        random = calibration.policy_stats("industrial_bag", None, trials=trials)
+        industrial = policy_stats("industrial_bag", policy, trials=trials)
+        test = policy_stats("test_bag", policy, trials=trials)
+        random = policy_stats("industrial_bag", None, trials=trials)
     finally:
         testbed.PROXIMAL_SLIP_GAIN, testbed.PROXIMAL_LIFT, testbed.PAD_PROXIMAL_MM = kept
     return {

@@ -11,7 +11,38 @@ from __future__ import annotations
 
 import argparse
 
-from tactile_rl.families.tactile.envs import TASKS, calibrate_noise_sigma
+import numpy as np
+
+from tactile_rl.families.tactile.conditions import NOISE_SIGMA, TOUCH_START
+from tactile_rl.families.tactile.envs import TASKS, make_upstream
+
+
+def calibrate_noise_sigma(task: str, episodes: int = 20, seed: int = 0,
+                          env_version: str = "v1", max_episode_steps: int = 100) -> dict[str, float]:
+    """E3's σ for ``task``, measured once: ``NOISE_SIGMA`` × the median of every non-zero raw
+    touch reading over ``episodes`` episodes of uniformly random actions (seeded), the
+    hand's contacts before any learning. Returns ``sigma`` (N), ``median`` (N), ``readings``
+    (non-zero values seen) and ``steps``."""
+    env = make_upstream(task, env_version, max_episode_steps)
+    env.action_space.seed(seed)
+    readings: list[np.ndarray] = []
+    steps = 0
+    try:
+        for episode in range(episodes):
+            obs, _ = env.reset(seed=seed + episode)
+            done = False
+            while not done:
+                obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+                touch = np.asarray(obs["observation"][TOUCH_START:])
+                readings.append(touch[touch > 0.0])
+                steps += 1
+                done = bool(terminated or truncated)
+    finally:
+        env.close()
+    values = np.concatenate(readings)
+    median = float(np.median(values)) if values.size else float("nan")
+    return {"sigma": NOISE_SIGMA * median, "median": median, "readings": float(values.size),
+            "steps": float(steps)}
 
 
 def main() -> None:

@@ -78,8 +78,8 @@ NOISE_SIGMA_N: dict[str, float] = {
     "Block": 0.023353975907382602,
 }
 """E3's σ per task, in newtons: ``NOISE_SIGMA`` × the median of the non-zero raw readings
-of every sensor over the calibration episodes of :func:`~.envs.calibrate_noise_sigma`
-(``python scripts/tactile_calibrate_e3.py`` prints this table). Fixed per task and
+of every sensor over 20 seeded episodes of uniformly random actions, measured by
+``calibrate_noise_sigma`` in ``scripts/tactile_calibrate_e3.py`` (which prints this table). Fixed per task and
 applied at every step, contact or not (``E3_NOISE``)."""
 E3_NOISE: tuple[str, ...] = ("every", "touched")
 """Where E3's noise falls (setting ``e3_noise``): ``every`` sensor at every step, contact

@@ -269,15 +269,3 @@ def derive_sensor_map(model: Any, data: Any) -> SensorMap:
             names.append(_paper_name(site_name, None))
     return SensorMap(tuple(sensors), tuple(sites), tuple(bodies), tuple(groups),
                      tuple(group_of), tuple(neighbours), tuple(names))
-
-
-def write_sensor_map(smap: SensorMap, directory: Path = DATA_DIR) -> None:
-    """Store ``smap`` as ``sensor_map.json`` and the name table as ``paper_names.csv``."""
-    directory.mkdir(parents=True, exist_ok=True)
-    (directory / MAP_PATH.name).write_text(json.dumps(smap.to_json(), indent=1) + "\n")
-    with (directory / NAMES_PATH.name).open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["index", "paper_name", "sensor", "site", "group"])
-        for i, name in enumerate(smap.paper_names):
-            writer.writerow([i, name, smap.sensors[i], smap.sites[i],
-                             smap.groups[smap.group_of[i]]])

@@ -4,7 +4,9 @@ zeros, E9 copies, E3 preserves the total before noise, E10 range and freshness."
 
 from __future__ import annotations
 
+import importlib.util
 from functools import cache
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -198,9 +200,15 @@ def test_e3_is_log_of_smoothed_plus_fixed_noise_at_every_step() -> None:
 
 
 def test_e3_sigma_is_calibrated_per_task_from_non_zero_readings() -> None:
-    from tactile_rl.families.tactile.envs import calibrate_noise_sigma, make_env
+    """``NOISE_SIGMA_N`` is what ``scripts/tactile_calibrate_e3.py`` measures."""
+    from tactile_rl.families.tactile.envs import make_env
 
-    c = calibrate_noise_sigma("PenRotate", episodes=20)
+    script = Path(__file__).resolve().parents[3] / "scripts" / "tactile_calibrate_e3.py"
+    spec = importlib.util.spec_from_file_location("tactile_calibrate_e3", script)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    c = module.calibrate_noise_sigma("PenRotate", episodes=20)
     assert c["sigma"] == pytest.approx(NOISE_SIGMA_N["PenRotate"]) == NOISE_SIGMA * c["median"]
     assert make_env("Egg", "E3").get_wrapper_attr("_touch").keywords == {
         "sigma": NOISE_SIGMA_N["Egg"], "on": "every"}

@@ -9,9 +9,11 @@ Exit codes: 0 ok, 1 some run failed or is not done, 2 bad input, 130 interrupted
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
@@ -171,10 +173,14 @@ def _check_workers(workers: int) -> None:
 
 
 def _queue(
-    state: AppState, ids: list[str], seeds: list[int], budget: str, tasks: list[str] | None, force: bool
+    state: AppState, ids: list[str], seeds: list[int], budget: str, tasks: list[str] | None, force: bool,
+    confirm: Callable[[list[RunKey]], None] | None = None,
 ) -> tuple[Store, EnqueueResult, list[RunKey]]:
-    """Validate everything, then enqueue: a bad request leaves the store untouched."""
+    """Validate everything, then enqueue: a bad request leaves the store untouched. ``confirm``
+    sees the runs first (and may stop the command, then nothing is stored)."""
     keys = state.registry().expand(ids, seeds, budget, tasks)
+    if confirm is not None:
+        confirm(keys)
     store = state.store()
     _check_runs_dir(state)
     return store, store.enqueue(keys, force=force), keys
@@ -217,20 +223,58 @@ def run_cmd(
     force: ForceOpt = False,
     executor: ExecutorOpt = ExecutorName.local,
     ray_address: RayAddressOpt = None,
+    yes: Annotated[bool, typer.Option("--yes", "-y", help="Start a long local run without asking (its estimate is still printed).")] = False,
 ) -> None:
     """Queue the runs of experiments and execute them on a local worker pool or on Ray.
+
+    Before a local run that the store's finished runs or cached calibrations (trl plan) put
+    above two hours on this machine, prints the estimate and, on a terminal, asks whether to
+    start it (answering no stores nothing, exit 1); --yes does not ask.
 
     Example: trl run contour --seeds 5 --budget paper --workers 2
     Example: trl --db postgresql+psycopg://trl@db/trl run tactile --seeds 5 --budget paper --executor ray --ray-address auto
     """
     state: AppState = ctx.obj
     _check_workers(workers)
+    confirm = functools.partial(_confirm_long_run, state, workers=workers, force=force, yes=yes) \
+        if executor is ExecutorName.local else None
     with _make_executor(state, executor, ray_address, workers) as engine:  # refuses a bad setup before queuing
-        store, result, keys = _queue(state, ids, _seeds(seeds, seed), budget, task, force)
+        store, result, keys = _queue(state, ids, _seeds(seeds, seed), budget, task, force, confirm)
         if result.skipped_done:
             state.console.print(f"{len(result.skipped_done)} run(s) already done, skipped (use --force to redo).")
         code = _execute(state, store, result.all_ids, engine)
     raise typer.Exit(code)
+
+
+def _interactive() -> bool:
+    """Whether a question can be asked: both standard input and output are a terminal."""
+    return sys.stdin.isatty() and sys.stdout.isatty()
+
+
+def _confirm_long_run(state: AppState, keys: list[RunKey], workers: int, force: bool, yes: bool) -> None:
+    """Print the estimate of a local run longer than ``LONG_LOCAL_HOURS`` here, from what the
+    store holds (never a new calibration); on a terminal without ``--yes``, ask whether to go on.
+    No answer stops the command before anything is queued (exit 1). Says nothing when the store
+    holds nothing about these runs."""
+    from tactile_rl.runner.plan import LONG_LOCAL_HOURS, PlanError, local_estimate
+
+    store = state.store(must_exist=True)
+    if store is None:
+        return
+    try:
+        estimate = local_estimate(keys, store, workers, force=force)
+    except PlanError:
+        return
+    finally:
+        store.close()
+    if estimate is None or estimate.wall_hours <= LONG_LOCAL_HOURS:
+        return
+    state.console.print(f"[yellow]long run:[/] {estimate.text()}", highlight=False, soft_wrap=True)
+    if yes or not _interactive():
+        return
+    if not typer.confirm("Start it?", default=False):
+        state.console.print("not started: nothing queued. (--yes starts it without asking; --executor ray runs it on a cluster)")
+        raise typer.Exit(EXIT_RUN_FAILED)
 
 
 @app.command("queue")

@@ -39,7 +39,7 @@ import math
 import os
 import statistics
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime
 from typing import Any
 
@@ -132,6 +132,9 @@ class Plan:
     (greedy packing); None when no run fits."""
     calibrations: list[ClassCost] = field(default_factory=list)
     machine: str = ""
+    unknown_runs: int = 0
+    """Runs left out of ``rows``: a plan made ``cached_only`` found neither finished runs of their
+    settings nor a cached calibration of every class they need."""
 
     @property
     def cpu_hours(self) -> float:
@@ -214,10 +217,13 @@ class _RunCost:
 
 
 def make_plan(keys: Sequence[RunKey], store: Store | None, nodes: int, cpus_per_node: int,
-              log: Callable[[str], None] = lambda _: None, *, recalibrate: bool = False) -> Plan:
+              log: Callable[[str], None] = lambda _: None, *, recalibrate: bool = False,
+              cached_only: bool = False) -> Plan:
     """The plan of ``keys`` (and the runs they need) on ``nodes × cpus_per_node`` CPUs,
     measuring the cost classes the store does not hold yet (all with ``recalibrate``) and
-    storing what it measures."""
+    storing what it measures. With ``cached_only`` it measures nothing (no simulator starts):
+    runs it has no finished runs or cached calibrations for are left out and counted in
+    ``Plan.unknown_runs``."""
     from tactile_rl import __version__
     from tactile_rl.store.calibrations import add_calibration, find_calibrations, this_machine
     from tactile_rl.store.store import git_revision
@@ -255,6 +261,8 @@ def make_plan(keys: Sequence[RunKey], store: Store | None, nodes: int, cpus_per_
             if ident in classes:
                 continue
             info = cached.get(ident)
+            if info is None and cached_only:
+                continue
             if info is None:
                 log(f"calibrating {family} {part.name} ({compact(part.class_json)}) on this machine …")
                 load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
@@ -271,7 +279,11 @@ def make_plan(keys: Sequence[RunKey], store: Store | None, nodes: int, cpus_per_
                                            info.package_version, info.git_revision, info.load_average)
 
     shared_done: set[tuple[str, str, int, str, str]] = set()
+    unknown = {i for i, parts in parts_of.items()
+               if any((runs[i].key.family, p.name, p.class_json) not in classes for p in parts)}
     for i, parts in parts_of.items():
+        if i in unknown:
+            continue
         rc = runs[i]
         serial = parallel = 0.0
         for part in parts:
@@ -294,6 +306,7 @@ def make_plan(keys: Sequence[RunKey], store: Store | None, nodes: int, cpus_per_
         rc.classes.sort()
         rc.basis = "calibrated: " + ", ".join(f"#{n}" for n in rc.classes)
 
+    runs = [rc for i, rc in enumerate(runs) if i not in unknown]
     rows: list[PlanRow] = []
     groups: dict[tuple[str, str, str], list[_RunCost]] = {}
     for rc in runs:
@@ -311,7 +324,8 @@ def make_plan(keys: Sequence[RunKey], store: Store | None, nodes: int, cpus_per_
                             row_classes))
     fitting = [(rc.wall_s / 3600.0, rc.cpus) for rc in runs if rc.cpus <= cpus_per_node]
     wall = pack(fitting, nodes, cpus_per_node) if fitting else None
-    return Plan(rows, nodes, cpus_per_node, wall, sorted(classes.values(), key=lambda c: c.index), machine.describe())
+    return Plan(rows, nodes, cpus_per_node, wall, sorted(classes.values(), key=lambda c: c.index), machine.describe(),
+                len(unknown))
 
 
 def pack(runs: Sequence[tuple[float, float]], nodes: int, cpus_per_node: int) -> float:
@@ -339,6 +353,74 @@ def pack(runs: Sequence[tuple[float, float]], nodes: int, cpus_per_node: int) ->
             now, node, cpus = heapq.heappop(ends)
             free[node] += cpus
     return max((t for t, _, _ in ends), default=now)
+
+
+LONG_LOCAL_HOURS = 2.0
+"""``trl run`` on this machine (not on Ray) says what it will cost, and asks on a terminal,
+when its estimate is longer than this wall-clock."""
+
+
+@dataclass(frozen=True)
+class LocalEstimate:
+    """What the runs of a command that are not done yet cost on this machine, from what the
+    store already holds (:func:`local_estimate`)."""
+
+    runs: int
+    """Runs estimated."""
+    unknown_runs: int
+    """Runs left out: nothing in the store says what they cost."""
+    from_finished: int
+    """Runs estimated from finished runs of the same settings (the others: cached calibrations)."""
+    cpu_hours: float
+    wall_hours: float
+    """Hours on this machine: ``workers`` runs at a time, on ``cpus`` CPUs."""
+    workers: int
+    cpus: int
+
+    def text(self) -> str:
+        """``40 CPU-hours, about 20 h on this machine (2 workers, 2 CPUs) for 5 runs (…)``."""
+        sources = []
+        if self.from_finished:
+            sources.append(f"finished runs of the same settings for {self.from_finished}")
+        if self.from_finished < self.runs:
+            sources.append(f"cached calibrations (trl plan) for {self.runs - self.from_finished}")
+        text = (f"{_num(self.cpu_hours)} CPU-hours, about {_hours_text(self.wall_hours)} on this machine "
+                f"({self.workers} worker{'s' if self.workers != 1 else ''}, {self.cpus} CPUs) for "
+                f"{self.runs} run(s); from {' and '.join(sources)}")
+        if self.unknown_runs:
+            text += f"; {self.unknown_runs} more run(s) have no estimate yet and are not counted"
+        return text
+
+
+def local_estimate(keys: Sequence[RunKey], store: Store, workers: int, *, force: bool = False,
+                   cpus: int | None = None) -> LocalEstimate | None:
+    """The runs of ``keys`` and the runs they need that are not done yet (``force``: ``keys``
+    themselves also when done) as they would run here, ``workers`` at a time on ``cpus`` CPUs
+    (default this machine's): a :func:`make_plan` made ``cached_only``, so from finished runs
+    and cached calibrations only; nothing is measured, no simulator starts. None when nothing
+    is left to run or the store says nothing about what is.
+
+    A run's wall-clock here is at least its CPU-hours over this machine's CPUs; the command's
+    is its runs packed onto ``workers`` slots (:func:`pack`), and at least all its CPU-hours
+    over the CPUs."""
+    cpus = cpus or os.cpu_count() or 1
+
+    def ident(k: RunKey) -> tuple[str, str, int, str, str]:
+        return (k.experiment, k.task, k.seed, k.budget, k.settings_hash)
+
+    done = {(r.experiment, r.task, r.seed, r.budget, r.settings_hash) for r in store.list_runs()
+            if r.status == RunStatus.DONE}
+    asked = {ident(k) for k in keys} if force else set()
+    todo = [replace(k, needs=()) for k in with_needs(keys) if ident(k) not in done or ident(k) in asked]
+    if not todo:
+        return None
+    plan = make_plan(todo, store, 1, cpus, cached_only=True)
+    if not plan.rows:
+        return None
+    hours = [max(r.wall_hours_per_run, r.cpu_hours_per_run / cpus) for r in plan.rows for _ in range(r.runs)]
+    wall = max(pack([(h, 1.0) for h in hours], 1, max(workers, 1)), plan.cpu_hours / cpus)
+    finished = sum(r.runs for r in plan.rows if r.basis.startswith("measured"))
+    return LocalEstimate(len(hours), plan.unknown_runs, finished, plan.cpu_hours, wall, workers, cpus)
 
 
 def compact(cost_class: str) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import sqlite3
 from pathlib import Path
 
@@ -16,7 +17,8 @@ def test_scratch_tiny_end_to_end_and_again_skips(capsys: pytest.CaptureFixture[s
     monkeypatch.chdir(tmp_path)
     db = f"sqlite:///{tmp_path / 'results.db'}"
     assert main(["--db", db, "run", "scratch", "--budget", "tiny", "--seeds", "1"]) == 0
-    assert "scratch/pick_place/seed0/tiny: done" in capsys.readouterr().out
+    first = capsys.readouterr().out
+    assert "scratch/pick_place/seed0/tiny: done" in first
     con = sqlite3.connect(tmp_path / "results.db")
     keys = {k for (k,) in con.execute("SELECT DISTINCT key FROM metrics")}
     kinds = [k for (k,) in con.execute("SELECT kind FROM artifacts")]
@@ -31,7 +33,19 @@ def test_scratch_tiny_end_to_end_and_again_skips(capsys: pytest.CaptureFixture[s
     assert all(0 < v <= 5 for _, v in epochs) and len(grad) == 4 and all(v > 0 for v in grad)
     assert kinds.count("checkpoint") == 1 and kinds.count("model") == 1
     assert main(["--db", db, "run", "scratch", "--budget", "tiny", "--seeds", "1"]) == 0
-    assert "already done" in capsys.readouterr().out
+    again = capsys.readouterr().out
+    assert "already done" in again
+    # the summary's result column: what the run showed live, and read back from the store
+    # when the command is repeated (the family's summary key, chain/success_rate)
+    con = sqlite3.connect(tmp_path / "results.db")
+    (last,) = con.execute("SELECT value FROM metrics WHERE key = 'chain/success_rate' ORDER BY step DESC LIMIT 1").fetchone()
+    (phase,) = con.execute("SELECT value FROM metrics WHERE key = 'pick_place/success_rate' ORDER BY step DESC LIMIT 1").fetchone()
+    con.close()
+    assert last == phase
+    for out in (first, again):
+        row = re.search(r"scratch/pick_place/seed0/tiny\s*│\s*done\s*│[^│]*│[^│]*│\s*(.*?)\s*│", out)
+        assert row is not None, out
+        assert row.group(1) == f"success {last:.3g}"
 
     assert main(["--db", db, "report", "tables", "--family", "curricula", "--format", "json"]) == 0
     tables = json.loads(capsys.readouterr().out)

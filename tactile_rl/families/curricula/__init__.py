@@ -10,6 +10,7 @@ from tactile_rl.families.curricula.settings import (
     PHASES,
     CurriculaSettings,
     calibration_settings,
+    check_task,
     run_resources,
     run_work,
 )
@@ -29,8 +30,11 @@ FAMILY = Family(
     figures=lazy("tactile_rl.families.curricula.report:figures"),
     report_keys=REPORT_KEYS,
     tasks=("chain", *PHASES),
+    # the live display's "success" (the phase in training's success rate), read back for done runs
+    summary_keys=(("success", "chain/success_rate"),),
     resources=run_resources,
     work=run_work,
     calibration=calibration_settings,
+    check_task=check_task,
     costs=lazy("tactile_rl.families.curricula.costs:cost_parts"),
 )

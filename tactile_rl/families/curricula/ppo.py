@@ -33,8 +33,9 @@ time of this process, all its threads: with ``vec_env = "subproc"`` the env work
 not in it; unlike wall-clock it does not grow when other jobs share the machine),
 ``P/fps`` (the chunk's training steps per second), ``P/eval_s``; chain-wide
 ``chain/timesteps``, ``chain/train_s`` (cumulative training wall-clock: the x axis of
-Figures 4–5), ``chain/train_cpu_s`` (cumulative training CPU time) and
-``chain/phase_index``.
+Figures 4–5), ``chain/train_cpu_s`` (cumulative training CPU time),
+``chain/phase_index`` and ``chain/success_rate`` (the evaluated phase's ``P/success_rate``:
+one key that follows a run through its phases; the run summary shows its last value).
 
 At every PPO update (one rollout), at the chain timestep where the update ran (the last
 update of a chunk shares the evaluation's step): :data:`UPDATE_STATS` as
@@ -609,6 +610,7 @@ def train_chain(
                     "chain/train_s": state.train_s_before + state.phase_train_s,
                     "chain/train_cpu_s": state.train_cpu_before + state.phase_train_cpu_s,
                     "chain/phase_index": float(index),
+                    "chain/success_rate": ev["success_rate"],
                 })
                 recorder.log(chain_steps, values)
                 # A new name per checkpoint, recorded, then the older ones dropped: the last

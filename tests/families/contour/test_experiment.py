@@ -37,7 +37,7 @@ def make_job(tmp: Path, experiment_id: str, seed: int, **changes: object) -> Job
 
 def run(job: Job) -> tuple[MemoryRecorder, pd.DataFrame]:
     recorder = MemoryRecorder()
-    FAMILY.run(job, recorder)  # type: ignore[misc]
+    FAMILY.run(job, recorder)
     return recorder, recorder.frame()
 
 

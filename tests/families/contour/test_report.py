@@ -39,7 +39,7 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
             job = Job(exp, "contour", "bag", seed, "tiny", settings, tmp / str(run_id), tmp / "cache")
             job.run_dir.mkdir()
             recorder = MemoryRecorder()
-            FAMILY.run(job, recorder)  # type: ignore[misc]
+            FAMILY.run(job, recorder)
             frame = recorder.frame()
             frame.insert(0, "run_id", run_id)
             # keep only what the store hands the report (Family.report_keys)

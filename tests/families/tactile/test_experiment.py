@@ -37,7 +37,6 @@ def _job(tmp: Path, experiment_id: str, settings: TactileSettings, seed: int = 0
 
 def _run(job: Job) -> tuple[pd.DataFrame, MemoryRecorder]:
     recorder = MemoryRecorder()
-    assert FAMILY.run is not None
     FAMILY.run(job, recorder)
     return recorder.frame(), recorder
 
@@ -215,7 +214,6 @@ def test_a_crash_between_writing_and_recording_a_checkpoint_resumes_from_what_wa
     settings = dataclasses.replace(FAST, epochs=3)
     crashing = _CrashBeforeRecording(crash_at=2)
     with pytest.raises(_Crash):
-        assert FAMILY.run is not None
         FAMILY.run(_job(tmp_path, "E1", settings), crashing)
     ((kind, recorded),) = crashing.artifacts
     assert kind == "checkpoint"

@@ -40,7 +40,6 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
     plan: list[tuple[ConditionId, int]] = [("E1", 0), ("E1", 1), ("E2", 0), ("E2", 1), ("E11", 0)]
     # The E4 agent E11 needs (trained here; its run is not part of the report's data).
     e4 = MemoryRecorder()
-    assert FAMILY.run is not None
     FAMILY.run(Job("E4", "tactile", "Egg", 0, "tiny", dataclasses.replace(FAST, condition="E4"),
                    tmp / "e4", tmp / "_cache"), e4)
     needs = {"E4": e4.artifacts[-1][1]}
@@ -49,7 +48,6 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
         job = Job(exp, "tactile", "Egg", seed, "tiny", settings, tmp / str(run_id), tmp / "_cache",
                   needs=needs if exp == "E11" else {})
         recorder = MemoryRecorder()
-        assert FAMILY.run is not None
         FAMILY.run(job, recorder)
         frame = recorder.frame()
         frame.insert(0, "run_id", run_id)

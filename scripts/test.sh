@@ -2,8 +2,9 @@
 # Install everything the tests need, then run ruff, mypy and the test suite.
 # This is the README's test command; .ci/run calls exactly this.
 #
-# Besides the Python packages (.venv, the [test] extra: pytest, ruff, mypy, psycopg, Ray and
-# moto[server], the S3 endpoint the run-storage tests start), the store's tests need a
+# Besides the Python packages (.venv, the [test] extra: pytest, ruff, mypy, psycopg, Ray,
+# tensorboard (the export's writer and reader) and moto[server], the S3 endpoint the
+# run-storage tests start), the store's tests need a
 # PostgreSQL 15 server's binaries (initdb, pg_ctl under `pg_config --bindir`): installed from
 # Debian's postgresql-15 where apt-get can, otherwise this stops and says what to install.
 set -euo pipefail

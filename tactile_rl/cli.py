@@ -665,21 +665,33 @@ def show_cmd(ctx: typer.Context, run: Annotated[int, typer.Argument(help="Run id
 @app.command("export")
 def export_cmd(
     ctx: typer.Context,
-    out: Annotated[Path, typer.Option("--out", help="Folder to write runs, metrics and artifacts into.")],
-    fmt: Annotated[str, typer.Option("--format", help="csv | parquet")] = "csv",
+    out: Annotated[Path, typer.Option("--out", help="Folder to write runs, metrics and artifacts into (tensorboard: a folder per run).")],
+    fmt: Annotated[str, typer.Option("--format", help="csv | parquet | tensorboard")] = "csv",
 ) -> None:
-    """Write the store's runs, metrics and artifacts as files.
+    """Write the store's runs, metrics and artifacts as files, or its runs for TensorBoard.
+
+    tensorboard: one event-file folder per run, every metric at its step and the run and its
+    settings as text, for `tensorboard --logdir OUT` (needs pip install 'tactile-rl[tensorboard]').
 
     Example: trl export --out exported --format parquet
+    Example: trl export --out tb --format tensorboard && tensorboard --logdir tb
     """
     state: AppState = ctx.obj
-    if fmt not in ("csv", "parquet"):
-        raise UsageError(f"--format {fmt!r} is not an export format; choose csv or parquet")
+    if fmt not in ("csv", "parquet", "tensorboard"):
+        raise UsageError(f"--format {fmt!r} is not an export format; choose csv, parquet or tensorboard")
+    if fmt == "tensorboard":
+        from tactile_rl.report.export_tensorboard import missing_tensorboard
+
+        missing = missing_tensorboard()
+        if missing:
+            raise UsageError(missing)
     _writable_folder(out)
     store = state.store(must_exist=True)
     if store is None:
         state.console.print("nothing to export: the store holds no runs.")
         return
+    if fmt == "tensorboard":
+        return _export_tensorboard(state, store, out)
     runs = store.runs_frame()
     runs["settings"] = runs["settings"].map(lambda s: json.dumps(s, sort_keys=True))
     frames = {"runs": runs, "metrics": store.metrics_frame(), "artifacts": store.artifacts_frame()}
@@ -693,6 +705,21 @@ def export_cmd(
         except OSError as exc:
             raise UsageError(f"--out {out}: cannot write {path.name} ({exc.strerror or exc})") from None
         state.console.print(f"wrote {path} ({len(frame)} rows)")
+
+
+def _export_tensorboard(state: AppState, store: Store, out: Path) -> None:
+    from tactile_rl.report.export_tensorboard import write_tensorboard
+
+    try:
+        exported = write_tensorboard(store, out, state.shown_db)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot write the TensorBoard runs ({exc.strerror or exc})") from None
+    if not exported:
+        state.console.print("nothing to export: the store holds no runs.")
+        return
+    for run in exported:
+        state.console.print(f"wrote {run.folder} ({run.scalars} scalars)", highlight=False)
+    state.console.print(f"{len(exported)} run(s); open them with: tensorboard --logdir {out}", highlight=False)
 
 
 FamilyOpt = Annotated[str | None, typer.Option("--family", help="contour | tactile | curricula")]

@@ -194,7 +194,7 @@ def test_no_command_output_or_written_file_holds_the_password(
     trl("requeue", "1", code=2)
     assert masked in trl("requeue", "99", code=2)
     trl("requeue", "--stale")
-    for fmt in ("csv", "parquet"):
+    for fmt in ("csv", "parquet", "tensorboard"):
         trl("export", "--out", str(tmp_path / f"exported-{fmt}"), "--format", fmt)
     for fmt in ("rich", "markdown", "csv", "latex", "json"):
         trl("report", "tables", "--format", fmt)
@@ -221,6 +221,10 @@ def test_no_command_output_or_written_file_holds_the_password(
     assert len(figures) >= 9
     for path in figures:  # the provenance, masked, is in every figure's metadata: the scan reads it
         assert contains(path, masked), f"{path}: no provenance in its metadata"
+    events = [p for p in files if p.name.startswith("events.out.tfevents.")]
+    assert len(events) == 3  # one per stored run: Q, CLUP and Q-decay at seed 0
+    for path in events:  # each run's text names the store, masked: the scan reads it
+        assert contains(path, masked), f"{path}: the store is not named in its run text"
     assert not contains(secret_store.table_text(), SENTINEL)
 
 

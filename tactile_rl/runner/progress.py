@@ -37,6 +37,9 @@ from tactile_rl.store.models import RunStatus
 SPEED_WINDOW_S = 1800.0
 """Seconds of progress that the speed (and so the time left) is measured over: long, because
 one progress event may come only every few minutes (an evaluation, a paper epoch's cycle)."""
+RUN_EVERY_S = 0.5
+"""Seconds between updates of a run's bar (its first and last step always update it): every
+update is a speed sample, and a window of them is summed on each redraw."""
 OVERALL_EVERY_S = 1.0
 """Seconds between updates of the command's bar from run progress (a run's end always updates it)."""
 
@@ -86,6 +89,7 @@ class ProgressDisplay:
         self._start_fraction: dict[int, float] = {}
         self._share: dict[int, float] = {}
         """Each active run's share of the work it had left when it started here (0 … 1)."""
+        self._updated_at: dict[int, float] = {}
         self._ended = 0
         self._total_runs = total_runs
         self._progress = Progress(
@@ -128,8 +132,12 @@ class ProgressDisplay:
                 self._tasks[run_id] = self._progress.add_task(label, total=total, text="")
             case RunProgress(run_id, step, total, text, values):
                 if run_id in self._tasks:
-                    self._progress.update(self._tasks[run_id], completed=step, total=total, text=text)
                     self.outcomes[run_id].values = dict(values)
+                    now, last = self._clock(), self._updated_at.get(run_id)
+                    if last is not None and now - last < RUN_EVERY_S and not (total and step >= total):
+                        return
+                    self._updated_at[run_id] = now
+                    self._progress.update(self._tasks[run_id], completed=step, total=total, text=text)
                     if total:
                         fraction = min(max(step / total, 0.0), 1.0)
                         start = self._start_fraction.setdefault(run_id, fraction)
@@ -145,6 +153,7 @@ class ProgressDisplay:
                     self._progress.remove_task(task)
                 self._share.pop(run_id, None)
                 self._start_fraction.pop(run_id, None)
+                self._updated_at.pop(run_id, None)
                 self._ended += 1
                 self._update_overall()
                 if not self.live:

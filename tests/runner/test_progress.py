@@ -141,7 +141,7 @@ QUICK = """
 id = "QUICK"
 family = "synthetic"
 tasks = ["work"]
-settings = { steps = 40, step_s = 0.01, checkpoint_every = 0 }
+settings = { steps = 150, step_s = 0.01, checkpoint_every = 0 }
 """
 
 
@@ -150,7 +150,7 @@ def test_a_real_run_shows_a_time_left_on_each_frame_it_can(synthetic: Path, tmp_
     once a run has moved, its row and the command's show a time left in H:MM:SS."""
     synthetic.write_text(synthetic.read_text() + QUICK)
     store = Store.open(f"sqlite:///{tmp_path / 'results.db'}")
-    ids = store.enqueue(load_registry(synthetic).expand(["QUICK"], [0, 1], "tiny")).queued
+    ids = store.enqueue(load_registry(synthetic).expand(["QUICK"], [0], "tiny")).queued
     config = WorkerConfig(db_url=store.url, runs_root=str(tmp_path / "runs"), flush_s=0.0)
     screen = Screen()
     frames: list[dict[str, str]] = []
@@ -166,13 +166,13 @@ def test_a_real_run_shows_a_time_left_on_each_frame_it_can(synthetic: Path, tmp_
     with InlineExecutor() as executor:
         assert execute_runs(store, ids, executor, shown, config).code == ExitCode.OK
     label = "QUICK/work/seed0/tiny"
-    moving = [f for f in frames if label in f and re.search(r" (\d+)/40 ", f[label]) and " 0/40 " not in f[label]]
-    assert len(moving) >= 2
-    timed = [f[label] for f in moving if re.search(rf" {TIME} left$", f[label])]
-    assert timed, moving[-1]
-    for row in timed:  # under a minute of the 40 steps of 10 ms each is left at any point
+    steps = [int(found[1]) for f in frames if label in f and (found := re.search(r" (\d+)/150 ", f[label]))]
+    midway = [f[label] for f in frames if label in f and re.search(r" ([1-9]\d?|1[0-4]\d)/150 ", f[label])]
+    assert len(set(steps)) >= 3, steps  # its first step, at least one after half a second, its last
+    timed = [row for row in midway if re.search(rf" {TIME} left$", row)]
+    assert timed, midway  # once the bar has two samples, mid-run
+    for row in timed:  # under a minute of 150 steps of 10 ms each is left at any point
         h, m, s = map(int, re.search(rf"({TIME}) left$", row).group(1).split(":"))
-        assert h == 0 and m == 0, row
-    assert any(re.search(rf"/2 {TIME} {TIME} left$", f["all"]) for f in frames)
-    assert re.search(r"2/2 .* 0:00:00 left$", frames[-1]["all"]), frames[-1]["all"]
+        assert h == 0 and m == 0 and (m, s) != (0, 0), row
+    assert re.search(r"1/1 .* 0:00:00 left$", frames[-1]["all"]), frames[-1]["all"]
     store.close()

@@ -671,7 +671,7 @@ def export_cmd(
     """Write the store's runs, metrics and artifacts as files, or its runs for TensorBoard.
 
     tensorboard: one event-file folder per run, every metric at its step and the run and its
-    settings as text, for `tensorboard --logdir OUT` (needs pip install 'tactile-rl[tensorboard]').
+    settings as text, for `tensorboard --logdir OUT` (needs the tensorboard package: pip install tensorboard).
 
     Example: trl export --out exported --format parquet
     Example: trl export --out tb --format tensorboard && tensorboard --logdir tb

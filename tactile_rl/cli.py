@@ -718,8 +718,8 @@ def _export_tensorboard(state: AppState, store: Store, out: Path) -> None:
         state.console.print("nothing to export: the store holds no runs.")
         return
     for run in exported:
-        state.console.print(f"wrote {run.folder} ({run.scalars} scalars)", highlight=False)
-    state.console.print(f"{len(exported)} run(s); open them with: tensorboard --logdir {out}", highlight=False)
+        state.console.print(f"wrote {run.folder} ({run.scalars} scalars)", markup=False, highlight=False)
+    state.console.print(f"{len(exported)} run(s); open them with: tensorboard --logdir {out}", markup=False, highlight=False)
 
 
 FamilyOpt = Annotated[str | None, typer.Option("--family", help="contour | tactile | curricula")]

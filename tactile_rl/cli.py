@@ -22,10 +22,13 @@ from typing import TYPE_CHECKING, Annotated, Literal, overload
 import typer
 from rich.console import Console
 from rich.table import Table
+from typer.core import TyperGroup
 
 from tactile_rl import __version__
 
 if TYPE_CHECKING:  # the CLI imports these on use, so that `trl --help` stays instant
+    from typer._click.core import Command, Context  # the click that Typer ships and runs on
+
     from tactile_rl.runner.executor import Executor
     from tactile_rl.specs import Registry, RunKey
     from tactile_rl.store import EnqueueResult, HeldRun, RunInfo, Store
@@ -102,8 +105,20 @@ class AppState:
         return str(Path("runs").resolve())
 
 
+class _RootGroup(TyperGroup):
+    """``trl``: notes a ``--help`` after the command, so that the root callback can fill the
+    loaded registry's budgets, groups and families into that help (:func:`_registry_in_help`)."""
+
+    def resolve_command(self, ctx: Context, args: list[str]) -> tuple[str | None, Command | None, list[str]]:
+        name, command, rest = super().resolve_command(ctx, args)
+        if "--help" in rest:
+            ctx.meta["trl.registry_help"] = True
+        return name, command, rest
+
+
 app = typer.Typer(
     name="trl",
+    cls=_RootGroup,
     help="Regenerate three tactile / sensor RL studies from one registry into one results database.\n\n"
     "Example: trl run contour --seeds 5 --budget paper && trl report tables",
     no_args_is_help=True,
@@ -129,13 +144,40 @@ def _root(
     if not console.is_terminal:  # logs and pipes: wide enough that rows do not wrap
         console = Console(width=160)
     ctx.obj = AppState(db=db, experiments=experiments, runs_dir=runs_dir, debug=debug, console=console)
+    if ctx.meta.get("trl.registry_help"):
+        _registry_in_help(ctx.command, ctx.obj)
+
+
+def _registry_in_help(command: Command, state: AppState) -> None:
+    """``trl COMMAND --help``: add the loaded registry's budgets (in order), groups and the
+    known families (plug-ins included) to the help of the options that take them. A registry
+    that does not load keeps the generic wording; the command itself reports why."""
+    from tactile_rl.families import known_families
+    from tactile_rl.families.base import FamilyError
+    from tactile_rl.specs import SpecError
+
+    try:
+        registry = state.registry()
+        families = known_families()
+    except (SpecError, FamilyError):
+        return
+    extra = {"budget": f" This registry's, in order: {' | '.join(registry.budgets)}.",
+             "ids": f" This registry's groups: {', '.join(registry.groups())}.",
+             "family": f" Known here: {' | '.join(families)}."}
+    commands = [command]
+    while commands:
+        cmd = commands.pop()
+        commands.extend(getattr(cmd, "commands", {}).values())
+        for param in cmd.params:
+            if param.name in extra and hasattr(param, "help"):
+                param.help = (param.help or "") + extra[param.name]
 
 
 # ----------------------------------------------------------------- shared options
-IdsArg = Annotated[list[str], typer.Argument(help="Experiment ids or groups (contour, tactile, curricula).", show_default=False)]
+IdsArg = Annotated[list[str], typer.Argument(help="Experiment ids or groups (a family's name stands for its experiments); `trl list` shows both.", show_default=False)]
 SeedsOpt = Annotated[int | None, typer.Option("--seeds", help="Run seeds 0 … N−1.")]
 SeedOpt = Annotated[list[int] | None, typer.Option("--seed", help="Run this seed (repeatable).")]
-BudgetOpt = Annotated[str, typer.Option("--budget", help="tiny | small | paper.")]
+BudgetOpt = Annotated[str, typer.Option("--budget", help="One of the budgets the registry declares; `trl list` shows them, in order.")]
 TaskOpt = Annotated[list[str] | None, typer.Option("--task", help="Only this task (repeatable).")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Redo runs that are already done.")]
 WorkersOpt = Annotated[int, typer.Option("--workers", help="Worker processes on this machine (local executor), or the CPUs of a local Ray instance.")]
@@ -195,7 +237,7 @@ def _check_runs_dir(state: AppState) -> None:
 # ----------------------------------------------------------------------- commands
 @app.command("list")
 def list_cmd(ctx: typer.Context) -> None:
-    """Every registered experiment: id, family, tasks, title; then the groups.
+    """Every registered experiment: id, family, tasks, title; then the groups and the budgets.
 
     Example: trl list
     """
@@ -209,6 +251,7 @@ def list_cmd(ctx: typer.Context) -> None:
     state.console.print(table)
     groups = registry.groups()
     state.console.print("groups: " + "; ".join(f"{g} = {' '.join(m)}" for g, m in groups.items()))
+    state.console.print("budgets, in order: " + ", ".join(registry.budgets))
 
 
 @app.command("run")
@@ -722,7 +765,7 @@ def _export_tensorboard(state: AppState, store: Store, out: Path) -> None:
     state.console.print(f"{len(exported)} run(s); open them with: tensorboard --logdir {out}", markup=False, highlight=False)
 
 
-FamilyOpt = Annotated[str | None, typer.Option("--family", help="contour | tactile | curricula")]
+FamilyOpt = Annotated[str | None, typer.Option("--family", help="Only this family (built in or plug-in); default every family.")]
 
 
 def _report_store(state: AppState, family: str | None, fmt: str, formats: tuple[str, ...], kind: str) -> Store | None:
@@ -741,7 +784,7 @@ def _nothing_to_report(state: AppState, family: str | None, include_unfinished: 
 
 UnfinishedOpt = Annotated[bool, typer.Option(
     "--include-unfinished",
-    help="Also report runs not done yet (running, interrupted, failed), read as they stand; "
+    help="Also report runs not done yet (running, queued again, interrupted, failed), read as they stand; "
          "each table and figure then says how many.")]
 
 
@@ -761,7 +804,7 @@ def report_tables(
 
     state: AppState = ctx.obj
     store = _report_store(state, family, fmt, TABLE_FORMATS, "table")
-    tables = build_tables(store, family, include_unfinished) if store else []
+    tables = build_tables(store, family, include_unfinished, state.registry().budgets) if store else []
     if not tables:
         return _nothing_to_report(state, family, include_unfinished)
     render_tables(tables, fmt, state.console)
@@ -786,7 +829,7 @@ def report_figures(
     store = _report_store(state, family, fmt, FIGURE_FORMATS, "figure")
     _writable_folder(out)
     try:
-        paths = build_figures(store, out, fmt, family, include_unfinished) if store else []
+        paths = build_figures(store, out, fmt, family, include_unfinished, state.registry().budgets) if store else []
     except OSError as exc:
         raise UsageError(f"--out {out}: cannot write the figures ({exc.strerror or exc})") from None
     if not paths:

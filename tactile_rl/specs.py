@@ -19,14 +19,13 @@ from pathlib import Path
 from typing import Any
 
 from tactile_rl.families import get_family, known_families
-from tactile_rl.families.base import SAFE_NAME
+from tactile_rl.families.base import DEFAULT_BUDGETS, SAFE_NAME
 
-BUDGETS: tuple[str, ...] = ("tiny", "small", "paper")
 PACKAGED_REGISTRY = Path(__file__).with_name("experiments.toml")
 
 _EXPERIMENT_KEYS = {"id", "family", "title", "tasks", "settings", "budgets", "needs", "in_group"}
 _FAMILY_KEYS = {"title", "paper", "budgets"}
-_TOP_KEYS = {"schema", "families", "experiments"}
+_TOP_KEYS = {"schema", "budgets", "families", "experiments"}
 RESERVED_IDS = {"_cache"}
 """Names the runs folder uses itself (``<runs>/_cache`` is shared between runs)."""
 
@@ -90,6 +89,9 @@ class Registry:
     path: Path
     families: Mapping[str, FamilySpec]
     experiments: Mapping[str, ExperimentSpec]
+    budgets: tuple[str, ...] = DEFAULT_BUDGETS
+    """The budgets the registry declares (its top-level ``budgets = [...]``), in order:
+    ``--budget`` takes one of them, reports list them in this order."""
 
     # ---------------------------------------------------------------- queries
     def groups(self) -> dict[str, list[str]]:
@@ -100,6 +102,11 @@ class Registry:
             if exp.in_group:
                 out.setdefault(exp.family, []).append(exp.id)
         return out
+
+    def check_budget(self, budget: str) -> None:
+        """:class:`SpecError` unless ``budget`` is one the registry declares."""
+        if budget not in self.budgets:
+            raise SpecError(f"unknown budget {budget!r}; choose from: {', '.join(self.budgets)}")
 
     def resolve_ids(self, ids: Iterable[str]) -> list[ExperimentSpec]:
         """Experiment ids and group names → experiment specs, in registry order, no repeats."""
@@ -118,8 +125,7 @@ class Registry:
 
     def resolve_settings(self, exp: ExperimentSpec, task: str, budget: str) -> Any:
         """The family's settings dataclass instance for this experiment, task and budget."""
-        if budget not in BUDGETS:
-            raise SpecError(f"unknown budget {budget!r}; choose from: {', '.join(BUDGETS)}")
+        self.check_budget(budget)
         family_budget = dict(self.families[exp.family].budgets.get(budget, {}))
         per_task = family_budget.pop("tasks", {})
         merged: dict[str, Any] = {}
@@ -150,8 +156,7 @@ class Registry:
         ``tasks`` filters each experiment's tasks; a task that no requested experiment has
         is an error.
         """
-        if budget not in BUDGETS:
-            raise SpecError(f"unknown budget {budget!r}; choose from: {', '.join(BUDGETS)}")
+        self.check_budget(budget)
         if not seeds:
             raise SpecError("no seeds requested; use --seeds N (N ≥ 1) or --seed S")
         if any(s < 0 for s in seeds):
@@ -224,6 +229,7 @@ def load_registry(path: str | Path) -> Registry:
     _check_keys(data, _TOP_KEYS, where, "top level")
     if data.get("schema", 1) != 1:
         raise SpecError(f"{where}: schema = {data.get('schema')!r}; this version of trl reads schema 1")
+    budgets = _check_budget_names(data.get("budgets", list(DEFAULT_BUDGETS)), where)
 
     families: dict[str, FamilySpec] = {}
     raw_families = data.get("families", {})
@@ -236,13 +242,13 @@ def load_registry(path: str | Path) -> Registry:
         if not isinstance(raw, dict):
             raise SpecError(f"{where}: [{ctx}] must be a table")
         _check_keys(raw, _FAMILY_KEYS, where, f"[{ctx}]")
-        budgets = raw.get("budgets", {})
-        _check_budget_tables(budgets, where, f"{ctx}.budgets", name, allow_tasks=True)
+        family_budgets = raw.get("budgets", {})
+        _check_budget_tables(family_budgets, budgets, where, f"{ctx}.budgets", name, allow_tasks=True)
         families[name] = FamilySpec(
             name=name,
             title=_typed(raw.get("title", name), str, where, f"{ctx}.title"),
             paper=_typed(raw.get("paper", ""), str, where, f"{ctx}.paper"),
-            budgets=budgets,
+            budgets=family_budgets,
         )
 
     experiments: dict[str, ExperimentSpec] = {}
@@ -281,12 +287,12 @@ def load_registry(path: str | Path) -> Registry:
             raise SpecError(f"{where}: {ctx}.settings: expected a table")
         _check_settings(settings, family, where, f"{ctx}.settings")
         budget_settings = raw.get("budgets", {})
-        _check_budget_tables(budget_settings, where, f"{ctx}.budgets", family, allow_tasks=False)
-        missing = [b for b in BUDGETS if b not in families[family].budgets and b not in budget_settings]
+        _check_budget_tables(budget_settings, budgets, where, f"{ctx}.budgets", family, allow_tasks=False)
+        missing = [b for b in budgets if b not in families[family].budgets and b not in budget_settings]
         if missing:
             raise SpecError(
                 f"{where}: {ctx}: no settings for budget {missing[0]!r}; add [families.{family}.budgets.{missing[0]}] "
-                f"or a budgets.{missing[0]} table to the experiment (budgets: {', '.join(BUDGETS)})"
+                f"or a budgets.{missing[0]} table to the experiment (budgets: {', '.join(budgets)})"
             )
         needs = raw.get("needs", [])
         needs = [needs] if isinstance(needs, str) else needs
@@ -303,13 +309,16 @@ def load_registry(path: str | Path) -> Registry:
             in_group=_typed(raw.get("in_group", True), bool, where, f"{ctx}.in_group"),
         )
     _check_needs(experiments, where)
-    registry = Registry(path=path, families=families, experiments=experiments)
+    registry = Registry(path=path, families=families, experiments=experiments, budgets=budgets)
     # Build every settings object once so that a bad combination fails at load, not at run.
     for exp in experiments.values():
-        for budget in BUDGETS:
+        check_task = getattr(get_family(exp.family), "check_task", None)
+        for budget in budgets:
             for task in exp.tasks:
                 try:
-                    registry.resolve_settings(exp, task, budget)
+                    settings = registry.resolve_settings(exp, task, budget)
+                    if check_task is not None:  # settings that cannot serve this task (curricula's phases)
+                        check_task(task, settings)
                 except (TypeError, ValueError) as exc:
                     # The settings dataclass's own checks (__post_init__) speak for themselves.
                     raise SpecError(f"{where}: experiment {exp.id!r}, budget {budget}, task {task}: {exc}") from None
@@ -373,14 +382,29 @@ def _typed(value: Any, kind: type, where: str, ctx: str) -> Any:
     return value
 
 
+def _check_budget_names(names: Any, where: str) -> tuple[str, ...]:
+    """The top-level ``budgets = ["tiny", "small", "paper"]``: a non-empty list of distinct
+    safe names (a budget is part of every run's folder name), in the order reports use."""
+    if not (isinstance(names, list) and names and all(isinstance(n, str) for n in names)):
+        raise SpecError(f"{where}: budgets: expected a non-empty list of budget names in order, "
+                        f"e.g. {list(DEFAULT_BUDGETS)}, got {names!r}")
+    for n in names:
+        _safe_name(n, where, "budgets")
+    repeated = [n for i, n in enumerate(names) if n in names[:i]]
+    if repeated:
+        raise SpecError(f"{where}: budgets: {repeated[0]!r} is listed twice; list each budget once")
+    return tuple(names)
+
+
 def _check_budget_tables(
-    budgets: Any, where: str, ctx: str, family: str, *, allow_tasks: bool
+    tables: Any, budgets: Sequence[str], where: str, ctx: str, family: str, *, allow_tasks: bool
 ) -> None:
-    if not isinstance(budgets, dict):
-        raise SpecError(f"{where}: {ctx}: expected a table of budgets ({', '.join(BUDGETS)})")
-    for budget, table in budgets.items():
-        if budget not in BUDGETS:
-            raise SpecError(f"{where}: {ctx}.{budget}: unknown budget {budget!r}; expected one of {', '.join(BUDGETS)}")
+    if not isinstance(tables, dict):
+        raise SpecError(f"{where}: {ctx}: expected a table of budgets ({', '.join(budgets)})")
+    for budget, table in tables.items():
+        if budget not in budgets:
+            raise SpecError(f"{where}: {ctx}.{budget}: unknown budget {budget!r}; expected one of {', '.join(budgets)} "
+                            "(the registry's top-level budgets)")
         if not isinstance(table, dict):
             raise SpecError(f"{where}: {ctx}.{budget}: expected a table of settings")
         body = dict(table)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from tactile_rl.families.base import DEFAULT_BUDGETS
 from tactile_rl.specs import PACKAGED_REGISTRY, SpecError, load_registry
 
 
@@ -151,3 +152,72 @@ def test_needs_expand_into_the_dependency_keys_of_the_same_task_seed_and_budget(
     [needed] = key.needs
     assert (needed.experiment, needed.task, needed.seed, needed.budget) == ("A", "rest", 3, "tiny")
     assert needed.settings["steps"] == 4 and needed.needs == ()
+
+
+# ----------------------------------------------------------------- budgets as data
+MEDIUM = """
+schema = 1
+budgets = ["tiny", "small", "medium", "paper"]
+[families.synthetic.budgets.tiny]
+steps = 10
+[families.synthetic.budgets.small]
+steps = 30
+[families.synthetic.budgets.medium]
+steps = 45
+[families.synthetic.budgets.paper]
+steps = 60
+
+[[experiments]]
+id = "S1"
+family = "synthetic"
+tasks = ["work"]
+"""
+
+
+def test_a_registry_declares_its_budgets_in_order_and_a_fourth_one_runs(synthetic: Path, tmp_path: Path) -> None:
+    registry = load_registry(write(tmp_path, MEDIUM))
+    assert registry.budgets == ("tiny", "small", "medium", "paper")
+    [key] = registry.expand(["S1"], [0], "medium")
+    assert (key.budget, key.settings["steps"]) == ("medium", 45)
+    with pytest.raises(SpecError, match=r"unknown budget 'large'; choose from: tiny, small, medium, paper"):
+        registry.expand(["S1"], [0], "large")
+
+
+def test_a_registry_without_budgets_has_tiny_small_paper(synthetic: Path) -> None:
+    assert load_registry(synthetic).budgets == DEFAULT_BUDGETS == ("tiny", "small", "paper")
+    assert load_registry(PACKAGED_REGISTRY).budgets == DEFAULT_BUDGETS  # declared there, the same three
+
+
+@pytest.mark.parametrize(
+    ("budgets", "message"),
+    [
+        ('"tiny"', r"budgets: expected a non-empty list of budget names in order"),
+        ("[]", r"budgets: expected a non-empty list"),
+        ('["tiny", "small", "tiny"]', r"budgets: 'tiny' is listed twice"),
+        ('["tiny", "../up"]', r"budgets: '../up' is not a valid name"),
+        # a budget table the declaration lacks, and a declared budget that no level sets
+        ('["tiny", "small", "paper"]', r"families.synthetic.budgets.medium: unknown budget 'medium'; "
+                                       r"expected one of tiny, small, paper \(the registry's top-level budgets\)"),
+        ('["tiny", "small", "medium", "paper", "huge"]', r"no settings for budget 'huge'"),
+    ],
+)
+def test_bad_budget_declarations_are_named(synthetic: Path, tmp_path: Path, budgets: str, message: str) -> None:
+    path = write(tmp_path, MEDIUM.replace('budgets = ["tiny", "small", "medium", "paper"]', f"budgets = {budgets}"))
+    with pytest.raises(SpecError, match=message) as info:
+        load_registry(path)
+    assert str(path) in str(info.value)
+
+
+def test_a_curricula_task_that_its_phases_do_not_train_fails_at_load(tmp_path: Path) -> None:
+    """scratch trains pick_place alone: a task that names a phase must list only that phase."""
+    text = PACKAGED_REGISTRY.read_text().replace(
+        'settings = { curriculum = "all", phases = ["pick_place"]',
+        'settings = { curriculum = "all", phases = ["reach", "pick_place"]', 1)
+    assert text != PACKAGED_REGISTRY.read_text()
+    path = write(tmp_path, text)
+    with pytest.raises(SpecError) as info:
+        load_registry(path)
+    assert str(info.value) == (
+        f"{path}: experiment 'scratch', budget tiny, task pick_place: task 'pick_place' trains that phase "
+        "alone, but phases = ['reach', 'pick_place']; set phases = ['pick_place'] or use task 'chain' "
+        "(phases: reach, reach_hold, grasp, pick_place)")

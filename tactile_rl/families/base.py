@@ -25,6 +25,10 @@ if TYPE_CHECKING:  # pandas loads only where frames are built: keeps `trl list` 
 
 S = TypeVar("S")
 
+DEFAULT_BUDGETS: tuple[str, ...] = ("tiny", "small", "paper")
+"""The budgets, in order, of a registry that declares none (its top-level ``budgets``):
+``tiny`` (seconds; CI), ``small`` (minutes on a laptop), ``paper`` (the papers' settings)."""
+
 
 @dataclass(frozen=True)
 class Job:
@@ -39,7 +43,7 @@ class Job:
     seed: int
     """Seed of every random source of the run."""
     budget: str
-    """``tiny``, ``small`` or ``paper``."""
+    """One of the registry's budgets (``tiny``, ``small``, ``paper`` where it declares none)."""
     settings: Any
     """The family's frozen settings dataclass, resolved for this experiment, task and budget."""
     run_dir: Path
@@ -132,12 +136,21 @@ class ReportData:
     value, wall_s``; only the keys the family asked for in ``Family.report_keys`` (all
     keys when that is None). ``artifacts``: columns ``run_id, kind, path``.
     ``source``: a one-line provenance string (store URL) to print on every table/figure.
+    ``budgets``: the registry's budgets in its order, which :meth:`by_budget` and
+    :meth:`provenance` follow (a stored budget the registry no longer declares comes last).
     """
 
     runs: pd.DataFrame
     metrics: pd.DataFrame
     artifacts: pd.DataFrame
     source: str
+    budgets: tuple[str, ...] = DEFAULT_BUDGETS
+
+    def _budget_order(self, names: Iterable[str]) -> list[str]:
+        """``names`` in the registry's budget order; budgets it does not declare after them,
+        alphabetically."""
+        rank = {b: i for i, b in enumerate(self.budgets)}
+        return sorted({str(n) for n in names}, key=lambda b: (rank.get(b, len(rank)), b))
 
     def by_budget(self, experiments: Iterable[str] | None = None) -> list[tuple[str, ReportData]]:
         """The data split by budget, in budget order: each table and figure covers one budget.
@@ -155,7 +168,7 @@ class ReportData:
         if experiments is not None:
             runs = runs[runs["experiment"].isin(list(experiments))]
         out: list[tuple[str, ReportData]] = []
-        for budget in sorted(runs["budget"].unique()):
+        for budget in self._budget_order(runs["budget"].unique()):
             part = runs[runs["budget"] == budget]
             ids = set(part["run_id"])
             metrics = self.metrics[self.metrics["run_id"].isin(ids)]
@@ -165,7 +178,7 @@ class ReportData:
                 if "run_id" in self.artifacts.columns
                 else self.artifacts
             )
-            out.append((str(budget), ReportData(part, metrics, artifacts, self.source)))
+            out.append((budget, ReportData(part, metrics, artifacts, self.source, self.budgets)))
         return out
 
     def joined(self, experiments: Iterable[str] | None = None) -> pd.DataFrame:
@@ -195,7 +208,7 @@ class ReportData:
         if experiments is not None:
             runs = runs[runs["experiment"].isin(list(experiments))]
         exps = ", ".join(sorted(runs["experiment"].unique(), key=_natural_key))
-        budgets = ", ".join(sorted(runs["budget"].unique()))
+        budgets = ", ".join(self._budget_order(runs["budget"].unique()))
         seeds = sorted(int(s) for s in runs["seed"].unique())
         seed_text = _compact_ranges(seeds)
         text = f"experiments {exps} · budget {budgets} · seeds {seed_text} · store {self.source}"
@@ -332,6 +345,11 @@ class Family:
     own per-unit cost. ``trl plan`` times n = 1 and n = 2 when the store holds no finished
     run to measure, and takes the difference (set-up costs cancel); None: it times the
     settings themselves. Used only by families without ``costs``."""
+    check_task: Callable[[str, Any], None] | None = None
+    """``check_task(task, settings)``: raise ``ValueError`` naming the fault when resolved
+    settings cannot serve ``task`` (curricula: a one-phase task whose ``phases`` differ).
+    The registry calls it for every experiment, task and budget when it loads, so the
+    mismatch is a one-line error then, not a failed run."""
     costs: Callable[[str, Any], Sequence[CostPart]] | None = None
     """``costs(task, settings)``: one run's cost parts, each with its cost class (the
     settings that change what one item costs) and a way to time a few items

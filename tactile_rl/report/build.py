@@ -3,19 +3,24 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 from tactile_rl.families import get_family, known_families
-from tactile_rl.families.base import ReportData, ReportTable
+from tactile_rl.families.base import DEFAULT_BUDGETS, ReportData, ReportTable
 from tactile_rl.store import RunStatus, Store, display_url
 
 
-def report_data(store: Store, family: str, include_unfinished: bool = False) -> ReportData | None:
+def report_data(store: Store, family: str, include_unfinished: bool = False,
+                budgets: Sequence[str] = DEFAULT_BUDGETS) -> ReportData | None:
     """Every done run of ``family`` with the metrics its reports read; None if there are none.
 
-    ``include_unfinished``: also runs not done yet (running, interrupted, failed, requeued)
-    that have logged metrics, read as they stand; their status stays in ``runs`` and
-    :meth:`ReportData.provenance` names them."""
+    ``include_unfinished``: also runs not done yet (running, queued again after a lost or
+    requeued attempt, interrupted, failed) that have logged metrics, read as they stand;
+    their status stays in ``runs`` and :meth:`ReportData.provenance` names them.
+    ``budgets``: the registry's budgets, in the order the reports list them. The store is
+    named as it was opened (``store.url``, a relative SQLite path stays relative), its
+    password masked."""
     statuses = None if include_unfinished else [RunStatus.DONE]
     runs = store.runs_frame(family=family, statuses=statuses)
     if runs.empty:
@@ -30,7 +35,8 @@ def report_data(store: Store, family: str, include_unfinished: bool = False) -> 
             return None
         ids = runs["run_id"].tolist()
     artifacts = store.artifacts_frame(ids)
-    return ReportData(runs=runs, metrics=metrics, artifacts=artifacts, source=display_url(store.url))
+    return ReportData(runs=runs, metrics=metrics, artifacts=artifacts, source=display_url(store.url),
+                      budgets=tuple(budgets))
 
 
 def families_with_reports(family: str | None) -> list[str]:
@@ -38,12 +44,12 @@ def families_with_reports(family: str | None) -> list[str]:
     return [n for n in names if get_family(n).tables is not None or get_family(n).figures is not None]
 
 
-def build_tables(store: Store, family: str | None = None,
-                 include_unfinished: bool = False) -> list[ReportTable]:
+def build_tables(store: Store, family: str | None = None, include_unfinished: bool = False,
+                 budgets: Sequence[str] = DEFAULT_BUDGETS) -> list[ReportTable]:
     tables: list[ReportTable] = []
     for name in families_with_reports(family):
         fam = get_family(name)
-        data = report_data(store, name, include_unfinished)
+        data = report_data(store, name, include_unfinished, budgets)
         if data is None or fam.tables is None:
             continue
         tables.extend(fam.tables(data))
@@ -51,12 +57,12 @@ def build_tables(store: Store, family: str | None = None,
 
 
 def build_figures(store: Store, out_dir: Path, fmt: str, family: str | None = None,
-                  include_unfinished: bool = False) -> list[Path]:
+                  include_unfinished: bool = False, budgets: Sequence[str] = DEFAULT_BUDGETS) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
     for name in families_with_reports(family):
         fam = get_family(name)
-        data = report_data(store, name, include_unfinished)
+        data = report_data(store, name, include_unfinished, budgets)
         if data is None or fam.figures is None:
             continue
         paths.extend(fam.figures(data, out_dir, fmt))

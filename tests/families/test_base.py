@@ -74,7 +74,7 @@ def _two_budget_data() -> ReportData:
 
 def test_by_budget_splits_runs_metrics_and_artifacts_in_budget_order() -> None:
     parts = dict(_two_budget_data().by_budget())
-    assert list(parts) == ["small", "tiny"]
+    assert list(parts) == ["tiny", "small"]  # the registry's order (by default tiny, small, paper), not the alphabet's
     assert parts["small"].runs["run_id"].tolist() == [3, 4]
     assert parts["small"].metrics["value"].tolist() == [4.0, 5.0]
     assert parts["small"].artifacts["path"].tolist() == ["c.pt"]
@@ -89,7 +89,19 @@ def test_by_budget_keeps_only_the_named_experiments_and_drops_empty_budgets() ->
     assert parts["tiny"].runs["experiment"].tolist() == ["CLUP"]
     # A hand-built ReportData whose artifacts frame has no columns still splits.
     bare = ReportData(data.runs, data.metrics, pd.DataFrame(), data.source)
-    assert [b for b, _ in bare.by_budget(["Q"])] == ["small", "tiny"]
+    assert [b for b, _ in bare.by_budget(["Q"])] == ["tiny", "small"]
+
+
+def test_by_budget_and_provenance_follow_the_registry_s_budget_order() -> None:
+    data = _two_budget_data()
+    runs = data.runs.assign(budget=["paper", "medium", "legacy", "small"])
+    ordered = ReportData(runs, data.metrics, data.artifacts, data.source, budgets=("tiny", "small", "medium", "paper"))
+    parts = ordered.by_budget()
+    # declared budgets in their order; one the registry no longer declares comes last
+    assert [b for b, _ in parts] == ["small", "medium", "paper", "legacy"]
+    assert dict(parts)["medium"].runs["run_id"].tolist() == [2]
+    assert all(part.budgets == ordered.budgets for _, part in parts)
+    assert "budget small, medium, paper, legacy ·" in ordered.provenance()
 
 
 def test_joined_attaches_the_runs_columns_with_plain_string_keys() -> None:

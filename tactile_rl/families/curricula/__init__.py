@@ -10,6 +10,7 @@ from tactile_rl.families.curricula.settings import (
     PHASES,
     CurriculaSettings,
     calibration_settings,
+    check_task,
     run_resources,
     run_work,
 )
@@ -34,5 +35,6 @@ FAMILY = Family(
     resources=run_resources,
     work=run_work,
     calibration=calibration_settings,
+    check_task=check_task,
     costs=lazy("tactile_rl.families.curricula.costs:cost_parts"),
 )

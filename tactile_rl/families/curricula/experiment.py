@@ -11,7 +11,7 @@ only in here.
 from __future__ import annotations
 
 from tactile_rl.families.base import Job, Recorder, resolve_settings
-from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings
+from tactile_rl.families.curricula.settings import CurriculaSettings, check_task
 
 
 def run(job: Job, recorder: Recorder) -> None:
@@ -19,9 +19,5 @@ def run(job: Job, recorder: Recorder) -> None:
     from tactile_rl.families.curricula.ppo import train_chain
 
     settings = resolve_settings(job.settings, CurriculaSettings)
-    if job.task != "chain" and tuple(settings.phases) != (job.task,):
-        raise ValueError(
-            f"task {job.task!r} trains that phase alone, but phases = {list(settings.phases)}; "
-            f"set phases = [{job.task!r}] or use task 'chain' (phases: {', '.join(PHASES)})"
-        )
+    check_task(job.task, settings)  # the registry checked it at load; a run queued by another registry too
     train_chain(settings, job.seed, recorder, job.run_dir, resume_from=job.resume_from)

@@ -183,6 +183,16 @@ def validate(s: CurriculaSettings) -> None:
         raise ValueError(f"ent_decay_steps = {s.ent_decay_steps}: need 0 ≤ start ≤ end")
 
 
+def check_task(task: str, s: CurriculaSettings) -> None:
+    """A run's task and its phases agree: ``chain`` trains the phases listed, a phase's own
+    task (``pick_place``: scratch) trains that phase alone. The registry calls this when it
+    loads (``Family.check_task``), the run again before it trains."""
+    if task != "chain" and tuple(s.phases) != (task,):
+        raise ValueError(
+            f"task {task!r} trains that phase alone, but phases = {list(s.phases)}; "
+            f"set phases = [{task!r}] or use task 'chain' (phases: {', '.join(PHASES)})"
+        )
+
 
 def run_resources(settings: CurriculaSettings) -> dict[str, float]:
     """CPUs a run keeps busy: one per training environment process with ``vec_env =

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import pytest
@@ -52,6 +53,19 @@ def synthetic(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Path:
     monkeypatch.setenv("TRL_DB", f"sqlite:///{tmp_path / 'results.db'}")
     monkeypatch.chdir(tmp_path)
     return registry
+
+
+def silence(store: object, run_id: int, seconds: float) -> None:
+    """The run's worker last beat ``seconds`` ago: its heartbeat moved into the past, on
+    either backend. Tests of dead or paused workers use it instead of waiting out a short
+    lease, so that their leases can be long enough for any loaded machine."""
+    from sqlalchemy import update
+
+    from tactile_rl.store.models import Run
+
+    past = datetime.now(UTC).replace(tzinfo=None) - timedelta(seconds=seconds)
+    with store.engine.begin() as conn:  # type: ignore[attr-defined]
+        conn.execute(update(Run).where(Run.id == run_id).values(heartbeat_at=past))
 
 
 # ---------------------------------------------------------------- PostgreSQL

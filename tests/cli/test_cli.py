@@ -275,13 +275,17 @@ def test_stale_runs_are_named_by_status_and_run_and_requeue_takes_them(
     store = Store.open(f"sqlite:///{tmp_path / 'results.db'}")
     held = store.claim_next("node7:4242", lease_s=60.0)
     store.close()
-    _age_heartbeat(tmp_path / "results.db", held.id, 40)
+    _age_heartbeat(tmp_path / "results.db", held.id, 31)
     code, out, _ = trl(capsys, "status")
     assert code == 0
     line = next(line for line in out.splitlines() if line.startswith("stale:"))
-    # (a loaded machine may take a few seconds between the ageing and the command)
-    assert re.search(rf"run {held.id} S1/work/seed0/tiny is held by worker node7:4242, silent for 4\d s", line)
-    assert re.search(r"requeued at \d\d:\d\d:\d\d UTC \(in (1\d|20) s\) unless that worker beats again", line)
+    # Silent for 31 s when aged, more by the time the command looks (a loaded machine may take
+    # seconds); either way silence and wait add up to the 60 s lease.
+    found = re.search(rf"run {held.id} S1/work/seed0/tiny is held by worker node7:4242, silent for (\d+) s; "
+                      r"it is requeued at \d\d:\d\d:\d\d UTC \(in (\d+) s\) unless that worker beats again", line)
+    assert found, line
+    silent, wait = int(found[1]), int(found[2])
+    assert 31 <= silent < 60 and silent + wait in (59, 60, 61)
     assert f"`trl requeue {held.id}` requeues it now" in line
     payload = json.loads(trl(capsys, "status", "--json")[1])
     assert [(s["run"], s["worker"]) for s in payload["stale"]] == [(held.id, "node7:4242")]
@@ -331,18 +335,23 @@ def test_tries_and_seconds_count_every_attempt_of_a_resumed_run(
     assert trl(capsys, "queue", "S1", "--budget", "tiny")[0] == 0
     store = Store.open(f"sqlite:///{tmp_path / 'results.db'}")
     first = store.claim_next("w1")
-    con = sqlite3.connect(tmp_path / "results.db")  # the first attempt ran for 90 s, then Ctrl-C
-    con.execute("UPDATE attempts SET started_at = datetime(started_at, '-90 seconds')")
+    assert store.finish(first.lease, RunStatus.INTERRUPTED)
+    con = sqlite3.connect(tmp_path / "results.db")  # the first attempt ran for exactly 90 s, then Ctrl-C
+    con.execute("UPDATE attempts SET started_at = '2030-01-01 12:00:00.000000', "
+                "ended_at = '2030-01-01 12:01:30.000000' WHERE run_id = ?", (first.id,))
     con.commit()
     con.close()
-    assert store.finish(first.lease, RunStatus.INTERRUPTED)
-    store.close()
     code, out, _ = trl(capsys, "run", "S1", "--budget", "tiny")
     assert code == 0
     row = next(line for line in out.splitlines() if "S1/work/seed0/tiny" in line and "│" in line)
     cells = [c.strip() for c in row.split("│") if c.strip()]
     tries, seconds = int(cells[3]), float(cells[4])
     assert tries == 2
-    assert 90.0 <= seconds < 120.0
+    # s: the 90 s set above plus the second attempt's own time, both from stored timestamps
+    one, two = store.attempts_of(first.id)
+    store.close()
+    assert (one.status, one.seconds(one.started_at)) == ("interrupted", 90.0)
+    assert two.status == "done" and two.ended_at is not None
+    assert seconds == pytest.approx(90.0 + two.seconds(two.ended_at), abs=0.05)
     code, out, _ = trl(capsys, "show", str(first.id))
     assert "attempts 2" in out and "attempt 1: interrupted on w1" in out and "attempt 2: done" in out

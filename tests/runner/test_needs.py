@@ -49,7 +49,9 @@ def chain(synthetic: Path) -> Path:
 def setup(tmp_path: Path, registry: Path, ids: list[str], seeds: int = 1, url: str | None = None):  # noqa: ANN201
     store = Store.open(url or f"sqlite:///{tmp_path / 'results.db'}")
     result = store.enqueue(load_registry(registry).expand(ids, list(range(seeds)), "tiny"))
-    config = WorkerConfig(db_url=store.url, runs_root=str(tmp_path / "runs"), lease_s=1.0, flush_s=0.0)
+    # A lease no heartbeat misses on a loaded machine (nothing here waits for one to run out):
+    # with 1 s, a pool worker could requeue the other's run as lost between two beats.
+    config = WorkerConfig(db_url=store.url, runs_root=str(tmp_path / "runs"), lease_s=60.0, flush_s=0.0)
     return store, result, config
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import multiprocessing as mp
 from pathlib import Path
 
@@ -13,6 +12,7 @@ from tactile_rl.runner.executor import InlineExecutor, LocalPoolExecutor
 from tactile_rl.runner.worker import WorkerConfig
 from tactile_rl.specs import load_registry
 from tactile_rl.store import Store
+from tests.conftest import silence
 
 
 def setup(
@@ -21,7 +21,8 @@ def setup(
     tmp_path.mkdir(parents=True, exist_ok=True)
     store = Store.open(url or f"sqlite:///{tmp_path / 'results.db'}")
     result = store.enqueue(load_registry(registry).expand(ids, list(range(seeds)), budget))
-    config = WorkerConfig(db_url=store.url, runs_root=str(tmp_path / "runs"), lease_s=1.0, flush_s=0.0)
+    # A lease no heartbeat misses on a loaded machine: a dead worker's silence is set, not waited for.
+    config = WorkerConfig(db_url=store.url, runs_root=str(tmp_path / "runs"), lease_s=60.0, flush_s=0.0)
     return store, result.queued, config
 
 
@@ -48,9 +49,6 @@ def test_inline_executor_runs_everything_and_records_failures(synthetic: Path, t
 
 def test_pool_of_workers_claims_each_run_once_without_lock_errors(synthetic: Path, tmp_path: Path, db_url: str) -> None:
     store, ids, config = setup(tmp_path, synthetic, ["S1"], 24, url=db_url)
-    # Not a test of leases: under a loaded machine a 1 s lease expires between heartbeats
-    # and a second attempt is legitimate, so give this one a lease no heartbeat misses.
-    config = dataclasses.replace(config, lease_s=60.0)
     LocalPoolExecutor(3).execute(config, ids, lambda e: None)
     runs = store.list_runs(ids)
     assert all(r.status == "done" and r.attempts == 1 for r in runs)
@@ -75,9 +73,7 @@ def test_a_dead_worker_is_requeued_and_resumes_from_its_checkpoint(synthetic: Pa
     proc.join(timeout=120)
     assert proc.exitcode == 17
     assert store.get_run(ids[0]).status == "running"  # orphaned: nobody heartbeats it now
-    import time
-
-    time.sleep(config.lease_s + 0.5)
+    silence(store, ids[0], 2 * config.lease_s)  # … and it has been silent for two leases
     InlineExecutor().execute(config, ids, lambda e: None)  # requeues the stale run, resumes it
     run = store.get_run(ids[0])
     assert run.status == "done" and run.attempts == 2

@@ -69,21 +69,17 @@ class AppState:
 
     def store(self, *, must_exist: bool = False) -> Store | None:
         """Open the store; with ``must_exist`` a missing SQLite file gives None (nothing stored yet)."""
-        from sqlalchemy.engine import make_url
-
-        from tactile_rl.store import Store, StoreError
+        from tactile_rl.store import Store, StoreError, sqlite_file
 
         if must_exist:
             try:
-                url = make_url(self.db)
+                path = sqlite_file(self.db)
             except Exception:  # Store.open words the error
-                url = None
-            if url is not None and url.get_backend_name() == "sqlite" and url.database not in (None, "", ":memory:"):
-                path = Path(url.database).expanduser()
-                if not path.exists():
-                    if not path.resolve().parent.is_dir():
-                        raise StoreError(f"--db {self.shown_db}: directory {path.resolve().parent} does not exist")
-                    return None
+                path = None
+            if path is not None and not path.exists():
+                if not path.resolve().parent.is_dir():
+                    raise StoreError(f"--db {self.shown_db}: directory {path.resolve().parent} does not exist")
+                return None
         store = Store.open(self.db, create=not must_exist)
         if not store.has_schema:  # a server database that trl has not written to yet
             store.close()
@@ -97,11 +93,11 @@ class AppState:
 
         if self.runs_dir:
             return self.runs_dir if is_uri(self.runs_dir) else str(Path(self.runs_dir).resolve())
-        from sqlalchemy.engine import make_url
+        from tactile_rl.store import sqlite_file
 
-        url = make_url(self.db)
-        if url.get_backend_name() == "sqlite" and url.database not in (None, "", ":memory:"):
-            return str(Path(url.database).expanduser().resolve().parent / "runs")
+        path = sqlite_file(self.db)
+        if path is not None:
+            return str(path.resolve().parent / "runs")
         return str(Path("runs").resolve())
 
 

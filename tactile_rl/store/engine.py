@@ -1,0 +1,115 @@
+"""Connecting to a store URL: the checks made before connecting, the engine, SQLite's settings.
+
+SQLite (the default) runs in WAL mode with a busy timeout, and every transaction begins
+``IMMEDIATE`` so that concurrent worker processes queue for the write lock instead of
+failing with "database is locked" on a read-to-write upgrade.
+"""
+
+from __future__ import annotations
+
+import os
+import sqlite3
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import Engine, create_engine, event
+from sqlalchemy.engine import URL, make_url
+from sqlalchemy.exc import ArgumentError, OperationalError
+
+from tactile_rl.store.records import StoreError
+from tactile_rl.store.urls import display_url, scrub
+
+SQLITE_BUSY_TIMEOUT_S = 60.0
+CLUSTER_EXTRA = "pip install 'tactile-rl[cluster]'"
+"""What to install for a server database (psycopg 3) and Ray."""
+
+
+def sqlite_file(url: str | URL) -> Path | None:
+    """The file a SQLite URL names (``~`` expanded); None for a server database or an
+    in-memory SQLite one. A string that is not a URL raises SQLAlchemy's ``ArgumentError``."""
+    parsed = make_url(url)
+    if parsed.get_backend_name() != "sqlite" or parsed.database in (None, "", ":memory:"):
+        return None
+    return Path(parsed.database).expanduser()
+
+
+def create_store_engine(url: str) -> Engine:
+    """The engine of the database at ``url``, once the URL is known to be usable: a SQLite
+    file's folder exists and is writable, a server database's driver is installed.
+    Anything else is a one-line :class:`StoreError`."""
+    try:
+        parsed = make_url(url)
+    except ArgumentError:
+        raise StoreError(f"--db {display_url(url)!r} is not a database URL; use e.g. sqlite:///results.db") from None
+    if parsed.get_backend_name() == "sqlite":
+        path = sqlite_file(parsed)
+        if path is not None:
+            _check_sqlite_file(url, path)
+        engine = create_engine(url, connect_args={"timeout": SQLITE_BUSY_TIMEOUT_S, "check_same_thread": False})
+        _configure_sqlite(engine)
+        return engine
+    try:
+        return create_engine(url, pool_pre_ping=True)
+    except ImportError as exc:
+        raise StoreError(_missing_driver(display_url(url), parsed.get_backend_name(), exc)) from None
+    except ArgumentError as exc:
+        raise StoreError(f"--db {display_url(url)}: cannot use this database URL ({scrub(str(exc), url)})") from None
+
+
+def _check_sqlite_file(url: str, path: Path) -> None:
+    parent = path.resolve().parent
+    if not parent.is_dir():
+        raise StoreError(f"--db {display_url(url)}: directory {parent} does not exist; create it or choose another path")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise StoreError(f"--db {display_url(url)}: file is not writable; fix its permissions or choose another path")
+    if not path.exists() and not os.access(parent, os.W_OK):
+        raise StoreError(f"--db {display_url(url)}: directory {parent} is not writable; choose another path")
+
+
+def _missing_driver(url: str, backend: str, exc: ImportError) -> str:
+    module = exc.name or str(exc)
+    if backend != "postgresql":
+        return f"--db {url}: the database driver is not installed (no module {module!r}); install it with pip"
+    if module == "psycopg":
+        return f"--db {url}: the PostgreSQL driver psycopg is not installed; {CLUSTER_EXTRA}"
+    return (f"--db {url}: this URL asks for the driver {module!r}, which is not installed; "
+            f"use postgresql+psycopg://… (psycopg 3, from {CLUSTER_EXTRA})")
+
+
+def retry_locked(fn: Callable[[], object], timeout_s: float = SQLITE_BUSY_TIMEOUT_S) -> None:
+    """Call ``fn`` until SQLite stops answering "database is locked".
+
+    SQLite's busy timeout does not cover every lock: when a new file is switched to WAL by
+    many processes at once, or a lock upgrade would deadlock, it answers at once.
+    """
+    deadline = time.monotonic() + timeout_s
+    delay = 0.005
+    while True:
+        try:
+            fn()
+            return
+        except (sqlite3.OperationalError, OperationalError) as exc:
+            if "locked" not in str(exc) or time.monotonic() > deadline:
+                raise
+        time.sleep(delay)
+        delay = min(delay * 2, 0.2)
+
+
+def _configure_sqlite(engine: Engine) -> None:
+    """WAL, busy timeout, and BEGIN IMMEDIATE for every transaction (SQLAlchemy's pysqlite recipe)."""
+
+    @event.listens_for(engine, "connect")
+    def _on_connect(dbapi_conn: Any, _record: Any) -> None:
+        dbapi_conn.isolation_level = None  # let us emit BEGIN ourselves
+        cursor = dbapi_conn.cursor()
+        cursor.execute("PRAGMA busy_timeout = 60000")  # = SQLITE_BUSY_TIMEOUT_S
+        retry_locked(lambda: cursor.execute("PRAGMA journal_mode = WAL"))
+        cursor.execute("PRAGMA synchronous = NORMAL")
+        cursor.execute("PRAGMA foreign_keys = ON")
+        cursor.close()
+
+    @event.listens_for(engine, "begin")
+    def _on_begin(conn: Any) -> None:
+        conn.exec_driver_sql("BEGIN IMMEDIATE")

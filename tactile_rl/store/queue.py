@@ -1,0 +1,500 @@
+"""The queue: runs in, claimed by one worker at a time under a lease, out as done, failed
+or interrupted, with the dependency graph between runs (``run_needs``).
+
+Every write a worker makes names its :class:`Lease`; the store checks the lease inside the
+write's transaction, so a worker that lost its run (paused past its lease, cut off,
+requeued by hand) cannot add metrics, artifacts or a final status to it. A mixin of
+:class:`~tactile_rl.store.Store`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import subprocess
+from collections.abc import Iterable, Sequence
+from datetime import timedelta
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import Connection, Engine, and_, delete, func, insert, select, update
+from sqlalchemy.orm import InstrumentedAttribute, Session, aliased
+from sqlalchemy.orm.util import AliasedClass
+from sqlalchemy.sql.elements import ColumnElement
+
+from tactile_rl import __version__
+from tactile_rl.store.models import (
+    ENDED_STATUSES,
+    Artifact,
+    Attempt,
+    AttemptStatus,
+    Metric,
+    Run,
+    RunNeed,
+    RunStatus,
+    utcnow,
+)
+from tactile_rl.store.records import CheckpointRef, EnqueueResult, HeldRun, Lease, RunInfo, RunLost
+
+Needed = aliased(Run, name="needed")
+"""The runs table again, as the needed side of :class:`RunNeed`."""
+
+# PostgreSQL advisory lock (transaction-scoped) that serialises enqueueing; SQLite needs
+# none: every transaction there holds the database's write lock.
+ENQUEUE_LOCK_KEY = 0x74726C01
+METRICS_COPY = "COPY metrics (run_id, step, key, value, wall_s) FROM STDIN (FORMAT BINARY)"
+"""PostgreSQL's bulk load of a metric batch (a fixed statement; the rows travel as data, in
+binary so that the server parses no text)."""
+METRICS_COPY_TYPES = ["int4", "int4", "varchar", "float8", "float8"]
+"""The PostgreSQL types of those columns, as the ``metrics`` table declares them."""
+
+
+def git_revision() -> str | None:
+    """The source tree's git revision, if it is a checkout."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"],
+            capture_output=True, text=True, timeout=2, check=False,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def worker_name(pid: int | None = None) -> str:
+    """``host:pid`` of this process (or of process ``pid`` on this host)."""
+    return f"{socket.gethostname()}:{os.getpid() if pid is None else pid}"
+
+
+def held_by(lease: Lease) -> ColumnElement[bool]:
+    """The lease predicate: the run is running under ``lease``'s attempt and worker."""
+    return and_(Run.id == lease.run_id, Run.attempt_id == lease.attempt_id, Run.worker == lease.worker,
+                Run.status == RunStatus.RUNNING)
+
+
+class QueueMixin:
+    """Enqueue, claim, heartbeat, finish and requeue runs; the writes a lease fences."""
+
+    engine: Engine
+    has_schema: bool
+
+    def _lock(self, conn: Connection | Session, key: int) -> None:
+        """Hold PostgreSQL advisory lock ``key`` until the transaction ends (no-op on SQLite)."""
+        if self.engine.dialect.name == "postgresql":
+            conn.execute(select(func.pg_advisory_xact_lock(key)))
+
+    # ---------------------------------------------------------------- enqueueing
+    def enqueue(self, keys: Iterable[Any], *, force: bool = False) -> EnqueueResult:
+        """Insert runs for ``keys`` (``specs.RunKey``) or requeue existing ones.
+
+        Done runs are skipped unless ``force``; interrupted and failed runs are requeued
+        with their attempt counter reset; queued and running runs are left alone. The runs
+        a key needs (``key.needs``) are enqueued first the same way, never forced, and
+        linked to it (:class:`RunNeed`); their ids are in the result too.
+        Concurrent enqueues of the same keys are serialised (SQLite's write lock, an
+        advisory lock on PostgreSQL), so each key gets exactly one run.
+        """
+        queued: list[int] = []
+        done: list[int] = []
+        active: list[int] = []
+        now = utcnow()
+        revision = git_revision()
+        seen: dict[tuple[Any, ...], int] = {}
+
+        def one(s: Session, key: Any, force: bool) -> int:
+            existing = s.scalar(
+                select(Run).where(
+                    Run.experiment == key.experiment,
+                    Run.task == key.task,
+                    Run.seed == key.seed,
+                    Run.budget == key.budget,
+                    Run.settings_hash == key.settings_hash,
+                )
+            )
+            if existing is None:
+                run = Run(
+                    experiment=key.experiment, family=key.family, task=key.task, seed=key.seed,
+                    budget=key.budget, settings_hash=key.settings_hash, settings=dict(key.settings),
+                    status=RunStatus.QUEUED, attempts=0, created_at=now,
+                    package_version=__version__, git_revision=revision,
+                )
+                s.add(run)
+                s.flush()
+                queued.append(run.id)
+                return run.id
+            if existing.status in (RunStatus.QUEUED, RunStatus.RUNNING):
+                active.append(existing.id)
+            elif existing.status == RunStatus.DONE and not force:
+                done.append(existing.id)
+            else:
+                if force and existing.status == RunStatus.DONE:
+                    # A forced redo starts clean: old metrics would mix with new ones.
+                    s.execute(delete(Metric).where(Metric.run_id == existing.id))
+                    s.execute(delete(Artifact).where(Artifact.run_id == existing.id))
+                    s.execute(delete(Attempt).where(Attempt.run_id == existing.id))
+                    existing.warning = None
+                existing.status = RunStatus.QUEUED
+                existing.attempts = 0
+                existing.error = None
+                existing.worker = None
+                existing.package_version = __version__
+                existing.git_revision = revision
+                queued.append(existing.id)
+            return existing.id
+
+        def put(s: Session, key: Any, force: bool) -> int:
+            ident = (key.experiment, key.task, key.seed, key.budget, key.settings_hash)
+            if ident in seen:
+                return seen[ident]
+            needed = [put(s, n, False) for n in getattr(key, "needs", ())]
+            run_id = seen[ident] = one(s, key, force)
+            for needs_id in needed:
+                if s.scalar(select(RunNeed.id).where(RunNeed.run_id == run_id,
+                                                     RunNeed.needs_id == needs_id)) is None:
+                    s.add(RunNeed(run_id=run_id, needs_id=needs_id))
+            return run_id
+
+        with Session(self.engine) as s, s.begin():
+            self._lock(s, ENQUEUE_LOCK_KEY)
+            for key in keys:
+                put(s, key, force)
+        return EnqueueResult(queued, done, active)
+
+    # ------------------------------------------------------------------- claiming
+    def claim_next(
+        self, worker: str, run_ids: Sequence[int] | None = None, *, lease_s: float | None = None
+    ) -> RunInfo | None:
+        """Atomically move the oldest queued run (among ``run_ids`` if given) to running,
+        as a new attempt; the returned run's :attr:`RunInfo.lease` fences the worker's writes.
+
+        ``SELECT … FOR UPDATE SKIP LOCKED`` on PostgreSQL, then a compare-and-set on the
+        status column: two workers can never claim one run, on SQLite or on a server database.
+        ``lease_s``: the worker's lease, kept with the attempt so that ``trl status`` can say
+        when a silent worker's run will be requeued.
+        """
+        self.fail_blocked()
+        while True:
+            with Session(self.engine) as s, s.begin():
+                # A run waits while a run it needs is not done (RunNeed); the waiting query
+                # correlates on the outer runs row.
+                waiting = (
+                    select(RunNeed.id).join(Needed, Needed.id == RunNeed.needs_id)
+                    .where(RunNeed.run_id == Run.id, Needed.status != RunStatus.DONE)
+                    .exists()
+                )
+                # PostgreSQL: skip rows another worker's claim has locked instead of queueing
+                # behind it; SQLite has no row locks (BEGIN IMMEDIATE serialises claims).
+                query = (
+                    select(Run.id).where(Run.status == RunStatus.QUEUED, ~waiting).order_by(Run.id)
+                    .limit(1).with_for_update(skip_locked=True, of=Run)
+                )
+                if run_ids is not None:
+                    query = query.where(Run.id.in_(list(run_ids)))
+                run_id = s.scalar(query)
+                if run_id is None:
+                    return None
+                now = utcnow()
+                result = s.execute(
+                    update(Run)
+                    .where(Run.id == run_id, Run.status == RunStatus.QUEUED)
+                    .values(
+                        status=RunStatus.RUNNING, worker=worker, attempts=Run.attempts + 1,
+                        started_at=now, heartbeat_at=now, finished_at=None, error=None,
+                    )
+                )
+                if result.rowcount != 1:  # type: ignore[attr-defined]
+                    continue  # another worker claimed it between our select and update
+                number = 1 + (s.scalar(select(func.max(Attempt.number)).where(Attempt.run_id == run_id)) or 0)
+                attempt = Attempt(run_id=run_id, number=number, worker=worker, started_at=now,
+                                  lease_s=lease_s, status=AttemptStatus.RUNNING)
+                s.add(attempt)
+                s.flush()
+                s.execute(update(Run).where(Run.id == run_id).values(attempt_id=attempt.id))
+                run = s.get(Run, run_id)
+                assert run is not None
+                s.refresh(run)
+                return RunInfo.of(run)
+
+    def _held(self, s: Session, lease: Lease) -> bool:
+        """Whether ``lease`` still holds its run; locks the run row until the transaction ends
+        (PostgreSQL ``FOR SHARE``: a concurrent requeue waits for this write to commit)."""
+        return s.scalar(
+            select(Run.id).where(held_by(lease)).with_for_update(read=True)
+        ) is not None
+
+    def _check_held(self, s: Session, lease: Lease, what: str) -> None:
+        if not self._held(s, lease):
+            raise RunLost(
+                f"run {lease.run_id} is no longer held by attempt {lease.attempt_id} of worker {lease.worker}; "
+                f"its {what} were refused"
+            )
+
+    def heartbeat(self, lease: Lease) -> bool:
+        """Refresh a running run's lease; False if the run is no longer held by ``lease``."""
+        with Session(self.engine) as s, s.begin():
+            result = s.execute(
+                update(Run).where(held_by(lease)).values(heartbeat_at=utcnow())
+            )
+            return bool(result.rowcount)  # type: ignore[attr-defined]
+
+    def finish(self, lease: Lease, status: RunStatus, error: str | None = None) -> bool:
+        """Close a run we hold with ``done``, ``failed`` or ``interrupted``.
+
+        Returns False, and changes nothing, when the run is no longer held by ``lease``.
+        """
+        if status not in ENDED_STATUSES:
+            raise ValueError(f"a run ends done, failed or interrupted, not {status!r}")
+        now = utcnow()
+        with Session(self.engine) as s, s.begin():
+            result = s.execute(
+                update(Run).where(held_by(lease))
+                .values(status=status, finished_at=now, heartbeat_at=now, error=error, attempt_id=None)
+            )
+            if not result.rowcount:  # type: ignore[attr-defined]
+                return False
+            s.execute(update(Attempt).where(Attempt.id == lease.attempt_id).values(ended_at=now, status=status.value))
+        if status == RunStatus.FAILED:
+            self.fail_blocked()
+        return True
+
+    # ---------------------------------------------------------------- dependencies
+    def fail_blocked(self) -> list[int]:
+        """Fail every queued run that needs a failed run, naming it (transitively: a run
+        that needs such a run fails next). Returns the ids failed."""
+        failed: list[int] = []
+        while True:
+            with Session(self.engine) as s, s.begin():
+                rows = s.execute(
+                    select(RunNeed.run_id, Needed)
+                    .join(Needed, Needed.id == RunNeed.needs_id)
+                    .join(Run, Run.id == RunNeed.run_id)
+                    .where(Run.status == RunStatus.QUEUED, Needed.status == RunStatus.FAILED)
+                    .order_by(RunNeed.run_id, Needed.id)
+                ).all()
+                if not rows:
+                    return failed
+                first: dict[int, Run] = {}
+                for run_id, dependency in rows:
+                    first.setdefault(run_id, dependency)
+                for run_id, dependency in first.items():
+                    reason = (dependency.error or "").splitlines()[0][:200] if dependency.error else "no error recorded"
+                    s.execute(
+                        update(Run).where(Run.id == run_id, Run.status == RunStatus.QUEUED).values(
+                            status=RunStatus.FAILED, finished_at=utcnow(),
+                            error=f"needs run {dependency.id} ({dependency.experiment}/{dependency.task}/"
+                                  f"seed{dependency.seed}/{dependency.budget}), which failed: {reason}",
+                        )
+                    )
+                    failed.append(run_id)
+
+    def needs_of(self, run_id: int) -> list[RunInfo]:
+        """The runs ``run_id`` needs, by id."""
+        return self._linked(Needed, RunNeed.needs_id, RunNeed.run_id == run_id)
+
+    def needed_by(self, run_id: int) -> list[RunInfo]:
+        """The runs that need ``run_id``, by id."""
+        return self._linked(Run, RunNeed.run_id, RunNeed.needs_id == run_id)
+
+    def _linked(self, side: type[Run] | AliasedClass[Run], link: InstrumentedAttribute[int],
+                where: ColumnElement[bool]) -> list[RunInfo]:
+        """The runs on ``side`` of the ``run_needs`` rows that match ``where``, by id."""
+        if not self.has_schema:
+            return []
+        with Session(self.engine) as s:
+            rows = s.scalars(select(side).join(RunNeed, link == side.id).where(where).order_by(side.id)).all()
+            return [RunInfo.of(r) for r in rows]
+
+    def waiting_counts(self) -> dict[tuple[str, str], tuple[int, list[str]]]:
+        """(experiment, budget) → (queued runs waiting on a run they need, the experiments
+        they need): what ``trl status`` shows beside the counts."""
+        if not self.has_schema:
+            return {}
+        with Session(self.engine) as s:
+            rows = s.execute(
+                select(Run.experiment, Run.budget, Run.id, Needed.experiment, Needed.status)
+                .join(RunNeed, RunNeed.run_id == Run.id).join(Needed, Needed.id == RunNeed.needs_id)
+            ).all()
+        waiting: dict[tuple[str, str], set[int]] = {}
+        needs: dict[tuple[str, str], set[str]] = {}
+        for experiment, budget, run_id, needed, status in rows:
+            needs.setdefault((experiment, budget), set()).add(needed)
+            if status != RunStatus.DONE:
+                waiting.setdefault((experiment, budget), set())
+                waiting[(experiment, budget)].add(run_id)
+        return {k: (len(waiting.get(k, set())), sorted(v)) for k, v in needs.items()}
+
+    def _release(self, s: Session, run: Run, how: AttemptStatus, error: str, max_attempts: int | None) -> bool:
+        """Take a running run from its attempt: requeue it, or fail it past ``max_attempts``.
+        Returns True if it was requeued. The attempt ends at its last heartbeat for a lost
+        worker, now for a hand requeue."""
+        ended = run.heartbeat_at if how == AttemptStatus.LOST and run.heartbeat_at else utcnow()
+        if run.attempt_id is not None:
+            s.execute(update(Attempt).where(Attempt.id == run.attempt_id).values(ended_at=ended, status=how.value))
+        run.attempt_id = None
+        if max_attempts is not None and run.attempts >= max_attempts:
+            run.status = RunStatus.FAILED
+            run.error = f"{error}; gave up after {run.attempts} attempts"
+            run.finished_at = utcnow()
+            return False
+        run.status = RunStatus.QUEUED
+        run.error = f"requeued: {error}"
+        return True
+
+    def requeue_stale(self, lease_s: float, max_attempts: int) -> tuple[list[int], list[int]]:
+        """Runs whose worker stopped heartbeating: requeue them, or fail them past ``max_attempts``.
+
+        Returns (requeued ids, failed ids).
+        """
+        cutoff = utcnow() - timedelta(seconds=lease_s)
+        requeued: list[int] = []
+        failed: list[int] = []
+        with Session(self.engine) as s, s.begin():
+            stale = s.scalars(
+                select(Run).where(Run.status == RunStatus.RUNNING, Run.heartbeat_at < cutoff).with_for_update()
+            ).all()
+            for run in stale:
+                error = f"worker {run.worker} stopped heartbeating"
+                if self._release(s, run, AttemptStatus.LOST, error, max_attempts):
+                    requeued.append(run.id)
+                else:
+                    failed.append(run.id)
+        return requeued, failed
+
+    def requeue_worker(self, worker: str, max_attempts: int, reason: str) -> tuple[list[int], list[int]]:
+        """Runs held by ``worker``, known to be gone (its process or node died): requeue them
+        now, without waiting for the lease, or fail them past ``max_attempts``.
+
+        Returns (requeued ids, failed ids).
+        """
+        requeued: list[int] = []
+        failed: list[int] = []
+        with Session(self.engine) as s, s.begin():
+            held = s.scalars(
+                select(Run).where(Run.status == RunStatus.RUNNING, Run.worker == worker).with_for_update()
+            ).all()
+            for run in held:
+                if self._release(s, run, AttemptStatus.LOST, reason, max_attempts):
+                    requeued.append(run.id)
+                else:
+                    failed.append(run.id)
+        return requeued, failed
+
+    def requeue(self, run_ids: Sequence[int], reason: str = "by hand (trl requeue)") -> list[int]:
+        """Requeue runs now: running ones are taken from their worker (its later writes are
+        refused), failed and interrupted ones are queued again. Queued and done runs are left
+        alone. Returns the ids requeued."""
+        requeued: list[int] = []
+        with Session(self.engine) as s, s.begin():
+            runs = s.scalars(select(Run).where(Run.id.in_(list(run_ids))).order_by(Run.id).with_for_update()).all()
+            for run in runs:
+                if run.status == RunStatus.RUNNING:
+                    self._release(s, run, AttemptStatus.REQUEUED, f"{reason}, taken from worker {run.worker}", None)
+                elif run.status in (RunStatus.FAILED, RunStatus.INTERRUPTED):
+                    run.status = RunStatus.QUEUED
+                    run.attempts = 0
+                    run.error = None
+                else:
+                    continue
+                requeued.append(run.id)
+        return requeued
+
+    def held_runs(self, run_ids: Sequence[int] | None = None, default_lease_s: float = 60.0) -> list[HeldRun]:
+        """Running runs whose worker has been silent for half its lease or more (two missed
+        heartbeats at one per quarter lease): still held by it, until the lease runs out and
+        the next worker or command requeues them."""
+        now = utcnow()
+        query = (
+            select(Run, Attempt.lease_s)
+            .outerjoin(Attempt, Attempt.id == Run.attempt_id)
+            .where(Run.status == RunStatus.RUNNING)
+            .order_by(Run.id)
+        )
+        if run_ids is not None:
+            query = query.where(Run.id.in_(list(run_ids)))
+        held: list[HeldRun] = []
+        with Session(self.engine) as s:
+            for run, lease_s in s.execute(query).all():
+                lease = timedelta(seconds=lease_s or default_lease_s)
+                if run.heartbeat_at is None or now - run.heartbeat_at < lease / 2:
+                    continue
+                info = RunInfo.of(run)
+                held.append(HeldRun(run.id, info.label, run.worker or "?", run.heartbeat_at, run.heartbeat_at + lease))
+        return held
+
+    # -------------------------------------------------------------------- writing
+    def write_metrics(self, lease: Lease, rows: Sequence[tuple[int, str, float, float]]) -> None:
+        """Insert ``(step, key, value, wall_s)`` rows in one transaction (one executemany),
+        if ``lease`` still holds the run; else raise :class:`RunLost` and write nothing."""
+        if not rows:
+            return
+        with Session(self.engine) as s, s.begin():
+            self._check_held(s, lease, f"{len(rows)} metric rows")
+            if self.engine.dialect.name == "postgresql":
+                # COPY streams the batch in one round trip: several times the rows/s of a
+                # multi-row INSERT, in the same transaction as the fence check above.
+                cursor = s.connection().connection.driver_connection.cursor()  # type: ignore[union-attr]
+                with cursor.copy(METRICS_COPY) as copy:
+                    copy.set_types(METRICS_COPY_TYPES)
+                    for step, key, value, wall in rows:
+                        copy.write_row((lease.run_id, step, key, None if value is None or math.isnan(value) else value, wall))
+                return
+            payload = [
+                {"run_id": lease.run_id, "step": step, "key": key,
+                 "value": None if (value is None or math.isnan(value)) else value, "wall_s": wall}
+                for step, key, value, wall in rows
+            ]
+            s.execute(insert(Metric), payload)
+
+    def add_artifact(self, lease: Lease, kind: str, path: str | Path, size: int | None = None,
+                     sha256: str | None = None) -> None:
+        """Record a file the attempt holding the run wrote (with its ``size`` and ``sha256``,
+        which a resume checks); :class:`RunLost` if it lost the run. A checkpoint's
+        ``metric_mark`` is the run's highest metric id at this moment."""
+        with Session(self.engine) as s, s.begin():
+            self._check_held(s, lease, f"{kind} artifact")
+            mark = None
+            if kind == "checkpoint":
+                mark = s.scalar(select(func.max(Metric.id)).where(Metric.run_id == lease.run_id)) or 0
+            s.add(Artifact(run_id=lease.run_id, kind=kind, path=str(path), created_at=utcnow(),
+                           metric_mark=mark, size=size, sha256=sha256))
+
+    def replace_checkpoint(self, artifact_id: int, path: str, size: int, sha256: str) -> bool:
+        """Point a recorded checkpoint at a converted file (``trl checkpoint convert``), keeping
+        its metric mark; refused (False) while its run is running."""
+        with Session(self.engine) as s, s.begin():
+            art = s.get(Artifact, artifact_id)
+            run = s.get(Run, art.run_id) if art is not None else None
+            if art is None or run is None or run.status == RunStatus.RUNNING:
+                return False
+            art.path, art.size, art.sha256 = path, size, sha256
+            return True
+
+    def add_warning(self, lease: Lease, text: str) -> None:
+        """Append a line to the run's warnings (``trl show``); :class:`RunLost` if it lost the run."""
+        with Session(self.engine) as s, s.begin():
+            self._check_held(s, lease, "warning")
+            run = s.get(Run, lease.run_id)
+            assert run is not None
+            run.warning = f"{run.warning}\n{text}" if run.warning else text
+
+    def rewind_metrics(self, lease: Lease, checkpoint: str | Path | CheckpointRef | None) -> int:
+        """Before a new attempt: drop the metrics recorded after ``checkpoint`` (all of them
+        when None), so the attempt's rows continue the checkpoint's without duplicates."""
+        with Session(self.engine) as s, s.begin():
+            self._check_held(s, lease, "rewind")
+            query = delete(Metric).where(Metric.run_id == lease.run_id)
+            if isinstance(checkpoint, CheckpointRef):
+                query = query.where(Metric.id > (checkpoint.metric_mark or 0))
+            elif checkpoint is not None:
+                mark = s.scalar(
+                    select(Artifact.metric_mark)
+                    .where(Artifact.run_id == lease.run_id, Artifact.kind == "checkpoint",
+                           Artifact.path == str(checkpoint))
+                    .order_by(Artifact.id.desc())
+                    .limit(1)
+                )
+                query = query.where(Metric.id > (mark or 0))
+            result = s.execute(query)
+            return int(result.rowcount or 0)  # type: ignore[attr-defined]

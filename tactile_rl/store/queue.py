@@ -14,11 +14,11 @@ import os
 import socket
 import subprocess
 from collections.abc import Iterable, Sequence
-from datetime import timedelta
+from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import Connection, Engine, and_, delete, func, insert, select, update
+from sqlalchemy import Connection, Engine, Select, and_, delete, func, insert, select, update
 from sqlalchemy.orm import InstrumentedAttribute, Session, aliased
 from sqlalchemy.orm.util import AliasedClass
 from sqlalchemy.sql.elements import ColumnElement
@@ -74,6 +74,27 @@ def held_by(lease: Lease) -> ColumnElement[bool]:
                 Run.status == RunStatus.RUNNING)
 
 
+def next_claimable(run_ids: Sequence[int] | None) -> Select[int]:
+    """The oldest queued run (among ``run_ids`` if given) that waits on no run it needs,
+    locked for the claim."""
+    # A run waits while a run it needs is not done (RunNeed); the waiting query
+    # correlates on the outer runs row.
+    waiting = (
+        select(RunNeed.id).join(Needed, Needed.id == RunNeed.needs_id)
+        .where(RunNeed.run_id == Run.id, Needed.status != RunStatus.DONE)
+        .exists()
+    )
+    # PostgreSQL: skip rows another worker's claim has locked instead of queueing
+    # behind it; SQLite has no row locks (BEGIN IMMEDIATE serialises claims).
+    query = (
+        select(Run.id).where(Run.status == RunStatus.QUEUED, ~waiting).order_by(Run.id)
+        .limit(1).with_for_update(skip_locked=True, of=Run)
+    )
+    if run_ids is not None:
+        query = query.where(Run.id.in_(list(run_ids)))
+    return query
+
+
 class QueueMixin:
     """Enqueue, claim, heartbeat, finish and requeue runs; the writes a lease fences."""
 
@@ -96,60 +117,17 @@ class QueueMixin:
         Concurrent enqueues of the same keys are serialised (SQLite's write lock, an
         advisory lock on PostgreSQL), so each key gets exactly one run.
         """
-        queued: list[int] = []
-        done: list[int] = []
-        active: list[int] = []
+        result = EnqueueResult([], [], [])
         now = utcnow()
         revision = git_revision()
         seen: dict[tuple[Any, ...], int] = {}
-
-        def one(s: Session, key: Any, force: bool) -> int:
-            existing = s.scalar(
-                select(Run).where(
-                    Run.experiment == key.experiment,
-                    Run.task == key.task,
-                    Run.seed == key.seed,
-                    Run.budget == key.budget,
-                    Run.settings_hash == key.settings_hash,
-                )
-            )
-            if existing is None:
-                run = Run(
-                    experiment=key.experiment, family=key.family, task=key.task, seed=key.seed,
-                    budget=key.budget, settings_hash=key.settings_hash, settings=dict(key.settings),
-                    status=RunStatus.QUEUED, attempts=0, created_at=now,
-                    package_version=__version__, git_revision=revision,
-                )
-                s.add(run)
-                s.flush()
-                queued.append(run.id)
-                return run.id
-            if existing.status in (RunStatus.QUEUED, RunStatus.RUNNING):
-                active.append(existing.id)
-            elif existing.status == RunStatus.DONE and not force:
-                done.append(existing.id)
-            else:
-                if force and existing.status == RunStatus.DONE:
-                    # A forced redo starts clean: old metrics would mix with new ones.
-                    s.execute(delete(Metric).where(Metric.run_id == existing.id))
-                    s.execute(delete(Artifact).where(Artifact.run_id == existing.id))
-                    s.execute(delete(Attempt).where(Attempt.run_id == existing.id))
-                    existing.warning = None
-                existing.status = RunStatus.QUEUED
-                existing.attempts = 0
-                existing.error = None
-                existing.worker = None
-                existing.package_version = __version__
-                existing.git_revision = revision
-                queued.append(existing.id)
-            return existing.id
 
         def put(s: Session, key: Any, force: bool) -> int:
             ident = (key.experiment, key.task, key.seed, key.budget, key.settings_hash)
             if ident in seen:
                 return seen[ident]
             needed = [put(s, n, False) for n in getattr(key, "needs", ())]
-            run_id = seen[ident] = one(s, key, force)
+            run_id = seen[ident] = self._enqueue_one(s, key, force, now, revision, result)
             for needs_id in needed:
                 if s.scalar(select(RunNeed.id).where(RunNeed.run_id == run_id,
                                                      RunNeed.needs_id == needs_id)) is None:
@@ -160,7 +138,51 @@ class QueueMixin:
             self._lock(s, ENQUEUE_LOCK_KEY)
             for key in keys:
                 put(s, key, force)
-        return EnqueueResult(queued, done, active)
+        return result
+
+    def _enqueue_one(self, s: Session, key: Any, force: bool, now: datetime, revision: str | None,
+                     result: EnqueueResult) -> int:
+        """Insert or requeue the run of one key (see :meth:`enqueue`); its id, also added to
+        the matching list of ``result``."""
+        existing = s.scalar(
+            select(Run).where(
+                Run.experiment == key.experiment,
+                Run.task == key.task,
+                Run.seed == key.seed,
+                Run.budget == key.budget,
+                Run.settings_hash == key.settings_hash,
+            )
+        )
+        if existing is None:
+            run = Run(
+                experiment=key.experiment, family=key.family, task=key.task, seed=key.seed,
+                budget=key.budget, settings_hash=key.settings_hash, settings=dict(key.settings),
+                status=RunStatus.QUEUED, attempts=0, created_at=now,
+                package_version=__version__, git_revision=revision,
+            )
+            s.add(run)
+            s.flush()
+            result.queued.append(run.id)
+            return run.id
+        if existing.status in (RunStatus.QUEUED, RunStatus.RUNNING):
+            result.skipped_active.append(existing.id)
+        elif existing.status == RunStatus.DONE and not force:
+            result.skipped_done.append(existing.id)
+        else:
+            if force and existing.status == RunStatus.DONE:
+                # A forced redo starts clean: old metrics would mix with new ones.
+                s.execute(delete(Metric).where(Metric.run_id == existing.id))
+                s.execute(delete(Artifact).where(Artifact.run_id == existing.id))
+                s.execute(delete(Attempt).where(Attempt.run_id == existing.id))
+                existing.warning = None
+            existing.status = RunStatus.QUEUED
+            existing.attempts = 0
+            existing.error = None
+            existing.worker = None
+            existing.package_version = __version__
+            existing.git_revision = revision
+            result.queued.append(existing.id)
+        return existing.id
 
     # ------------------------------------------------------------------- claiming
     def claim_next(
@@ -177,22 +199,7 @@ class QueueMixin:
         self.fail_blocked()
         while True:
             with Session(self.engine) as s, s.begin():
-                # A run waits while a run it needs is not done (RunNeed); the waiting query
-                # correlates on the outer runs row.
-                waiting = (
-                    select(RunNeed.id).join(Needed, Needed.id == RunNeed.needs_id)
-                    .where(RunNeed.run_id == Run.id, Needed.status != RunStatus.DONE)
-                    .exists()
-                )
-                # PostgreSQL: skip rows another worker's claim has locked instead of queueing
-                # behind it; SQLite has no row locks (BEGIN IMMEDIATE serialises claims).
-                query = (
-                    select(Run.id).where(Run.status == RunStatus.QUEUED, ~waiting).order_by(Run.id)
-                    .limit(1).with_for_update(skip_locked=True, of=Run)
-                )
-                if run_ids is not None:
-                    query = query.where(Run.id.in_(list(run_ids)))
-                run_id = s.scalar(query)
+                run_id = s.scalar(next_claimable(run_ids))
                 if run_id is None:
                     return None
                 now = utcnow()

@@ -13,6 +13,7 @@ import traceback
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 from tactile_rl.families import get_family
 from tactile_rl.families.base import KEEP_CHECKPOINTS, SAFE_NAME, Job
@@ -52,6 +53,9 @@ class WorkerConfig:
     """How long an artifact upload that run storage refuses is retried (with backoff) before
     the run fails; the run resumes from its last recorded checkpoint when repeated."""
     keep_checkpoints: int = KEEP_CHECKPOINTS
+    db_retry_s: float = 60.0
+    """How long a store call that fails on the connection (a database restart, a network
+    blip) is retried with backoff before the worker gives up."""
     """Checkpoints kept per run, locally and in run storage: the newest, and the previous one
     that a resume falls back to when the newest does not verify."""
 
@@ -106,7 +110,9 @@ class StoreRecorder:
         # and its size and sha256 are what a resume checks before loading it.
         published = self._publish(Path(path))
         self._check_held()
-        self._store.add_artifact(self._lease, kind, published.ref, published.size, published.sha256)
+        db_retry(lambda: self._store.add_artifact(self._lease, kind, published.ref, published.size,
+                                                  published.sha256),
+                 self._emit, self._run.label, self._config.db_retry_s)
         if kind == "checkpoint" and checkpoint_index(Path(path)) is not None:
             keep = self._config.keep_checkpoints
             prune_checkpoints(Path(path), keep)
@@ -142,7 +148,9 @@ class StoreRecorder:
         if self._rows:
             rows, self._rows = self._rows, []
             try:
-                self._store.write_metrics(self._lease, rows)
+                # A failed batch is rolled back whole, so retrying it stores each row once.
+                db_retry(lambda: self._store.write_metrics(self._lease, rows),
+                         self._emit, self._run.label, self._config.db_retry_s)
             except RunLost:
                 self._lost.set()
                 raise
@@ -211,12 +219,13 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
     # Any earlier attempt's checkpoint (dead worker or node, Ctrl-C, failure), fetched from
     # the run storage when another node wrote it and checked against what was recorded;
     # a damaged one falls back to the one before (--force clears them).
-    resume, checkpoint, warning = resume_point(store, storage, run.id)
+    retry_s = config.db_retry_s
+    resume, checkpoint, warning = db_retry(lambda: resume_point(store, storage, run.id), emit, run.label, retry_s)
     try:
         if warning:
-            store.add_warning(lease, warning)
+            db_retry(lambda: store.add_warning(lease, warning), emit, run.label, retry_s)
             emit(WorkerLog(f"{run.label}: {warning}"))
-        store.rewind_metrics(lease, checkpoint)
+        db_retry(lambda: store.rewind_metrics(lease, checkpoint), emit, run.label, retry_s)
     except RunLost:
         lost.set()
     if resume is not None and is_legacy(resume):
@@ -227,7 +236,8 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
     # The runs this one needs are done (claim_next waits for them): hand over their final
     # checkpoints, by experiment id, fetched like the run's own.
     # (The newest that verifies, as for a resume.)
-    needs = {dep.experiment: resume_point(store, storage, dep.id)[0] for dep in store.needs_of(run.id)}
+    needs = db_retry(lambda: {dep.experiment: resume_point(store, storage, dep.id)[0]
+                              for dep in store.needs_of(run.id)}, emit, run.label, retry_s)
     job = Job(
         experiment=run.experiment, family=run.family, task=run.task, seed=run.seed,
         budget=run.budget, settings=settings_from_json(run.family, run.settings),
@@ -254,9 +264,9 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
         status = RunStatus.FAILED
         error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
         _safe(recorder.flush, emit, f"{run.label}: metrics of the failed attempt not flushed")
-    if lost.is_set() or not store.finish(lease, status, error):
+    if lost.is_set() or not db_retry(lambda: store.finish(lease, status, error), emit, run.label, retry_s):
         # Fenced: another attempt (or the queue) has the run; this worker records nothing more.
-        now = store.get_run(run.id)
+        now = db_retry(lambda: store.get_run(run.id), emit, run.label, retry_s)
         status = now.status if now is not None else RunStatus.QUEUED
         emit(WorkerLog(f"{run.label}: this worker lost the run (it was requeued; now {status}); "
                        "stopped without recording more"))
@@ -264,6 +274,32 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
     if stop is not None:
         raise stop
     return status
+
+
+T = TypeVar("T")
+
+
+def db_retry(fn: Callable[[], T], emit: EmitFn, who: str, timeout_s: float) -> T:
+    """``fn()``, retried with backoff while it fails on the database connection (the server
+    restarting, a dropped connection: SQLAlchemy's ``OperationalError`` / ``InterfaceError``)
+    for up to ``timeout_s``; the first failure is said once. A store write is one
+    transaction, rolled back whole when its connection dies, so a retry stores it once."""
+    from sqlalchemy.exc import InterfaceError, OperationalError
+
+    deadline = time.monotonic() + timeout_s
+    wait, said = 0.25, False
+    while True:
+        try:
+            return fn()
+        except (OperationalError, InterfaceError) as exc:
+            if time.monotonic() + wait > deadline:
+                raise
+            if not said:
+                reason = str(getattr(exc, "orig", exc)).strip().splitlines()[0][:160]
+                emit(WorkerLog(f"{who}: the store did not answer ({reason}); retrying for up to {timeout_s:.0f} s"))
+                said = True
+            time.sleep(wait)
+            wait = min(wait * 2, 5.0)
 
 
 def resume_point(store: Store, storage: RunStorage, run_id: int) -> tuple[Path | None, CheckpointRef | None, str | None]:
@@ -313,8 +349,10 @@ def work_loop(config: WorkerConfig, emit: EmitFn, run_ids: Sequence[int] | None 
     done = 0
     try:
         while True:
-            store.requeue_stale(config.lease_s, config.max_attempts)
-            run = store.claim_next(worker, run_ids, lease_s=config.lease_s)
+            db_retry(lambda: store.requeue_stale(config.lease_s, config.max_attempts), emit, worker,
+                     config.db_retry_s)
+            run = db_retry(lambda: store.claim_next(worker, run_ids, lease_s=config.lease_s), emit, worker,
+                           config.db_retry_s)
             if run is None:
                 return done
             execute_run(store, run, config, emit)

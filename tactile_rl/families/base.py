@@ -302,8 +302,10 @@ class FamilyContract(Protocol):
         """Write the family's figures; None if it has none."""
 
     @property
-    def report_keys(self) -> tuple[str, ...] | None:
-        """Metric keys (or ``prefix*`` patterns) the reports read; None means all."""
+    def report_keys(self) -> tuple[str, ...] | Lazy | None:
+        """Metric keys (or ``prefix*`` patterns) the reports read; None means all. A
+        :class:`Lazy` names the report module's declaration (``lazy("pkg.report:REPORT_KEYS")``),
+        imported when a report is made; :func:`report_keys_of` reads either form."""
 
     @property
     def tasks(self) -> tuple[str, ...]:
@@ -327,8 +329,10 @@ class Family:
     tables: TablesFn | None = None
     figures: FiguresFn | None = None
     """``figures(data, out_dir, fmt)`` writes files and returns their paths."""
-    report_keys: tuple[str, ...] | None = None
-    """Metric keys (or ``prefix*`` patterns) the reports read; None means all."""
+    report_keys: tuple[str, ...] | Lazy | None = None
+    """Metric keys (or ``prefix*`` patterns) the reports read; None means all. The built-in
+    families declare them in their report module, beside the code that reads them, and name
+    that declaration lazily: ``lazy("tactile_rl.families.contour.report:REPORT_KEYS")``."""
     tasks: tuple[str, ...] = field(default=())
     """Every task the family knows; the registry may only name these."""
     summary_keys: tuple[tuple[str, str], ...] = ()
@@ -387,7 +391,8 @@ class Lazy:
 
     Family ``__init__`` modules use it (through :func:`lazy`) so that torch, MuJoCo or
     PyBullet load only when a run or a report is made, never when the registry is read.
-    ``resolve()`` imports and returns the target itself (to inspect its signature).
+    ``resolve()`` imports and returns the target itself (to inspect its signature); the
+    target may be a value too (a report module's ``REPORT_KEYS``: :func:`report_keys_of`).
     """
 
     def __init__(self, target: str) -> None:
@@ -398,12 +403,11 @@ class Lazy:
         self.__name__ = attr
         self.__qualname__ = f"lazy({target})"
 
-    def resolve(self) -> Callable[..., Any]:
+    def resolve(self) -> Any:
         import importlib
 
         module_name, _, attr = self.target.partition(":")
-        fn: Callable[..., Any] = getattr(importlib.import_module(module_name), attr)
-        return fn
+        return getattr(importlib.import_module(module_name), attr)
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         return self.resolve()(*args, **kwargs)
@@ -463,7 +467,13 @@ def check_family(family: object, name: str | None = None, *, resolve_lazy: bool 
         if bad:
             problems.append(f"tasks {bad!r} are not safe names (letters, digits, _ - ., not starting with .)")
     keys = family.report_keys
-    if keys is not None and not (isinstance(keys, tuple) and all(isinstance(k, str) for k in keys)):
+    if isinstance(keys, Lazy) and resolve_lazy:
+        try:
+            keys = keys.resolve()
+        except (ImportError, AttributeError) as exc:
+            problems.append(f"report_keys = {keys!r} cannot be loaded ({exc})")
+            keys = None
+    if keys is not None and not isinstance(keys, Lazy) and not _is_keys(keys):
         problems.append(f"report_keys must be None or a tuple of str, got {keys!r}")
     pairs = family.summary_keys
     if not (isinstance(pairs, tuple) and all(isinstance(p, tuple) and len(p) == 2 and all(isinstance(x, str) for x in p)
@@ -498,6 +508,23 @@ def check_family(family: object, name: str | None = None, *, resolve_lazy: bool 
     if problems:
         raise FamilyError(f"{label}: " + "; ".join(problems))
     return family
+
+
+def _is_keys(keys: object) -> bool:
+    return isinstance(keys, tuple) and all(isinstance(k, str) for k in keys)
+
+
+def report_keys_of(family: object) -> tuple[str, ...] | None:
+    """The metric keys ``family``'s reports read (``report_keys``), a :class:`Lazy`
+    declaration imported: a tuple of exact keys and ``prefix*`` patterns, or None (all keys).
+    A declaration that is not a tuple of str is a :class:`FamilyError`."""
+    keys = getattr(family, "report_keys", None)
+    if isinstance(keys, Lazy):
+        keys = keys.resolve()
+    if keys is not None and not _is_keys(keys):
+        raise FamilyError(f"family {getattr(family, 'name', family)!r}: report_keys must be None "
+                          f"or a tuple of str, got {keys!r}")
+    return keys
 
 
 def keys_filter(report_keys: Iterable[str] | None) -> Callable[[str], bool]:

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from tactile_rl.families import get_family, known_families
-from tactile_rl.families.base import DEFAULT_BUDGETS, ReportData, ReportTable
+from tactile_rl.families.base import DEFAULT_BUDGETS, ReportData, ReportTable, report_keys_of
 from tactile_rl.store import RunStatus, Store, display_url
 
 
@@ -27,7 +27,7 @@ def report_data(store: Store, family: str, include_unfinished: bool = False,
         return None
     fam = get_family(family)
     ids = runs["run_id"].tolist()
-    metrics = store.metrics_frame(ids, keys=fam.report_keys)
+    metrics = store.metrics_frame(ids, keys=report_keys_of(fam))
     if include_unfinished:
         logged = set(metrics["run_id"])
         runs = runs[(runs["status"] == RunStatus.DONE) | runs["run_id"].isin(logged)].reset_index(drop=True)

@@ -176,3 +176,17 @@ def test_a_broken_plugin_is_one_line_exit_2_and_the_store_unchanged(
     assert code == 2
     assert err.startswith(message) and err.count("\n") == 1, err
     assert snapshot(db) == before
+
+
+def test_report_keys_declared_lazily_are_read_and_checked_when_resolved() -> None:
+    from tactile_rl.families.base import lazy, report_keys_of
+
+    declared = Family("x", SyntheticSettings, synthetic_run, tasks=("t",),
+                      report_keys=lazy("tactile_rl.families.tactile.report:REPORT_KEYS"))
+    assert report_keys_of(declared) == ("test/success_rate", "test/mean_q", "e11/*")
+    wrong = Family("x", SyntheticSettings, synthetic_run, tasks=("t",), report_keys=lazy("os:sep"))
+    assert check_family(wrong, "x") is wrong  # not imported unless asked
+    with pytest.raises(FamilyError, match="report_keys must be None or a tuple of str, got '/'"):
+        check_family(wrong, "x", resolve_lazy=True)
+    with pytest.raises(FamilyError, match="report_keys must be None or a tuple of str"):
+        report_keys_of(wrong)

@@ -13,27 +13,13 @@ from __future__ import annotations
 from tactile_rl.families.base import Family, lazy
 from tactile_rl.families.contour.settings import ContourSettings
 
-REPORT_KEYS: tuple[str, ...] = (
-    "cumulative_reward",
-    "quarter/*",
-    "expected_reward/*",
-    "count/*",
-    "arrivals/*",
-    "policy/*",
-    "classifier/*",
-    "learning/*",
-    "trial/*",
-)
-"""What the tables and figures read: per action only ``cumulative_reward`` (Fig. 8);
-everything else is one row per run, logged at the end of learning / the trials."""
-
 FAMILY = Family(
     name="contour",
     settings_type=ContourSettings,
     run=lazy("tactile_rl.families.contour.experiment:run"),
     tables=lazy("tactile_rl.families.contour.report:tables"),
     figures=lazy("tactile_rl.families.contour.figures:figures"),
-    report_keys=REPORT_KEYS,
+    report_keys=lazy("tactile_rl.families.contour.report:REPORT_KEYS"),
     tasks=("bag",),
     summary_keys=(("reward", "learning/cumulative_reward"),),
     costs=lazy("tactile_rl.families.contour.costs:cost_parts"),

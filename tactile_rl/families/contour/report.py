@@ -23,6 +23,23 @@ from tactile_rl.families.contour.calibration import CALIBRATION_SEEDS, basis
 
 STATES = paper.STATES
 ACTIONS_DEG = paper.ACTIONS_DEG
+REPORT_KEYS: tuple[str, ...] = (
+    "cumulative_reward",
+    "quarter/*",
+    "expected_reward/*",
+    "count/*",
+    "arrivals/*",
+    "policy/*",
+    "classifier/*",
+    "learning/*",
+    "trial/*",
+)
+"""What the tables here and the figures (``figures.py``) read, the store's filter of metric
+keys (``Family.report_keys``): per action only ``cumulative_reward`` (Fig. 8); everything
+else is one row per run, logged at the end of learning / the trials. A key read but not
+declared here would reach the report as no rows: ``tests/families/contour/test_report.py``
+runs the tables on exactly these keys and on every key a run logs, and compares."""
+
 EXPERIMENTS = ("Q", "Q-decay", "CLUP")
 """Every experiment of the contour group: Table 1 and Fig. 8 show all three."""
 PAPER_EXPERIMENTS = ("Q", "CLUP")

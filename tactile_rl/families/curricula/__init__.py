@@ -15,12 +15,6 @@ from tactile_rl.families.curricula.settings import (
     run_work,
 )
 
-REPORT_KEYS: tuple[str, ...] = tuple(
-    f"{phase}/{key}" for phase in PHASES for key in ("success_rate", "success_final_step", "mean_reward",
-                                                   "timesteps", "train_s", "train_cpu_s")
-) + ("chain/timesteps", "chain/train_s", "chain/train_cpu_s")
-"""What the tables and figures read (``report.py``)."""
-
 # A run trains the whole transfer chain ("chain") or one phase alone (scratch: pick_place).
 FAMILY = Family(
     name="curricula",
@@ -28,7 +22,7 @@ FAMILY = Family(
     run=lazy("tactile_rl.families.curricula.experiment:run"),
     tables=lazy("tactile_rl.families.curricula.report:tables"),
     figures=lazy("tactile_rl.families.curricula.report:figures"),
-    report_keys=REPORT_KEYS,
+    report_keys=lazy("tactile_rl.families.curricula.report:REPORT_KEYS"),
     tasks=("chain", *PHASES),
     # the live display's "success" (the phase in training's success rate), read back for done runs
     summary_keys=(("success", "chain/success_rate"),),

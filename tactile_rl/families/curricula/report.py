@@ -46,6 +46,13 @@ EVAL_COLUMNS = ("success_rate", "success_final_step", "mean_reward", "timesteps"
 """Per-phase metrics of an evaluation that the report reads (``P/<column>``)."""
 CHAIN_COLUMNS = {"chain/train_s": "chain_train_s", "chain/train_cpu_s": "chain_train_cpu_s",
                  "chain/timesteps": "chain_timesteps"}
+REPORT_KEYS: tuple[str, ...] = (
+    *(f"{phase}/{column}" for phase in PHASES for column in EVAL_COLUMNS), *CHAIN_COLUMNS)
+"""What the tables and figures here read, the store's filter of metric keys
+(``Family.report_keys``): :data:`EVAL_COLUMNS` of every phase and :data:`CHAIN_COLUMNS`. A
+key read but not declared here would reach the report as no rows:
+``tests/families/curricula/test_report.py`` runs the tables on exactly these keys and on
+every key a run logs, and compares."""
 
 
 def evaluations(data: ReportData, phase: str) -> pd.DataFrame:

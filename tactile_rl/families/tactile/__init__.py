@@ -18,17 +18,13 @@ from tactile_rl.families.tactile.settings import (
     run_work,
 )
 
-REPORT_KEYS: tuple[str, ...] = ("test/success_rate", "test/mean_q", "e11/*")
-"""What the tables and figures read: per epoch the test success rate (Tables 4–7,
-Fig. 4/6) and mean test Q (Fig. 5); the E11 probe's rows (Table 8)."""
-
 FAMILY = Family(
     name="tactile",
     settings_type=TactileSettings,
     run=lazy("tactile_rl.families.tactile.experiment:run"),
     tables=lazy("tactile_rl.families.tactile.report:tables"),
     figures=lazy("tactile_rl.families.tactile.report:figures"),
-    report_keys=REPORT_KEYS,
+    report_keys=lazy("tactile_rl.families.tactile.report:REPORT_KEYS"),
     tasks=TASKS,
     summary_keys=(("test_success", "test/success_rate"),),
     resources=run_resources,

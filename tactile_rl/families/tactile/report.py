@@ -46,6 +46,12 @@ TASKS = paper.TASKS
 REFERENCE = "E1"
 TRAINED = ("E1", "E2", "E3", "E4", "E5", "E6", "E7", "E8", "E9", "E10")
 PROBE = "E11"
+REPORT_KEYS: tuple[str, ...] = ("test/success_rate", "test/mean_q", "e11/*")
+"""What the tables and figures here read, the store's filter of metric keys
+(``Family.report_keys``): per epoch the test success rate (Tables 4–7, Fig. 4/6) and mean
+test Q (Fig. 5); the E11 probe's rows (Table 8). A key read but not declared here would
+reach the report as no rows: ``tests/families/tactile/test_report.py`` runs the tables on
+exactly these keys and on every key a run logs, and compares."""
 GROUPS: tuple[tuple[str, tuple[str, ...], str, str, str], ...] = (
     # (figure, experiments, level table, epoch table, file stem)
     ("Fig. 4", paper.FIGURE4_EXPERIMENTS, "Table 4", "Table 5", "fig4"),

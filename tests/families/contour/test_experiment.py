@@ -10,8 +10,9 @@ import pandas as pd
 import pytest
 
 from tactile_rl.families.base import Job, MemoryRecorder
-from tactile_rl.families.contour import FAMILY, REPORT_KEYS, experiment
+from tactile_rl.families.contour import FAMILY, experiment
 from tactile_rl.families.contour.learners import control_function
+from tactile_rl.families.contour.report import REPORT_KEYS
 from tactile_rl.families.contour.settings import ContourSettings
 from tactile_rl.specs import PACKAGED_REGISTRY, load_registry
 

@@ -10,10 +10,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tactile_rl.families.base import Job, MemoryRecorder, ReportData, keys_filter
-from tactile_rl.families.contour import FAMILY, REPORT_KEYS, figures, paper, report
+from tactile_rl.families.base import Job, MemoryRecorder, ReportData
+from tactile_rl.families.contour import FAMILY, figures, paper, report
 from tactile_rl.families.contour.settings import ContourSettings
 from tactile_rl.specs import PACKAGED_REGISTRY, load_registry
+from tests.families.report_keys import assert_tables_read_only_declared_keys, declared_only
 
 # The tiny budget exactly as the registry defines it (what `trl run contour --budget tiny` runs).
 _REGISTRY = load_registry(PACKAGED_REGISTRY)
@@ -23,12 +24,9 @@ TINY_ACTIONS: int = TINY.actions
 SOURCE = "sqlite:///test.db"
 
 
-wanted = keys_filter(REPORT_KEYS)
-"""The store's filter of metric keys: what it hands the report."""
-
-
 @pytest.fixture(scope="module")
-def data(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
+def logged(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
+    """The runs with every metric they logged."""
     tmp = tmp_path_factory.mktemp("contour-report")
     runs, metrics = [], []
     run_id = 0
@@ -42,8 +40,6 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
             FAMILY.run(job, recorder)
             frame = recorder.frame()
             frame.insert(0, "run_id", run_id)
-            # keep only what the store hands the report (Family.report_keys)
-            frame = frame[frame["key"].map(wanted)]
             metrics.append(frame)
             runs.append({"run_id": run_id, "experiment": exp, "task": "bag", "seed": seed,
                          "budget": "tiny", "status": "done", "settings": dataclasses.asdict(settings)})
@@ -53,6 +49,16 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
         artifacts=pd.DataFrame(columns=["run_id", "kind", "path"]),
         source=SOURCE,
     )
+
+
+@pytest.fixture(scope="module")
+def data(logged: ReportData) -> ReportData:
+    """What the store hands the report: only the keys it declares (``report.REPORT_KEYS``)."""
+    return declared_only(logged, report.REPORT_KEYS)
+
+
+def test_report_keys_are_what_the_tables_read(logged: ReportData) -> None:
+    assert_tables_read_only_declared_keys(FAMILY, logged)
 
 
 def per_seed(data: ReportData, exp: str, key: str) -> np.ndarray:

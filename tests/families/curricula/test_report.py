@@ -11,9 +11,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tactile_rl.families.base import ReportData
-from tactile_rl.families.curricula import paper, report
+from tactile_rl.families.base import Job, MemoryRecorder, ReportData
+from tactile_rl.families.curricula import FAMILY, paper, report
 from tactile_rl.report.figures import pyplot
+from tactile_rl.specs import PACKAGED_REGISTRY, load_registry
+from tests.families.report_keys import assert_tables_read_only_declared_keys
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -56,6 +58,34 @@ def _data(budget: str = "small") -> ReportData:
             rows.append({"run_id": run_id, "step": step, "key": key, "value": value, "wall_s": 0.0})
     return ReportData(pd.DataFrame(runs), pd.DataFrame(rows),
                       pd.DataFrame(columns=["run_id", "kind", "path"]), "sqlite:///t.db")
+
+
+@pytest.fixture(scope="module")
+def logged(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
+    """Tiny runs of ``developed`` (the chain) and ``scratch`` (pick-and-place) at the registry's
+    tiny budget, with every metric they logged; ``all`` is the developed run's frame again
+    (a second chain run would log the same keys)."""
+    tmp = tmp_path_factory.mktemp("curricula-report")
+    registry = load_registry(PACKAGED_REGISTRY)
+    frames: dict[str, pd.DataFrame] = {}
+    for exp, task in (("developed", "chain"), ("scratch", "pick_place")):
+        settings = registry.resolve_settings(registry.experiments[exp], task, "tiny")
+        recorder = MemoryRecorder()
+        FAMILY.run(Job(exp, "curricula", task, 0, "tiny", settings, tmp / exp, tmp / "cache"), recorder)
+        frames[exp] = recorder.frame()
+    runs, metrics = [], []
+    for run_id, (exp, task, frame) in enumerate((("all", "chain", frames["developed"]),
+                                                 ("developed", "chain", frames["developed"]),
+                                                 ("scratch", "pick_place", frames["scratch"])), start=1):
+        runs.append({"run_id": run_id, "experiment": exp, "task": task, "seed": 0, "budget": "tiny",
+                     "status": "done", "settings": {}})
+        metrics.append(frame.assign(run_id=run_id)[["run_id", "step", "key", "value", "wall_s"]])
+    return ReportData(pd.DataFrame(runs), pd.concat(metrics, ignore_index=True),
+                      pd.DataFrame(columns=["run_id", "kind", "path"]), "sqlite:///t.db")
+
+
+def test_report_keys_are_what_the_tables_read(logged: ReportData) -> None:
+    assert_tables_read_only_declared_keys(FAMILY, logged)
 
 
 def test_phase_rows_give_final_success_and_time_to_level() -> None:

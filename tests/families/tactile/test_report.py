@@ -13,9 +13,10 @@ import pytest
 
 from tactile_rl.analysis.convergence import convergence_table
 from tactile_rl.analysis.curves import median_iqr
-from tactile_rl.families.base import Job, MemoryRecorder, ReportData, keys_filter
-from tactile_rl.families.tactile import FAMILY, REPORT_KEYS, paper, report, sensors
+from tactile_rl.families.base import Job, MemoryRecorder, ReportData
+from tactile_rl.families.tactile import FAMILY, paper, report, sensors
 from tactile_rl.families.tactile.settings import ConditionId, TactileSettings
+from tests.families.report_keys import assert_tables_read_only_declared_keys, declared_only
 
 FAST = TactileSettings(epochs=4, workers=1, rollouts_per_worker=1, cycles=2, batches_per_cycle=2,
                        test_rollouts=1, batch_size=32, buffer_size=5_000, hidden=16,
@@ -24,17 +25,14 @@ SOURCE = "sqlite:///test.db"
 NO_ARTIFACTS = pd.DataFrame(columns=["run_id", "kind", "path"])
 
 
-wanted = keys_filter(REPORT_KEYS)
-"""The store's filter of metric keys: what it hands the report."""
-
-
 def _run_row(run_id: int, exp: str, task: str, seed: int, settings: object) -> dict[str, object]:
     return {"run_id": run_id, "experiment": exp, "task": task, "seed": seed, "budget": "tiny",
             "status": "done", "settings": dataclasses.asdict(settings)}  # type: ignore[call-overload]
 
 
 @pytest.fixture(scope="module")
-def data(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
+def logged(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
+    """The runs with every metric they logged."""
     tmp = tmp_path_factory.mktemp("tactile-report")
     runs, metrics = [], []
     plan: list[tuple[ConditionId, int]] = [("E1", 0), ("E1", 1), ("E2", 0), ("E2", 1), ("E11", 0)]
@@ -51,12 +49,19 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
         FAMILY.run(job, recorder)
         frame = recorder.frame()
         frame.insert(0, "run_id", run_id)
-        metrics.append(frame[frame["key"].map(wanted)])  # what the store hands the report
+        metrics.append(frame)
         runs.append(_run_row(run_id, exp, "Egg", seed, settings))
     return ReportData(pd.DataFrame(runs), pd.concat(metrics, ignore_index=True), NO_ARTIFACTS, SOURCE)
 
 
-def test_report_keys_are_what_the_tables_read(data: ReportData) -> None:
+@pytest.fixture(scope="module")
+def data(logged: ReportData) -> ReportData:
+    """What the store hands the report: only the keys it declares (``report.REPORT_KEYS``)."""
+    return declared_only(logged, report.REPORT_KEYS)
+
+
+def test_report_keys_are_what_the_tables_read(logged: ReportData, data: ReportData) -> None:
+    assert_tables_read_only_declared_keys(FAMILY, logged)
     assert set(data.metrics["key"]) >= {"test/success_rate", "test/mean_q", "e11/probe_episodes"}
     assert not any(k.startswith("train/") for k in data.metrics["key"])
 

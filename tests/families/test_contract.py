@@ -190,3 +190,15 @@ def test_report_keys_declared_lazily_are_read_and_checked_when_resolved() -> Non
         check_family(wrong, "x", resolve_lazy=True)
     with pytest.raises(FamilyError, match="report_keys must be None or a tuple of str"):
         report_keys_of(wrong)
+
+
+@pytest.mark.parametrize("name", FAMILY_NAMES)
+def test_every_family_checks_its_settings_the_same_way(name: str) -> None:
+    """Choices (``Literal`` fields) are the registry's check at load; rules across fields and
+    ranges are the settings dataclass's own ``__post_init__``, a ``ValueError`` naming them."""
+    settings_type = get_family(name).settings_type
+    assert "__post_init__" in vars(settings_type), f"{name}: {settings_type.__name__} has no __post_init__"
+    assert not hasattr(__import__(settings_type.__module__, fromlist=["_"]), "validate")
+    field, value = {"contour": ("epsilon_decay", -1.0), "tactile": ("gamma", 1.5), "curricula": ("batch_size", 1)}[name]
+    with pytest.raises(ValueError, match=field):
+        settings_type(**{field: value})

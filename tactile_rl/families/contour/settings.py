@@ -126,12 +126,8 @@ class ContourSettings:
         return {k: v for k, v in values.items() if v is not None}
 
     def __post_init__(self) -> None:
-        if self.learner not in LEARNERS:
-            raise ValueError(f"learner must be one of {LEARNERS}, got {self.learner!r}")
-        if self.reward_source not in REWARD_SOURCES:
-            raise ValueError(
-                f"reward_source must be one of {REWARD_SOURCES}, got {self.reward_source!r}"
-            )
+        """The rules across fields and ranges; each choice (a ``Literal``) is checked by the
+        registry when it loads (``specs._check_settings``), as for every family."""
         if not 0.0 <= self.epsilon_min <= self.epsilon <= 1.0:
             raise ValueError(
                 f"need 0 ≤ epsilon_min ≤ epsilon ≤ 1, got epsilon_min {self.epsilon_min}, "

@@ -128,59 +128,57 @@ class CurriculaSettings:
     optimiser per phase, as a new SB3 model per phase has)."""
 
     def __post_init__(self) -> None:
-        validate(self)
-
-
-def validate(s: CurriculaSettings) -> None:
-    """Raise ``ValueError`` naming the fault: phases out of the chain's order, an unknown
-    phase, a trained phase with timesteps ≤ 0, a non-positive size, a ``target_kl`` ≤ 0, or a
-    rollout (``n_steps × n_envs``) that ``batch_size`` does not divide (SB3 would warn and
-    train on a truncated last minibatch every epoch)."""
-    if not s.phases:
-        raise ValueError("phases is empty; name at least one of " + ", ".join(PHASES))
-    unknown = [p for p in s.phases if p not in PHASES]
-    if unknown:
-        raise ValueError(f"unknown phase {unknown[0]!r} in phases; valid phases: {', '.join(PHASES)}")
-    order = [PHASES.index(p) for p in s.phases]
-    if any(b <= a for a, b in zip(order, order[1:], strict=False)):
-        raise ValueError(
-            f"phases {list(s.phases)} are out of the chain's order; list them in the order "
-            f"{', '.join(PHASES)} (each phase at most once)"
-        )
-    for table_name in ("timesteps", "learning_rate", "ent_coef", "vf_coef", "n_epochs", "target_kl",
-                       "lr_warmup", "normalize", "cnn_trainable", "head_reset"):
-        table = getattr(s, table_name)
-        bad = [k for k in table if k not in PHASES]
-        if bad:
-            raise ValueError(f"{table_name}: unknown phase {bad[0]!r}; valid phases: {', '.join(PHASES)}")
-        missing = [p for p in s.phases if p not in table]
-        if missing:
-            raise ValueError(f"{table_name}: no value for phase {missing[0]!r}")
-    for p in s.phases:
-        if s.timesteps[p] <= 0:
-            raise ValueError(f"timesteps.{p} = {s.timesteps[p]}: a trained phase needs timesteps > 0")
-    for name in ("n_envs", "n_eval_envs", "eval_episodes", "evals_per_phase", "n_steps", "batch_size"):
-        if getattr(s, name) <= 0:
-            raise ValueError(f"{name} = {getattr(s, name)}: must be > 0")
-    for p, kl in s.target_kl.items():
-        if not kl > 0:  # also refuses nan
+        """Raise ``ValueError`` naming the fault: phases out of the chain's order, an unknown
+        phase, a trained phase with timesteps ≤ 0, a non-positive size, a ``target_kl`` ≤ 0, or a
+        rollout (``n_steps × n_envs``) that ``batch_size`` does not divide (SB3 would warn and
+        train on a truncated last minibatch every epoch). Each choice (a ``Literal``) is checked
+        by the registry when it loads (``specs._check_settings``), as for every family."""
+        s = self
+        if not s.phases:
+            raise ValueError("phases is empty; name at least one of " + ", ".join(PHASES))
+        unknown = [p for p in s.phases if p not in PHASES]
+        if unknown:
+            raise ValueError(f"unknown phase {unknown[0]!r} in phases; valid phases: {', '.join(PHASES)}")
+        order = [PHASES.index(p) for p in s.phases]
+        if any(b <= a for a, b in zip(order, order[1:], strict=False)):
             raise ValueError(
-                f"target_kl.{p} = {kl}: must be > 0 (SB3 stops an update's epochs once approx_kl "
-                f"> 1.5 × target_kl: 0 would stop every update after its first minibatch, a "
-                f"negative value before it)"
+                f"phases {list(s.phases)} are out of the chain's order; list them in the order "
+                f"{', '.join(PHASES)} (each phase at most once)"
             )
-    if s.batch_size < 2:
-        raise ValueError(f"batch_size = {s.batch_size}: must be > 1 (SB3 normalises advantages per minibatch)")
-    rollout = s.n_steps * s.n_envs
-    if rollout % s.batch_size:
-        raise ValueError(
-            f"the rollout n_steps × n_envs = {s.n_steps} × {s.n_envs} = {rollout} "
-            f"is not a multiple of batch_size = {s.batch_size} (every epoch would end on a truncated "
-            f"minibatch of {rollout % s.batch_size}); choose n_envs, n_steps or batch_size so that it is"
-        )
-    lo, hi = s.ent_decay_steps
-    if not 0 <= lo <= hi:
-        raise ValueError(f"ent_decay_steps = {s.ent_decay_steps}: need 0 ≤ start ≤ end")
+        for table_name in ("timesteps", "learning_rate", "ent_coef", "vf_coef", "n_epochs", "target_kl",
+                           "lr_warmup", "normalize", "cnn_trainable", "head_reset"):
+            table = getattr(s, table_name)
+            bad = [k for k in table if k not in PHASES]
+            if bad:
+                raise ValueError(f"{table_name}: unknown phase {bad[0]!r}; valid phases: {', '.join(PHASES)}")
+            missing = [p for p in s.phases if p not in table]
+            if missing:
+                raise ValueError(f"{table_name}: no value for phase {missing[0]!r}")
+        for p in s.phases:
+            if s.timesteps[p] <= 0:
+                raise ValueError(f"timesteps.{p} = {s.timesteps[p]}: a trained phase needs timesteps > 0")
+        for name in ("n_envs", "n_eval_envs", "eval_episodes", "evals_per_phase", "n_steps", "batch_size"):
+            if getattr(s, name) <= 0:
+                raise ValueError(f"{name} = {getattr(s, name)}: must be > 0")
+        for p, kl in s.target_kl.items():
+            if not kl > 0:  # also refuses nan
+                raise ValueError(
+                    f"target_kl.{p} = {kl}: must be > 0 (SB3 stops an update's epochs once approx_kl "
+                    f"> 1.5 × target_kl: 0 would stop every update after its first minibatch, a "
+                    f"negative value before it)"
+                )
+        if s.batch_size < 2:
+            raise ValueError(f"batch_size = {s.batch_size}: must be > 1 (SB3 normalises advantages per minibatch)")
+        rollout = s.n_steps * s.n_envs
+        if rollout % s.batch_size:
+            raise ValueError(
+                f"the rollout n_steps × n_envs = {s.n_steps} × {s.n_envs} = {rollout} "
+                f"is not a multiple of batch_size = {s.batch_size} (every epoch would end on a truncated "
+                f"minibatch of {rollout % s.batch_size}); choose n_envs, n_steps or batch_size so that it is"
+            )
+        lo, hi = s.ent_decay_steps
+        if not 0 <= lo <= hi:
+            raise ValueError(f"ent_decay_steps = {s.ent_decay_steps}: need 0 ≤ start ≤ end")
 
 
 def check_task(task: str, s: CurriculaSettings) -> None:

@@ -89,6 +89,18 @@ class TactileSettings:
     e3_noise: E3Noise = "every"
     """E3: noise on ``every`` sensor at every step (the paper's reading) or on ``touched`` ones (> 0 after smoothing)."""
 
+    def __post_init__(self) -> None:
+        """Raise ``ValueError`` naming the fault: a size that is not positive or a probability
+        or coefficient outside [0, 1]. Each choice (a ``Literal``) is checked by the registry
+        when it loads (``specs._check_settings``), as for every family."""
+        for name in ("epochs", "workers", "rollouts_per_worker", "cycles", "max_episode_steps",
+                     "batch_size", "buffer_size", "hidden", "layers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} = {getattr(self, name)}: must be at least 1")
+        for name in ("polyak", "gamma", "random_eps", "her_future_p"):
+            if not 0.0 <= getattr(self, name) <= 1.0:  # also refuses nan
+                raise ValueError(f"{name} = {getattr(self, name)}: must be in [0, 1]")
+
 
 def run_resources(settings: TactileSettings) -> dict[str, float]:
     """CPUs a run keeps busy: one per environment process with ``vec_env = "subproc"`` (a

@@ -1,5 +1,7 @@
-"""Choice settings are ``Literal`` types whose values equal the modules that implement them,
-so the registry rejects a typo at load and the two lists cannot drift apart."""
+"""Choice settings are ``Literal`` types. Where the implementing module reads its choices from
+the ``Literal`` (``get_args``), there is one list and nothing to compare; these tests guard the
+choices that name rows of a data table (contours, conditions, reward phases, Gym ids), which
+must stay equal to the table, so the registry rejects a typo at load."""
 
 from __future__ import annotations
 
@@ -27,23 +29,16 @@ def test_tactile_choices_match_the_conditions_and_env_versions() -> None:
     from tactile_rl.families.tactile.experiment import PROBE
 
     assert typing.get_args(settings.ConditionId) == (*CONDITIONS, PROBE)
-    assert typing.get_args(settings.EnvVersion) == ENV_VERSIONS
-    from tactile_rl.families.tactile.her import REPLAYS
-
-    assert typing.get_args(settings.ReplayKind) == REPLAYS
-    from tactile_rl.families.tactile.conditions import E3_NOISE
-
-    assert typing.get_args(settings.E3Noise) == E3_NOISE
+    assert ENV_VERSIONS == ("v1",)  # read from settings.EnvVersion, the one list
 
 
 def test_curricula_choices_match_the_sensor_curricula_and_phases() -> None:
     from tactile_rl.families.curricula import settings
     from tactile_rl.families.curricula.registration import GYM_IDS
     from tactile_rl.families.curricula.rewards import PHASE_TABLE
-    from tactile_rl.families.curricula.sensors import CURRICULA
+    from tactile_rl.families.curricula.sensors import DEVELOPED_MASKS
 
-    assert typing.get_args(settings.Curriculum) == CURRICULA
-    assert settings.PHASES == tuple(PHASE_TABLE) == tuple(GYM_IDS)
+    assert settings.PHASES == tuple(PHASE_TABLE) == tuple(GYM_IDS) == tuple(DEVELOPED_MASKS)
 
 
 @pytest.mark.parametrize("name", FAMILY_NAMES)

@@ -7,8 +7,9 @@ The report prints these beside our measurements; nothing here is read off a pict
 
 from __future__ import annotations
 
-CURRICULA = ("all", "random", "developed")
-"""The three sensor curricula (Methods → Sensor Curricula)."""
+# The three sensor curricula (Methods → Sensor Curricula), as the settings declare them.
+from tactile_rl.families.curricula.settings import CURRICULA as CURRICULA
+
 SCRATCH = "scratch"
 """Pick-and-place from scratch for as many timesteps as all phases (Figure 6)."""
 

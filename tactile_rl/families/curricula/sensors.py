@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 # The random curriculum's drop probability (paper) is a setting; one value, read here.
-from tactile_rl.families.curricula.settings import DROPOUT_P
+from tactile_rl.families.curricula.settings import CURRICULA, DROPOUT_P
 
 # ---------------------------------------------------------------------------
 # Table 2
@@ -105,7 +105,6 @@ DEVELOPED_MASKS: dict[str, frozenset[str]] = {
 """The developed curriculum's sensors per phase (Table 2, 'Phase Introduced'); Reach-Hold
 inherits Reach's (Table 4 note)."""
 
-CURRICULA = ("all", "random", "developed")
 
 # ---------------------------------------------------------------------------
 # Masks

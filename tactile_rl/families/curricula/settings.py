@@ -9,15 +9,17 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, get_args
 
 Phase = Literal["reach", "reach_hold", "grasp", "pick_place"]
-PHASES: tuple[Phase, ...] = ("reach", "reach_hold", "grasp", "pick_place")
+PHASES: tuple[Phase, ...] = get_args(Phase)
 """The transfer chain's order: π_reach → π_reach-hold → π_grasp → π_pick-place."""
 
 Curriculum = Literal["all", "random", "developed"]
-"""The sensor curricula of :data:`~tactile_rl.families.curricula.sensors.CURRICULA` (a test
-keeps them equal). Scratch is not a curriculum: it is ``all`` with ``phases = ["pick_place"]``."""
+"""The sensor curricula (sensors.py builds their masks). Scratch is not a curriculum: it is
+``all`` with ``phases = ["pick_place"]``."""
+CURRICULA: tuple[Curriculum, ...] = get_args(Curriculum)
+"""The sensor curricula, in the paper's order (written once: the ``Literal`` above)."""
 HeadReset = Literal["none", "value", "both"]
 """What a phase resets on entry: nothing, the value head, or both heads (and log σ := 0)."""
 DROPOUT_P = 0.15

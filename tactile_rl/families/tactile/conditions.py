@@ -17,13 +17,14 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, get_args
 
 import gymnasium as gym
 import numpy as np
 
 from tactile_rl.families.tactile import sensors
 from tactile_rl.families.tactile.paper import LEGEND
+from tactile_rl.families.tactile.settings import E3Noise
 
 # Layout of the upstream touch environment's ``observation`` (manipulate_touch_sensors.py).
 JOINT_ANGLES = slice(0, 24)
@@ -81,7 +82,7 @@ NOISE_SIGMA_N: dict[str, float] = {
 of every sensor over 20 seeded episodes of uniformly random actions, measured by
 ``calibrate_noise_sigma`` in ``scripts/tactile_calibrate_e3.py`` (which prints this table). Fixed per task and
 applied at every step, contact or not (``E3_NOISE``)."""
-E3_NOISE: tuple[str, ...] = ("every", "touched")
+E3_NOISE: tuple[str, ...] = get_args(E3Noise)
 """Where E3's noise falls (setting ``e3_noise``): ``every`` sensor at every step, contact
 or not (the default, the paper's reading: §3 puts the noise on the whole vector V, and its
 "V values are always greater or equal to zero" bites mostly where noise meets a zero

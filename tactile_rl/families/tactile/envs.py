@@ -15,7 +15,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 from types import ModuleType
-from typing import Any
+from typing import Any, get_args
 
 import gymnasium as gym
 import numpy as np
@@ -27,10 +27,11 @@ from tactile_rl.families.tactile.conditions import (
     get_condition,
 )
 from tactile_rl.families.tactile.paper import TASKS
+from tactile_rl.families.tactile.settings import EnvVersion
 
 UPSTREAM_TASKS: dict[str, str] = {task: f"HandManipulate{task}" for task in TASKS}
 """The paper's four tasks (§2.4, ``paper.TASKS``) → the stem of their Gymnasium-Robotics ids."""
-ENV_VERSIONS: tuple[str, ...] = ("v1",)
+ENV_VERSIONS: tuple[str, ...] = get_args(EnvVersion)
 """Versions this project builds: ``-v1`` runs on the maintained ``mujoco`` bindings; ``-v0``
 needs the unmaintained ``mujoco_py`` and is not installed."""
 

@@ -34,7 +34,7 @@ hold only the rows written, as plain arrays (:meth:`EpisodeReplayBuffer.to_array
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, get_args
 
 import numpy as np
 import torch as th
@@ -43,8 +43,10 @@ from stable_baselines3.common.buffers import BaseBuffer
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples, ReplayBufferSamples
 from stable_baselines3.common.vec_env import VecEnv
 
-Replay = Literal["per_worker", "pooled"]
-REPLAYS: tuple[str, ...] = ("per_worker", "pooled")
+from tactile_rl.families.tactile.settings import ReplayKind
+
+REPLAYS: tuple[str, ...] = get_args(ReplayKind)
+"""The replay layouts, as ``settings.ReplayKind`` declares them."""
 
 
 def bytes_per_transition(obs_dim: int, goal_dim: int, action_dim: int, T: int) -> float:

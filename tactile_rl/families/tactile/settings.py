@@ -12,14 +12,14 @@ from typing import Literal
 
 ConditionId = Literal["E1", "E2", "E3", "E4", "E5", "E6", "E7", "E8", "E9", "E10", "E11"]
 """The observation conditions of :data:`~tactile_rl.families.tactile.conditions.CONDITIONS`
-and the probe E11 (a test keeps them equal)."""
+and the probe E11 (a test keeps them equal: the conditions are a data table)."""
 EnvVersion = Literal["v1"]
-"""The versions of :data:`~tactile_rl.families.tactile.envs.ENV_VERSIONS`."""
+"""The touch-env versions; :data:`~tactile_rl.families.tactile.envs.ENV_VERSIONS` is read from it."""
 VecEnvKind = Literal["dummy", "subproc"]
 ReplayKind = Literal["per_worker", "pooled"]
-"""The replay layouts of :data:`~tactile_rl.families.tactile.her.REPLAYS`."""
+"""The replay layouts; :data:`~tactile_rl.families.tactile.her.REPLAYS` is read from it."""
 E3Noise = Literal["every", "touched"]
-"""Where E3's Gaussian noise falls: :data:`~tactile_rl.families.tactile.conditions.E3_NOISE`."""
+"""Where E3's Gaussian noise falls; :data:`~tactile_rl.families.tactile.conditions.E3_NOISE` is read from it."""
 
 
 @dataclass(frozen=True)

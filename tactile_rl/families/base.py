@@ -542,6 +542,31 @@ def keys_filter(report_keys: Iterable[str] | None) -> Callable[[str], bool]:
     return lambda key: key in exact or key.startswith(prefixes)
 
 
+_CHOICE_FIELDS: dict[type, tuple[tuple[str, tuple[Any, ...]], ...]] = {}
+
+
+def _choice_fields(settings_type: type) -> tuple[tuple[str, tuple[Any, ...]], ...]:
+    import dataclasses
+    import typing
+
+    if settings_type not in _CHOICE_FIELDS:
+        hints = typing.get_type_hints(settings_type)
+        _CHOICE_FIELDS[settings_type] = tuple(
+            (f.name, typing.get_args(hints[f.name])) for f in dataclasses.fields(settings_type)
+            if typing.get_origin(hints[f.name]) is typing.Literal)
+    return _CHOICE_FIELDS[settings_type]
+
+
+def check_choices(settings: Any) -> None:
+    """Raise ``ValueError`` for a choice field (a ``Literal``) holding another value: what every
+    settings dataclass's ``__post_init__`` calls first, so a settings object built outside the
+    registry (a stored run's JSON, a notebook) is checked the same way the registry checks it."""
+    for name, choices in _choice_fields(type(settings)):
+        value = getattr(settings, name)
+        if value not in choices:
+            raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+
+
 def resolve_settings(settings: Any, settings_type: type[S]) -> S:
     """A run's settings as the family's dataclass ``settings_type``.
 

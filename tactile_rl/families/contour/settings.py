@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Literal, get_args
 
+from tactile_rl.families.base import check_choices
 from tactile_rl.families.contour.paper import ACTIONS_TAKEN, CONTROL_Z
 
 Learner = Literal["q", "clup"]
@@ -126,8 +127,9 @@ class ContourSettings:
         return {k: v for k, v in values.items() if v is not None}
 
     def __post_init__(self) -> None:
-        """The rules across fields and ranges; each choice (a ``Literal``) is checked by the
-        registry when it loads (``specs._check_settings``), as for every family."""
+        """Each choice (a ``Literal``) by ``base.check_choices``, then the rules across fields
+        and ranges, as for every family (the registry also checks choices when it loads)."""
+        check_choices(self)
         if not 0.0 <= self.epsilon_min <= self.epsilon <= 1.0:
             raise ValueError(
                 f"need 0 ≤ epsilon_min ≤ epsilon ≤ 1, got epsilon_min {self.epsilon_min}, "

@@ -11,6 +11,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Literal, get_args
 
+from tactile_rl.families.base import check_choices
+
 Phase = Literal["reach", "reach_hold", "grasp", "pick_place"]
 PHASES: tuple[Phase, ...] = get_args(Phase)
 """The transfer chain's order: π_reach → π_reach-hold → π_grasp → π_pick-place."""
@@ -134,7 +136,9 @@ class CurriculaSettings:
         phase, a trained phase with timesteps ≤ 0, a non-positive size, a ``target_kl`` ≤ 0, or a
         rollout (``n_steps × n_envs``) that ``batch_size`` does not divide (SB3 would warn and
         train on a truncated last minibatch every epoch). Each choice (a ``Literal``) is checked
-        by the registry when it loads (``specs._check_settings``), as for every family."""
+        by the registry when it loads (``specs._check_settings``) and here first
+        (``base.check_choices``), as for every family."""
+        check_choices(self)
         s = self
         if not s.phases:
             raise ValueError("phases is empty; name at least one of " + ", ".join(PHASES))

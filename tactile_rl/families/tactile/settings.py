@@ -10,6 +10,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
+from tactile_rl.families.base import check_choices
+
 ConditionId = Literal["E1", "E2", "E3", "E4", "E5", "E6", "E7", "E8", "E9", "E10", "E11"]
 """The observation conditions of :data:`~tactile_rl.families.tactile.conditions.CONDITIONS`
 and the probe E11 (a test keeps them equal: the conditions are a data table)."""
@@ -92,7 +94,9 @@ class TactileSettings:
     def __post_init__(self) -> None:
         """Raise ``ValueError`` naming the fault: a size that is not positive or a probability
         or coefficient outside [0, 1]. Each choice (a ``Literal``) is checked by the registry
-        when it loads (``specs._check_settings``), as for every family."""
+        when it loads (``specs._check_settings``) and here first (``base.check_choices``), as for
+        every family."""
+        check_choices(self)
         for name in ("epochs", "workers", "rollouts_per_worker", "cycles", "max_episode_steps",
                      "batch_size", "buffer_size", "hidden", "layers"):
             if getattr(self, name) < 1:

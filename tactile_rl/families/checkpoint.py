@@ -280,15 +280,25 @@ def _load_tensors(data: bytes, path: Path) -> dict[str, Any]:
 # --- RNG state as data --------------------------------------------------------------------
 
 
-def global_rng_state() -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]:
+RngParts = tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]
+"""RNG states split into a checkpoint's (meta, arrays, tensors)."""
+
+
+def rng_parts(python: Any, numpy: Any, torch: Any) -> RngParts:
+    """``random.getstate()``, ``np.random.get_state()`` and ``torch.get_rng_state()`` values as
+    (meta, arrays, tensors) parts of a checkpoint, which :func:`restore_global_rng` reads."""
+    version, internal, gauss = python
+    name, keys, pos, has_gauss, cached = numpy
+    meta = {"python": [version, list(internal), gauss],
+            "numpy": {"name": name, "pos": int(pos), "has_gauss": int(has_gauss), "cached": float(cached)}}
+    return {"rng": meta}, {"rng/numpy_keys": np.asarray(keys)}, {"rng/torch": torch}
+
+
+def global_rng_state() -> RngParts:
     """Python's, NumPy's and torch's global RNG states as (meta, arrays, tensors) parts."""
     import torch as th
 
-    version, internal, gauss = random.getstate()
-    name, keys, pos, has_gauss, cached = np.random.get_state()
-    meta = {"python": [version, list(internal), gauss],
-            "numpy": {"name": name, "pos": int(pos), "has_gauss": int(has_gauss), "cached": float(cached)}}
-    return {"rng": meta}, {"rng/numpy_keys": np.asarray(keys)}, {"rng/torch": th.get_rng_state()}
+    return rng_parts(random.getstate(), np.random.get_state(), th.get_rng_state())
 
 
 def restore_global_rng(ckpt: Checkpoint) -> None:
@@ -341,7 +351,7 @@ def prune_checkpoints(kept: Path, keep: int = 2) -> list[Path]:
 
 
 __all__ = [
-    "FORMAT", "SUFFIX", "Checkpoint", "CheckpointError", "checkpoint_index", "file_digest", "global_rng_state",
+    "FORMAT", "SUFFIX", "Checkpoint", "RngParts", "rng_parts", "CheckpointError", "checkpoint_index", "file_digest", "global_rng_state",
     "is_legacy", "legacy_message", "newest_first", "prune_checkpoints", "read_checkpoint", "restore_global_rng",
     "write_checkpoint",
 ]

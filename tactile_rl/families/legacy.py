@@ -13,9 +13,7 @@ import pickle
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from tactile_rl.families.checkpoint import SUFFIX, CheckpointError, write_checkpoint
+from tactile_rl.families.checkpoint import SUFFIX, CheckpointError, RngParts, rng_parts
 
 
 def _load_state(folder: Path) -> dict[str, Any]:
@@ -33,46 +31,26 @@ def _load_state(folder: Path) -> dict[str, Any]:
     return state
 
 
-def _rng_parts(rng: dict[str, Any]) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]:
-    version, internal, gauss = rng["python"]
-    name, keys, pos, has_gauss, cached = rng["numpy"]
-    meta = {"python": [version, list(internal), gauss],
-            "numpy": {"name": name, "pos": int(pos), "has_gauss": int(has_gauss), "cached": float(cached)}}
-    return {"rng": meta}, {"rng/numpy_keys": np.asarray(keys)}, {"rng/torch": rng["torch"]}
+def _rng(rng: dict[str, Any]) -> RngParts:
+    return rng_parts(rng["python"], rng["numpy"], rng["torch"])
 
 
 def _tactile(folder: Path, state: dict[str, Any], out: Path) -> Path:
+    from tactile_rl.families.tactile.agent import write_agent_checkpoint
+
     with open(folder / "replay_buffer.pkl", "rb") as f:
         buffer = pickle.load(f)  # noqa: S301 — the explicit, one-off conversion of a trusted file
-    rng_meta, rng_arrays, rng_tensors = _rng_parts(state["rng"])
-    replay_meta, replay_arrays = buffer.to_arrays()
-    meta = {"family": "tactile", "epochs_done": int(state["epochs_done"]),
-            "num_timesteps": int(state["num_timesteps"]), "n_updates": int(state["n_updates"]),
-            "episode_num": int(state["episode_num"]), "norm_rows": int(state["norm_rows"]),
-            "explore_rng": state["rng"]["explore"], "replay": replay_meta,
-            "extra": _jsonable(state["extra"]), **rng_meta}
-    arrays = {**{f"replay/{k}": v for k, v in replay_arrays.items()}, **rng_arrays}
-    return write_checkpoint(out, meta, arrays, {"params": state["params"], **rng_tensors})
+    counters = {k: state[k] for k in ("epochs_done", "num_timesteps", "n_updates", "episode_num", "norm_rows")}
+    return write_agent_checkpoint(out, counters, state["rng"]["explore"], buffer, state["params"],
+                                  state["extra"], _rng(state["rng"]))
 
 
 def _curricula(state: dict[str, Any], out: Path) -> Path:
-    from tactile_rl.families.curricula.ppo import _jsonish, _vecnorm_to_data
+    from tactile_rl.families.curricula.ppo import write_chain_checkpoint
 
-    rng_meta, rng_arrays, rng_tensors = _rng_parts(state["rng"])
-    vecnorm_meta, vecnorm_arrays = _vecnorm_to_data(state["vecnorm"])
-    meta = {"family": "curricula", "settings": _jsonish(state["settings"]), "seed": int(state["seed"]),
-            "chain": state["chain"], "phase": state["phase"], "num_timesteps": int(state["num_timesteps"]),
-            "n_updates": int(state["n_updates"]), "vecnorm": vecnorm_meta, **rng_meta}
-    tensors = {"policy": state["policy"], "optimizer": state["optimizer"], **rng_tensors}
-    return write_checkpoint(out, meta, {**vecnorm_arrays, **rng_arrays}, tensors)
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    return value
+    head = {k: state[k] for k in ("settings", "seed", "chain", "phase", "num_timesteps", "n_updates")}
+    return write_chain_checkpoint(out, head, state["vecnorm"], state["policy"], state["optimizer"],
+                                  _rng(state["rng"]))
 
 
 def convert(folder: Path) -> Path:

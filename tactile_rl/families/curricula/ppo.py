@@ -69,6 +69,7 @@ from tactile_rl.families.base import Recorder, checkpoint_path
 from tactile_rl.families.checkpoint import (
     Checkpoint,
     CheckpointError,
+    RngParts,
     global_rng_state,
     restore_global_rng,
     write_checkpoint,
@@ -379,21 +380,25 @@ def save_checkpoint(path: Path, model: PPO, venv: VecNormalize | None, state: Ch
                     settings: CurriculaSettings, seed: int) -> Path:
     """Write one checkpoint file (``families/checkpoint.py``: no pickle inside; written
     beside its name and renamed in, so a crash leaves the old or the new); returns its path."""
-    rng_meta, rng_arrays, rng_tensors = global_rng_state()
-    vecnorm_meta, vecnorm_arrays = _vecnorm_to_data(_vecnorm_state(venv))
-    meta = {
-        "family": "curricula",
-        "settings": _jsonish(dataclasses.asdict(settings)),
-        "seed": int(seed),
-        "chain": dataclasses.asdict(state),
-        "phase": settings.phases[state.phase_index],
-        "num_timesteps": int(model.num_timesteps),
-        "n_updates": int(model._n_updates),
-        "vecnorm": vecnorm_meta,
-        **rng_meta,
-    }
-    tensors = {"policy": model.policy.state_dict(), "optimizer": model.policy.optimizer.state_dict(),
-               **rng_tensors}
+    head = {"settings": dataclasses.asdict(settings), "seed": seed, "chain": dataclasses.asdict(state),
+            "phase": settings.phases[state.phase_index], "num_timesteps": model.num_timesteps,
+            "n_updates": model._n_updates}
+    return write_chain_checkpoint(path, head, _vecnorm_state(venv), model.policy.state_dict(),
+                                  model.policy.optimizer.state_dict(), global_rng_state())
+
+
+def write_chain_checkpoint(path: Path, head: dict[str, Any], vecnorm: dict[str, Any] | None,
+                           policy: dict[str, Any], optimizer: dict[str, Any], rng: RngParts) -> Path:
+    """The curricula checkpoint layout, written once for :func:`save_checkpoint` and for the
+    conversion of old checkpoints (``families/legacy.py``): ``head`` (settings as a dict, seed,
+    chain state as a dict, phase, num_timesteps, n_updates), VecNormalize's running
+    statistics (``{"obs_rms", "ret_rms"}`` or None), the policy and optimiser state dicts."""
+    rng_meta, rng_arrays, rng_tensors = rng
+    vecnorm_meta, vecnorm_arrays = _vecnorm_to_data(vecnorm)
+    meta = {"family": "curricula", "settings": _jsonish(head["settings"]), "seed": int(head["seed"]),
+            "chain": head["chain"], "phase": head["phase"], "num_timesteps": int(head["num_timesteps"]),
+            "n_updates": int(head["n_updates"]), "vecnorm": vecnorm_meta, **rng_meta}
+    tensors = {"policy": policy, "optimizer": optimizer, **rng_tensors}
     return write_checkpoint(path, meta, {**vecnorm_arrays, **rng_arrays}, tensors)
 
 

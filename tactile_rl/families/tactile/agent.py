@@ -52,7 +52,7 @@ from __future__ import annotations
 import dataclasses
 import gc
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -72,6 +72,7 @@ from tactile_rl.families.base import Recorder, checkpoint_path
 from tactile_rl.families.checkpoint import (
     Checkpoint,
     CheckpointError,
+    RngParts,
     global_rng_state,
     read_checkpoint,
     restore_global_rng,
@@ -334,22 +335,25 @@ def save_checkpoint(model: PaperDDPG, path: Path, epochs_done: int, extra: dict[
     tensors), the replay buffer's stored rows and counters (arrays), the step counters, the
     RNG states as data, and ``extra`` (JSON: the settings and seed).
     """
-    rng_meta, rng_arrays, rng_tensors = global_rng_state()
-    buffer_meta, buffer_arrays = model.replay_buffer.to_arrays()
-    meta = {
-        "family": "tactile",
-        "epochs_done": int(epochs_done),
-        "num_timesteps": int(model.num_timesteps),
-        "n_updates": int(model._n_updates),
-        "episode_num": int(model._episode_num),
-        "norm_rows": int(model.norm_rows),
-        "explore_rng": model.explore_rng.bit_generator.state,
-        "replay": buffer_meta,
-        "extra": extra,
-        **rng_meta,
-    }
+    counters = {"epochs_done": epochs_done, "num_timesteps": model.num_timesteps,
+                "n_updates": model._n_updates, "episode_num": model._episode_num,
+                "norm_rows": model.norm_rows}
+    return write_agent_checkpoint(path, counters, model.explore_rng.bit_generator.state,
+                                  model.replay_buffer, model.get_parameters(), extra, global_rng_state())
+
+
+def write_agent_checkpoint(path: Path, counters: dict[str, int], explore_rng: Mapping[str, Any], buffer: Any,
+                           params: dict[str, Any], extra: dict[str, Any], rng: RngParts) -> Path:
+    """The tactile checkpoint layout, written once for :func:`save_checkpoint` and for the
+    conversion of old checkpoints (``families/legacy.py``): ``counters`` (epochs_done,
+    num_timesteps, n_updates, episode_num, norm_rows), the exploration generator's state, a
+    replay buffer with ``to_arrays()``, the parameters (``get_parameters()``), ``extra``."""
+    rng_meta, rng_arrays, rng_tensors = rng
+    buffer_meta, buffer_arrays = buffer.to_arrays()
+    meta = {"family": "tactile", **{k: int(v) for k, v in counters.items()}, "explore_rng": dict(explore_rng),
+            "replay": buffer_meta, "extra": extra, **rng_meta}
     arrays = {**{f"replay/{k}": v for k, v in buffer_arrays.items()}, **rng_arrays}
-    return write_checkpoint(path, meta, arrays, {"params": model.get_parameters(), **rng_tensors})
+    return write_checkpoint(path, meta, arrays, {"params": params, **rng_tensors})
 
 
 def _read(path: Path, *, tensors: bool = True) -> Checkpoint:

@@ -278,3 +278,30 @@ def test_the_kl_stop_shows_in_epochs_run(capsys: pytest.CaptureFixture[str]) -> 
     ((_, stats),) = model.update_log
     # stopped in the first of 5 epochs, after at least one of its 4 minibatches stepped
     assert 0.25 <= stats["epochs_run"] < 1.0 and stats["epochs_run"] * 4 == int(stats["epochs_run"] * 4)
+
+
+def test_an_old_curricula_checkpoint_folder_converts_to_the_same_state(tmp_path: Path) -> None:
+    """`trl checkpoint convert`'s curricula path: a trl 0.1 folder (one pickled state.pt) is
+    rewritten through the same layout writer as a live checkpoint and reads back equal."""
+    from tactile_rl.families.legacy import convert
+
+    s = tiny(phases=("reach",))
+    venv = DummyVecEnv([lambda: make_env("reach", "developed", 0.15)])
+    model = build_model(s, "reach", venv, seed=0, chain_timesteps_before=0)
+    new = read_checkpoint(save_checkpoint(tmp_path / "new", model, None, ChainState(), s, seed=0), s, 0)
+    venv.close()
+    ckpt = new["rng"]
+    n = ckpt.meta["rng"]["numpy"]
+    version, internal, gauss = ckpt.meta["rng"]["python"]
+    old = tmp_path / "checkpoint-00000032"
+    old.mkdir()
+    th.save({"format": 1, "settings": dataclasses.asdict(s), "seed": 0, "chain": new["chain"],
+             "phase": "reach", "num_timesteps": new["num_timesteps"], "n_updates": new["n_updates"],
+             "policy": new["policy"], "optimizer": new["optimizer"], "vecnorm": None,
+             "rng": {"python": (version, tuple(internal), gauss),
+                     "numpy": (n["name"], ckpt.arrays["rng/numpy_keys"], n["pos"], n["has_gauss"], n["cached"]),
+                     "torch": ckpt.tensors["rng/torch"]}}, old / "state.pt")
+    converted = read_checkpoint(convert(old), s, 0)
+    assert converted["phase"] == "reach" and converted["chain"] == new["chain"]
+    assert all(th.equal(converted["policy"][k], v) for k, v in new["policy"].items())
+    assert converted["rng"].meta["rng"] == ckpt.meta["rng"]

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import io
 import json
 import os
 import shutil
@@ -175,18 +176,21 @@ class RunStorage:
             if path.is_dir():
                 for file in sorted(p for p in path.rglob("*") if p.is_file()):
                     self._upload(fs, file, f"{dest}/{file.relative_to(path).as_posix()}")
-                self._upload_bytes(fs, manifest, f"{dest}/{FOLDER_MANIFEST}")
+                self._upload(fs, manifest, f"{dest}/{FOLDER_MANIFEST}")
             else:
                 self._upload(fs, path, dest)
         except OSError as exc:
             raise StorageError(f"cannot upload {path.name} to {self.shown} ({exc})") from exc
         return Published(f"{self.base}/{relative.as_posix()}", *digest)
 
-    def _upload(self, fs: pafs.FileSystem, local: Path, dest: str) -> None:
+    def _upload(self, fs: pafs.FileSystem, source: Path | bytes, dest: str) -> None:
+        """Write a file's (or these bytes') content beside ``dest`` and move it there: a reader
+        sees all of it or nothing; a failed upload removes its partial object."""
         fs.create_dir(dest.rsplit("/", 1)[0], recursive=True)
         partial = f"{dest}.part-{uuid.uuid4().hex[:8]}"
         try:
-            with local.open("rb") as src, fs.open_output_stream(partial) as out:
+            with (io.BytesIO(source) if isinstance(source, bytes) else source.open("rb")) as src, \
+                    fs.open_output_stream(partial) as out:
                 while chunk := src.read(1 << 20):
                     out.write(chunk)
             fs.move(partial, dest)
@@ -194,12 +198,6 @@ class RunStorage:
             with contextlib.suppress(OSError):
                 fs.delete_file(partial)
             raise
-
-    def _upload_bytes(self, fs: pafs.FileSystem, data: bytes, dest: str) -> None:
-        partial = f"{dest}.part-{uuid.uuid4().hex[:8]}"
-        with fs.open_output_stream(partial) as out:
-            out.write(data)
-        fs.move(partial, dest)
 
     def fetch(self, ref: str, size: int | None = None, sha256: str | None = None) -> Path:
         """A local copy of a recorded artifact, checked against the ``size`` and ``sha256``

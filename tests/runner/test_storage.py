@@ -94,3 +94,26 @@ def test_bad_runs_dir_and_missing_ray_are_one_line_errors(
     assert code == 2 and "pip install 'tactile-rl[cluster]'" in err and err.count("\n") == 1
     store = Store.open(f"sqlite:///{tmp_path / 'results.db'}")
     assert store.list_runs() == []  # neither queued anything
+
+
+def test_a_folder_artifact_is_uploaded_with_its_manifest_last_and_fetched_verified(tmp_path: Path) -> None:
+    from tactile_rl.runner.storage import FOLDER_MANIFEST, ArtifactMismatch
+
+    shared = tmp_path / "shared"
+    node_a = RunStorage.of(shared.as_uri(), tmp_path / "a")
+    node_b = RunStorage.of(shared.as_uri(), tmp_path / "b")
+    folder = node_a.local_root / "E1" / "Egg" / "seed0" / "figures"
+    (folder / "sub").mkdir(parents=True)
+    (folder / "a.txt").write_text("alpha")
+    (folder / "sub" / "b.bin").write_bytes(b"\x00" * 1000)
+    published = node_a.publish(folder)
+    remote = shared / "E1/Egg/seed0/figures"
+    assert len((remote / FOLDER_MANIFEST).read_bytes()) == published.size
+    fetched = node_b.fetch(published.ref, published.size, published.sha256)
+    assert (fetched / "a.txt").read_text() == "alpha" and (fetched / "sub" / "b.bin").stat().st_size == 1000
+    (remote / "a.txt").write_text("tampered")
+    with pytest.raises(ArtifactMismatch, match="does not match the sha256"):
+        node_b.fetch(published.ref, published.size, published.sha256)
+    (remote / FOLDER_MANIFEST).unlink()  # an upload cut off before its manifest
+    with pytest.raises(ArtifactMismatch, match="incomplete folder"):
+        node_b.fetch(published.ref, published.size, published.sha256)

@@ -23,7 +23,7 @@ from tactile_rl.families.base import DEFAULT_BUDGETS, SAFE_NAME
 
 PACKAGED_REGISTRY = Path(__file__).with_name("experiments.toml")
 
-_EXPERIMENT_KEYS = {"id", "family", "title", "tasks", "settings", "budgets", "needs", "in_group"}
+_EXPERIMENT_KEYS = {"id", "family", "title", "tasks", "settings", "budgets", "needs", "in_group", "groups"}
 _FAMILY_KEYS = {"title", "paper", "budgets"}
 _TOP_KEYS = {"schema", "budgets", "families", "experiments"}
 RESERVED_IDS = {"_cache"}
@@ -54,6 +54,9 @@ class ExperimentSpec:
     """Whether the family's group name (``trl run tactile``) includes this experiment;
     ``in_group = false`` in the registry leaves it to be named by its id (long one-off
     measurements that would otherwise ride along with every run of the family)."""
+    groups: tuple[str, ...] = ()
+    """Named groups the experiment also belongs to (``groups = ["phase1"]``): ``trl run phase1``
+    runs every experiment that lists it, whatever ``in_group`` says."""
 
 
 @dataclass(frozen=True)
@@ -96,11 +99,14 @@ class Registry:
     # ---------------------------------------------------------------- queries
     def groups(self) -> dict[str, list[str]]:
         """Group name → experiment ids; every family is a group of its experiments (those with
-        ``in_group = false`` left out)."""
+        ``in_group = false`` left out), and each name an experiment's ``groups`` lists is a
+        group of the experiments that list it."""
         out: dict[str, list[str]] = {name: [] for name in self.families}
         for exp in self.experiments.values():
             if exp.in_group:
                 out.setdefault(exp.family, []).append(exp.id)
+            for group in exp.groups:
+                out.setdefault(group, []).append(exp.id)
         return out
 
     def check_budget(self, budget: str) -> None:
@@ -307,8 +313,12 @@ def load_registry(path: str | Path) -> Registry:
             budget_settings=budget_settings,
             needs=tuple(needs),
             in_group=_typed(raw.get("in_group", True), bool, where, f"{ctx}.in_group"),
+            groups=_groups(raw.get("groups", []), experiments, where, ctx),
         )
     _check_needs(experiments, where)
+    clash = sorted({g for e in experiments.values() for g in e.groups} & set(experiments))
+    if clash:
+        raise SpecError(f"{where}: group {clash[0]!r} is also an experiment id; rename the group or the experiment")
     registry = Registry(path=path, families=families, experiments=experiments, budgets=budgets)
     # Build every settings object once so that a bad combination fails at load, not at run.
     for exp in experiments.values():
@@ -482,3 +492,14 @@ def _type_name(hint: Any) -> str:
     if isinstance(hint, type):
         return hint.__name__
     return str(hint).replace("typing.", "")
+
+
+def _groups(raw: Any, experiments: Mapping[str, ExperimentSpec], where: str, ctx: str) -> tuple[str, ...]:
+    """An experiment's ``groups``: a list of names, none a family's name."""
+    if not (isinstance(raw, list) and all(isinstance(g, str) for g in raw)):
+        raise SpecError(f"{where}: {ctx}.groups: expected a list of group names, got {raw!r}")
+    for group in raw:
+        _safe_name(group, where, f"{ctx}.groups")
+        if group in known_families():
+            raise SpecError(f"{where}: {ctx}.groups: {group!r} is a family's name; name the group otherwise")
+    return tuple(raw)

@@ -39,6 +39,34 @@ def test_in_group_false_leaves_an_experiment_out_of_its_family_group(synthetic: 
     assert [k.experiment for k in registry.expand(["B"], [0], "tiny")] == ["B"]
 
 
+def test_named_groups_gather_experiments_left_out_of_their_family(synthetic: Path, tmp_path: Path) -> None:
+    path = write(tmp_path, BASE + '[[experiments]]\nid = "A"\nfamily = "synthetic"\ntasks = ["work"]\n'
+                 '[[experiments]]\nid = "B"\nfamily = "synthetic"\ntasks = ["work"]\nin_group = false\n'
+                 'groups = ["study"]\n'
+                 '[[experiments]]\nid = "C"\nfamily = "synthetic"\ntasks = ["work"]\ngroups = ["study"]\n')
+    registry = load_registry(path)
+    assert registry.groups()["synthetic"] == ["A", "C"]
+    assert registry.groups()["study"] == ["B", "C"]
+    assert [k.experiment for k in registry.expand(["study"], [0, 1], "tiny")] == ["B", "B", "C", "C"]
+    packaged = load_registry(PACKAGED_REGISTRY)
+    assert packaged.groups()["phase1"] == ["phase1-all", "phase1-random", "phase1-developed"]
+    assert "phase1-all" not in packaged.groups()["curricula"]
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        ('groups = "study"\n', r"groups: expected a list of group names, got 'study'"),
+        ('groups = ["synthetic"]\n', r"groups: 'synthetic' is a family's name"),
+        ('groups = ["A"]\n', r"group 'A' is also an experiment id"),
+    ],
+)
+def test_bad_groups_are_named(synthetic: Path, tmp_path: Path, extra: str, message: str) -> None:
+    path = write(tmp_path, BASE + '[[experiments]]\nid = "A"\nfamily = "synthetic"\ntasks = ["work"]\n' + extra)
+    with pytest.raises(SpecError, match=message):
+        load_registry(path)
+
+
 def test_tactile_paper_budget_has_the_papers_epochs_per_task() -> None:
     registry = load_registry(PACKAGED_REGISTRY)
     keys = registry.expand(["E2"], [0], "paper")

@@ -120,6 +120,7 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     ``phase``: ``reach``, ``reach_hold``, ``grasp``, ``pick_place``. ``sensors``: see the
     module docstring. ``dropout_p``: random mode's per-episode drop probability.
     ``render_mode="rgb_array"``: :meth:`render` returns a 320 × 240 third-person view.
+    ``hold_penalty``: how Reach-Hold reads ‖Δx_EE‖ (:data:`.rewards.HOLD_PENALTY_SCALE`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 24}
@@ -131,6 +132,7 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         dropout_p: float = DROPOUT_P,
         render_mode: str | None = None,
         urdf_path: str | None = None,
+        hold_penalty: str = "displacement",
     ) -> None:
         self.scene = _scene(phase)
         self.spec_phase = rewards.phase_spec(phase)
@@ -156,7 +158,7 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                                  dtype=np.float32),
             "image": spaces.Box(0, 255, shape=IMAGE_SHAPE, dtype=np.uint8),
         })
-        self.tracker = rewards.PhaseTracker(phase)
+        self.tracker = rewards.PhaseTracker(phase, hold_penalty)
         self._on: frozenset[str] = self.selection.on
         self._steps = 0
         self._prev_action = np.zeros(5)

@@ -220,15 +220,15 @@ class CurriculaPPO(PPO):
 # --- environments ------------------------------------------------------------------------
 
 
-def make_env(phase: str, curriculum: str, dropout_p: float) -> gym.Env:
+def make_env(phase: str, curriculum: str, dropout_p: float, hold_penalty: str = "displacement") -> gym.Env:
     """One training or evaluation env of ``phase`` with the curriculum's sensors."""
     from tactile_rl.families.curricula.env import CurriculaEnv
 
-    return CurriculaEnv(phase, sensors=curriculum, dropout_p=dropout_p)
+    return CurriculaEnv(phase, sensors=curriculum, dropout_p=dropout_p, hold_penalty=hold_penalty)
 
 
 def make_vec_env(phase: str, settings: CurriculaSettings, n: int, kind: str) -> VecEnv:
-    fn = functools.partial(make_env, phase, settings.curriculum, settings.dropout_p)
+    fn = functools.partial(make_env, phase, settings.curriculum, settings.dropout_p, settings.hold_penalty)
     if kind == "dummy" or n == 1:
         return DummyVecEnv([fn] * n)
     if kind == "subproc":
@@ -481,7 +481,8 @@ def build_model(settings: CurriculaSettings, phase: Phase, venv: VecEnv, seed: i
         learning_rate=warmup_lr(s.learning_rate[phase], s.lr_warmup[phase]),
         n_steps=s.n_steps, batch_size=s.batch_size, n_epochs=s.n_epochs[phase],
         gamma=s.gamma, gae_lambda=s.gae_lambda, clip_range=s.clip_range,
-        vf_coef=s.vf_coef[phase], max_grad_norm=s.max_grad_norm, target_kl=s.target_kl[phase],
+        vf_coef=s.vf_coef[phase], max_grad_norm=s.max_grad_norm,
+        target_kl=s.target_kl[phase] if s.kl_early_stop else None,
         policy_kwargs=net.policy_kwargs(s.vector_features, s.image_features, s.head_width,
                                         image_off=camera_always_off(s.curriculum, phase)),
         cache_image_features=s.cache_frozen_image_features,

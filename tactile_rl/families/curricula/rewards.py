@@ -54,6 +54,12 @@ REACH_SUCCESS_BONUS = 5.0
 """Reach: the flat ``5·1[d < δ_succ]``."""
 W_V = 5.0
 """Reach-Hold w_v: weight of the end-effector movement penalty ``-w_v‖Δx_EE‖`` (per m moved in one control step)."""
+CONTROL_HZ = 24.0
+"""Control rate: 240 Hz physics, 10 sub-steps per action (paper, Simulation Setup)."""
+HOLD_PENALTY_SCALE: dict[str, float] = {"displacement": 1.0, "velocity": CONTROL_HZ}
+"""How ``‖Δx_EE‖`` in the Reach-Hold penalty is read (``CurriculaSettings.hold_penalty``):
+``displacement``, metres moved in one control step (the formula as printed); ``velocity``,
+metres per second (24 × as strong)."""
 
 C_T = 0.3
 """Grasp / Pick-and-Place c_t: time penalty per step."""
@@ -294,15 +300,17 @@ def reach_reward(inputs: RewardInputs, check: bool = True) -> StepReward:
     )
 
 
-def reach_hold_reward(inputs: RewardInputs, check: bool = True) -> StepReward:
+def reach_hold_reward(inputs: RewardInputs, check: bool = True, scale: float = 1.0) -> StepReward:
     """Phase 1B: R_1B = R_1A − w_v‖Δx_EE‖ with w_v = 5 (R_1A with its R_action).
 
-    Terms: those of :func:`reach_reward` plus ``ee_movement``. Success as in Reach.
+    ``scale`` multiplies ‖Δx_EE‖ (:data:`HOLD_PENALTY_SCALE`: 1 reads it per control step,
+    24 as a speed in m/s). Terms: those of :func:`reach_reward` plus ``ee_movement``.
+    Success as in Reach.
     """
     if check:
         _require(inputs, ("grasp_to_target_m", "ee_displacement_m"), "reach_hold")
     terms = _reach_terms(inputs)
-    terms["ee_movement"] = -W_V * inputs.ee_displacement_m
+    terms["ee_movement"] = -W_V * scale * inputs.ee_displacement_m
     return StepReward(
         sum(terms.values()), terms, inputs.grasp_to_target_m < DELTA_SUCC_M, False
     )
@@ -533,9 +541,16 @@ class PhaseTracker:
     ``ever_succeeded`` latches the first success of the episode.
     """
 
-    def __init__(self, phase: str) -> None:
+    def __init__(self, phase: str, hold_penalty: str = "displacement") -> None:
         self.spec = phase_spec(phase)
         self._pick_place = phase == "pick_place"
+        try:
+            self._hold_scale = HOLD_PENALTY_SCALE[hold_penalty]
+        except KeyError:
+            raise ValueError(
+                f"unknown hold_penalty {hold_penalty!r}; valid: {', '.join(HOLD_PENALTY_SCALE)}"
+            ) from None
+        self._reach_hold = phase == "reach_hold"
         self.reset()
 
     def reset(self, cube_to_dest_m: float = _NAN) -> None:
@@ -558,6 +573,8 @@ class PhaseTracker:
             self.prev_cube_to_dest_m = inputs.cube_to_dest_m
             if out.terms["lift_bonus"] > 0.0:
                 self.lift_bonus_earned = True
+        elif self._reach_hold:
+            out = reach_hold_reward(inputs, check, self._hold_scale)
         else:
             out = self.spec.reward_fn(inputs, check)
         self.streak = self.streak + 1 if out.success_step else 0

@@ -101,6 +101,9 @@ class CurriculaSettings:
         default_factory=lambda: {"reach": 0.05, "reach_hold": 0.15, "grasp": 0.15, "pick_place": 0.15}
     )
     """Target KL per phase (random pick-and-place: 0.05); SB3 stops an update's epochs at 1.5 × this."""
+    kl_early_stop: bool = True
+    """Whether an update stops its epochs once approx_kl > 1.5 × ``target_kl`` (SB3's rule, the
+    paper's setting). ``false`` runs every epoch of every update (a diagnosis of Reach)."""
     normalize: dict[Phase, Literal["none", "new", "seed_obs"]] = field(
         default_factory=lambda: {"reach": "none", "reach_hold": "none", "grasp": "new", "pick_place": "seed_obs"}
     )
@@ -127,6 +130,10 @@ class CurriculaSettings:
     cache_frozen_image_features: bool = True
     """While the CNN is frozen and the camera on, compute its features once per collected
     step before the PPO epochs instead of in every minibatch (same values, less work)."""
+    hold_penalty: Literal["displacement", "velocity"] = "displacement"
+    """How Reach-Hold's ``−w_v‖Δx_EE‖`` reads ``Δx_EE`` (the paper prints a displacement but
+    calls it a "velocity penalty"): ``displacement``, metres moved in one control step (the
+    formula as printed, default); ``velocity``, m/s at the 24 Hz control rate (24 × stronger)."""
     carry_optimizer: bool = False
     """Whether Adam's moments carry across phases (not in the paper; default: a fresh
     optimiser per phase, as a new SB3 model per phase has)."""

@@ -305,3 +305,12 @@ def test_an_old_curricula_checkpoint_folder_converts_to_the_same_state(tmp_path:
     assert converted["phase"] == "reach" and converted["chain"] == new["chain"]
     assert all(th.equal(converted["policy"][k], v) for k, v in new["policy"].items())
     assert converted["rng"].meta["rng"] == ckpt.meta["rng"]
+
+
+def test_kl_early_stop_off_hands_sb3_no_target_kl() -> None:
+    venv = DummyVecEnv([lambda: make_env("reach", "developed", 0.15)])
+    on = build_model(tiny(phases=("reach",)), "reach", venv, seed=0, chain_timesteps_before=0)
+    off = build_model(tiny(phases=("reach",), kl_early_stop=False), "reach", venv, seed=0, chain_timesteps_before=0)
+    venv.close()
+    assert on.target_kl == 0.05
+    assert off.target_kl is None

@@ -100,6 +100,16 @@ def test_reach_hold_movement_penalty() -> None:
     assert still.reward == pytest.approx(R.reach_reward(reach_state(0.02)).reward)
 
 
+def test_reach_hold_penalty_read_as_a_speed_is_24_times_stronger() -> None:
+    moved = reach_state(0.02, moved=0.01)
+    per_step = PhaseTracker("reach_hold").step(moved).terms["ee_movement"]
+    per_second = PhaseTracker("reach_hold", "velocity").step(moved).terms["ee_movement"]
+    assert per_step == pytest.approx(-0.05)
+    assert per_second == pytest.approx(-0.05 * 24)  # 0.01 m in 1/24 s is 0.24 m/s
+    with pytest.raises(ValueError, match="unknown hold_penalty 'speed'; valid: displacement, velocity"):
+        PhaseTracker("reach_hold", "speed")
+
+
 def test_missing_input_is_a_clear_error() -> None:
     with pytest.raises(ValueError, match="ee_displacement_m"):
         R.reach_hold_reward(RewardInputs(ZERO, ZERO, grasp_to_target_m=0.1))

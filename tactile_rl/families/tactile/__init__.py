@@ -3,8 +3,8 @@
 Paper: ``shared/papers/tactile-ddpg-her.txt``. Environments (``envs``, ``conditions``,
 ``dense``, ``sensors``), the agent (``agent``, ``her``, ``normalizer``), the E11 tools
 (``activations``, ``probes``), the run entry point (``experiment``) and the report
-(``report``, reference values in ``paper``). Import-light: torch, MuJoCo and SB3 load only
-when a run or a report is made.
+(``report`` for the tables, ``figures``; reference values in ``paper``). Import-light:
+torch, MuJoCo and SB3 load only when a run or a report is made.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ FAMILY = Family(
     settings_type=TactileSettings,
     run=lazy("tactile_rl.families.tactile.experiment:run"),
     tables=lazy("tactile_rl.families.tactile.report:tables"),
-    figures=lazy("tactile_rl.families.tactile.report:figures"),
+    figures=lazy("tactile_rl.families.tactile.figures:figures"),
     report_keys=lazy("tactile_rl.families.tactile.report:REPORT_KEYS"),
     tasks=TASKS,
     summary_keys=(("test_success", "test/success_rate"),),

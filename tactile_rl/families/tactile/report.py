@@ -1,8 +1,9 @@
-"""Tables and figures of the tactile study, our numbers beside the paper's (§2.5, §3).
+"""Tables of the tactile study, our numbers beside the paper's (§2.5, §3).
 
-``tables(data)`` and ``figures(data, out_dir, fmt)`` read the finished runs of E1–E11
-from a :class:`ReportData` (metric keys as written by ``experiment.run``). Each budget in
-the data gets its own tables and figures.
+``tables(data)`` reads the finished runs of E1–E11 from a :class:`ReportData` (metric keys
+as written by ``experiment.run``). Each budget in the data gets its own tables. The figures
+(``figures.py``) are drawn from the frames made here (:func:`learning_curves`,
+:func:`convergence_rows`), and :data:`REPORT_KEYS` declares what both read.
 
 How a curve becomes a table row (§2.5, with :mod:`tactile_rl.analysis`): per task and
 experiment, ``test/success_rate`` of every seed per epoch → the median across seeds
@@ -13,8 +14,6 @@ E1 (:func:`~tactile_rl.analysis.convergence.convergence_table`; the "Mean" rows 
 :func:`~tactile_rl.analysis.convergence.mean_over_tasks`, over the tasks present).
 Epochs are counted from 1 (the epoch logged at step ``e`` is epoch ``e + 1``: epochs
 trained), so a ratio never divides by a zeroth epoch.
-
-Plot functions take data and an ``Axes``; only :func:`figures` writes files.
 """
 
 from __future__ import annotations
@@ -22,8 +21,6 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -34,20 +31,16 @@ from tactile_rl.analysis.convergence import (
     learned,
     mean_over_tasks,
 )
-from tactile_rl.analysis.curves import SMOOTHING_ALIGNS, SmoothingAlign, median_iqr, median_smooth
+from tactile_rl.analysis.curves import SMOOTHING_ALIGNS, SmoothingAlign, median_iqr
 from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.families.tactile import paper
-from tactile_rl.report.figures import pyplot, save_figure
-
-if TYPE_CHECKING:
-    from matplotlib.axes import Axes
 
 TASKS = paper.TASKS
 REFERENCE = "E1"
 TRAINED = ("E1", "E2", "E3", "E4", "E5", "E6", "E7", "E8", "E9", "E10")
 PROBE = "E11"
 REPORT_KEYS: tuple[str, ...] = ("test/success_rate", "test/mean_q", "e11/*")
-"""What the tables and figures here read, the store's filter of metric keys
+"""What the tables here and the figures (``figures.py``) read, the store's filter of metric keys
 (``Family.report_keys``): per epoch the test success rate (Tables 4–7, Fig. 4/6) and mean
 test Q (Fig. 5); the E11 probe's rows (Table 8). A key read but not declared here would
 reach the report as no rows: ``tests/families/tactile/test_report.py`` runs the tables on
@@ -87,12 +80,6 @@ def smoothing_align() -> SmoothingAlign:
         return "trailing"
     raise SpecError(f"{SMOOTHING_ENV}={value!r}: the smoothing window is one of "
                     f"{', '.join(SMOOTHING_ALIGNS)}")
-COLORS: dict[str, str] = {
-    "E1": "tab:blue", "E2": "black", "E3": "tab:olive", "E4": "tab:red", "E5": "tab:green",
-    "E6": "tab:purple", "E7": "tab:brown", "E8": "black", "E9": "tab:green", "E10": "tab:red",
-}
-"""Fig. 4's legend colours where its caption names them (blue E1, black, yellow, red,
-green); Fig. 6: black E8, green E9, red E10."""
 
 
 # ------------------------------------------------------------------ frames
@@ -333,92 +320,3 @@ def tables(data: ReportData) -> list[ReportTable]:
         if PROBE in present:
             out.append(table_e11(part))
     return out
-
-
-# ------------------------------------------------------------------ plots
-def plot_curves(ax: Axes, curves: dict[str, pd.DataFrame], ylabel: str,
-                levels: dict[str, float] | None = None, reference_epochs: dict[str, float] | None = None,
-                paper_levels: dict[str, float] | None = None, align: SmoothingAlign = "centred") -> None:
-    """Fig. 4/5/6 on one task: per experiment the median curve across seeds and its IQR,
-    both median-smoothed over five epochs (window ``align``); dotted lines at each curve's
-    convergence level (``levels``), E1's dashed, vertical dashed lines at the convergence
-    epochs (``reference_epochs``), and the paper's levels as triangles at the right edge."""
-    last = max((int(c["epoch"].max()) for c in curves.values() if len(c)), default=1)
-    for exp, curve in curves.items():
-        color = COLORS.get(exp, "gray")
-        x = curve["epoch"].to_numpy()
-        ax.plot(x, median_smooth(curve["median"].to_numpy(), SMOOTHING_WINDOW, align), color=color, lw=1.5,
-                label=f"{exp} {paper.LEGEND.get(exp, '')} (n={int(curve['n'].max())})")
-        ax.fill_between(x, median_smooth(curve["q25"].to_numpy(), SMOOTHING_WINDOW, align),
-                        median_smooth(curve["q75"].to_numpy(), SMOOTHING_WINDOW, align), color=color,
-                        alpha=0.15, lw=0)
-        if levels and np.isfinite(levels.get(exp, np.nan)):
-            ax.axhline(levels[exp], color=color, lw=0.8, ls="--" if exp == REFERENCE else ":")
-        if reference_epochs and np.isfinite(reference_epochs.get(exp, np.nan)):
-            ax.axvline(reference_epochs[exp], color=color, lw=0.8, ls="--")
-        if paper_levels and exp in paper_levels:
-            ax.plot([last], [paper_levels[exp]], marker="<", ls="none", color=color, ms=6, mfc="white")
-    ax.set_xlabel("epoch")
-    ax.set_ylabel(ylabel)
-    ax.grid(alpha=0.3)
-
-
-def _figure(curves: dict[tuple[str, str], pd.DataFrame], experiments: Sequence[str], title: str,
-            caption: str, ylabel: str, prov: str, rows: pd.DataFrame | None, path: Path,
-            align: SmoothingAlign = "centred") -> Path | None:
-    plt = pyplot()
-    tasks = [t for t in TASKS if any((t, e) in curves for e in experiments)]
-    if not tasks:
-        return None
-    fig, axes = plt.subplots(1, len(tasks), figsize=(max(4.2 * len(tasks), 7.0), 4.2), squeeze=False)
-    for ax, task in zip(axes[0], tasks, strict=True):
-        task_curves = {e: curves[(task, e)] for e in experiments if (task, e) in curves}
-        levels = epochs = paper_levels = None
-        if rows is not None:
-            sel = rows[rows["task"] == task].set_index("experiment")
-            levels = sel["level"].to_dict()
-            epochs = sel["epoch"].to_dict()
-            paper_levels = {e: paper.LEVELS[task][e] for e in task_curves}
-        plot_curves(ax, task_curves, ylabel, levels, epochs, paper_levels, align)
-        ax.set_title(task, fontsize=10)
-    axes[0][0].legend(loc="best", fontsize=6)
-    fig.suptitle(title, fontsize=10)
-    fig.text(0.5, 0.915, caption, fontsize=7, ha="center", va="top", wrap=True)
-    return save_figure(fig, path, prov, layout=(0, 0.03, 1, 0.88))
-
-
-def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
-    """Fig. 4 (E1–E7) and Fig. 6 (E1, E8–E10): median test success rate per epoch with IQR
-    and convergence lines; Fig. 5: mean test Q of E1–E7 (as the paper's); per budget."""
-    align = smoothing_align()
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written: list[Path] = []
-    for budget, part in data.by_budget():
-        success = learning_curves(part)
-        mean_q = learning_curves(part, "test/mean_q")
-        present = set(part.runs["experiment"])
-        for figure, experiments, level_title, _, stem in GROUPS:
-            if not present & set(experiments) - ({REFERENCE} if figure == "Fig. 6" else set()):
-                continue
-            rows = convergence_rows(part, experiments, align)
-            path = _figure(success, experiments,
-                           f"{figure} — median test success rate across seeds",
-                           f"IQR shaded; curves median-smoothed over {SMOOTHING_WINDOW} epochs "
-                           f"({ALIGN_WORDS[align]}). Dotted: "
-                           f"each curve's convergence level; dashed: E1's level and the convergence "
-                           f"epochs; ◁: the paper's level ({level_title}).",
-                           "success rate", part.provenance(experiments), rows,
-                           out_dir / f"tactile_{stem}_success_rate_{budget}.{fmt}", align)
-            if path is not None:
-                written.append(path)
-        trained = [e for e in paper.FIGURE4_EXPERIMENTS if e in present]  # Fig. 5: E1–E7
-        path = _figure(mean_q, trained,
-                       "Fig. 5 — median mean test Q across seeds",
-                       f"IQR shaded; curves median-smoothed over {SMOOTHING_WINDOW} epochs "
-                       f"({ALIGN_WORDS[align]}).",
-                       "mean Q", part.provenance(trained), None,
-                       out_dir / f"tactile_fig5_mean_q_{budget}.{fmt}", align)
-        if path is not None:
-            written.append(path)
-    return written

@@ -14,7 +14,7 @@ import pytest
 from tactile_rl.analysis.convergence import convergence_table
 from tactile_rl.analysis.curves import median_iqr
 from tactile_rl.families.base import Job, MemoryRecorder, ReportData
-from tactile_rl.families.tactile import FAMILY, paper, report, sensors
+from tactile_rl.families.tactile import FAMILY, figures, paper, report, sensors
 from tactile_rl.families.tactile.settings import ConditionId, TactileSettings
 from tests.families.report_keys import assert_tables_read_only_declared_keys, declared_only
 
@@ -137,7 +137,7 @@ def test_table_8_pools_the_probe_and_applies_the_nan_rule(data: ReportData) -> N
 
 
 def test_figures_are_written_with_provenance(data: ReportData, tmp_path: Path) -> None:
-    paths = report.figures(data, tmp_path, "svg")
+    paths = figures.figures(data, tmp_path, "svg")
     assert [p.name for p in paths] == ["tactile_fig4_success_rate_tiny.svg", "tactile_fig5_mean_q_tiny.svg"]
     for path in paths:
         text = path.read_text()
@@ -211,12 +211,12 @@ def test_the_smoothing_window_is_a_report_choice(monkeypatch: pytest.MonkeyPatch
     # levels do not depend on it
     levels = next(t for t in report.tables(data) if t.title.startswith("Table 6")).frame
     assert levels.set_index(["task", "experiment"]).loc[("Block", "E1"), "level"] == pytest.approx(0.495)
-    assert "tactile_fig6_success_rate_tiny.svg" in [p.name for p in report.figures(data, tmp_path, "svg")]
+    assert "tactile_fig6_success_rate_tiny.svg" in [p.name for p in figures.figures(data, tmp_path, "svg")]
     monkeypatch.setenv(report.SMOOTHING_ENV, "leading")
     with pytest.raises(SpecError, match="TRL_TACTILE_SMOOTHING='leading'.*one of centred, trailing"):
         report.tables(data)
     with pytest.raises(SpecError, match="one of centred, trailing"):
-        report.figures(data, tmp_path, "svg")
+        figures.figures(data, tmp_path, "svg")
 
 
 def test_curves_are_cut_to_the_papers_epochs() -> None:

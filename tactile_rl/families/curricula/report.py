@@ -1,8 +1,10 @@
 """Tables and figures of the curricula study, our numbers beside the paper's statements.
 
-``tables(data)`` and ``figures(data, out_dir, fmt)`` read the finished runs of ``all``,
-``random``, ``developed`` and ``scratch`` from a :class:`ReportData` (metric keys as
-:mod:`.ppo` logs them); each budget gets its own.
+``tables(data)`` and ``figures(data, out_dir, fmt)`` read the finished runs of two studies
+from a :class:`ReportData` (metric keys as :mod:`.ppo` logs them): the chain (``all``,
+``random``, ``developed`` and ``scratch``) and the phase-1 study at the paper's 96 envs
+(``phase1-all``, ``phase1-random``, ``phase1-developed``: :data:`STUDIES`). Each study and
+budget gets its own tables and figures.
 
 Curves: at every evaluation the runs of one curriculum share their timesteps (the chain's
 chunks are deterministic), so per evaluation we take the median and IQR across seeds of
@@ -15,6 +17,7 @@ Plot functions take data and an ``Axes``; only :func:`figures` writes files.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +39,36 @@ if TYPE_CHECKING:
 
 CHAIN = paper.CURRICULA
 EXPERIMENTS = (*paper.CURRICULA, paper.SCRATCH)
+PHASE1_PREFIX = "phase1-"
+PHASE1 = tuple(PHASE1_PREFIX + c for c in paper.CURRICULA)
+"""The phase-1 study (Reach then Reach-Hold at the paper's 96 envs): one experiment per curriculum."""
+
+
+@dataclass(frozen=True)
+class Study:
+    """Experiments reported together: ``experiments`` in drawing order, ``developed`` and
+    ``all`` the two whose ratio the tables give, ``label`` what titles call the study."""
+
+    label: str
+    experiments: tuple[str, ...]
+    developed: str
+    all: str
+    figures: tuple[int, ...]
+    """The paper's figures drawn for it (1–6)."""
+    name: str = ""
+    """Prefix of its figure files' names (none for the chain)."""
+
+
+STUDIES = (
+    Study("", EXPERIMENTS, "developed", "all", (1, 2, 3, 4, 5, 6)),
+    Study("phase 1 at 96 envs", PHASE1, PHASE1_PREFIX + "developed", PHASE1_PREFIX + "all", (1,), "96envs_"),
+)
+
+
+def curriculum_of(experiment: str) -> str:
+    """The curriculum an experiment of :data:`STUDIES` trains (its colour in the figures)."""
+    return experiment.removeprefix(PHASE1_PREFIX)
+
 SUCCESS_LEVEL = 0.8
 """Success rate whose first crossing the time-to-level table reports (our choice: the
 paper names no level)."""
@@ -99,7 +132,8 @@ def _first_crossing(run: pd.DataFrame, level: float, column: str) -> float:
     return float(hit[column].iloc[0]) if len(hit) else float("nan")
 
 
-def phase_rows(data: ReportData, level: float = SUCCESS_LEVEL) -> pd.DataFrame:
+def phase_rows(data: ReportData, level: float = SUCCESS_LEVEL,
+               experiments: Sequence[str] = EXPERIMENTS) -> pd.DataFrame:
     """Per experiment and phase: seeds, final success (the last evaluation's any-step
     success rate: median, q25, q75; and the median of its success at the episode's last
     step), final mean reward (median), phase timesteps and training seconds, wall and CPU
@@ -110,7 +144,7 @@ def phase_rows(data: ReportData, level: float = SUCCESS_LEVEL) -> pd.DataFrame:
     out = []
     for phase in PHASES:
         evals = evaluations(data, phase)
-        for exp in EXPERIMENTS:
+        for exp in experiments:
             sel = evals[evals["experiment"] == exp]
             if sel.empty:
                 continue
@@ -146,24 +180,26 @@ def _median_never(values: Sequence[float]) -> float:
     return m if np.isfinite(m) else float("nan")
 
 
-def ratio_rows(rows: pd.DataFrame, level: float = SUCCESS_LEVEL) -> pd.DataFrame:
-    """Per phase: developed's training wall-clock over all's (median seconds of the phase)
-    and the same ratio of the seconds to reach ``level``; the same two ratios of training
-    CPU time (which other jobs on the machine do not inflate); the paper's ratio beside."""
+def ratio_rows(rows: pd.DataFrame, level: float = SUCCESS_LEVEL, study: Study = STUDIES[0]) -> pd.DataFrame:
+    """Per phase: developed's training CPU time over all's for the whole phase (median CPU
+    seconds: the headline, which other jobs on the machine do not inflate) and for the time
+    to reach ``level``, like for like; the same two ratios of wall-clock; the paper's ratio
+    beside. ``study`` names which experiments are developed and all."""
     out = []
     for phase in PHASES:
         sel = rows[rows["phase"] == phase].set_index("experiment")
-        if "developed" not in sel.index or "all" not in sel.index:
+        if study.developed not in sel.index or study.all not in sel.index:
             continue
-        dev, al = sel.loc["developed"], sel.loc["all"]
+        dev, al = sel.loc[study.developed], sel.loc[study.all]
         text, _ = paper.WALL_CLOCK_RATIO_DEVELOPED_ALL[phase]
         key, cpu_key = f"s_to_{level:g}", f"cpu_s_to_{level:g}"
         out.append({
-            "phase": phase, "developed_s": dev["train_s"], "all_s": al["train_s"],
-            "ratio_phase": _ratio(dev["train_s"], al["train_s"]),
-            f"ratio_to_{level:g}": _ratio(dev[key], al[key]),
+            "phase": phase, "seeds": f"{int(dev['seeds'])}, {int(al['seeds'])}",
+            "developed_cpu_s": dev["train_cpu_s"], "all_cpu_s": al["train_cpu_s"],
             "cpu_ratio_phase": _ratio(dev["train_cpu_s"], al["train_cpu_s"]),
             f"cpu_ratio_to_{level:g}": _ratio(dev[cpu_key], al[cpu_key]),
+            "ratio_phase": _ratio(dev["train_s"], al["train_s"]),
+            f"ratio_to_{level:g}": _ratio(dev[key], al[key]),
             "paper_ratio": text,
         })
     return pd.DataFrame(out)
@@ -189,15 +225,23 @@ def paper_notes(phases: Sequence[str], experiments: Sequence[str]) -> list[str]:
 
 
 def tables(data: ReportData) -> list[ReportTable]:
-    """Per budget: final success and time to a success level per curriculum and phase;
-    the wall-clock ratio developed / all per phase. The paper's statements are in each
-    table's note, once per phase (not a column repeated on every row)."""
+    """Per study and budget: final success and time to a success level per curriculum and
+    phase; the training-time ratio developed / all per phase. The paper's statements are in
+    each table's note, once per phase (not a column repeated on every row)."""
     out: list[ReportTable] = []
-    for budget, part in data.by_budget(EXPERIMENTS):
-        rows = phase_rows(part)
+    for study in STUDIES:
+        out.extend(_study_tables(data, study))
+    return out
+
+
+def _study_tables(data: ReportData, study: Study) -> list[ReportTable]:
+    out: list[ReportTable] = []
+    label = f"{study.label}, " if study.label else ""
+    for budget, part in data.by_budget(study.experiments):
+        rows = phase_rows(part, experiments=study.experiments)
         if rows.empty:
             continue
-        experiments = sorted(set(rows["experiment"]))
+        experiments = list(dict.fromkeys(rows["experiment"]))
         prov = part.provenance(experiments)
         level = f"{SUCCESS_LEVEL:g}"
         note = "\n".join([
@@ -210,18 +254,19 @@ def tables(data: ReportData) -> list[ReportTable]:
             "phase, train_cpu_s its CPU time.",
             *paper_notes(list(dict.fromkeys(rows["phase"])), experiments),
         ])
-        out.append(ReportTable(f"Curricula — final success per curriculum and phase ({budget})",
+        out.append(ReportTable(f"Curricula — final success per curriculum and phase ({label}{budget})",
                                rows, prov, note=note))
-        ratios = ratio_rows(rows)
+        ratios = ratio_rows(rows, study=study)
         if not ratios.empty:
             out.append(ReportTable(
-                f"Curricula — wall-clock ratio developed / all per phase ({budget})", ratios,
-                part.provenance(["all", "developed"]),
-                note="ratio_phase: the phase's training seconds, developed over all (medians over "
-                     f"seeds); ratio_to_{level}: the same for the time to reach success "
-                     f"{level}; cpu_*: the same ratios of training CPU time (robust to "
-                     "other jobs sharing the machine); paper_ratio: the paper's developed / all "
-                     "time per phase (Results, Figures 1–2)."))
+                f"Curricula — training-time ratio developed / all per phase ({label}{budget})", ratios,
+                part.provenance([study.developed, study.all]),
+                note="seeds: developed's, all's; cpu_ratio_phase (the headline): the phase's "
+                     "training CPU seconds, developed over all (medians over seeds; robust to "
+                     f"other jobs sharing the machine); cpu_ratio_to_{level}: the same for the CPU "
+                     f"time to reach success {level}, like for like; ratio_*: the same two ratios "
+                     "of training wall-clock; paper_ratio: the paper's developed / all time per "
+                     "phase (Results, Figures 1–2: a wall-clock ratio on its cluster)."))
     return out
 
 
@@ -277,9 +322,19 @@ def _reward(phase: str, x: str, xlabel: str, symlog: bool = False) -> Panel:
     return Panel(phase, "mean_reward", x, xlabel, "mean episode reward" + (" (symlog)" if symlog else ""))
 
 
-def figure_specs() -> list[FigureSpec]:
-    """Figures 1–6 as the paper's Results describe them; every time axis is drawn twice,
-    in training CPU time and in wall-clock."""
+def figure_specs(study: Study = STUDIES[0]) -> list[FigureSpec]:
+    """Figures 1–6 as the paper's Results describe them, those of ``study`` (the phase-1
+    study draws Figure 1 only); every time axis is drawn twice, in training CPU time and in
+    wall-clock."""
+    specs = [s for s in _chain_figure_specs() if int(s.name.removeprefix("fig").split("_")[0]) in study.figures]
+    if study is STUDIES[0]:
+        return specs
+    return [dataclasses.replace(
+        s, name=study.name + s.name, experiments=study.experiments,
+        title=s.title.replace("Fig. 1 — ", f"Fig. 1 ({study.label}) — ")) for s in specs]
+
+
+def _chain_figure_specs() -> list[FigureSpec]:
     ts = "timesteps"
     phase1 = tuple(
         (_success(p, "timesteps", ts), _success(p, "train_cpu_s", SECONDS["train_cpu_s"]),
@@ -326,7 +381,7 @@ def plot_curves(ax: Axes, curves: dict[str, pd.DataFrame], xlabel: str, ylabel: 
         if c.empty:
             continue
         x = c["x"].to_numpy(dtype=float) + (offsets or {}).get(exp, 0.0)
-        color = COLORS.get(exp, "black")
+        color = COLORS.get(curriculum_of(exp), "black")
         ax.plot(x, c["median"], color=color, lw=1.5, marker=".", ms=3,
                 label=f"{exp} (n={int(c['n'].max())})")
         ax.fill_between(x, c["q25"].to_numpy(dtype=float), c["q75"].to_numpy(dtype=float),
@@ -489,9 +544,10 @@ def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
     paper's claims in :data:`.paper.FIGURES`)."""
     out_dir = Path(out_dir)
     written: list[Path] = []
-    for budget, part in data.by_budget(EXPERIMENTS):
-        for spec in figure_specs():
-            drawn = draw(part, spec)
-            if drawn is not None:
-                written.append(save(drawn, out_dir / f"curricula_{spec.name}_{budget}.{fmt}"))
+    for study in STUDIES:
+        for budget, part in data.by_budget(study.experiments):
+            for spec in figure_specs(study):
+                drawn = draw(part, spec)
+                if drawn is not None:
+                    written.append(save(drawn, out_dir / f"curricula_{spec.name}_{budget}.{fmt}"))
     return written

@@ -109,12 +109,34 @@ def test_ratio_table_is_developed_over_all_beside_the_paper() -> None:
     assert ratios.loc["reach", "paper_ratio"] == "≈ 1/5"
 
 
+def test_the_phase1_study_gets_its_own_tables_and_figure_1(tmp_path: Path) -> None:
+    chain = _data("paper")
+    runs = chain.runs[chain.runs["experiment"] != "scratch"].copy()
+    runs["experiment"] = "phase1-" + runs["experiment"]
+    data = ReportData(runs, chain.metrics[chain.metrics["run_id"].isin(runs["run_id"])],
+                      chain.artifacts, chain.source)
+    tables = report.tables(data)
+    assert [t.title for t in tables] == [
+        "Curricula — final success per curriculum and phase (phase 1 at 96 envs, paper)",
+        "Curricula — training-time ratio developed / all per phase (phase 1 at 96 envs, paper)"]
+    ratios = tables[1].frame.set_index("phase")
+    assert ratios.loc["reach", "cpu_ratio_phase"] == pytest.approx(30.0 / 120.0)  # the headline
+    assert ratios.loc["reach", "seeds"] == "2, 2"
+    assert list(tables[0].frame["experiment"].unique()) == ["phase1-all", "phase1-developed"]
+    assert tables[1].provenance.startswith("experiments phase1-all, phase1-developed · budget paper")
+    written = report.figures(data, tmp_path, "svg")
+    assert [p.name for p in written] == ["curricula_96envs_fig1_phase1_paper.svg"]
+    text = html.unescape(written[0].read_text())
+    assert "Fig. 1 (phase 1 at 96 envs) — Phase 1A" in text
+    assert "phase1-developed (n=2)" in text
+
+
 def test_tables_and_figures_name_experiments_budget_seeds_and_store(tmp_path: Path) -> None:
     data = _data()
     tables = report.tables(data)
     assert [t.title for t in tables] == [
         "Curricula — final success per curriculum and phase (small)",
-        "Curricula — wall-clock ratio developed / all per phase (small)"]
+        "Curricula — training-time ratio developed / all per phase (small)"]
     assert tables[0].provenance == "experiments all, developed, scratch · budget small · seeds 0–1 · store sqlite:///t.db"
     written = report.figures(data, tmp_path, "svg")
     names = sorted(p.name for p in written)

@@ -1,4 +1,4 @@
-"""A synthetic family: a deterministic CPU workload with checkpoints, for the runner itself.
+"""A synthetic family: a deterministic CPU workload, and the template a new family copies.
 
 It exercises every runner path without a simulator: batched metrics, checkpoints and
 resume, failures, and a worker that dies mid-run. The runner's tests and benchmarks
@@ -7,6 +7,12 @@ plug it in with ``TRL_FAMILY_MODULES=synthetic=tactile_rl.runner.synthetic``.
 Each step draws from a seeded generator and (``work`` times) multiplies a small matrix
 — real CPU work whose amount is set by ``work`` — and logs a running value that a
 resumed run must reproduce exactly.
+
+As a template (``docs/architecture.md``, *Adding a family*) it holds, in one file and in
+this order, each piece a built-in family keeps in its own module: the settings
+(``settings.py``), ``run`` (``experiment.py``), the reference value (``paper.py``), the
+report and the metric keys it reads (``report.py``), the figures (``figures.py``), the
+cost parts (``costs.py``) and ``FAMILY`` (``__init__.py``). Each fact is written once.
 """
 
 from __future__ import annotations
@@ -14,21 +20,33 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import math
 import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from tactile_rl.families.base import Family, Job, Recorder
+from tactile_rl.families.base import Family, Job, Recorder, ReportData, ReportTable, check_choices
 from tactile_rl.families.costs import CostPart, short_runs
 
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.axes import Axes
 
+
+# ------------------------------------------------------------------ settings
 @dataclass(frozen=True)
 class SyntheticSettings:
+    """What the registry may set (``[families.synthetic]``); the defaults are the "paper's"."""
+
     steps: int = 20
     """Steps of the run."""
+    increment: Literal["normal", "uniform"] = "normal"
+    """Each step's increment of ``value``: standard normal, or uniform on [−√3, √3]; both
+    have a standard deviation of 1 (:data:`PAPER_STEP_SD`)."""
     work: int = 0
     """Matrix products (64 × 64) per step: the CPU cost of a step."""
     checkpoint_every: int = 5
@@ -42,8 +60,23 @@ class SyntheticSettings:
     cpus: float = 1.0
     """CPUs a run reserves on a Ray node."""
 
+    def __post_init__(self) -> None:
+        """Each choice (a ``Literal``) by ``base.check_choices``, then the ranges, as for
+        every family: a settings object built from a stored run's JSON is checked too."""
+        check_choices(self)
+        if self.steps < 1:
+            raise ValueError(f"steps = {self.steps}: must be at least 1")
+        for name in ("work", "checkpoint_every", "step_s"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} = {getattr(self, name)}: must be ≥ 0")
+        if not self.cpus > 0:
+            raise ValueError(f"cpus = {self.cpus}: must be > 0")
 
+
+# ------------------------------------------------------------------ run
 def run(job: Job, recorder: Recorder) -> None:
+    """One run: ``steps`` steps, ``value`` logged at each, a checkpoint every
+    ``checkpoint_every``; from ``job.resume_from`` when an earlier attempt died."""
     s: SyntheticSettings = job.settings
     start, total = 0, 0.0
     if job.resume_from is not None and Path(job.resume_from).is_file():
@@ -65,7 +98,7 @@ def run(job: Job, recorder: Recorder) -> None:
             matrix = matrix @ matrix + rng.standard_normal((64, 64)) * 1e-3
         if s.step_s:
             time.sleep(s.step_s)
-        total += float(np.random.default_rng([job.seed, step]).standard_normal())
+        total += _increment(s.increment, np.random.default_rng([job.seed, step]))
         recorder.log(step, {"value": total, "work_checksum": float(matrix[0, 0])})
         recorder.progress(step + 1, s.steps, "synthetic", value=total)
         if s.checkpoint_every and (step + 1) % s.checkpoint_every == 0 and step + 1 < s.steps:
@@ -74,6 +107,74 @@ def run(job: Job, recorder: Recorder) -> None:
             recorder.artifact("checkpoint", path)
 
 
+def _increment(kind: str, rng: np.random.Generator) -> float:
+    if kind == "uniform":
+        return float(rng.uniform(-math.sqrt(3.0), math.sqrt(3.0)))
+    return float(rng.standard_normal())
+
+
+# ------------------------------------------------------------------ paper
+PAPER_STEP_SD = 1.0
+"""The reference value the table prints beside ours: the standard deviation of one step's
+increment of ``value``, whichever ``increment``."""
+
+
+# ------------------------------------------------------------------ report
+REPORT_KEYS: tuple[str, ...] = ("value",)
+"""The metric keys :func:`tables` and :func:`figures` read (``Family.report_keys``): the store
+hands the report these and no others, so a key read here but not declared reads as no rows."""
+
+
+def step_spread(data: ReportData) -> pd.DataFrame:
+    """Per experiment and task: runs, steps, and the standard deviation of one step's
+    increment of ``value`` pooled over seeds, ours beside :data:`PAPER_STEP_SD`."""
+    import pandas as pd
+
+    joined = data.joined().sort_values(["run_id", "step"])
+    joined = joined[joined["key"] == "value"]
+    joined = joined.assign(increment=joined.groupby("run_id")["value"].diff().fillna(joined["value"]))
+    rows = [{"experiment": exp, "task": task, "runs": int(part["run_id"].nunique()),
+             "steps": int(part["step"].max()) + 1, "step_sd": float(part["increment"].std(ddof=0)),
+             "paper_step_sd": PAPER_STEP_SD}
+            for (exp, task), part in joined.groupby(["experiment", "task"], sort=True)]
+    return pd.DataFrame(rows, columns=["experiment", "task", "runs", "steps", "step_sd", "paper_step_sd"])
+
+
+def tables(data: ReportData) -> list[ReportTable]:
+    """One table per budget: :func:`step_spread`."""
+    return [ReportTable(title=f"Synthetic — spread of a step's increment ({budget})",
+                        frame=step_spread(part), provenance=part.provenance(),
+                        note="ours: over every step of every seed; paper: the increment's own.")
+            for budget, part in data.by_budget()]
+
+
+# ------------------------------------------------------------------ figures
+def plot_values(ax: Axes, joined: pd.DataFrame) -> None:
+    """``value`` against the step, one line per run (experiment, task and seed)."""
+    rows = joined[joined["key"] == "value"].sort_values("step")
+    for (exp, task, seed), run_rows in rows.groupby(["experiment", "task", "seed"], sort=True):
+        ax.plot(run_rows["step"], run_rows["value"], lw=1.0, label=f"{exp} {task} seed {seed}")
+    ax.set_xlabel("step")
+    ax.set_ylabel("value")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=6)
+
+
+def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
+    """One figure per budget, :func:`plot_values`; plot functions take data and an ``Axes``,
+    only this one writes files."""
+    from tactile_rl.report.figures import pyplot, save_figure
+
+    written: list[Path] = []
+    for budget, part in data.by_budget():
+        fig, ax = pyplot().subplots(figsize=(6.0, 4.0))
+        plot_values(ax, part.joined())
+        ax.set_title(f"Synthetic — value per step ({budget})", fontsize=10)
+        written.append(save_figure(fig, Path(out_dir) / f"synthetic_value_{budget}.{fmt}", part.provenance()))
+    return written
+
+
+# ------------------------------------------------------------------ costs
 def cost_parts(task: str, s: SyntheticSettings) -> list[CostPart]:
     """One part: a step, whose cost class is its work (``steps`` only counts them); timed
     by two short runs of 5 and 10 steps (``families/costs.py``)."""
@@ -85,12 +186,14 @@ def cost_parts(task: str, s: SyntheticSettings) -> list[CostPart]:
     return [CostPart("step", {"work": s.work, "step_s": s.step_s}, float(s.steps), measure, parallel=True)]
 
 
+# ------------------------------------------------------------------ the family
 FAMILY = Family(
     name="synthetic", settings_type=SyntheticSettings, run=run, tasks=("work", "rest"),
+    tables=tables, figures=figures, report_keys=REPORT_KEYS,
     summary_keys=(("value", "value"),),
     resources=lambda s: {"CPU": s.cpus},
     work=lambda s: float(s.steps),
     calibration=lambda s, n: dataclasses.replace(s, steps=min(s.steps, 5 * n), fail_at_step=-1, crash_at_step=-1),
     costs=cost_parts,
+    # check_task: none; synthetic's tasks take any settings (curricula's: a one-phase task)
 )
-

@@ -218,7 +218,7 @@ def test_every_command_works_on_postgresql(
     code, out, _ = trl(capsys, "export", "--out", str(tmp_path / "exported"))
     assert code == 0 and "metrics.csv (80 rows)" in out
     code, out, _ = trl(capsys, "report", "tables")
-    assert code == 0  # the synthetic family has no tables: nothing to report, no error
+    assert code == 0  # the synthetic family's table, read from PostgreSQL
     code, out, err = trl(capsys, "run", "nope", "--budget", "tiny")
     assert code == 2 and err.startswith("error: ") and err.count("\n") == 1
 

@@ -393,7 +393,13 @@ def _execute(state: AppState, store: Store, run_ids: list[int] | None, engine: E
     _summary(state, store, outcome.run_ids, outcome.values)
     if outcome.stopped is not None:
         what = "terminated (SIGTERM)" if outcome.stopped == "terminated" else "interrupted"
-        state.console.print(f"{what}: running runs are marked interrupted; repeat the command to resume them.")
+        if run_ids is None:  # `trl worker` claims queued runs only: say how to queue these again
+            stopped = [r.id for r in store.list_runs(outcome.run_ids) if r.status == "interrupted"]
+            ids = " ".join(map(str, stopped)) or "ID…"
+            state.console.print(f"{what}: running runs are marked interrupted; resume them with "
+                                f"`trl requeue {ids}` and `trl worker`.")
+        else:
+            state.console.print(f"{what}: running runs are marked interrupted; repeat the command to resume them.")
     elif outcome.unfinished:
         statuses = ", ".join(sorted({r.status for r in outcome.unfinished}))
         state.console.print(f"{len(outcome.unfinished)} run(s) not done ({statuses}); repeat the command to finish them.")

@@ -73,3 +73,35 @@ def test_ctrl_c_marks_running_runs_interrupted_and_the_same_command_resumes(tmp_
         if checkpoints.get(r.id) is not None:  # resumed from its checkpoint, not from step 0
             resumed = store.metrics_frame([r.id], keys=["resumed_from"])["value"].tolist()
             assert resumed == [float(checkpoints[r.id].stem.split("-")[1])]
+
+
+def test_a_stopped_worker_names_the_runs_to_requeue_and_doing_so_resumes_them(tmp_path: Path) -> None:
+    (tmp_path / "experiments.toml").write_text(REGISTRY)
+    env = {**os.environ, "TRL_FAMILY_MODULES": "synthetic=tactile_rl.runner.synthetic",
+           "TRL_EXPERIMENTS": str(tmp_path / "experiments.toml"), "TRL_DB": f"sqlite:///{tmp_path / 'results.db'}"}
+    trl = [sys.executable, "-m", "tactile_rl.cli"]
+    queued = subprocess.run([*trl, "queue", "LONG", "--seeds", "1", "--budget", "tiny"], cwd=tmp_path, env=env,
+                            capture_output=True, text=True, timeout=120)
+    assert queued.returncode == 0, queued.stdout + queued.stderr
+    proc = subprocess.Popen([*trl, "worker"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, start_new_session=True, text=True)
+    store = Store.open(env["TRL_DB"])
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        time.sleep(0.3)
+        running = [r for r in store.list_runs() if r.status == "running"]
+        if running and store.metric_count(running[0].id) > 0:
+            break
+    else:
+        proc.kill()
+        pytest.fail("the run never started")
+    os.killpg(proc.pid, signal.SIGTERM)
+    out, _ = proc.communicate(timeout=120)
+    assert [r.status for r in store.list_runs()] == ["interrupted"]
+    run_id = store.list_runs()[0].id
+    assert f"resume them with `trl requeue {run_id}` and `trl worker`" in " ".join(out.split()), out
+    for args in (["requeue", str(run_id)], ["worker"]):
+        done = subprocess.run([*trl, *args], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stdout + done.stderr
+    assert [r.status for r in store.list_runs()] == ["done"]
+    assert store.metrics_frame([run_id], keys=["value"])["step"].nunique() == 1500

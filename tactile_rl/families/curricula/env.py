@@ -38,6 +38,8 @@ from gymnasium import spaces
 
 from tactile_rl.families.curricula import rewards
 from tactile_rl.families.curricula.robot import (
+    ACTION_HALF_RANGE_RAD,
+    ACTION_MID_RAD,
     DEFAULT_URDF,
     GRIPPER_CONTACT_RAD,
     GRIPPER_OPEN_RAD,
@@ -46,7 +48,6 @@ from tactile_rl.families.curricula.robot import (
     JOINT_UPPER_RAD,
     WARM_START_Q234_RAD,
     Arm,
-    action_to_joint_targets,
 )
 from tactile_rl.families.curricula.sensors import (
     DROPOUT_P,
@@ -54,11 +55,12 @@ from tactile_rl.families.curricula.sensors import (
     IMAGE_SHAPE,
     POSITION_CLIP,
     ULTRASONIC_RANGE_M,
+    VECTOR_SIZE,
     VECTOR_SLICES,
+    ProprioceptiveScale,
     SensorSelection,
     WristCamera,
-    normalise_position,
-    proprioceptive_values,
+    position_values,
     resolve_sensors,
     touch_values,
 )
@@ -148,6 +150,10 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                            with_target=self.scene.with_target)
         self.arm = Arm(self.world)
         self.world.snapshot()
+        # What a step reads, bound once: PyBullet ids and the joint scaling.
+        self._uid, self._client, self._joints = self.arm.uid, self.world.client, self.arm.joints
+        self._cube_uid = self.world.bodies.get("cube", -1)
+        self._proprio = ProprioceptiveScale(JOINT_LOWER_RAD, JOINT_UPPER_RAD)
         self.camera = WristCamera(self.world.client) if "rgbd" in self.selection.on else None
         self._camera_link = self.arm.link_index["camera_link"]
         self._us_link = self.arm.link_index["ultrasonic_link"]
@@ -162,10 +168,18 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._on: frozenset[str] = self.selection.on
         self._steps = 0
         self._prev_action = np.zeros(5)
-        self._prev_grasp = np.zeros(3)
-        self._target = np.zeros(3)
+        # Points read every step are tuples of floats (m, world); the public properties
+        # hand out arrays.
+        self._grasp: tuple[float, ...] = (0.0, 0.0, 0.0)
+        self._prev_grasp: tuple[float, ...] = self._grasp
+        self._target: Sequence[float] = (0.0, 0.0, 0.0)
+        self._cube: Sequence[float] = (0.0, 0.0, 0.0)
         self._cube_spawn = np.zeros(3)
+        self._spawn_xyz: tuple[float, ...] = (0.0, 0.0, 0.0)
         self._dest = np.zeros(3)
+        self._dest_xyz: tuple[float, ...] = (0.0, 0.0, 0.0)
+        self._q: list[float] | None = None
+        self._qd: list[float] | None = None
         self._warm_start = False
         self._configure_reads()
 
@@ -207,15 +221,18 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         else:
             arm.reset_joints(HOME_Q_RAD)
         self._cube_spawn = spawn
+        self._spawn_xyz = tuple(spawn.tolist())
+        self._dest_xyz = tuple(self._dest.tolist())
         if scene.with_cube:
             # The cube faces the arm so the tangential jaws meet two of its faces.
             w.set_base_pose("cube", spawn, math.atan2(spawn[1], spawn[0]))
         if scene.with_target:
-            self._target = spawn.copy()
-            self._target[2] = float(rng.uniform(*TARGET_HEIGHT_M))
-            w.set_base_pose("target", self._target)
+            target = spawn.copy()
+            target[2] = float(rng.uniform(*TARGET_HEIGHT_M))
+            w.set_base_pose("target", target)
+            self._target = tuple(target.tolist())
         elif scene.target == "destination":
-            self._target = self._dest
+            self._target = self._dest_xyz
 
         self._on = self.selection.sample(rng)
         self._configure_reads()
@@ -236,8 +253,8 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         a = np.asarray(action, dtype=np.float64)
         a = np.minimum(np.maximum(a, -1.0), 1.0)
-        arm = self.arm
-        arm.set_joint_targets(action_to_joint_targets(a))
+        # The paper's rescaling (robot.action_to_joint_targets) on the action clipped above.
+        self.arm.set_joint_targets(ACTION_MID_RAD + a * ACTION_HALF_RANGE_RAD)
         self.world.step()
         self._steps += 1
 
@@ -279,27 +296,32 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._links = links
         self._sensors_on_names = tuple(sorted(on))
         self._vec_on = {name: name in on for name in VECTOR_SLICES}
-        self._status = np.array([1.0 if name in on else 0.0 for name in DROPPABLE])
+        self._status = [1.0 if name in on else 0.0 for name in DROPPABLE]
 
-    def _read_links(self, fk: bool = False) -> np.ndarray:
+    def _read_links(self, fk: bool = False) -> tuple[float, ...]:
         """Read the pad, camera and ultrasonic frames in one call; returns x_grasp (m, world)."""
-        states = pb.getLinkStates(self.arm.uid, self._links, computeForwardKinematics=int(fk),
-                                  physicsClientId=self.world.client)
+        states = pb.getLinkStates(self._uid, self._links, computeForwardKinematics=int(fk),
+                                  physicsClientId=self._client)
         a, b = states[0][4], states[1][4]
         self._link_states = states
-        self._grasp = np.array([(a[0] + b[0]) * 0.5, (a[1] + b[1]) * 0.5, (a[2] + b[2]) * 0.5])
+        self._grasp = ((a[0] + b[0]) * 0.5, (a[1] + b[1]) * 0.5, (a[2] + b[2]) * 0.5)
         return self._grasp
 
-    def _reward_inputs(self, a: np.ndarray, grasp: np.ndarray) -> rewards.RewardInputs:
+    def _read_joints_now(self) -> None:
+        """q1 … q6 (rad) and their velocities (rad/s) as lists, one query."""
+        states = pb.getJointStates(self._uid, self._joints, physicsClientId=self._client)
+        self._q = [s[0] for s in states]
+        self._qd = [s[1] for s in states]
+
+    def _reward_inputs(self, a: np.ndarray, grasp: tuple[float, ...]) -> rewards.RewardInputs:
         """Measure what the phase's reward reads (one query per quantity) and keep it for
         :meth:`_observe`."""
-        arm, w = self.arm, self.world
         self._q = self._qd = None
         self._contacts: tuple[int, int, float, float] = (0, 0, 0.0, 0.0)
         if self._read_joints:
-            self._q, self._qd = arm.joint_states()
+            self._read_joints_now()
         if self._read_contacts:
-            self._contacts = arm.finger_contacts("cube")
+            self._contacts = self.arm.finger_contacts("cube")
         phase = self.phase
         if phase == "reach":
             return rewards.RewardInputs(
@@ -312,7 +334,8 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 grasp_to_target_m=_dist(grasp, self._target),
                 ee_displacement_m=_dist(grasp, self._prev_grasp),
             )
-        cube = w.base_position("cube")
+        client = self._client
+        cube = pb.getBasePositionAndOrientation(self._cube_uid, physicsClientId=client)[0]
         self._cube = cube
         if phase == "grasp":
             self._target = cube
@@ -320,17 +343,18 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         assert q is not None
         n_left, n_right = self._contacts[0], self._contacts[1]
         common: dict[str, Any] = {
-            "action": a, "prev_action": self._prev_action, "gripper_angle_rad": float(q[4]),
+            "action": a, "prev_action": self._prev_action, "gripper_angle_rad": q[4],
             "grasp_to_cube_m": _dist(grasp, cube), "contacts_left": n_left,
-            "contacts_right": n_right, "cube_lift_m": float(cube[2] - self._cube_spawn[2]),
+            "contacts_right": n_right, "cube_lift_m": cube[2] - self._spawn_xyz[2],
         }
         if phase == "grasp":
-            return rewards.RewardInputs(grasp_to_spawn_m=_dist(grasp, self._cube_spawn), **common)
-        v = w.base_velocity("cube")
+            return rewards.RewardInputs(grasp_to_spawn_m=_dist(grasp, self._spawn_xyz), **common)
+        # v·v as NumPy's dot product computes it (its summation, not three Python products).
+        v = np.array(pb.getBaseVelocity(self._cube_uid, physicsClientId=client)[0])
+        dest = self._dest_xyz
         return rewards.RewardInputs(
-            cube_speed_m_s=math.sqrt(float(v @ v)), cube_to_dest_m=_dist(cube, self._dest),
-            dest_x_m=float(self._dest[0]), dest_y_m=float(self._dest[1]),
-            q1_rad=float(q[0]), q4_rad=float(q[3]), **common,
+            cube_speed_m_s=math.sqrt(float(v @ v)), cube_to_dest_m=_dist(cube, dest),
+            dest_x_m=dest[0], dest_y_m=dest[1], q1_rad=q[0], q4_rad=q[3], **common,
         )
 
     # -- observation ---------------------------------------------------------
@@ -339,32 +363,36 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         """The observation after a step (or after a reset with ``fk``): only sensors on are read."""
         on = self._vec_on
         grasp = self._grasp
-        vec = np.zeros(self.selection.vector_size, dtype=np.float32)
         if fk:  # after a reset nothing has stepped: read from the new pose
-            self._q, self._qd = self.arm.joint_states()
+            self._read_joints_now()
             self._contacts = self.arm.finger_contacts("cube") if self.scene.with_cube else (0, 0, 0.0, 0.0)
             if self.scene.with_cube:
-                self._cube = self.world.base_position("cube")
+                self._cube = pb.getBasePositionAndOrientation(
+                    self._cube_uid, physicsClientId=self._client)[0]
                 if self.scene.target == "cube":
                     self._target = self._cube
+        # The vector is filled as floats and converted to float32 once (the same rounding
+        # as writing each value into a float32 array).
+        values = [0.0] * VECTOR_SIZE
         if on["proprioceptive"]:
             assert self._q is not None and self._qd is not None
-            vec[0:12] = proprioceptive_values(self._q, self._qd, JOINT_LOWER_RAD, JOINT_UPPER_RAD)
+            values[0:12] = self._proprio.values(self._q, self._qd)
         if on["ee_position"]:
-            vec[12:15] = normalise_position(grasp)
+            values[12:15] = position_values(grasp)
         if on["target_position"]:
-            vec[15:18] = normalise_position(self._target)
+            values[15:18] = position_values(self._target)
         if on["distance"]:
-            vec[18] = min(_dist(grasp, self._target), POSITION_CLIP)
+            values[18] = min(_dist(grasp, self._target), POSITION_CLIP)
         if on["touch"]:
-            vec[19:23] = touch_values(*self._contacts)
+            values[19:23] = touch_values(*self._contacts)
         if on["ultrasonic"]:
-            vec[23] = self._ultrasonic()
+            values[23] = self._ultrasonic()
         if on["object_position"] and self.scene.with_cube:
-            vec[24:27] = normalise_position(self._cube)
+            values[24:27] = position_values(self._cube)
         if self.selection.random:
-            vec[27:] = self._status
-        if "rgbd" in self._on:
+            values += self._status
+        vec = np.array(values, dtype=np.float32)
+        if self._cam_at >= 0:
             image = self._camera_image()
         else:
             image = np.zeros(IMAGE_SHAPE, dtype=np.uint8)
@@ -431,6 +459,6 @@ def render_scene(
     return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3].copy()
 
 
-def _dist(a: np.ndarray, b: np.ndarray) -> float:
+def _dist(a: Sequence[float], b: Sequence[float]) -> float:
     dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
     return math.sqrt(dx * dx + dy * dy + dz * dz)

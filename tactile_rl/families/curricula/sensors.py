@@ -231,6 +231,40 @@ def proprioceptive_values(
     return np.minimum(np.maximum(out, -1.0, out=out), 1.0, out=out)
 
 
+# The env builds one observation per control step from a handful of floats: the same
+# formulas on Python floats (one rounding per operation, in the same order, as NumPy's
+# element-wise ufuncs), without a NumPy temporary per term.
+_WS_LOW = tuple(WORKSPACE_LOW_M.tolist())
+_WS_SCALE_F = tuple(_WS_SCALE.tolist())
+
+
+def position_values(x_m: Sequence[float]) -> list[float]:
+    """:func:`normalise_position` of one XYZ point (m) on Python floats: the same values."""
+    (lx, ly, lz), (sx, sy, sz) = _WS_LOW, _WS_SCALE_F
+    clip = POSITION_CLIP
+    return [min(max((x_m[0] - lx) * sx - 1.0, -clip), clip),
+            min(max((x_m[1] - ly) * sy - 1.0, -clip), clip),
+            min(max((x_m[2] - lz) * sz - 1.0, -clip), clip)]
+
+
+class ProprioceptiveScale:
+    """:func:`proprioceptive_values` for fixed joint limits on Python floats: the same values,
+    the per-joint factors computed once."""
+
+    def __init__(self, lower: np.ndarray, upper: np.ndarray) -> None:
+        self._lower = tuple(np.asarray(lower, dtype=np.float64).tolist())
+        self._scale = tuple((2.0 / (np.asarray(upper, dtype=np.float64) - lower)).tolist())
+        self._inv_v = 1.0 / VELOCITY_SCALE_RAD_S
+
+    def values(self, q_rad: Sequence[float], qd_rad_s: Sequence[float]) -> list[float]:
+        """12 values (6 positions, 6 velocities), each clipped to [−1, 1]."""
+        out = [min(max((q - lo) * s - 1.0, -1.0), 1.0)
+               for q, lo, s in zip(q_rad, self._lower, self._scale, strict=True)]
+        inv_v = self._inv_v
+        out += [min(max(v * inv_v, -1.0), 1.0) for v in qd_rad_s]
+        return out
+
+
 def touch_values(n_left: int, n_right: int, force_left_n: float, force_right_n: float) -> list[float]:
     """4 values: [contact_left, force_left/10 N, contact_right, force_right/10 N], flags 0/1, forces ≤ 1."""
     return [

@@ -16,8 +16,19 @@ epoch (× 50 / cycles, × 10 / test rounds):
 - ``HER sampling``: drawing and relabelling the gradient batches (rewards recomputed);
 - ``gradient steps``: losses, backward passes, Adam steps, target updates.
 
+With ``--compare`` every condition of ``--conditions`` is profiled ``--repeats`` times on
+the reference code path and on the current one, alternating in this one process (a load
+spike on the shared machine hits both alike), and the medians are printed side by side with
+their ratio and the projected CPU-minutes of one paper epoch. The reference path is the
+code before issue 15's part 2, kept for this comparison: SB3's own actor/critic calls for
+the losses (``PaperDDPG.reference_losses``), the normaliser out of place, the sensors on
+every MuJoCo substep and the upstream joint look-ups by name (``envs.SensorsOnLastSubstep``,
+``envs.FastRobotObs.get_joint_qpos``/``qvel`` switched off). Both paths compute the same
+numbers bit for bit (``tests/families/tactile/test_fast_paths.py``).
+
     python benchmarks/tactile_epoch_profile.py                       # E2 on BlockRotateXYZ
     python benchmarks/tactile_epoch_profile.py --condition E1 --cycles 2
+    python benchmarks/tactile_epoch_profile.py --compare --conditions E1 E2 E6 --repeats 3
 
 One paper epoch in the baselines run took 3 minutes on 19 cores (57 core-minutes, §2.4).
 """
@@ -25,20 +36,27 @@ One paper epoch in the baselines run took 3 minutes on 19 cores (57 core-minutes
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import gc
 import os
 import platform
+import statistics
 import time
 from collections import defaultdict
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import torch as th
 
+from tactile_rl.families.tactile import envs
 from tactile_rl.families.tactile.agent import _vec_env, evaluate, gradient_batch_size, make_agent
 from tactile_rl.families.tactile.envs import TASKS, make_env
+from tactile_rl.families.tactile.normalizer import RunningNormalizer
 from tactile_rl.families.tactile.settings import ConditionId, TactileSettings
+
+PATHS = ("reference", "current")
+"""The two code paths ``--compare`` times (see the module docstring)."""
 
 BASELINES_EPOCH_CORE_MIN = 3.0 * 19
 """One paper epoch of the baselines run: 3 minutes on 19 cores (paper §2.4)."""
@@ -72,6 +90,33 @@ def matmul_gflops(rows: int = 4864, size: int = 256, repeats: int = 50) -> float
     return 2.0 * rows * size * size * repeats / (time.process_time() - t0) / 1e9
 
 
+def _reference_normalise(self: RunningNormalizer, x: th.Tensor) -> th.Tensor:
+    """``RunningNormalizer.forward`` as it was before issue 15 (out of place)."""
+    x = th.clamp(x, -self.clip_obs, self.clip_obs)
+    return th.clamp((x - self.mean) / self.std, -self.clip_norm, self.clip_norm)
+
+
+@contextlib.contextmanager
+def code_path(path: str) -> Iterator[None]:
+    """Within: envs built and agents trained on ``path`` (``reference`` or ``current``)."""
+    if path == "current":
+        yield
+        return
+    saved = {(envs.SensorsOnLastSubstep, "install"): envs.SensorsOnLastSubstep.__dict__["install"],
+             (envs.FastRobotObs, "get_joint_qpos"): envs.FastRobotObs.__dict__["get_joint_qpos"],
+             (envs.FastRobotObs, "get_joint_qvel"): envs.FastRobotObs.__dict__["get_joint_qvel"],
+             (RunningNormalizer, "forward"): RunningNormalizer.__dict__["forward"]}
+    envs.SensorsOnLastSubstep.install = classmethod(lambda cls, env: None)  # type: ignore[method-assign,assignment]
+    envs.FastRobotObs.get_joint_qpos = lambda self, m, d, n: self._utils.get_joint_qpos(m, d, n)  # type: ignore[method-assign,assignment]
+    envs.FastRobotObs.get_joint_qvel = lambda self, m, d, n: self._utils.get_joint_qvel(m, d, n)  # type: ignore[method-assign,assignment]
+    RunningNormalizer.forward = _reference_normalise  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        for (owner, name), value in saved.items():
+            setattr(owner, name, value)
+
+
 def timed(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
     """``fn`` that adds its CPU seconds to ``TOTALS[name]``."""
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -83,8 +128,16 @@ def timed(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-def profile(task: str, condition: ConditionId, cycles: int, test_rounds: int) -> dict[str, float]:
-    """CPU seconds of each part, scaled to one paper epoch."""
+def profile(task: str, condition: ConditionId, cycles: int, test_rounds: int,
+            path: str = "current") -> dict[str, float]:
+    """CPU seconds of each part, scaled to one paper epoch, on code ``path``."""
+    with code_path(path):
+        return _profile(task, condition, cycles, test_rounds, reference=path == "reference")
+
+
+def _profile(task: str, condition: ConditionId, cycles: int, test_rounds: int,
+             reference: bool) -> dict[str, float]:
+    TOTALS.clear()
     s = dataclasses.replace(TactileSettings(condition=condition), cycles=cycles,
                             buffer_size=10**6)
     n_envs, T = s.workers * s.rollouts_per_worker, s.max_episode_steps
@@ -94,6 +147,8 @@ def profile(task: str, condition: ConditionId, cycles: int, test_rounds: int) ->
 
     train_env, test_env = _vec_env(env_fn, n_envs, "dummy"), _vec_env(env_fn, n_envs, "dummy")
     model = make_agent(train_env, s, seed=0)
+    if reference:
+        model.losses = model.reference_losses  # type: ignore[method-assign]
     # Instrument: env steps inside both VecEnvs; the normaliser; HER sampling; a cycle's train().
     for env, name in ((train_env, "env: train"), (test_env, "env: test")):
         env.step_wait = timed(name, env.step_wait)  # type: ignore[method-assign]
@@ -109,7 +164,8 @@ def profile(task: str, condition: ConditionId, cycles: int, test_rounds: int) ->
     t0 = time.process_time()
     evaluate(model, test_env, test_rounds, T)
     test_s = time.process_time() - t0
-    FLOPS["per gradient step"] = gradient_step_flops(model)
+    if "per gradient step" not in FLOPS:
+        FLOPS["per gradient step"] = gradient_step_flops(model)
     gc.unfreeze()
     train_env.close()
     test_env.close()
@@ -128,6 +184,49 @@ def profile(task: str, condition: ConditionId, cycles: int, test_rounds: int) ->
     }
 
 
+GRAD = "gradient steps (40 per cycle) and target updates"
+
+
+def compare(task: str, conditions: list[str], cycles: int, test_rounds: int, repeats: int) -> None:
+    """Both code paths, alternating, ``repeats`` times per condition; medians side by side."""
+    runs: dict[tuple[str, str], list[dict[str, float]]] = defaultdict(list)
+    for repeat in range(repeats):
+        for condition in conditions:
+            order = PATHS if repeat % 2 == 0 else PATHS[::-1]
+            for path in order:
+                runs[condition, path].append(profile(task, condition, cycles, test_rounds, path))  # type: ignore[arg-type]
+                print(f"  repeat {repeat + 1}/{repeats} {condition} {path}: "
+                      f"{sum(runs[condition, path][-1].values()) / 60:.2f} CPU-min, load {os.getloadavg()[0]:.1f}",
+                      flush=True)
+    print()
+    summary = []
+    for condition in conditions:
+        med = {path: {name: statistics.median(r[name] for r in runs[condition, path])
+                      for name in runs[condition, path][0]} for path in PATHS}
+        totals = {path: statistics.median(sum(r.values()) for r in runs[condition, path]) for path in PATHS}
+        print(f"{condition} on {task}: medians of {repeats} (CPU-min per paper epoch; share of the epoch)\n")
+        print("| part of one paper epoch | reference | share | current | share | current / reference |")
+        print("|---|---|---|---|---|---|")
+        for name in sorted(med["reference"], key=lambda n: -med["reference"][n]):
+            ref, cur = med["reference"][name], med["current"][name]
+            print(f"| {name} | {ref / 60:.2f} | {100 * ref / totals['reference']:.0f} % | {cur / 60:.2f} | "
+                  f"{100 * cur / totals['current']:.0f} % | {cur / ref:.2f} |")
+        print(f"| **one paper epoch, one core** | **{totals['reference'] / 60:.2f}** | | "
+              f"**{totals['current'] / 60:.2f}** | | **{totals['current'] / totals['reference']:.2f}** |")
+        grad = {path: med[path][GRAD] / 2000 for path in PATHS}
+        flops = FLOPS["per gradient step"]
+        print(f"\ngradient step: {flops / 1e9:.1f} GFLOP; reference {grad['reference']:.3f} CPU-s "
+              f"({flops / grad['reference'] / 1e9:.0f} GFLOP/s), current {grad['current']:.3f} CPU-s "
+              f"({flops / grad['current'] / 1e9:.0f} GFLOP/s)\n")
+        FLOPS.clear()
+        summary.append((condition, totals))
+    print("| condition | reference CPU-min per paper epoch | current | current / reference |")
+    print("|---|---|---|---|")
+    for condition, totals in summary:
+        print(f"| {condition} | {totals['reference'] / 60:.2f} | {totals['current'] / 60:.2f} | "
+              f"{totals['current'] / totals['reference']:.2f} |")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="BlockRotateXYZ", choices=TASKS)
@@ -136,8 +235,22 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--test-rounds", type=int, default=1, help="test rounds timed (of 10)")
     parser.add_argument("--upstream-obs", action="store_true",
                         help="read joints with Gymnasium-Robotics' own robot_get_obs (before envs.FastRobotObs)")
+    parser.add_argument("--compare", action="store_true",
+                        help="profile the reference and the current code path, alternating, and compare")
+    parser.add_argument("--conditions", nargs="+", default=["E2"],
+                        help="with --compare: the conditions to profile (e.g. E1 E2 E6)")
+    parser.add_argument("--repeats", type=int, default=3, help="with --compare: profiles per path and condition")
     args = parser.parse_args(argv)
     th.set_num_threads(1)
+    if args.compare:
+        print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, torch "
+              f"{th.__version__}, 1 thread; {', '.join(args.conditions)} on {args.task}; {args.cycles} cycles and "
+              f"{args.test_rounds} test round(s) per profile, CPU clock, scaled to one paper epoch; "
+              f"reference and current code paths alternating; load average at start {os.getloadavg()[0]:.1f}",
+              flush=True)
+        compare(args.task, args.conditions, args.cycles, args.test_rounds, args.repeats)
+        print(f"load average at end {os.getloadavg()[0]:.1f}")
+        return
     if args.upstream_obs:
         from tactile_rl.families.tactile import envs
 

@@ -212,7 +212,9 @@ class PaperDDPG(DDPG):
         which never terminate, this is baselines' target without a done mask.
         """
         with th.no_grad():
-            next_q = self.critic_target(data.next_observations, self.actor_target(data.next_observations))[0]
+            next_features = self.actor_target.features_extractor(data.next_observations)
+            next_pi = _mlp(self.actor_target.mu, next_features)
+            next_q = _mlp(self.critic_target.q_networks[0], th.cat([next_features, next_pi], dim=1))
             target = data.rewards + (1.0 - data.dones) * self.gamma * next_q
             return th.clamp(target, -self.clip_return, 0.0)
 
@@ -221,8 +223,30 @@ class PaperDDPG(DDPG):
 
         Critic: mean squared error to :meth:`critic_target_values`. Actor:
         ``−mean Q(s, π(s)) + action_l2 · mean(π(s)²)`` (π in [−1, 1], i.e. baselines' π/max_u).
+
+        The same operations as SB3's ``critic(obs, a)`` / ``actor(obs)`` calls
+        (:meth:`reference_losses`), bit for bit (``test_agent.py``), with less work: the
+        normalised inputs of ``s`` are computed once for the three passes that read them
+        and those of ``s'`` once for both target networks (SB3 renormalises for every
+        call; actor and critic share the extractor, targets share the target's), and
+        the ReLUs work in place on their linear layer's fresh output.
         """
         target = self.critic_target_values(data)
+        features = self.actor.features_extractor(data.observations)
+        critic_net = self.critic.q_networks[0]
+        critic_loss = F.mse_loss(_mlp(critic_net, th.cat([features, data.actions], dim=1)), target)
+        pi = _mlp(self.actor.mu, features)
+        q_pi = _mlp(critic_net, th.cat([features, pi], dim=1))
+        actor_loss = -q_pi.mean() + self.action_l2 * pi.square().mean()
+        return critic_loss, actor_loss
+
+    def reference_losses(self, data: DictReplayBufferSamples) -> tuple[th.Tensor, th.Tensor]:
+        """:meth:`losses` through SB3's own forward calls, as before it was fused: kept
+        only to show the two equal (``test_agent.py``) and to time the old path
+        (``benchmarks/tactile_epoch_profile.py --reference``)."""
+        with th.no_grad():
+            next_q = self.critic_target(data.next_observations, self.actor_target(data.next_observations))[0]
+            target = th.clamp(data.rewards + (1.0 - data.dones) * self.gamma * next_q, -self.clip_return, 0.0)
         critic_loss = F.mse_loss(self.critic(data.observations, data.actions)[0], target)
         pi = self.actor(data.observations)
         actor_loss = -self.critic(data.observations, pi)[0].mean() + self.action_l2 * pi.square().mean()
@@ -253,6 +277,20 @@ class PaperDDPG(DDPG):
         self.policy.set_training_mode(False)
         if critic_losses:
             self.cycle_losses.append((float(np.mean(critic_losses)), float(np.mean(actor_losses))))
+
+
+def _mlp(net: nn.Module, x: th.Tensor) -> th.Tensor:
+    """``net(x)`` for SB3's ``Linear``/``ReLU``/``Tanh`` stacks, each ReLU in place on the
+    fresh output of the layer before it (that output is saved by no backward pass, so
+    autograd allows it): the same values as ``net(x)`` without a second buffer per layer."""
+    for module in net.children():
+        if isinstance(module, nn.Linear):
+            x = F.linear(x, module.weight, module.bias)
+        elif isinstance(module, nn.ReLU):
+            x = th.relu_(x)
+        else:
+            x = module(x)
+    return x
 
 
 def gradient_batch_size(settings: TactileSettings, pool_worker_batches: bool = True) -> int:

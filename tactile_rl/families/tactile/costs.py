@@ -51,6 +51,11 @@ TIMED_CONDITION = {False: "E2", True: "E6"}
 """The condition each hand's env steps are timed with (dense hand → E6)."""
 GOAL_SIZE = 7
 ACTION_SIZE = 20
+COST_REVISION = 2
+"""Part of every tactile cost class: raised when a change to the code makes its steps
+cheaper or dearer, so that the plan measures again rather than reuse the store's
+calibrations of the older code. 2: issue 15's fused gradient step and sensors computed on
+the last MuJoCo substep only (``agent.PaperDDPG.losses``, ``envs.SensorsOnLastSubstep``)."""
 
 
 def hand(condition: str) -> str:
@@ -99,7 +104,7 @@ def cost_parts(task: str, settings: Any) -> list[CostPart]:
     key = {
         "observation": observation_size(s.condition), "hidden": s.hidden, "layers": s.layers,
         "gradient_batch": gradient_batch(s), "batches_per_cycle": s.batches_per_cycle, "envs": n_envs,
-        "episode_steps": T, "test_rounds_per_cycle": s.test_rollouts / s.cycles,
+        "episode_steps": T, "test_rounds_per_cycle": s.test_rollouts / s.cycles, "revision": COST_REVISION,
     }
     learner = CostPart("learner cycle", key, float(s.epochs * s.cycles),
                        functools.partial(measure_learner_cycle, task, s))
@@ -108,7 +113,8 @@ def cost_parts(task: str, settings: Any) -> list[CostPart]:
 
 def _env_part(task: str, condition: str, s: TactileSettings, items: float, parallel: bool) -> CostPart:
     dense = hand(condition) == "dense"
-    key = {"task": task, "hand": hand(condition), "episode_steps": s.max_episode_steps, "env_version": s.env_version}
+    key = {"task": task, "hand": hand(condition), "episode_steps": s.max_episode_steps, "env_version": s.env_version,
+           "revision": COST_REVISION}
     return CostPart("env step", key, float(items),
                     functools.partial(measure_env_step, task, TIMED_CONDITION[dense], s.env_version,
                                       s.max_episode_steps),

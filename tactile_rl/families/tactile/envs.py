@@ -116,10 +116,12 @@ def upstream_id(task: str, env_version: str = "v1") -> str:
 
 
 def make_upstream(task: str, env_version: str = "v1", max_episode_steps: int = 100,
-                  dense: bool = False, fast_obs: bool = True) -> gym.Env:
+                  dense: bool = False, fast_obs: bool = True, fast_sensors: bool = True) -> gym.Env:
     """The raw upstream touch env (``gym.make`` with its standard wrappers), or with
     ``dense`` the same task on the dense-sensor hand. No condition applied. ``fast_obs``:
-    read the joint angles and velocities through :class:`FastRobotObs` (same values)."""
+    read the joint angles and velocities through :class:`FastRobotObs`; ``fast_sensors``:
+    compute the sensors only on the last MuJoCo substep of a step
+    (:class:`SensorsOnLastSubstep`). Both give the same values bit for bit."""
     env_id = upstream_id(task, env_version)
     _register_upstream()
     try:
@@ -136,7 +138,50 @@ def make_upstream(task: str, env_version: str = "v1", max_episode_steps: int = 1
         ) from error
     if fast_obs:
         FastRobotObs.install(env)
+    if fast_sensors:
+        SensorsOnLastSubstep.install(env)
     return env
+
+
+class SensorsOnLastSubstep:
+    """The upstream env's ``_mujoco_step`` with the sensors computed on its last substep only.
+
+    One env step is ``n_substeps`` (20) MuJoCo steps, and ``mj_step`` evaluates every
+    sensor on each of them, but the observation reads ``sensordata`` once, after the last.
+    Sensors are outputs only (no actuator, plugin or callback of the hand reads them), so
+    switching them off (``mjDSBL_SENSOR``) for the first ``n_substeps − 1`` substeps leaves
+    the simulation and the last substep's readings bit-identical (``test_envs.py``) and saves
+    about 11 % of ``mj_step`` on the 92-sensor hand and 45 % on the dense hand (E6: 859
+    sensors), ``benchmarks/tactile_env_step.py``. Resets keep the upstream sequence.
+    """
+
+    def __init__(self, env: Any) -> None:
+        import mujoco
+
+        self._env = env
+        self._off = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+
+    @classmethod
+    def install(cls, env: gym.Env) -> None:
+        """Give ``env.unwrapped`` the step (MuJoCo robot envs whose ``_mujoco_step`` is the
+        upstream ``MujocoRobotEnv`` one; others are left alone)."""
+        from gymnasium_robotics.envs.robot_env import MujocoRobotEnv
+
+        inner = env.unwrapped
+        if isinstance(inner, MujocoRobotEnv) and type(inner)._mujoco_step is MujocoRobotEnv._mujoco_step:
+            inner._mujoco_step = cls(inner)
+
+    def __call__(self, action: Any) -> None:
+        env = self._env
+        model, data, n = env.model, env.data, int(env.n_substeps)
+        if n > 1:
+            flags = int(model.opt.disableflags)
+            model.opt.disableflags = flags | self._off
+            try:
+                env._mujoco.mj_step(model, data, nstep=n - 1)
+            finally:
+                model.opt.disableflags = flags
+        env._mujoco.mj_step(model, data)
 
 
 class FastRobotObs:
@@ -167,6 +212,8 @@ class FastRobotObs:
             qvel.extend(range(model.jnt_dofadr[joint], model.jnt_dofadr[joint] + nvel))
         self._qpos = np.array(qpos, dtype=np.intp)
         self._qvel = np.array(qvel, dtype=np.intp)
+        self._model = model
+        self._joint_slices: dict[tuple[str, str], slice] = {}
 
     @classmethod
     def install(cls, env: gym.Env) -> None:
@@ -181,6 +228,35 @@ class FastRobotObs:
         if list(joint_names) != self._names or data.qpos is None:
             return self._utils.robot_get_obs(model, data, joint_names)
         return data.qpos[self._qpos], data.qvel[self._qvel]
+
+    def _joint_slice(self, model: Any, name: str, kind: str) -> slice | None:
+        """Where joint ``name``'s ``qpos`` or ``qvel`` entries lie (looked up once), or None
+        for another model than the one this reader was built for."""
+        if model is not self._model:
+            return None
+        key = (name, kind)
+        found = self._joint_slices.get(key)
+        if found is None:
+            import mujoco
+
+            joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if joint == -1:
+                return None  # the upstream helper raises its own error
+            free, ball = mujoco.mjtJoint.mjJNT_FREE, mujoco.mjtJoint.mjJNT_BALL
+            widths = {"qpos": {free: 7, ball: 4}, "qvel": {free: 6, ball: 4}}[kind]
+            start = int((model.jnt_qposadr if kind == "qpos" else model.jnt_dofadr)[joint])
+            found = self._joint_slices[key] = slice(start, start + widths.get(model.jnt_type[joint], 1))
+        return found
+
+    def get_joint_qpos(self, model: Any, data: Any, name: str) -> np.ndarray:
+        """The upstream ``get_joint_qpos`` (a copy of the joint's ``qpos``), name looked up once."""
+        where = self._joint_slice(model, name, "qpos")
+        return self._utils.get_joint_qpos(model, data, name) if where is None else data.qpos[where].copy()
+
+    def get_joint_qvel(self, model: Any, data: Any, name: str) -> np.ndarray:
+        """The upstream ``get_joint_qvel`` (a copy of the joint's ``qvel``), name looked up once."""
+        where = self._joint_slice(model, name, "qvel")
+        return self._utils.get_joint_qvel(model, data, name) if where is None else data.qvel[where].copy()
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._utils, name)

@@ -57,5 +57,8 @@ class RunningNormalizer(nn.Module):
         self.std.copy_(th.sqrt(th.clamp(var, min=self.eps**2)).to(th.float32))
 
     def forward(self, x: th.Tensor) -> th.Tensor:
+        # The first clamp makes a new tensor; the rest works on it in place (the same values
+        # as out-of-place ops, without three more batch-sized buffers). Nothing here needs a
+        # gradient: the inputs are data and mean/std are buffers.
         x = th.clamp(x, -self.clip_obs, self.clip_obs)
-        return th.clamp((x - self.mean) / self.std, -self.clip_norm, self.clip_norm)
+        return x.sub_(self.mean).div_(self.std).clamp_(-self.clip_norm, self.clip_norm)

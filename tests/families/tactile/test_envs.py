@@ -216,3 +216,30 @@ def run_obs(env, actions):  # noqa: ANN001, ANN201
         obs, *_ = env.step(action)
         out.append(obs)
     return out
+
+
+@pytest.mark.parametrize("dense", [False, True])
+def test_sensors_on_the_last_substep_give_the_upstream_run_bit_for_bit(dense: bool) -> None:
+    from tactile_rl.families.tactile.envs import SensorsOnLastSubstep, make_upstream
+
+    fast = make_upstream("BlockRotateXYZ", dense=dense)
+    slow = make_upstream("BlockRotateXYZ", dense=dense, fast_obs=False, fast_sensors=False)
+    assert isinstance(getattr(fast.unwrapped, "_mujoco_step"), SensorsOnLastSubstep)  # noqa: B009
+    assert not isinstance(getattr(slow.unwrapped, "_mujoco_step"), SensorsOnLastSubstep)  # noqa: B009
+    # Two episodes: the reset between them must restore the sensors (mjDSBL_SENSOR off).
+    actions = np.random.default_rng(5).uniform(-1, 1, size=(120, 20))
+    runs = []
+    for env in (fast, slow):
+        obs = run_obs(env, actions[:60]) + run_obs(env, actions[60:])
+        data = env.unwrapped.data  # type: ignore[attr-defined]
+        runs.append((obs, data.qpos.copy(), data.qvel.copy(), data.sensordata.copy()))
+    (obs_a, *state_a), (obs_b, *state_b) = runs
+    touched = 0
+    for a, b in zip(obs_a, obs_b, strict=True):
+        for key in ("observation", "achieved_goal", "desired_goal"):
+            np.testing.assert_array_equal(a[key], b[key])
+        touched += int(np.count_nonzero(a["observation"][61:]))
+    assert touched > 0, "the episodes should touch something for the comparison to mean anything"
+    for x, y in zip(state_a, state_b, strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert int(fast.unwrapped.model.opt.disableflags) == int(slow.unwrapped.model.opt.disableflags)  # type: ignore[attr-defined]

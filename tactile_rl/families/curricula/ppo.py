@@ -533,103 +533,41 @@ def train_chain(
     uninterrupted run's weights and metrics. ``stop_after_chunks``: return after that many
     chunks of this call (tests); the model is then None if none ran. ``stop_when``: called
     with each evaluation's logged values; True ends training there (scripts).
+
+    Each phase: its environments (:func:`_open_phase_envs`), its model, new or restored
+    (:func:`_phase_model`), then chunk by chunk training (:func:`_train_chunk`), an
+    evaluation and the chunk's metric rows (:func:`_evaluate_and_log`), a checkpoint, and at
+    the phase's end its final model (:func:`_keep_phase_model`).
     """
     s = settings
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    state = ChainState()
-    previous: PhaseResult | None = None
-    payload: dict[str, Any] | None = None
-    if resume_from is not None:
-        payload = read_checkpoint(Path(resume_from), s, seed)
-        state = ChainState(**payload["chain"])
-        phase = s.phases[state.phase_index]
-        if state.chunks_done >= len(chunk_rollouts(s, phase)):  # the checkpoint ends a phase
-            previous = PhaseResult(phase, payload["policy"], payload["optimizer"], payload["vecnorm"])
-            state = _next_phase(state, int(payload["num_timesteps"]))
-            _restore_rng(payload["rng"])
-            payload = None
+    state, previous, payload = _chain_start(s, seed, resume_from)
     chain_total = sum(phase_timesteps(s, p) for p in s.phases)
     model: PPO | None = None
     chunks_run = 0
     for index in range(state.phase_index, len(s.phases)):
         phase = s.phases[index]
         chunks = chunk_rollouts(s, phase)
-        resuming = payload is not None
-        if not resuming:
+        if payload is None:  # a fresh phase; a mid-phase checkpoint carries this one's state
             state = dataclasses.replace(state, phase_index=index, chunks_done=0,
                                         phase_train_s=0.0, phase_train_cpu_s=0.0)
-        train_raw = make_vec_env(phase, s, s.n_envs, s.vec_env)
-        eval_env = make_vec_env(phase, s, s.n_eval_envs, "dummy")
-        venv = _wrap_normalize(train_raw, s, phase, previous)
+        envs = _open_phase_envs(s, phase, previous)
         try:
-            model = build_model(s, phase, venv if venv is not None else train_raw,
-                                stream_seed(seed, index, 0), state.chain_timesteps_before, device)
-            if resuming:
-                assert payload is not None
-                model.policy.load_state_dict(payload["policy"])
-                model.policy.optimizer.load_state_dict(payload["optimizer"])
-                if venv is not None and payload["vecnorm"] is not None:
-                    venv.obs_rms = payload["vecnorm"]["obs_rms"]
-                    venv.ret_rms = payload["vecnorm"]["ret_rms"]
-                model.num_timesteps = int(payload["num_timesteps"])
-                model._n_updates = int(payload["n_updates"])
-                _restore_rng(payload["rng"])
-                payload = None
-            else:
-                _enter_phase(model, s, phase, previous, recorder, state.chain_timesteps_before)
-            net.set_cnn_trainable(model.policy, _cnn_trains(s, phase))
+            model = _phase_model(s, phase, index, envs, seed, state, previous, payload, recorder, device)
+            payload = None
             for k in range(state.chunks_done, len(chunks)):
                 steps = chunks[k] * rollout_size(s)
-                venv_for_seed = venv if venv is not None else train_raw
-                venv_for_seed.seed(stream_seed(seed, index, k, 1))
-                model._last_obs = None  # learn() resets with the seeds above
-                model.update_log.clear()
-                t0, c0 = time.perf_counter(), time.process_time()
-                model.learn(total_timesteps=steps, reset_num_timesteps=False, progress_bar=False)
-                dt = time.perf_counter() - t0
-                state.phase_train_s += dt
-                state.phase_train_cpu_s += time.process_time() - c0
-                state.chunks_done = k + 1
-                eval_env.seed(stream_seed(seed, index, k, 2))
-                t1 = time.perf_counter()
-                ev = evaluate(model, eval_env, s.eval_episodes, venv)
-                eval_s = time.perf_counter() - t1
-                chain_steps = state.chain_timesteps_before + model.num_timesteps
-                # Every update of the chunk at its own chain timestep; the last one's step is
-                # the evaluation's, so its statistics join the evaluation's row.
-                updates = [(state.chain_timesteps_before + n, {f"{phase}/{key}": v for key, v in u.items()})
-                           for n, u in model.update_log]
-                for update_step, update_values in updates[:-1]:
-                    recorder.log(update_step, update_values)
-                values = {f"{phase}/{key}": v for key, v in ev.items()}
-                if updates:
-                    assert updates[-1][0] == chain_steps
-                    values.update(updates[-1][1])
-                values.update({
-                    f"{phase}/timesteps": float(model.num_timesteps),
-                    f"{phase}/train_s": state.phase_train_s,
-                    f"{phase}/train_cpu_s": state.phase_train_cpu_s,
-                    f"{phase}/fps": steps / dt,
-                    f"{phase}/eval_s": eval_s,
-                    "chain/timesteps": float(chain_steps),
-                    "chain/train_s": state.train_s_before + state.phase_train_s,
-                    "chain/train_cpu_s": state.train_cpu_before + state.phase_train_cpu_s,
-                    "chain/phase_index": float(index),
-                    "chain/success_rate": ev["success_rate"],
-                })
-                recorder.log(chain_steps, values)
+                dt = _train_chunk(model, envs.train, state, k, steps, stream_seed(seed, index, k, 1))
+                chain_steps, values = _evaluate_and_log(model, envs, s, state, phase, index, steps, dt,
+                                                        stream_seed(seed, index, k, 2), recorder)
                 # A new name per checkpoint, recorded, then the older ones dropped: the last
                 # recorded checkpoint and its metric mark always agree (base.checkpoint_path).
-                path = save_checkpoint(checkpoint_path(run_dir, chain_steps), model, venv, state, s, seed)
+                path = save_checkpoint(checkpoint_path(run_dir, chain_steps), model, envs.normalizer, state, s, seed)
                 recorder.artifact("checkpoint", path)
-                recorder.progress(chain_steps, chain_total, phase, success=ev["success_rate"])
+                recorder.progress(chain_steps, chain_total, phase, success=values["chain/success_rate"])
                 if k == len(chunks) - 1:  # the phase is done: keep its final model
-                    final = run_dir / f"phase_{phase}{path.suffix}"
-                    tmp = final.with_name(final.name + ".tmp")
-                    shutil.copyfile(path, tmp)
-                    os.replace(tmp, final)
-                    recorder.artifact("model", final)
+                    _keep_phase_model(path, run_dir, phase, recorder)
                 chunks_run += 1
                 if stop_after_chunks is not None and chunks_run >= stop_after_chunks:
                     return model
@@ -637,13 +575,138 @@ def train_chain(
                     return model
             previous = PhaseResult(
                 phase, {k: v.clone() for k, v in model.policy.state_dict().items()},
-                model.policy.optimizer.state_dict(), _vecnorm_state(venv),
+                model.policy.optimizer.state_dict(), _vecnorm_state(envs.normalizer),
             )
             state = _next_phase(state, model.num_timesteps)
         finally:
-            (venv if venv is not None else train_raw).close()
-            eval_env.close()
+            envs.train.close()
+            envs.evaluation.close()
     return model
+
+
+def _chain_start(s: CurriculaSettings, seed: int, resume_from: Path | None
+                 ) -> tuple[ChainState, PhaseResult | None, dict[str, Any] | None]:
+    """Where the chain starts: ``(state, previous, payload)``.
+
+    No checkpoint: the first phase, nothing inherited. A checkpoint that ends a phase: the
+    next phase, inheriting that phase's weights, optimiser and normaliser (``previous``),
+    the RNG restored. A mid-phase checkpoint: its state, and its ``payload`` for
+    :func:`_phase_model` to restore the model from."""
+    if resume_from is None:
+        return ChainState(), None, None
+    payload = read_checkpoint(Path(resume_from), s, seed)
+    state = ChainState(**payload["chain"])
+    phase = s.phases[state.phase_index]
+    if state.chunks_done < len(chunk_rollouts(s, phase)):
+        return state, None, payload
+    previous = PhaseResult(phase, payload["policy"], payload["optimizer"], payload["vecnorm"])
+    state = _next_phase(state, int(payload["num_timesteps"]))
+    _restore_rng(payload["rng"])
+    return state, previous, None
+
+
+@dataclass(frozen=True)
+class _PhaseEnvs:
+    """One phase's environments."""
+
+    train: VecEnv
+    """What the model trains on: the normaliser where the phase has one, else the raw envs."""
+    normalizer: VecNormalize | None
+    """The phase's ``VecNormalize`` (``settings.normalize``), or None."""
+    evaluation: VecEnv
+    """The evaluation envs (``n_eval_envs``, in process)."""
+
+
+def _open_phase_envs(s: CurriculaSettings, phase: Phase, previous: PhaseResult | None) -> _PhaseEnvs:
+    train_raw = make_vec_env(phase, s, s.n_envs, s.vec_env)
+    eval_env = make_vec_env(phase, s, s.n_eval_envs, "dummy")
+    venv = _wrap_normalize(train_raw, s, phase, previous)
+    return _PhaseEnvs(venv if venv is not None else train_raw, venv, eval_env)
+
+
+def _phase_model(s: CurriculaSettings, phase: Phase, index: int, envs: _PhaseEnvs, seed: int,
+                 state: ChainState, previous: PhaseResult | None, payload: dict[str, Any] | None,
+                 recorder: Recorder, device: str) -> CurriculaPPO:
+    """The phase's model: restored from a mid-phase checkpoint's ``payload`` (weights,
+    optimiser, normaliser statistics, counters, RNG), else built and entered from the
+    previous phase (:func:`_enter_phase`); its CNN trainable or frozen as the phase says."""
+    model = build_model(s, phase, envs.train, stream_seed(seed, index, 0), state.chain_timesteps_before, device)
+    if payload is not None:
+        model.policy.load_state_dict(payload["policy"])
+        model.policy.optimizer.load_state_dict(payload["optimizer"])
+        if envs.normalizer is not None and payload["vecnorm"] is not None:
+            envs.normalizer.obs_rms = payload["vecnorm"]["obs_rms"]
+            envs.normalizer.ret_rms = payload["vecnorm"]["ret_rms"]
+        model.num_timesteps = int(payload["num_timesteps"])
+        model._n_updates = int(payload["n_updates"])
+        _restore_rng(payload["rng"])
+    else:
+        _enter_phase(model, s, phase, previous, recorder, state.chain_timesteps_before)
+    net.set_cnn_trainable(model.policy, _cnn_trains(s, phase))
+    return model
+
+
+def _train_chunk(model: CurriculaPPO, train_env: VecEnv, state: ChainState, k: int, steps: int,
+                 env_seed: int) -> float:
+    """Train chunk ``k`` of the phase, ``steps`` timesteps from envs seeded ``env_seed``; adds
+    its wall-clock and CPU seconds to ``state`` and counts it done. Returns its wall-clock s."""
+    train_env.seed(env_seed)
+    model._last_obs = None  # learn() resets with the seeds above
+    model.update_log.clear()
+    t0, c0 = time.perf_counter(), time.process_time()
+    model.learn(total_timesteps=steps, reset_num_timesteps=False, progress_bar=False)
+    dt = time.perf_counter() - t0
+    state.phase_train_s += dt
+    state.phase_train_cpu_s += time.process_time() - c0
+    state.chunks_done = k + 1
+    return dt
+
+
+def _evaluate_and_log(model: CurriculaPPO, envs: _PhaseEnvs, s: CurriculaSettings, state: ChainState,
+                      phase: Phase, index: int, steps: int, dt: float, eval_seed: int,
+                      recorder: Recorder) -> tuple[int, dict[str, float]]:
+    """Evaluate the model after a chunk (envs seeded ``eval_seed``) and log the chunk's rows:
+    each update at its own chain timestep, the last with the evaluation and the chain's
+    counters. Returns the chain timestep and the values logged there."""
+    envs.evaluation.seed(eval_seed)
+    t1 = time.perf_counter()
+    ev = evaluate(model, envs.evaluation, s.eval_episodes, envs.normalizer)
+    eval_s = time.perf_counter() - t1
+    chain_steps = state.chain_timesteps_before + model.num_timesteps
+    # Every update of the chunk at its own chain timestep; the last one's step is
+    # the evaluation's, so its statistics join the evaluation's row.
+    updates = [(state.chain_timesteps_before + n, {f"{phase}/{key}": v for key, v in u.items()})
+               for n, u in model.update_log]
+    for update_step, update_values in updates[:-1]:
+        recorder.log(update_step, update_values)
+    values = {f"{phase}/{key}": v for key, v in ev.items()}
+    if updates:
+        assert updates[-1][0] == chain_steps
+        values.update(updates[-1][1])
+    values.update({
+        f"{phase}/timesteps": float(model.num_timesteps),
+        f"{phase}/train_s": state.phase_train_s,
+        f"{phase}/train_cpu_s": state.phase_train_cpu_s,
+        f"{phase}/fps": steps / dt,
+        f"{phase}/eval_s": eval_s,
+        "chain/timesteps": float(chain_steps),
+        "chain/train_s": state.train_s_before + state.phase_train_s,
+        "chain/train_cpu_s": state.train_cpu_before + state.phase_train_cpu_s,
+        "chain/phase_index": float(index),
+        "chain/success_rate": ev["success_rate"],
+    })
+    recorder.log(chain_steps, values)
+    return chain_steps, values
+
+
+def _keep_phase_model(checkpoint: Path, run_dir: Path, phase: Phase, recorder: Recorder) -> None:
+    """The phase's last checkpoint copied to ``phase_<phase>.ckpt`` (atomically) and recorded as
+    its ``model``: the pruning of older checkpoints never removes it."""
+    final = run_dir / f"phase_{phase}{checkpoint.suffix}"
+    tmp = final.with_name(final.name + ".tmp")
+    shutil.copyfile(checkpoint, tmp)
+    os.replace(tmp, final)
+    recorder.artifact("model", final)
 
 
 def _cnn_trains(s: CurriculaSettings, phase: Phase) -> bool:

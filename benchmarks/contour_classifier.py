@@ -11,18 +11,16 @@ and the script prints each time, the medians and the ratio of medians (the goal:
     python benchmarks/contour_classifier.py --full       # the paper's 15,000 iterations
     python benchmarks/contour_classifier.py --accuracy --seeds 0 1 2   # paper-setting accuracies
 
-``--accuracy`` skips the timing and prints, per seed, what ``load_or_train`` reports at the
-paper's settings (train / validation accuracy, accuracy on day-84 drift data), trained into
-a temporary cache directory (or ``--cache DIR``), with the median across seeds.
+``--accuracy`` skips the timing and prints, per seed, what ``train_seed_classifier`` (what a
+``classifier`` run trains) reports at the paper's settings (train / validation accuracy,
+accuracy on day-84 drift data), with the median across seeds.
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
-import tempfile
 import time
-from pathlib import Path
 
 import torch
 from torch import nn
@@ -30,9 +28,9 @@ from torch.nn import functional as F
 
 from tactile_rl.families.contour.classifier import (
     ClassifierSettings,
-    load_or_train,
     split,
     train_classifier,
+    train_seed_classifier,
 )
 from tactile_rl.families.contour.testbed import sample_dataset
 
@@ -59,19 +57,18 @@ def bare_loop(X: torch.Tensor, y: torch.Tensor, settings: ClassifierSettings, se
     return time.perf_counter() - t0
 
 
-def accuracy(seeds: list[int], settings: ClassifierSettings, cache: Path | None) -> None:
+def accuracy(seeds: list[int], settings: ClassifierSettings) -> None:
     """Paper-setting accuracies per seed (no timing comparison)."""
     print("seed  train   val    drift(day 84)  seconds   (paper: 0.89, 0.86, 0.71–0.74)")
     rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for seed in seeds:
-            _, m, _ = load_or_train(cache or Path(tmp), seed, settings)
-            rows.append((m["train_accuracy"], m["val_accuracy"], m["drift_accuracy"]))
-            print(
-                f"{seed:4d}  {m['train_accuracy']:.3f}  {m['val_accuracy']:.3f}  "
-                f"{m['drift_accuracy']:.3f}          {m['train_seconds']:.1f}",
-                flush=True,
-            )
+    for seed in seeds:
+        m = train_seed_classifier(seed, settings).metrics
+        rows.append((m["train_accuracy"], m["val_accuracy"], m["drift_accuracy"]))
+        print(
+            f"{seed:4d}  {m['train_accuracy']:.3f}  {m['val_accuracy']:.3f}  "
+            f"{m['drift_accuracy']:.3f}          {m['train_seconds']:.1f}",
+            flush=True,
+        )
     med = [statistics.median(col) for col in zip(*rows, strict=True)]
     print(f"median {med[0]:.3f}  {med[1]:.3f}  {med[2]:.3f}")
 
@@ -84,12 +81,9 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=ClassifierSettings().batch_size)
     parser.add_argument("--accuracy", action="store_true", help="paper-setting accuracies")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument(
-        "--cache", type=Path, default=None, help="classifier cache to use (default: temporary)"
-    )
     args = parser.parse_args()
     if args.accuracy:
-        accuracy(args.seeds, ClassifierSettings(batch_size=args.batch_size), args.cache)
+        accuracy(args.seeds, ClassifierSettings(batch_size=args.batch_size))
         return
     iterations = 15000 if args.full else args.iterations
     settings = ClassifierSettings(iterations=iterations, batch_size=args.batch_size)

@@ -10,9 +10,9 @@ evaluation trials) — takes ≤ 60 s on one core.
     python benchmarks/contour_seed.py --repeats 5 --report out/   # + the study's tables
                                                                   # and figures over the 5 seeds
 
-Each repeat uses a fresh cache directory, so the classifier is trained every time (the
-Q run trains it, the CLUP run loads it from the cache, as two runs of one seed do in
-``trl run``). torch and numpy are held to one thread. Prints per-phase seconds and the
+Each repeat trains the seed's classifier afresh (the ``classifier`` run) and hands it to
+the Q and CLUP runs, as ``trl run`` does through their ``needs``. torch and numpy are held
+to one thread. Prints per-run seconds and the
 median total over repeats; exits non-zero if the median wall-clock exceeds ``--limit``.
 The process CPU time is printed beside it: on a machine whose cores are shared it is the
 fairer measure of "on one core" (torch is held to one thread).
@@ -34,9 +34,13 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 
+def _last(frame, key: str) -> float:  # noqa: ANN001 — a metrics frame
+    return float(frame[frame["key"] == key]["value"].iloc[-1])
+
+
 def one_seed(budget: str, seed: int, runs: list[dict], frames: list) -> dict[str, float]:
-    """Seconds for each phase of one seed (fresh classifier cache); appends the runs and
-    their metric frames (store layout) to ``runs`` and ``frames``."""
+    """Seconds of each run of one seed (the classifier, then Q and CLUP with it); appends
+    the runs and their metric frames (store layout) to ``runs`` and ``frames``."""
     import torch
 
     from tactile_rl.families.base import Job, MemoryRecorder
@@ -47,12 +51,13 @@ def one_seed(budget: str, seed: int, runs: list[dict], frames: list) -> dict[str
     registry = load_registry(Path(__file__).resolve().parents[1] / "experiments.toml")
     times: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        cache = Path(tmp) / "cache"
-        for exp_id in ("Q", "CLUP"):
+        needs: dict[str, Path | None] = {}
+        for exp_id in ("classifier", "Q", "CLUP"):
             settings = registry.resolve_settings(registry.experiments[exp_id], "bag", budget)
             job = Job(
                 experiment=exp_id, family="contour", task="bag", seed=seed, budget=budget,
-                settings=settings, run_dir=Path(tmp) / exp_id, cache_dir=cache,
+                settings=settings, run_dir=Path(tmp) / exp_id, cache_dir=Path(tmp) / "cache",
+                needs=needs,
             )
             job.run_dir.mkdir(parents=True)
             recorder = MemoryRecorder()
@@ -67,16 +72,14 @@ def one_seed(budget: str, seed: int, runs: list[dict], frames: list) -> dict[str
                 "budget": budget, "status": "done", "settings": dataclasses.asdict(settings),
             })
             frames.append(frame.assign(run_id=run_id))
-            final = frame[frame["key"] == "learning/cumulative_reward"]["value"].iloc[-1]
-            # the classifier's rows are logged right after load_or_train returns
-            clf_s = float(frame[frame["key"].str.startswith("classifier/")]["wall_s"].iloc[0])
-            times[f"{exp_id}_classifier"] = clf_s
-            print(
-                f"  {exp_id:5s} wall {times[exp_id]:6.1f} s  cpu {times[f'{exp_id}_cpu']:6.1f} s"
-                f"  (classifier load/train {clf_s:5.1f} s wall)  cumulative reward {final:.0f}"
-            )
-    times["total"] = times["Q"] + times["CLUP"]
-    times["total_cpu"] = times["Q_cpu"] + times["CLUP_cpu"]
+            if exp_id == "classifier":  # what the learning runs are handed (Job.needs)
+                needs = {"classifier": dict(recorder.artifacts)["checkpoint"]}
+                shown = f"validation accuracy {_last(frame, 'classifier/val_accuracy'):.3f}"
+            else:
+                shown = f"cumulative reward {_last(frame, 'learning/cumulative_reward'):.0f}"
+            print(f"  {exp_id:10s} wall {times[exp_id]:6.1f} s  cpu {times[f'{exp_id}_cpu']:6.1f} s  {shown}")
+    times["total"] = times["classifier"] + times["Q"] + times["CLUP"]
+    times["total_cpu"] = times["classifier_cpu"] + times["Q_cpu"] + times["CLUP_cpu"]
     return times
 
 
@@ -123,7 +126,7 @@ def main() -> int:
         t = one_seed(args.budget, args.seed + r, runs, frames)
         print(
             f"  total wall {t['total']:6.1f} s  cpu {t['total_cpu']:6.1f} s"
-            "  (Q includes training the classifier)"
+            "  (classifier, Q and CLUP)"
         )
         totals.append(t["total"])
         cpus.append(t["total_cpu"])

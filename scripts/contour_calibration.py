@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -214,7 +213,7 @@ def main() -> None:
     parser.add_argument(
         "--classifier", action="store_true", help="also act on a paper-setting classifier"
     )
-    parser.add_argument("--cache", type=Path, default=None, help="classifier cache directory")
+    parser.add_argument("--cache", type=Path, default=None, help="keep the trained classifier in this directory and reuse it next time")
     parser.add_argument("--speed", action="store_true", help="only measure steps per second")
     parser.add_argument(
         "--reward-table", action="store_true", help="only E[reward | state, move], random moves"
@@ -257,11 +256,21 @@ def main() -> None:
 
     classifiers: list[tuple[str, Classify | None]] = [("truth", None)]
     if args.classifier:
-        from tactile_rl.families.contour.classifier import ClassifierSettings, load_or_train
+        from tactile_rl.families.contour.classifier import (
+            ClassifierSettings,
+            load_for,
+            train_seed_classifier,
+        )
 
-        cache = args.cache or Path(tempfile.mkdtemp(prefix="trl-contour-"))
-        clf_seed = CALIBRATION_SEEDS[0]
-        clf, metrics, _ = load_or_train(cache, clf_seed, ClassifierSettings())
+        clf_seed, clf_settings = CALIBRATION_SEEDS[0], ClassifierSettings()
+        saved = args.cache / f"classifier-seed{clf_seed}.ckpt" if args.cache else None
+        if saved is not None and saved.exists():  # trained by an earlier call with this --cache
+            clf = load_for(saved, clf_seed, clf_settings)
+        else:
+            clf = train_seed_classifier(clf_seed, clf_settings)
+            if saved is not None:
+                clf.save(saved, clf_seed)
+        metrics = clf.metrics
         print(
             f"classifier seed {clf_seed}: train {metrics['train_accuracy']:.3f}, "
             f"val {metrics['val_accuracy']:.3f}, day-84 {metrics['drift_accuracy']:.3f}"

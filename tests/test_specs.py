@@ -19,7 +19,8 @@ def write(tmp_path: Path, text: str) -> Path:
 def test_packaged_registry_holds_every_experiment_of_the_three_studies() -> None:
     registry = load_registry(PACKAGED_REGISTRY)
     groups = registry.groups()
-    assert groups["contour"] == ["Q", "CLUP", "Q-decay"]
+    assert groups["contour"] == ["classifier", "Q", "CLUP", "Q-decay"]
+    assert {registry.experiments[e].needs for e in ("Q", "CLUP", "Q-decay")} == {("classifier",)}
     assert groups["tactile"] == [f"E{i}" for i in range(1, 12)]  # the -curve runs: by id only
     assert groups["curricula"] == ["all", "random", "developed", "scratch"]
     for exp in registry.experiments.values():

@@ -16,11 +16,17 @@ def test_contour_tiny_end_to_end(capsys: pytest.CaptureFixture[str], tmp_path: P
     db = f"sqlite:///{tmp_path / 'results.db'}"
     assert main(["--db", db, "run", "contour", "--budget", "tiny", "--seeds", "2"]) == 0
     out = capsys.readouterr().out
-    assert out.count(": done in") == 6  # Q, CLUP and Q-decay × 2 seeds
+    assert out.count(": done in") == 8  # the classifier, Q, CLUP and Q-decay × 2 seeds
+    # each seed's classifier is its own run, done before the learners that need it
+    order = [line.split(":")[0] for line in out.splitlines() if ": done in" in line]
+    for seed in (0, 1):
+        first = order.index(f"classifier/bag/seed{seed}/tiny")
+        assert all(order.index(f"{exp}/bag/seed{seed}/tiny") > first for exp in ("Q", "CLUP", "Q-decay"))
 
-    # One classifier per seed, trained once and shared by Q and CLUP.
-    classifiers = sorted((tmp_path / "runs" / "_cache").rglob("*.pt"))
+    # One classifier per seed, trained once (its run's checkpoint) and shared by the learners.
+    classifiers = sorted((tmp_path / "runs" / "classifier").rglob("*.ckpt"))
     assert len(classifiers) == 2
+    assert not (tmp_path / "runs" / "_cache").exists() or not any((tmp_path / "runs" / "_cache").iterdir())
 
     assert main(["--db", db, "report", "tables", "--format", "json"]) == 0
     tables = json.loads(capsys.readouterr().out)
@@ -50,4 +56,4 @@ def test_contour_tiny_end_to_end(capsys: pytest.CaptureFixture[str], tmp_path: P
 
     # Repeating the command skips what is done.
     assert main(["--db", db, "run", "contour", "--budget", "tiny", "--seeds", "2"]) == 0
-    assert "6 run(s) already done" in capsys.readouterr().out
+    assert "8 run(s) already done" in capsys.readouterr().out

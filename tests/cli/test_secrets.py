@@ -214,7 +214,7 @@ def test_no_command_output_or_written_file_holds_the_password(
 
     files = [p for p in tmp_path.rglob("*") if p.is_file()]
     kinds = {p.suffix for p in files}
-    assert {".csv", ".parquet", ".png", ".pdf", ".svg", ".pt"} <= kinds, kinds
+    assert {".csv", ".parquet", ".png", ".pdf", ".svg", ".ckpt"} <= kinds, kinds  # .ckpt: the classifier
     for path in files:
         assert not contains(path, SENTINEL), f"{path} holds the password"
     figures = [p for p in files if p.suffix in (".png", ".pdf", ".svg")]
@@ -222,7 +222,7 @@ def test_no_command_output_or_written_file_holds_the_password(
     for path in figures:  # the provenance, masked, is in every figure's metadata: the scan reads it
         assert contains(path, masked), f"{path}: no provenance in its metadata"
     events = [p for p in files if p.name.startswith("events.out.tfevents.")]
-    assert len(events) == 3  # one per stored run: Q, CLUP and Q-decay at seed 0
+    assert len(events) == 4  # one per stored run: the classifier, Q, CLUP and Q-decay at seed 0
     for path in events:  # each run's text names the store, masked: the scan reads it
         assert contains(path, masked), f"{path}: the store is not named in its run text"
     assert not contains(secret_store.table_text(), SENTINEL)

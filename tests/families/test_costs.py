@@ -107,9 +107,10 @@ def test_contour_runs_of_a_seed_share_one_classifier(
     registry = load_registry(default_registry_path(None))
     keys = registry.expand(["contour"], [0], "tiny", None)
     classes = {k.experiment: parts("contour", k.task, settings_from_json("contour", k.settings)) for k in keys}
-    assert {e: p["classifier"].shared for e, p in classes.items()} == {"Q": "classifier", "CLUP": "classifier",
-                                                                     "Q-decay": "classifier"}
-    assert len({p["classifier"].class_json for p in classes.values()}) == 1
+    # the classifier is its own run (the learners need it): one part each
+    assert {e: sorted(p) for e, p in classes.items()} == {
+        "classifier": ["classifier"], "Q": ["learning and trials"], "CLUP": ["learning and trials"],
+        "Q-decay": ["learning and trials"]}
     assert classes["Q"]["learning and trials"].class_json == classes["Q-decay"]["learning and trials"].class_json
     assert classes["Q"]["learning and trials"].class_json != classes["CLUP"]["learning and trials"].class_json
 
@@ -118,8 +119,9 @@ def test_contour_runs_of_a_seed_share_one_classifier(
     assert main(["plan", "contour", "--seeds", "2", "--budget", "tiny", "--json"]) == 0
     plan = json.loads(capsys.readouterr().out)
     by_part = {(c["part"], c["cost_class"].get("learner")): c for c in plan["calibrations"]}
-    assert by_part[("classifier", None)]["items"] == 2  # once per seed, not once per run
+    assert by_part[("classifier", None)]["items"] == 2  # once per seed: the seed's classifier run
     assert by_part[("learning and trials", "q")]["items"] == 4 and by_part[("learning and trials", "clup")]["items"] == 2
     rows = {r["experiment"]: r for r in plan["rows"]}
     classifier = by_part[("classifier", None)]["index"]
-    assert classifier in rows["Q"]["calibrations"] and classifier not in rows["CLUP"]["calibrations"]
+    assert rows["classifier"]["runs"] == 2 and rows["classifier"]["calibrations"] == [classifier]
+    assert classifier not in rows["Q"]["calibrations"] and classifier not in rows["CLUP"]["calibrations"]

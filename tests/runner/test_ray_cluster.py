@@ -24,12 +24,14 @@ import tempfile
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from datetime import timedelta
 from pathlib import Path
 
 import pytest
 from sqlalchemy import text
 
 from tactile_rl.store import RunInfo, Store
+from tactile_rl.store.models import utcnow
 
 RAY = Path(sys.executable).with_name("ray")
 TRL = [sys.executable, "-m", "tactile_rl.cli"]
@@ -139,6 +141,11 @@ def _trl(cluster: RayCluster, cwd: Path, *args: str, env: dict[str, str] | None 
 
 
 def _start_driver(cluster: RayCluster, cwd: Path, env: dict[str, str], seeds: int) -> subprocess.Popen[str]:
+    """``trl run Q`` on the cluster, its seeds' classifier runs (which Q needs) done first on
+    this machine, so that the Q runs are all the driver has to run."""
+    first = subprocess.run([*TRL, "run", "classifier", "--budget", "small", "--seeds", str(seeds)], cwd=cwd, env=env,
+                           capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stdout + first.stderr
     cmd = [*TRL, "run", "Q", "--budget", "small", "--seeds", str(seeds), "--executor", "ray",
            "--ray-address", cluster.address]
     return subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -152,7 +159,7 @@ def _wait_running(store_url: str, runs: int, proc: subprocess.Popen[str], timeou
         time.sleep(0.2)
         try:
             store = store or Store.open(store_url, create=False)
-            found = store.list_runs()
+            found = [r for r in store.list_runs() if r.experiment == "Q"]
         except Exception:  # noqa: BLE001 — the driver may still be creating the schema
             continue
         if len(found) == runs and all(r.status == "running" for r in found):
@@ -160,6 +167,13 @@ def _wait_running(store_url: str, runs: int, proc: subprocess.Popen[str], timeou
     out = proc.communicate(timeout=60)[0] if proc.poll() is not None else ""
     proc.kill()
     pytest.fail(f"the runs never all ran (exit {proc.returncode}):\n{out}")
+
+
+def _silent_for(store: Store, run_id: int, seconds: float) -> None:
+    """The run's last heartbeat ``seconds`` ago (time passing, simulated in the store)."""
+    with store.engine.begin() as con:
+        con.execute(text("UPDATE runs SET heartbeat_at = :at WHERE id = :id"),
+                    {"at": utcnow() - timedelta(seconds=seconds), "id": run_id})
 
 
 def _rows_once(store: Store, run_id: int) -> int:
@@ -180,7 +194,7 @@ def test_the_driver_survives_a_worker_node_killed_mid_run_and_finishes_every_run
     out, _ = proc.communicate(timeout=300)
     assert proc.returncode == 0, out
     assert "Traceback" not in out and "[state-dump]" not in out and "Raylet is terminated" not in out, out
-    runs = store.list_runs()
+    runs = [r for r in store.list_runs() if r.experiment == "Q"]  # the classifier runs: done before
     assert [r.status for r in runs] == ["done", "done"]  # none left `running`
     lost = [r for r in runs if r.attempts == 2]
     kept = [r for r in runs if r.attempts == 1]
@@ -210,21 +224,20 @@ def test_a_killed_driver_leaves_its_runs_to_their_lease_and_status_names_that_dr
     time.sleep(16)  # beyond one heartbeat (every 15 s): a live task would have beaten by now
     now = store.get_run(run.id)
     assert now.status == "running" and now.heartbeat_at == last_beat  # silent, waiting out its lease
-    with store.engine.begin() as con:  # 30 s of silence more: half the lease, so the run is stale
-        con.execute(text("UPDATE runs SET heartbeat_at = heartbeat_at - interval '30 seconds' WHERE id = :id"),
-                    {"id": run.id})
+    # Silence set from now, before each command, so a slow start of the command (a loaded
+    # machine) does not carry the run past its 60 s lease: 30 s is half the lease, so stale.
+    _silent_for(store, run.id, 30)
     status = _trl(ray_cluster, tmp_path, "status", env=env)
     line = next(line for line in status.stdout.splitlines() if line.startswith("stale:"))
     driver = f"{socket.gethostname()}:{proc.pid}"
     assert f"run {run.id} Q/bag/seed0/small is held by worker {driver}/ray-{run.id}-" in line
     assert f"(a Ray task of the trl driver {driver}, which is gone: its tasks went with it)" in line
     same = ["run", "Q", "--budget", "small", "--seeds", "1", "--executor", "ray", "--ray-address", ray_cluster.address]
+    _silent_for(store, run.id, 30)
     inside = _trl(ray_cluster, tmp_path, *same, env=env)  # inside the lease: nothing to run, and not done
     assert inside.returncode == 1, inside.stdout + inside.stderr
     assert "which is gone" in inside.stdout and "1 run(s) not done (running)" in inside.stdout
-    with store.engine.begin() as con:  # and past the lease: the same command requeues it and finishes
-        con.execute(text("UPDATE runs SET heartbeat_at = heartbeat_at - interval '31 seconds' WHERE id = :id"),
-                    {"id": run.id})
+    _silent_for(store, run.id, 61)  # and past the lease: the same command requeues it and finishes
     again = _trl(ray_cluster, tmp_path, *same, env=env)
     assert again.returncode == 0, again.stdout + again.stderr
     done = store.get_run(run.id)

@@ -19,7 +19,8 @@ from tactile_rl.store import RunStatus, Store
 from tactile_rl.store.models import Artifact, Metric, Run
 from tests.s3 import MotoServer
 
-# (experiment, task): each family's shortest run that checkpoints (contour records its classifier).
+# (experiment, task): each family's shortest run that checkpoints (contour: a learner, which needs
+# the classifier run that checkpoints).
 FAMILIES = {"contour": ("Q", "bag"), "tactile": ("E1", "Egg"), "curricula": ("developed", "chain")}
 
 
@@ -58,9 +59,11 @@ def test_every_family_runs_through_a_storage_uri_and_resumes_on_a_fresh_node(
     assert main(command) == 0, capsys.readouterr()
     capsys.readouterr()
     store = Store.open(db)
-    (run,) = store.list_runs()
-    assert run.status == RunStatus.DONE
-    arts = store.artifacts_frame([run.id])
+    runs = {r.experiment: r for r in store.list_runs()}
+    run = runs[experiment]
+    assert all(r.status == RunStatus.DONE for r in runs.values())
+    assert len(runs) == (2 if family == "contour" else 1)  # contour's Q needs its seed's classifier run
+    arts = store.artifacts_frame([r.id for r in runs.values()])  # contour: the classifier run's
     prefix = storage_uri.split("?")[0].rstrip("/")
     assert len(arts) and all(p.startswith(prefix + "/") or p.startswith(storage_uri) for p in arts["path"])
     listed = _listing(storage_uri)
@@ -70,9 +73,21 @@ def test_every_family_runs_through_a_storage_uri_and_resumes_on_a_fresh_node(
         relative = ref.path.split("?")[0][len(prefix) + 1:]
         if relative in listed:
             assert listed[relative] == ref.size
-    if family == "contour":  # no checkpoints: the classifier artifact went up whole
-        (classifier,) = arts[arts["kind"] == "classifier"]["path"]
-        assert any(classifier.split("?")[0].endswith(p) for p in listed)
+    if family == "contour":
+        # The classifier run's checkpoint went up whole; the Q run, redone on a fresh node,
+        # is handed it from the URI (what it needs) and logs every row as before.
+        (ref,) = store.checkpoints(runs["classifier"].id)
+        assert listed[ref.path.split("?")[0][len(prefix) + 1:]] == ref.size
+        rows = _rows(store, run.id)
+        with store.engine.begin() as conn:
+            conn.execute(delete(Metric).where(Metric.run_id == run.id))
+            conn.execute(update(Run).where(Run.id == run.id).values(status=RunStatus.QUEUED.value))
+        shutil.rmtree(tmp_path / "node-a")
+        monkeypatch.setenv("TRL_SCRATCH", str(tmp_path / "node-b"))
+        assert main(["worker"]) == 0, capsys.readouterr()
+        assert store.get_run(run.id).status == RunStatus.DONE
+        pd.testing.assert_frame_equal(_rows(store, run.id), rows)
+        assert list((tmp_path / "node-b").rglob("classifier/**/checkpoint-*.ckpt"))
         return
     on_uri = sorted(p for p in listed if "/checkpoint-" in p)
     assert len(on_uri) == 2 and len(checkpoints) >= 2  # older ones pruned under the URI too

@@ -21,6 +21,6 @@ FAMILY = Family(
     figures=lazy("tactile_rl.families.contour.figures:figures"),
     report_keys=lazy("tactile_rl.families.contour.report:REPORT_KEYS"),
     tasks=("bag",),
-    summary_keys=(("reward", "learning/cumulative_reward"),),
+    summary_keys=(("reward", "learning/cumulative_reward"), ("val_accuracy", "classifier/val_accuracy")),
     costs=lazy("tactile_rl.families.contour.costs:cost_parts"),
 )

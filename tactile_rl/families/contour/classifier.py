@@ -7,19 +7,18 @@ training and 86 % validation accuracy, 71–74 % on the data of the learning run
 later. The paper does not give the minibatch size, learning rate, decay or L2 weight;
 ours are the defaults of ``ClassifierSettings`` (``docs/contour.md``).
 
-One trained classifier serves both learners of a seed (as in the paper): ``load_or_train``
-trains it once per (seed, settings, testbed version) into the shared cache directory under
-an ``fcntl`` file lock and reloads it afterwards.
+One trained classifier serves every learner of a seed (as in the paper): the registry's
+``classifier`` experiment trains it (``train_seed_classifier``) and records it as its run's
+checkpoint (``TrainedClassifier.save``, a trl checkpoint file); the Q, CLUP and Q-decay
+runs of the seed need that run (``needs = "classifier"``), so the runner finishes it first
+and hands them the file (``Job.needs``), which ``load_for`` reads and checks.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import fcntl
-import hashlib
-import json
-import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,7 +33,12 @@ from tactile_rl.families.contour.testbed import MODEL_VERSION, STATE_NAMES, samp
 N_FEATURES = 19
 N_CLASSES = len(STATE_NAMES)
 TRAINING_VERSION = 2
-"""Bumped whenever training changes what it produces; part of the artifact key."""
+"""Bumped whenever training changes what it produces; stored with the classifier, and a
+learning run refuses a classifier of another version (``load_for``)."""
+CHECKPOINT_KIND = "contour-state-classifier"
+"""The ``kind`` in a classifier checkpoint's metadata."""
+PROGRESS_EVERY = 250
+"""SGD iterations between two ``progress`` calls of :func:`sgd_loop`."""
 
 
 @dataclass(frozen=True)
@@ -153,38 +157,41 @@ class TrainedClassifier:
         """int64 labels (index into ``STATE_NAMES``) for X [n, 19] or one [19] vector."""
         return np.argmax(self.logits(X), axis=1).astype(np.int64)
 
-    def save(self, path: Path) -> None:
-        """Write the network, settings and metrics to ``path`` (torch format), atomically."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-        torch.save(
-            {
-                "state_dict": self.network.state_dict(),
-                "settings": dataclasses.asdict(self.settings),
-                "train_accuracy": self.train_accuracy,
-                "val_accuracy": self.val_accuracy,
-                "metrics": self.metrics,
-                "model_version": MODEL_VERSION,
-            },
-            tmp,
-        )
-        os.replace(tmp, path)
+    def save(self, path: Path, seed: int) -> Path:
+        """Write the classifier of ``seed`` as a trl checkpoint file (``families/checkpoint.py``:
+        weights as tensors, settings, accuracies, metrics and the testbed and training
+        versions as JSON; written whole or not at all); returns its path (``.ckpt``)."""
+        from tactile_rl.families.checkpoint import write_checkpoint
+
+        meta = {
+            "kind": CHECKPOINT_KIND,
+            "seed": int(seed),
+            "settings": dataclasses.asdict(self.settings),
+            "train_accuracy": self.train_accuracy,
+            "val_accuracy": self.val_accuracy,
+            "metrics": self.metrics,
+            "model_version": MODEL_VERSION,
+            "training_version": TRAINING_VERSION,
+        }
+        return write_checkpoint(Path(path), meta, tensors={"state_dict": self.network.state_dict()})
 
     @classmethod
-    def load(cls, path: Path) -> TrainedClassifier:
-        """Read a classifier written by ``save``."""
-        blob: dict[str, Any] = torch.load(Path(path), map_location="cpu", weights_only=True)
-        settings = ClassifierSettings(**blob["settings"])
+    def load(cls, path: Path) -> tuple[TrainedClassifier, dict[str, Any]]:
+        """Read a classifier written by ``save``: the classifier and the checkpoint's
+        metadata (``seed``, ``model_version``, ``training_version`` …). A file that is not
+        a classifier checkpoint is a ``CheckpointError``."""
+        from tactile_rl.families.checkpoint import CheckpointError, read_checkpoint
+
+        ckpt = read_checkpoint(Path(path))
+        meta = ckpt.meta
+        if meta.get("kind") != CHECKPOINT_KIND or "state_dict" not in ckpt.tensors:
+            raise CheckpointError(f"checkpoint {path} is not a contour state classifier "
+                                  f"(kind {meta.get('kind')!r}, expected {CHECKPOINT_KIND!r})")
+        settings = ClassifierSettings(**meta["settings"])
         network = build_network(settings)
-        network.load_state_dict(blob["state_dict"])
-        return cls(
-            network,
-            settings,
-            blob["train_accuracy"],
-            blob["val_accuracy"],
-            {k: float(v) for k, v in blob["metrics"].items()},
-        )
+        network.load_state_dict(ckpt.tensors["state_dict"])
+        metrics = {k: float(v) for k, v in meta["metrics"].items()}
+        return cls(network, settings, meta["train_accuracy"], meta["val_accuracy"], metrics), meta
 
 
 # --------------------------------------------------------------------------- training
@@ -209,10 +216,12 @@ def sgd_loop(
     y: torch.Tensor,
     settings: ClassifierSettings,
     generator: torch.Generator,
+    progress: Callable[[int], None] | None = None,
 ) -> float:
     """The training loop: plain SGD (no momentum) on cross-entropy with L2 (weight decay),
     one random minibatch per iteration, learning rate decayed every iteration. Returns the
-    last loss."""
+    last loss. ``progress(iterations_done)`` every ``PROGRESS_EVERY`` iterations and at the
+    end (it draws no random numbers: the result is the same with or without it)."""
     network.train()
     # fused: weight decay and update in one pass over each parameter (the loop's
     # largest cost after the matrix products; same arithmetic as the default SGD).
@@ -232,14 +241,21 @@ def sgd_loop(
         loss.backward()
         group["lr"] = rates[t]
         opt.step()
+        if progress is not None and ((t + 1) % PROGRESS_EVERY == 0 or t + 1 == settings.iterations):
+            progress(t + 1)
     network.eval()
     return float(loss.detach())
 
 
 def train_classifier(
-    X: np.ndarray, y: np.ndarray, settings: ClassifierSettings, seed: int
+    X: np.ndarray,
+    y: np.ndarray,
+    settings: ClassifierSettings,
+    seed: int,
+    progress: Callable[[int], None] | None = None,
 ) -> TrainedClassifier:
-    """Train on X [n, 19], y [n] (90/10 split by ``seed``); accuracies in the result."""
+    """Train on X [n, 19], y [n] (90/10 split by ``seed``); accuracies in the result.
+    ``progress`` as in :func:`sgd_loop`."""
     X = np.asarray(X, dtype=np.float32)
     y = np.asarray(y, dtype=np.int64)
     tr, va = split(len(y), settings.val_fraction, seed)
@@ -255,7 +271,7 @@ def train_classifier(
             std = Xt.std(dim=0).clamp_min(1e-6)
             network = build_network(settings, mean, std)
             generator = torch.Generator().manual_seed(seed)
-            last_loss = sgd_loop(network, Xt, yt, settings, generator)
+            last_loss = sgd_loop(network, Xt, yt, settings, generator, progress)
     finally:
         torch.set_num_threads(threads)
     seconds = time.perf_counter() - t0
@@ -281,57 +297,59 @@ def evaluate(classifier: TrainedClassifier, X: np.ndarray, y: np.ndarray) -> flo
     return float(np.mean(classifier.predict(X) == y))
 
 
-# --------------------------------------------------------------------------- cache
+# --------------------------------------------------------------------------- one seed
 
 
 def _derived_seed(seed: int, purpose: int) -> int:
     return int(np.random.SeedSequence([seed, purpose]).generate_state(1)[0])
 
 
-def artifact_path(cache_dir: Path, seed: int, settings: ClassifierSettings) -> Path:
-    """Where ``load_or_train`` keeps the classifier of (seed, settings, testbed and training
-    versions)."""
-    key = json.dumps(
-        {
-            "seed": seed,
-            "settings": dataclasses.asdict(settings),
-            "model": MODEL_VERSION,
-            "training": TRAINING_VERSION,
-        },
-        sort_keys=True,
+def train_seed_classifier(
+    seed: int, settings: ClassifierSettings, progress: Callable[[int], None] | None = None
+) -> TrainedClassifier:
+    """The classifier of ``seed``: trained on ``settings.samples`` day-0 random-exploration
+    samples and scored on ``settings.drift_samples`` of ``settings.drift_day`` (both data
+    sets drawn from streams derived from ``seed``). What the ``classifier`` run records.
+
+    Metrics: ``train_accuracy``, ``val_accuracy``, ``drift_accuracy``, ``drift_day``,
+    ``train_seconds``, ``final_loss`` and the sample counts. ``progress(iterations_done)``
+    as in :func:`sgd_loop`."""
+    X, y = sample_dataset(settings.samples, seed=_derived_seed(seed, 0), day=0.0)
+    clf = train_classifier(X, y, settings, seed, progress)
+    Xd, yd = sample_dataset(settings.drift_samples, seed=_derived_seed(seed, 1), day=settings.drift_day)
+    clf.metrics.update(
+        drift_accuracy=evaluate(clf, Xd, yd),
+        drift_day=float(settings.drift_day),
+        drift_samples=float(len(yd)),
     )
-    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
-    return Path(cache_dir) / "contour" / f"classifier-seed{seed}-{digest}.pt"
+    return clf
 
 
-def load_or_train(
-    cache_dir: Path, seed: int, settings: ClassifierSettings
-) -> tuple[TrainedClassifier, dict[str, float], Path]:
-    """The classifier of ``seed``: trained on day-0 random exploration the first time (under
-    an exclusive ``fcntl`` lock, so two runs of one seed train it once), loaded afterwards.
-
-    Metrics: ``train_accuracy``, ``val_accuracy``, ``drift_accuracy`` (on random exploration
-    at ``settings.drift_day``), ``drift_day``, ``train_seconds``, sample counts, and
-    ``cached`` (1 when this call loaded an existing artifact, 0 when it trained)."""
-    path = artifact_path(cache_dir, seed, settings)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path.with_name(path.name + ".lock"), "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            if path.exists():
-                clf = TrainedClassifier.load(path)
-                return clf, {**clf.metrics, "cached": 1.0}, path
-            X, y = sample_dataset(settings.samples, seed=_derived_seed(seed, 0), day=0.0)
-            clf = train_classifier(X, y, settings, seed)
-            Xd, yd = sample_dataset(
-                settings.drift_samples, seed=_derived_seed(seed, 1), day=settings.drift_day
-            )
-            clf.metrics.update(
-                drift_accuracy=evaluate(clf, Xd, yd),
-                drift_day=float(settings.drift_day),
-                drift_samples=float(len(yd)),
-            )
-            clf.save(path)
-            return clf, {**clf.metrics, "cached": 0.0}, path
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
+def load_for(path: Path | None, seed: int, settings: ClassifierSettings) -> TrainedClassifier:
+    """The classifier a learning run of ``seed`` with classifier ``settings`` was handed
+    (``Job.needs["classifier"]``), checked to be that seed's, trained with those settings
+    by this testbed and training code; a ``ValueError`` that says how to fix it otherwise."""
+    if path is None:
+        raise ValueError(
+            "a contour learning run needs its seed's state classifier: the registry experiment "
+            'needs = "classifier" (the classifier run of the same seed and budget), and that run '
+            "records it as its checkpoint; add the needs line or run the classifier experiment"
+        )
+    clf, meta = TrainedClassifier.load(path)
+    redo = "redo the classifier run with `trl run classifier --force` (same --seeds and --budget)"
+    if int(meta["seed"]) != seed:
+        raise ValueError(f"classifier {path} is seed {meta['seed']}'s, this run is seed {seed}'s; {redo}")
+    if clf.settings != settings:
+        ours, theirs = dataclasses.asdict(settings), dataclasses.asdict(clf.settings)
+        diff = ", ".join(f"{k} {theirs[k]!r} (this run: {ours[k]!r})" for k in ours if ours[k] != theirs[k])
+        raise ValueError(
+            f"classifier {path} was trained with other settings: {diff}; give the classifier "
+            "experiment the same classifier_* settings as this one (experiments.toml)"
+        )
+    versions = (meta.get("model_version"), meta.get("training_version"))
+    if versions != (MODEL_VERSION, TRAINING_VERSION):
+        raise ValueError(
+            f"classifier {path} was trained with testbed version {versions[0]} and training "
+            f"version {versions[1]}, this code has {MODEL_VERSION} and {TRAINING_VERSION}; {redo}"
+        )
+    return clf

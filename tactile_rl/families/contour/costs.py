@@ -1,14 +1,12 @@
 """What a contour run costs, for ``trl plan`` (``families/costs.py``).
 
-Two parts:
+A run has one part, by its stage:
 
-- **classifier** — sampling the testbed's training and drift sets and training the state
-  classifier: once per seed and classifier settings, whichever run of the seed comes first
-  (the others load it from the cache, ``classifier.load_or_train``), so the plan counts it
-  once per seed (``shared``). Cost class: the classifier's sizes. Timed as a few hundred
-  SGD iterations (``classifier.sgd_loop``) and a few hundred testbed samples, scaled to the
-  run's iterations and samples.
-- **learning and trials** — one run's online learning and evaluation trials (seconds at
+- **classifier** (the ``classifier`` run of a seed) — sampling the testbed's training and
+  drift sets and training the state classifier. Cost class: the classifier's sizes. Timed
+  as a few hundred SGD iterations (``classifier.sgd_loop``) and a few hundred testbed
+  samples, scaled to the run's iterations and samples.
+- **learning and trials** (a learning run) — its online learning and evaluation trials (seconds at
   the paper's settings), timed whole: ``experiment.learn`` and ``experiment.evaluate`` with
   the run's settings and a classifier of the run's size (untrained: its weights do not
   change what a step costs; its states change the policy, so trial lengths are those of
@@ -43,10 +41,9 @@ def cost_parts(task: str, settings: Any) -> list[CostPart]:
     run_key = {"learner": s.learner, "actions": s.learning_actions, "max_trial_actions": s.max_trial_actions,
                "trials": trials, "baseline_trials": 9 * s.baseline_repeats * len(s.baseline_contours),
                **_classifier_sizes(s)}
-    return [
-        CostPart("classifier", classifier_key, 1.0, functools.partial(measure_classifier, s), shared="classifier"),
-        CostPart("learning and trials", run_key, 1.0, functools.partial(measure_learning_and_trials, s)),
-    ]
+    if s.stage == "classifier":
+        return [CostPart("classifier", classifier_key, 1.0, functools.partial(measure_classifier, s))]
+    return [CostPart("learning and trials", run_key, 1.0, functools.partial(measure_learning_and_trials, s))]
 
 
 def measure_classifier(s: ContourSettings) -> Measurement:

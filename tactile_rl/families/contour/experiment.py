@@ -1,19 +1,26 @@
 """The contour study's run: classifier → online learning → evaluation trials (paper §2–§4).
 
-One run is one learner (``settings.learner``) on one seed:
+A run is one stage on one seed (``settings.stage``):
 
-1. ``load_or_train`` the DNN state classifier of this seed (trained once per seed and
-   classifier settings, shared by the Q and CLUP runs of the seed through
-   ``job.cache_dir``); record its metrics (``classifier/*``) and the artifact.
-2. Learn online for ``settings.learning_actions`` actions on the learning contour, continuing
-   across trials: after a closure or a loss of grasp the next trial starts with a new
-   grasp and the 180° move (``env.reset``). The learner sees the classifier's state;
-   the reward is +1 for the ground-truth center label (``reward_source = "truth"``, the
-   paper's vision system) or for the classifier's center (``"classifier"``).
-3. Evaluate the learned greedy policy with tactile feedback only (``trials``).
+- ``classifier`` (the registry's ``classifier`` experiment): train the seed's DNN state
+  classifier on day-0 random exploration (``classifier.train_seed_classifier``), log its
+  metrics (``classifier/train_accuracy``, ``val_accuracy``, ``drift_accuracy``,
+  ``train_seconds`` …, and ``classifier/settings/*``) and record it as the run's checkpoint.
+- ``learning`` (``Q``, ``CLUP``, ``Q-decay``): the registry's ``needs = "classifier"`` makes
+  the runner finish the classifier run of the same seed and budget first and hand over its
+  checkpoint (``Job.needs``), so one classifier serves every learner of a seed, as in the
+  paper. Then:
 
-Metrics (the step is the action index, 0-based, for per-action rows; ``settings.learning_actions``
-for the rows written once at the end):
+  1. Learn online for ``settings.learning_actions`` actions on the learning contour,
+     continuing across trials: after a closure or a loss of grasp the next trial starts
+     with a new grasp and the 180° move (``env.reset``). The learner sees the classifier's
+     state; the reward is +1 for the ground-truth center label (``reward_source =
+     "truth"``, the paper's vision system) or for the classifier's center
+     (``"classifier"``).
+  2. Evaluate the learned greedy policy with tactile feedback only (``trials``).
+
+Metrics of a learning run (the step is the action index, 0-based, for per-action rows;
+``settings.learning_actions`` for the rows written once at the end):
 
 - per action: ``reward``, ``cumulative_reward``, ``state`` (classifier state index of the
   context the action was chosen in), ``label`` (its ground-truth index), ``action`` (°);
@@ -28,11 +35,12 @@ for the rows written once at the end):
   ``settings.baseline_contours`` as ``baseline_<contour>`` (plus
   ``trial/baseline_<contour>/aligned_closures``: trials whose trajectory matched the zipper).
 
-Resume: a run takes seconds, so a resumed attempt starts again from the first action;
-nothing is checkpointed (``job.resume_from`` is ignored). With no checkpoint the runner
-drops every row an interrupted attempt logged before the next attempt
-(``Store.rewind_metrics``), so the redone run has no duplicates; the classifier, cached
-in ``job.cache_dir``, is not retrained.
+Resume: a learning run takes seconds, so a resumed attempt starts again from the first
+action; it records no checkpoint (``job.resume_from`` is None for it), and the runner drops
+every row an interrupted attempt logged before the next attempt (``Store.rewind_metrics``),
+so the redone run has no duplicates. A classifier run whose checkpoint was recorded is
+done when resumed (its metrics were stored before the checkpoint); one interrupted while
+training trains again from the start (the same classifier: training is deterministic).
 """
 
 from __future__ import annotations
@@ -62,6 +70,9 @@ from tactile_rl.families.contour.trials import (
 )
 
 CENTER = STATES.index("center")
+CLASSIFIER = "classifier"
+"""The registry id of the experiment that trains each seed's classifier, as learning runs
+find it in ``Job.needs``."""
 TRIAL_CONTOURS = (
     ("test_bag", "test_bag_trials"),
     ("industrial_bag", "industrial_bag_trials"),
@@ -256,28 +267,59 @@ def evaluate(
 
 
 def run(job: Job, recorder: Recorder) -> None:
-    """One contour run: classifier, online learning, evaluation trials (module docstring)."""
-    from tactile_rl.families.contour.classifier import ClassifierSettings, load_or_train
+    """One contour run: the seed's classifier (``stage = "classifier"``) or online learning
+    and the evaluation trials with it (``stage = "learning"``); module docstring."""
+    from tactile_rl.families.contour.classifier import ClassifierSettings
 
     settings = resolve_settings(job.settings, ContourSettings)
+    classifier_settings = ClassifierSettings(**settings.classifier_kwargs())
+    if settings.stage == "classifier":
+        train_and_record_classifier(job, recorder, classifier_settings)
+    else:
+        learn_and_test(job, recorder, settings, classifier_settings)
+
+
+def train_and_record_classifier(job: Job, recorder: Recorder, classifier_settings: Any) -> None:
+    """The ``classifier`` run: train the seed's state classifier, log its metrics
+    (``classifier/*`` at step 0) and record it as the run's checkpoint, which the runner
+    hands to the learning runs that need this one. A resumed attempt whose checkpoint was
+    recorded has nothing left to do (its metrics were logged before it)."""
+    from tactile_rl.families.base import checkpoint_path
+    from tactile_rl.families.contour.classifier import TrainedClassifier, train_seed_classifier
+
+    iterations = classifier_settings.iterations
+    if job.resume_from is not None:
+        clf, _ = TrainedClassifier.load(job.resume_from)  # a damaged file fails here, named
+    else:
+        recorder.progress(0, iterations, "classifier")
+        clf = train_seed_classifier(
+            job.seed, classifier_settings, lambda done: recorder.progress(done, iterations, "classifier")
+        )
+        recorder.log(0, {f"classifier/{k}": float(v) for k, v in clf.metrics.items()})
+        recorder.log(
+            0,
+            {
+                f"classifier/settings/{k}": float(v)
+                for k, v in dataclasses.asdict(classifier_settings).items()
+                if isinstance(v, int | float)
+            },
+        )
+        recorder.artifact("checkpoint", clf.save(checkpoint_path(job.run_dir, 0), job.seed))
+    recorder.progress(iterations, iterations, "done", val_accuracy=clf.val_accuracy)
+
+
+def learn_and_test(job: Job, recorder: Recorder, settings: ContourSettings, classifier_settings: Any) -> None:
+    """A learning run: online learning with the classifier of the ``classifier`` run this
+    one needs, then the evaluation trials of the learned policy."""
+    from tactile_rl.families.contour.classifier import load_for
+
     n = settings.learning_actions
     n_trials = sum(int(getattr(settings, f)) for _, f in TRIAL_CONTOURS)
     total_steps = n + n_trials + 9 * settings.baseline_repeats * len(settings.baseline_contours)
-
-    recorder.progress(0, total_steps, "classifier")
-    classifier_settings = ClassifierSettings(**settings.classifier_kwargs())
-    classifier, metrics, path = load_or_train(job.cache_dir, job.seed, classifier_settings)
-    recorder.artifact("classifier", path)
-    recorder.log(0, {f"classifier/{k}": float(v) for k, v in metrics.items()})
-    recorder.log(
-        0,
-        {
-            f"classifier/settings/{k}": float(v)
-            for k, v in dataclasses.asdict(classifier_settings).items()
-            if isinstance(v, int | float)
-        },
-    )
-    classify = make_classify(classifier)
+    # The classifier is the final checkpoint of the run this one needs (by its id where a
+    # run needs several).
+    needed = next(iter(job.needs.values())) if len(job.needs) == 1 else job.needs.get(CLASSIFIER)
+    classify = make_classify(load_for(needed, job.seed, classifier_settings))
 
     label = f"learning {settings.learner}"
     result = learn(

@@ -1,7 +1,8 @@
 """Tables of the contour study, our numbers beside the paper's (figures: ``figures.py``).
 
 ``tables(data)`` reads the finished runs of the ``Q``, ``Q-decay`` and ``CLUP``
-experiments from a :class:`ReportData` (metric keys as written by ``experiment.run``).
+experiments from a :class:`ReportData` (metric keys as written by ``experiment.run``), and
+the classifier table the ``classifier`` runs' accuracies.
 Across seeds every value is the median with the interquartile range; the paper ran one
 robot once per learner, so its column is a single number. Each budget in the data gets
 its own tables. Every row that compares ours with the paper says its ``basis``:
@@ -42,6 +43,9 @@ runs the tables on exactly these keys and on every key a run logs, and compares.
 
 EXPERIMENTS = ("Q", "Q-decay", "CLUP")
 """Every experiment of the contour group: Table 1 and Fig. 8 show all three."""
+CLASSIFIER = "classifier"
+"""The experiment that trains each seed's state classifier: its accuracies are the classifier
+table's (it is no learner, so no other table shows it)."""
 PAPER_EXPERIMENTS = ("Q", "CLUP")
 """The paper's two learners: the policy, Fig. 7, classifier and trial tables."""
 LEARNER_OF = {"Q": "q", "CLUP": "clup"}
@@ -165,9 +169,13 @@ def table_rewards_per_quarter(data: ReportData) -> ReportTable:
 def table_classifier(data: ReportData) -> ReportTable:
     """Classifier accuracy: training, validation, after 84 days of drift, during learning."""
     final = final_values(data.joined(EXPERIMENTS))
-    # the classifier is one per seed: take each seed's value once, from either learner
-    classifier_rows = final[final["key"].str.startswith("classifier/")]
-    shared = classifier_rows.groupby(["seed", "key"], as_index=False)["value"].first()
+    # The classifier is one per seed, its metrics logged by its own run. A store written
+    # before the classifier had a run holds them in every learner run of the seed instead:
+    # each seed's value once, the classifier run's first.
+    trained = final_values(data.joined((CLASSIFIER, *PAPER_EXPERIMENTS)))
+    trained = trained[trained["key"].str.startswith("classifier/")]
+    trained = trained.assign(own=trained["experiment"] != CLASSIFIER).sort_values("own", kind="stable")
+    shared = trained.groupby(["seed", "key"], as_index=False)["value"].first()
 
     def seeds_of(key: str) -> np.ndarray:
         return shared[shared["key"] == key]["value"].to_numpy(dtype=float)
@@ -208,7 +216,7 @@ def table_classifier(data: ReportData) -> ReportTable:
     return ReportTable(
         title="Classifier accuracy (train / validation / after 84 days of drift)",
         frame=pd.DataFrame(rows),
-        provenance=data.provenance(PAPER_EXPERIMENTS),
+        provenance=data.provenance((CLASSIFIER, *PAPER_EXPERIMENTS)),
         note="paper §3.1 and §4.2; the day-84 held-out paper value is the mean of its two "
         "during-learning accuracies (the paper measured drift only during learning). "
         + BASIS_LEGEND
@@ -466,7 +474,11 @@ def crossover(curves: dict[str, pd.DataFrame], other: str = "Q") -> float:
 def tables(data: ReportData) -> list[ReportTable]:
     """Every table of the contour study, per budget in the data."""
     out: list[ReportTable] = []
-    for _, part in data.by_budget(EXPERIMENTS):
+    # a budget whose learners have no runs yet gets no tables, whatever its classifiers did
+    learned = {budget for budget, _ in data.by_budget(EXPERIMENTS)}
+    for budget, part in data.by_budget((CLASSIFIER, *EXPERIMENTS)):
+        if budget not in learned:
+            continue
         out += [
             table_rewards_per_quarter(part),
             table_cumulative(part),

@@ -13,18 +13,28 @@ from typing import Any, Literal, get_args
 from tactile_rl.families.base import check_choices
 from tactile_rl.families.contour.paper import ACTIONS_TAKEN, CONTROL_Z
 
+Stage = Literal["learning", "classifier"]
 Learner = Literal["q", "clup"]
 RewardSource = Literal["truth", "classifier"]
 ContourName = Literal[
     "industrial_bag", "test_bag", "weighted_bag_even", "weighted_bag_end", "thick_wire", "thin_wire", "nylon_rope"
 ]
 """The contours of :data:`~tactile_rl.families.contour.contours.CONTOURS` (a test keeps them equal)."""
+STAGES: tuple[Stage, ...] = get_args(Stage)
 LEARNERS: tuple[Learner, ...] = get_args(Learner)
 REWARD_SOURCES: tuple[RewardSource, ...] = get_args(RewardSource)
 
 
 @dataclass(frozen=True)
 class ContourSettings:
+    # --- what the run does
+    stage: Stage = "learning"
+    """``learning``: online learning and the evaluation trials with the state classifier of
+    the seed, which the run receives from the ``classifier`` run it needs (the registry's
+    ``needs = "classifier"``); ``classifier``: train that classifier only (§2.6) and record
+    it as the run's checkpoint (the ``classifier`` experiment: one per seed, shared by the
+    learners as in the paper). The learner and trial fields do nothing in a classifier run."""
+
     # --- learner (§2.3)
     learner: Learner = "clup"
     """``q`` (Q-learning, §2.3.1) or ``clup`` (the CLUP contextual bandit, §2.3.2, Fig. 3)."""

@@ -1,8 +1,8 @@
-"""The DNN state classifier: architecture, training, prediction, artifact cache."""
+"""The DNN state classifier: architecture, training, prediction, its checkpoint file."""
 
 from __future__ import annotations
 
-import threading
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -10,15 +10,17 @@ import pytest
 import torch
 from torch import nn
 
+from tactile_rl.families.checkpoint import CheckpointError, write_checkpoint
+from tactile_rl.families.contour import classifier as classifier_module
 from tactile_rl.families.contour.classifier import (
     ClassifierSettings,
     TrainedClassifier,
-    artifact_path,
     build_network,
     evaluate,
-    load_or_train,
+    load_for,
     lr_schedule,
     train_classifier,
+    train_seed_classifier,
 )
 from tactile_rl.families.contour.testbed import sample_dataset
 
@@ -77,11 +79,19 @@ def test_predict_matches_torch_for_one_vector_and_a_batch(trained) -> None:
 
 def test_save_and_load_round_trip(trained, tmp_path: Path) -> None:
     clf, X, _ = trained
-    clf.save(tmp_path / "c.pt")
-    again = TrainedClassifier.load(tmp_path / "c.pt")
+    path = clf.save(tmp_path / "c", seed=5)
+    assert path == tmp_path / "c.ckpt"
+    again, meta = TrainedClassifier.load(path)
     np.testing.assert_array_equal(again.predict(X), clf.predict(X))
     assert again.val_accuracy == clf.val_accuracy
     assert again.settings == clf.settings
+    assert meta["seed"] == 5 and meta["model_version"] == classifier_module.MODEL_VERSION
+
+
+def test_a_checkpoint_that_is_no_classifier_is_refused(tmp_path: Path) -> None:
+    path = write_checkpoint(tmp_path / "other.ckpt", {"epochs_done": 3})
+    with pytest.raises(CheckpointError, match="is not a contour state classifier"):
+        TrainedClassifier.load(path)
 
 
 def test_training_is_deterministic_per_seed() -> None:
@@ -92,31 +102,39 @@ def test_training_is_deterministic_per_seed() -> None:
     assert torch.get_num_threads() >= 1
 
 
-def test_load_or_train_trains_once_then_loads(tmp_path: Path) -> None:
-    clf, metrics, path = load_or_train(tmp_path, 0, SMALL)
-    assert metrics["cached"] == 0.0 and path.exists()
-    for key in ("train_accuracy", "val_accuracy", "drift_accuracy"):
-        assert 0.0 <= metrics[key] <= 1.0
-    stamp = path.stat().st_mtime_ns
-    clf2, metrics2, path2 = load_or_train(tmp_path, 0, SMALL)
-    assert metrics2["cached"] == 1.0 and path2 == path and path.stat().st_mtime_ns == stamp
-    assert metrics2["drift_accuracy"] == metrics["drift_accuracy"]
+def test_a_seed_classifier_is_the_same_every_time_and_scored_on_drift() -> None:
+    clf = train_seed_classifier(3, SMALL)
+    again = train_seed_classifier(3, SMALL)
     X, _ = sample_dataset(50, seed=9)
-    np.testing.assert_array_equal(clf.predict(X), clf2.predict(X))
-    # another seed or other settings: another artifact
-    assert artifact_path(tmp_path, 1, SMALL) != path
-    assert artifact_path(tmp_path, 0, ClassifierSettings(samples=301)) != path
+    np.testing.assert_array_equal(clf.logits(X), again.logits(X))
+    for key in ("train_accuracy", "val_accuracy", "drift_accuracy"):
+        assert 0.0 <= clf.metrics[key] <= 1.0
+        assert clf.metrics[key] == again.metrics[key]
+    assert (clf.metrics["drift_day"], clf.metrics["drift_samples"]) == (84.0, 100.0)
+    assert clf.metrics["train_samples"] + clf.metrics["val_samples"] == 300
+    other = train_seed_classifier(4, SMALL)
+    assert not np.array_equal(other.logits(X), clf.logits(X))
 
 
-def test_concurrent_callers_train_once(tmp_path: Path) -> None:
-    results: list[float] = []
+def test_progress_does_not_change_training() -> None:
+    seen: list[int] = []
+    settings = dataclasses.replace(SMALL, iterations=600)
+    with_progress = train_seed_classifier(3, settings, seen.append)
+    without = train_seed_classifier(3, settings)
+    assert seen == [250, 500, 600]
+    X, _ = sample_dataset(50, seed=9)
+    np.testing.assert_array_equal(with_progress.logits(X), without.logits(X))
 
-    def call() -> None:
-        results.append(load_or_train(tmp_path, 3, SMALL)[1]["cached"])
 
-    threads = [threading.Thread(target=call) for _ in range(2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    assert sorted(results) == [0.0, 1.0]
+def test_load_for_checks_seed_settings_and_versions(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    path = train_seed_classifier(3, SMALL).save(tmp_path / "c", seed=3)
+    assert load_for(path, 3, SMALL).settings == SMALL
+    with pytest.raises(ValueError, match="is seed 3's, this run is seed 4's"):
+        load_for(path, 4, SMALL)
+    with pytest.raises(ValueError, match=r"other settings: hidden 16 \(this run: 8\)"):
+        load_for(path, 3, dataclasses.replace(SMALL, hidden=8))
+    with pytest.raises(ValueError, match='needs = "classifier"'):
+        load_for(None, 3, SMALL)
+    monkeypatch.setattr(classifier_module, "MODEL_VERSION", classifier_module.MODEL_VERSION + 1)
+    with pytest.raises(ValueError, match="trained with testbed version .*; redo the classifier run with `trl run classifier --force`"):
+        load_for(path, 3, SMALL)

@@ -1,16 +1,19 @@
-"""The contour run at the tiny budget, through MemoryRecorder (real testbed and classifier)."""
+"""The contour runs at the tiny budget, through MemoryRecorder (real testbed and classifier):
+the classifier run of a seed, and the learning runs handed its checkpoint."""
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from tactile_rl.families.base import Job, MemoryRecorder
+from tactile_rl.families.base import Job, MemoryRecorder, checkpoint_path
 from tactile_rl.families.contour import FAMILY, experiment
+from tactile_rl.families.contour.classifier import TrainedClassifier
 from tactile_rl.families.contour.learners import control_function
 from tactile_rl.families.contour.report import REPORT_KEYS
 from tactile_rl.families.contour.settings import ContourSettings
@@ -26,6 +29,7 @@ TINY_ACTIONS: int = TINY.actions
 
 
 def make_job(tmp: Path, experiment_id: str, seed: int, **changes: object) -> Job:
+    """A learning run of ``seed``, handed that seed's classifier as the runner hands it."""
     learner = "q" if experiment_id == "Q" else "clup"
     settings = dataclasses.replace(TINY, learner=learner, **changes)  # type: ignore[arg-type]
     run_dir = tmp / f"{experiment_id}-{seed}-{len(changes)}"
@@ -33,7 +37,22 @@ def make_job(tmp: Path, experiment_id: str, seed: int, **changes: object) -> Job
     return Job(
         experiment=experiment_id, family="contour", task="bag", seed=seed, budget="tiny",
         settings=settings, run_dir=run_dir, cache_dir=tmp / "cache",
+        needs={"classifier": classifier_of(tmp, seed)[0].artifacts[0][1]},
     )
+
+
+def classifier_job(tmp: Path, seed: int, name: str = "") -> Job:
+    settings = _REGISTRY.resolve_settings(_REGISTRY.experiments["classifier"], "bag", "tiny")
+    run_dir = tmp / f"classifier-{seed}{name}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    return Job(experiment="classifier", family="contour", task="bag", seed=seed, budget="tiny",
+               settings=settings, run_dir=run_dir, cache_dir=tmp / "cache")
+
+
+@functools.cache
+def classifier_of(tmp: Path, seed: int) -> tuple[MemoryRecorder, pd.DataFrame]:
+    """The classifier run of ``seed`` (trained once per module's folder and seed)."""
+    return run(classifier_job(tmp, seed))
 
 
 def run(job: Job) -> tuple[MemoryRecorder, pd.DataFrame]:
@@ -100,24 +119,75 @@ def test_end_of_learning_summary(q_run: tuple[MemoryRecorder, pd.DataFrame]) -> 
     assert last(frame, "learning/trials") >= 1
 
 
-def test_classifier_metrics_and_artifact(q_run: tuple[MemoryRecorder, pd.DataFrame]) -> None:
-    recorder, frame = q_run
+def test_the_classifier_run_records_its_metrics_and_checkpoint(tmp: Path) -> None:
+    recorder, frame = classifier_of(tmp, 0)
     for key in ("train_accuracy", "val_accuracy", "drift_accuracy"):
         acc = last(frame, f"classifier/{key}")
         assert 0.0 <= acc <= 1.0
     assert last(frame, "classifier/settings/iterations") == TINY.classifier_iterations
+    assert last(frame, "classifier/train_samples") + last(frame, "classifier/val_samples") == TINY.classifier_samples
+    assert set(frame["step"]) == {0}
     kinds = [k for k, _ in recorder.artifacts]
-    assert kinds == ["classifier"]
-    assert recorder.artifacts[0][1].exists()
+    assert kinds == ["checkpoint"]
+    path = recorder.artifacts[0][1]
+    assert path == checkpoint_path(tmp / "classifier-0", 0) and path.exists()
+    assert recorder.last_progress == (TINY.classifier_iterations, TINY.classifier_iterations, "done",
+                                      {"val_accuracy": last(frame, "classifier/val_accuracy")})
 
 
-def test_both_learners_of_a_seed_share_one_classifier(
-    q_run: tuple[MemoryRecorder, pd.DataFrame], clup_run: tuple[MemoryRecorder, pd.DataFrame]
+def test_a_learning_run_uses_the_classifier_it_is_handed(
+    tmp: Path, q_run: tuple[MemoryRecorder, pd.DataFrame], clup_run: tuple[MemoryRecorder, pd.DataFrame]
 ) -> None:
-    q_path, c_path = q_run[0].artifacts[0][1], clup_run[0].artifacts[0][1]
-    assert q_path == c_path
-    for key in ("train_accuracy", "val_accuracy"):
-        assert last(q_run[1], f"classifier/{key}") == last(clup_run[1], f"classifier/{key}")
+    clf, _ = TrainedClassifier.load(classifier_of(tmp, 0)[0].artifacts[0][1])
+    for recorder, frame in (q_run, clup_run):
+        # the states it acted on are that classifier's: its accuracy during learning is what
+        # the classifier scores on the logged labels, and it logs none of the classifier's
+        # own metrics (those are the classifier run's) nor any artifact
+        assert not recorder.artifacts
+        assert {k for k in frame["key"] if k.startswith("classifier/")} == {"classifier/learning_accuracy"}
+        state, label = values(frame, "state"), values(frame, "label")
+        assert last(frame, "classifier/learning_accuracy") == pytest.approx(float(np.mean(state == label)))
+    assert clf.settings.iterations == TINY.classifier_iterations
+
+
+def test_a_learning_run_refuses_a_missing_or_wrong_classifier(tmp: Path) -> None:
+    job = make_job(tmp, "Q", 0)
+    with pytest.raises(ValueError, match='needs = "classifier"'):
+        run(dataclasses.replace(job, needs={}))
+    with pytest.raises(ValueError, match="is seed 1's, this run is seed 0's; redo the classifier run"):
+        run(dataclasses.replace(job, needs={"classifier": classifier_of(tmp, 1)[0].artifacts[0][1]}))
+    other = dataclasses.replace(job, settings=dataclasses.replace(TINY, learner="q", classifier_hidden=8))
+    with pytest.raises(ValueError, match=r"other settings: hidden 32 \(this run: 8\)"):
+        run(other)
+
+
+def test_a_resumed_classifier_run_with_its_checkpoint_trains_nothing(
+    tmp: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    done = classifier_of(tmp, 0)[0].artifacts[0][1]
+    from tactile_rl.families.contour import classifier
+
+    def no_training(*args: object, **kw: object) -> None:
+        raise AssertionError("retrained")
+
+    monkeypatch.setattr(classifier, "train_seed_classifier", no_training)
+    recorder, frame = run(dataclasses.replace(classifier_job(tmp, 0, "-resumed"), resume_from=done))
+    # the first attempt's rows stay in the store (they precede the checkpoint): none again
+    assert frame.empty and not recorder.artifacts
+    assert recorder.last_progress is not None and recorder.last_progress[2] == "done"
+
+
+def test_every_learner_needs_the_classifier_of_its_own_settings() -> None:
+    learners = [e for e in _REGISTRY.experiments.values() if e.family == "contour" and e.id != "classifier"]
+    assert sorted(e.id for e in learners) == ["CLUP", "Q", "Q-decay"]
+    assert "classifier" in _REGISTRY.groups()["contour"]
+    for exp in learners:
+        assert exp.needs == ("classifier",)
+        for budget in _REGISTRY.budgets:
+            ours = _REGISTRY.resolve_settings(exp, "bag", budget)
+            theirs = _REGISTRY.resolve_settings(_REGISTRY.experiments["classifier"], "bag", budget)
+            assert (ours.stage, theirs.stage) == ("learning", "classifier")
+            assert ours.classifier_kwargs() == theirs.classifier_kwargs(), (exp.id, budget)
 
 
 def test_clup_explores_throughout_a_tiny_run(clup_run: tuple[MemoryRecorder, pd.DataFrame]) -> None:

@@ -31,13 +31,17 @@ def logged(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
     runs, metrics = [], []
     run_id = 0
     for seed in (0, 1):
-        for exp in ("Q", "CLUP", "Q-decay"):
+        needs: dict[str, Path | None] = {}
+        for exp in ("classifier", "Q", "CLUP", "Q-decay"):  # the learners need the classifier
             run_id += 1
             settings = _REGISTRY.resolve_settings(_REGISTRY.experiments[exp], "bag", "tiny")
-            job = Job(exp, "contour", "bag", seed, "tiny", settings, tmp / str(run_id), tmp / "cache")
+            job = Job(exp, "contour", "bag", seed, "tiny", settings, tmp / str(run_id), tmp / "cache",
+                      needs=needs)
             job.run_dir.mkdir()
             recorder = MemoryRecorder()
             FAMILY.run(job, recorder)
+            if exp == "classifier":
+                needs = {"classifier": dict(recorder.artifacts)["checkpoint"]}
             frame = recorder.frame()
             frame.insert(0, "run_id", run_id)
             metrics.append(frame)
@@ -72,7 +76,8 @@ def test_every_table_carries_provenance_and_paper_values(data: ReportData) -> No
     with_decay = {"Table 1 — sum of rewards for each quarter of learning",
                   "Fig. 8 — cumulative reward (medians across seeds)"}
     for t in tables:
-        exps = "CLUP, Q, Q-decay" if t.title in with_decay else "CLUP, Q"
+        exps = ("CLUP, Q, Q-decay" if t.title in with_decay
+                else "CLUP, Q, classifier" if t.title.startswith("Classifier accuracy") else "CLUP, Q")
         assert t.provenance == f"experiments {exps} · budget tiny · seeds 0–1 · store " + SOURCE
         assert any(c.startswith("paper") for c in t.frame.columns), t.title
         assert len(t.frame) > 0
@@ -103,10 +108,33 @@ def test_classifier_table(data: ReportData) -> None:
     assert frame.loc["validation accuracy", "paper"] == 0.86
     assert frame.loc["during Q-learning (day 84)", "paper"] == 0.71
     assert frame.loc["during CLUP learning (day 84)", "paper"] == 0.74
-    # one classifier per seed: two values, shared by Q and CLUP
+    # one classifier per seed, its own run: two values
     assert frame.loc["validation accuracy", "seeds"] == 2
-    val = per_seed(data, "Q", "classifier/val_accuracy")
+    val = per_seed(data, "classifier", "classifier/val_accuracy")
+    assert len(val) == 2
     assert frame.loc["validation accuracy", "median"] == pytest.approx(np.median(val))
+    during = per_seed(data, "CLUP", "classifier/learning_accuracy")
+    assert frame.loc["during CLUP learning (day 84)", "median"] == pytest.approx(np.median(during))
+
+
+def test_classifier_table_of_a_store_from_before_the_classifier_run(data: ReportData) -> None:
+    """Old stores: no classifier runs, each learner run logged its seed's classifier metrics."""
+    ids = data.runs[data.runs["experiment"] == "classifier"]["run_id"]
+    firsts = data.runs[data.runs["experiment"] == "Q"][["run_id", "seed"]]
+    moved = data.metrics[data.metrics["run_id"].isin(ids)].merge(
+        data.runs[["run_id", "seed"]], on="run_id").drop(columns="run_id").merge(firsts, on="seed")
+    old = ReportData(data.runs[~data.runs["run_id"].isin(ids)],
+                     pd.concat([data.metrics[~data.metrics["run_id"].isin(ids)], moved.drop(columns="seed")]),
+                     data.artifacts, data.source)
+    ours, theirs = report.table_classifier(data), report.table_classifier(old)
+    pd.testing.assert_frame_equal(ours.frame, theirs.frame)
+    assert theirs.provenance.startswith("experiments CLUP, Q · ")
+
+
+def test_a_budget_with_only_classifier_runs_has_no_tables(data: ReportData) -> None:
+    runs = data.runs.assign(budget=np.where(data.runs["experiment"] == "classifier", "small", "tiny"))
+    tables = report.tables(ReportData(runs, data.metrics, data.artifacts, data.source))
+    assert {t.provenance.split(" · ")[1] for t in tables} == {"budget tiny"}
 
 
 def test_policy_table(data: ReportData) -> None:

@@ -11,6 +11,17 @@ B. All sensors (Reach, camera on, CNN frozen): per env step, the time of renderi
    collected step (``cache_frozen_image_features``, our default).
 C. ``SubprocVecEnv`` with 1 and 2 envs (developed Reach, the same rollout of ``--n-steps``
    × 2 steps): PPO training steps per wall-clock second; goal: 2 envs ≥ 1.6 × 1 env.
+D. The phase-1 study's arrangement (issue 16, part 4): per curriculum (all, random,
+   developed), ``--d-envs`` envs (96, the paper's) in one ``DummyVecEnv``, one core
+   (``OMP_NUM_THREADS=1``, torch on one thread), Reach or Reach-Hold with the study's
+   settings (frozen CNN, its features cached per collected step): PPO training steps per CPU
+   second over one rollout of ``--d-envs`` × ``--d-steps`` and its update, split into env
+   stepping without rendering, rendering (the wrist camera's ``getCameraImage`` and packing),
+   the CNN's forward passes (in collection and in the update), the rest of collection (policy
+   MLP, SB3's image transposition and rollout buffer) and the rest of the update (PPO's
+   minibatch epochs). Each repeat is a fresh worker process; ``--baseline COMMIT`` runs every
+   other worker on a copy of this checkout's ``tactile_rl`` whose env modules are that
+   commit's (first on ``PYTHONPATH``), so old and new are measured in the same run under the same load.
 
 A and B time CPU seconds of this process (``time.process_time``; torch on one thread, the
 envs in-process), which other load on a shared machine disturbs much less than wall-clock;
@@ -18,14 +29,23 @@ C needs wall-clock (its point is the second core).
 
     python benchmarks/curricula_ppo_throughput.py                  # 3 repeats
     python benchmarks/curricula_ppo_throughput.py --repeats 5 --parts A C
+    python benchmarks/curricula_ppo_throughput.py --parts D --repeats 3 --baseline 4ee970e
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import shutil
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -195,16 +215,150 @@ def part_c(args: argparse.Namespace) -> None:
           f"bare env stepping {statistics.median(bare_speed):.2f}×")
 
 
+D_PARTS = ("env", "render", "cnn_collect", "collect_other", "cnn_update", "update_other")
+"""Part D's split of a training step's CPU time (see the module docstring)."""
+
+
+class _Split(BaseCallback):
+    """Part D's clock: collection and update spans, and which of them the CNN runs in."""
+
+    def __init__(self, clock: Callable[[], float], acc: dict[str, float]) -> None:
+        super().__init__()
+        self.clock, self.acc = clock, acc
+        self.collecting = False
+
+    def _on_rollout_start(self) -> None:
+        self.collecting = True
+        self.acc["collect_start"] = self.clock()
+
+    def _on_rollout_end(self) -> None:
+        self.collecting = False
+        self.acc["collect_end"] = self.clock()
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def _timed(fn: Callable[..., Any], acc: dict[str, float], key: str, clock: Callable[[], float]) -> Callable[..., Any]:
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        t0 = clock()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            acc[key] += clock() - t0
+    return wrapper
+
+
+def d_round(curriculum: str, phase: str, n_envs: int, n_steps: int, seed: int) -> dict[str, float]:
+    """One rollout and its update, instrumented: CPU ms per training step of each part of
+    :data:`D_PARTS`, and the rate."""
+    from tactile_rl.families.curricula.ppo import make_vec_env
+
+    clock = time.process_time
+    s = settings(curriculum, n_envs, n_steps)
+    venv = make_vec_env(phase, s, n_envs, "dummy")
+    model = build_model(s, phase, venv, seed, 0)  # type: ignore[arg-type]
+    net.set_cnn_trainable(model.policy, False)  # the study's Reach phases (cnn_trainable)
+    acc = dict.fromkeys(("env", "render", "cnn_collect", "cnn_update"), 0.0)
+    split = _Split(clock, acc)
+    assert isinstance(venv, DummyVecEnv)
+    venv.step_wait = _timed(venv.step_wait, acc, "env", clock)  # type: ignore[method-assign]
+    for e in venv.envs:
+        u = e.unwrapped
+        u._camera_image = _timed(u._camera_image, acc, "render", clock)  # type: ignore[attr-defined]
+    cnn = net.extractor(model.policy).cnn
+    start: list[float] = []
+    cnn.register_forward_pre_hook(lambda *_: start.append(clock()))
+    cnn.register_forward_hook(lambda *_: acc.__setitem__(
+        "cnn_collect" if split.collecting else "cnn_update",
+        acc["cnn_collect" if split.collecting else "cnn_update"] + clock() - start.pop()))
+    steps = n_envs * n_steps
+    model.learn(steps, callback=split)
+    end = clock()
+    venv.close()
+    collect = acc["collect_end"] - acc["collect_start"]
+    update = end - acc["collect_end"]
+    ms = {k: 1e3 * v / steps for k, v in acc.items() if k in D_PARTS}
+    ms["env"] -= ms["render"]
+    ms["collect_other"] = 1e3 * collect / steps - ms["env"] - ms["render"] - ms["cnn_collect"]
+    ms["update_other"] = 1e3 * update / steps - ms["cnn_update"]
+    ms["rate"] = steps / (collect + update)
+    return ms
+
+
+ENV_MODULES = tuple(f"tactile_rl/families/curricula/{m}.py"
+                    for m in ("env", "world", "robot", "sensors", "kinematics", "rewards"))
+"""What ``--baseline`` takes from the commit: the env's modules, the rest from this checkout
+(so a difference is the env's, not that of PPO code edited since)."""
+
+
+def _export(commit: str, folder: Path) -> None:
+    """This checkout's ``tactile_rl`` in ``folder``, with :data:`ENV_MODULES` as of ``commit``."""
+    repo = Path(__file__).resolve().parents[1]
+    shutil.copytree(repo / "tactile_rl", folder / "tactile_rl",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    for path in ENV_MODULES:
+        text = subprocess.run(["git", "-C", str(repo), "show", f"{commit}:{path}"],
+                              check=True, capture_output=True).stdout
+        (folder / path).write_bytes(text)
+
+
+def part_d(args: argparse.Namespace) -> None:
+    codes: dict[str, str | None] = {"this checkout": None}
+    results: dict[tuple[str, str], list[dict[str, float]]] = {}
+    print(f"D. {args.d_phase}, {args.d_envs} envs in one DummyVecEnv, one core, rollout "
+          f"{args.d_envs}×{args.d_steps} + its update, CPU seconds; {args.repeats} repeats, each a "
+          f"fresh process; load average at start {os.getloadavg()[0]:.1f}")
+    with tempfile.TemporaryDirectory() as tmp:
+        if args.baseline:
+            _export(args.baseline, Path(tmp))
+            codes = {f"baseline {args.baseline}": tmp, "this checkout": None}
+        turn = 0
+        for r in range(args.repeats):
+            for curriculum in args.curricula:
+                labels = list(codes) if turn % 2 == 0 else list(codes)[::-1]
+                turn += 1
+                for label in labels:
+                    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+                    if codes[label]:
+                        env["PYTHONPATH"] = str(codes[label]) + os.pathsep + env.get("PYTHONPATH", "")
+                    cmd = [sys.executable, __file__, "--d-worker", curriculum, "--d-phase", args.d_phase,
+                           "--d-envs", str(args.d_envs), "--d-steps", str(args.d_steps), "--seed", str(r)]
+                    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+                    results.setdefault((label, curriculum), []).append(json.loads(out.strip().splitlines()[-1]))
+    header = " | ".join(("steps/s", *D_PARTS, "total"))
+    print(f"   CPU ms per training step, medians over repeats: code | curriculum | {header}")
+    for (label, curriculum), rows in results.items():
+        med = {k: statistics.median(row[k] for row in rows) for k in rows[0]}
+        total = sum(med[k] for k in D_PARTS)
+        cells = " | ".join((f"{med['rate']:,.0f}", *(f"{med[k]:.3f}" for k in D_PARTS), f"{total:.3f}"))
+        rates = ", ".join(f"{row['rate']:,.0f}" for row in rows)
+        print(f"   {label} | {curriculum} | {cells}   (rates {rates})")
+    print(f"   load average at end {os.getloadavg()[0]:.1f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--n-steps", type=int, default=256)
-    parser.add_argument("--parts", nargs="+", default=["A", "B", "C"], choices=["A", "B", "C"])
+    parser.add_argument("--parts", nargs="+", default=["A", "B", "C"], choices=["A", "B", "C", "D"])
+    parser.add_argument("--d-envs", type=int, default=96, help="part D: envs (the paper's 96)")
+    parser.add_argument("--d-steps", type=int, default=32,
+                        help="part D: steps per env in the rollout (the study's 512 gives the same "
+                             "per-step split in 16× the time)")
+    parser.add_argument("--d-phase", default="reach", choices=["reach", "reach_hold"])
+    parser.add_argument("--curricula", nargs="+", default=["all", "random", "developed"])
+    parser.add_argument("--baseline", help="part D: also measure the env code of this commit (git)")
+    parser.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
+    parser.add_argument("--d-worker", help=argparse.SUPPRESS)
     args = parser.parse_args()
     th.set_num_threads(1)
+    if args.d_worker:
+        print(json.dumps(d_round(args.d_worker, args.d_phase, args.d_envs, args.d_steps, args.seed)))
+        return
     for part in args.parts:
-        {"A": part_a, "B": part_b, "C": part_c}[part](args)
+        {"A": part_a, "B": part_b, "C": part_c, "D": part_d}[part](args)
 
 
 if __name__ == "__main__":

@@ -68,37 +68,17 @@ class AppState:
     def store(self, *, must_exist: bool) -> Store | None: ...
 
     def store(self, *, must_exist: bool = False) -> Store | None:
-        """Open the store; with ``must_exist`` a missing SQLite file gives None (nothing stored yet)."""
-        from tactile_rl.store import Store, StoreError, sqlite_file
+        """Open the store; with ``must_exist`` None where nothing is stored yet, and nothing
+        created (``Store.open_existing``)."""
+        from tactile_rl.store import Store
 
-        if must_exist:
-            try:
-                path = sqlite_file(self.db)
-            except Exception:  # Store.open words the error
-                path = None
-            if path is not None and not path.exists():
-                if not path.resolve().parent.is_dir():
-                    raise StoreError(f"--db {self.shown_db}: directory {path.resolve().parent} does not exist")
-                return None
-        store = Store.open(self.db, create=not must_exist)
-        if not store.has_schema:  # a server database that trl has not written to yet
-            store.close()
-            return None
-        return store
+        return Store.open_existing(self.db) if must_exist else Store.open(self.db)
 
     def runs_root(self) -> str:
-        """Where run folders go: ``--runs-dir`` / ``TRL_RUNS`` (a directory or a storage URI),
-        else ``runs/`` beside a SQLite store."""
-        from tactile_rl.runner.storage import is_uri
+        """Where run folders go (``runner.storage.runs_root``)."""
+        from tactile_rl.runner.storage import runs_root
 
-        if self.runs_dir:
-            return self.runs_dir if is_uri(self.runs_dir) else str(Path(self.runs_dir).resolve())
-        from tactile_rl.store import sqlite_file
-
-        path = sqlite_file(self.db)
-        if path is not None:
-            return str(path.resolve().parent / "runs")
-        return str(Path("runs").resolve())
+        return runs_root(self.runs_dir, self.db)
 
 
 class _RootGroup(TyperGroup):
@@ -425,40 +405,20 @@ def _show_held(state: AppState, held: list[HeldRun]) -> None:
 
 def _summary(state: AppState, store: Store, run_ids: list[int], values: dict[int, dict[str, float]] | None = None) -> None:
     """One line per run: status, attempts, duration, and the key metrics it last showed (or its error)."""
-    from tactile_rl.store import RunStatus
+    from tactile_rl.runner.orchestrate import summary_rows
 
-    runs = store.list_runs(run_ids) if run_ids else []
-    if not runs:
+    rows = summary_rows(store, run_ids, values)
+    if not rows:
         return
     table = Table(title="Runs", expand=False)
     for col in ("run", "experiment/task/seed/budget", "status", "tries", "s", "result"):
         table.add_column(col, overflow="fold")
-    # tries: every attempt the run has had; s: their time added up (a resumed run's too).
-    totals = store.attempt_totals([r.id for r in runs])
-    for r in runs:
-        tries, seconds = totals.get(r.id, (0, float("nan")))
-        shown = (values or {}).get(r.id) or (_stored_result(store, r) if r.status == RunStatus.DONE else {})
-        text = " ".join(f"{k} {v:.3g}" for k, v in list(shown.items())[:3])
-        if r.status == RunStatus.FAILED and r.error:
-            text = "[red]" + r.error.splitlines()[0][:160] + "[/]"
-        table.add_row(str(r.id), r.label, r.status, str(tries), f"{seconds:.1f}", text)
+    for r in rows:
+        text = " ".join(f"{k} {v:.3g}" for k, v in list(r.result.items())[:3])
+        if r.error is not None:
+            text = "[red]" + r.error + "[/]"
+        table.add_row(str(r.run_id), r.label, r.status, str(r.tries), f"{r.seconds:.1f}", text)
     state.console.print(table)
-
-
-def _stored_result(store: Store, run: RunInfo) -> dict[str, float]:
-    """What a run finished earlier showed when it ended: its family's summary keys, read
-    back from the run's last metrics."""
-    from tactile_rl.families import get_family
-    from tactile_rl.families.base import FamilyError
-
-    try:
-        pairs = get_family(run.family).summary_keys
-    except (KeyError, FamilyError):  # a plug-in no longer installed: show the rest
-        return {}
-    if not pairs:
-        return {}
-    last = store.last_metrics(run.id)
-    return {label: last[key][1] for label, key in pairs if key in last}
 
 
 @app.command("plan")
@@ -531,23 +491,14 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
     Example: trl status --json
     """
     from tactile_rl.runner.worker import WorkerConfig
-    from tactile_rl.store import RunStatus
 
     state: AppState = ctx.obj
     store = state.store(must_exist=True)
-    rows = store.status_counts() if store else []
-    links = store.waiting_counts() if store else {}
-    for row in rows:
-        waiting, needs = links.get((row["experiment"], row["budget"]), (0, []))
-        row["needs"] = needs
-        row["waiting"] = waiting if row["status"] == RunStatus.QUEUED else 0
+    rows = store.status_rows() if store else []
     lease_s = WorkerConfig.lease_s
     if as_json:
         held = store.held_runs(default_lease_s=lease_s) if store else []
-        stale = [{"run": h.run_id, "label": h.label, "worker": h.worker,
-                  "heartbeat_at": h.heartbeat_at.isoformat() + "Z", "requeue_at": h.requeue_at.isoformat() + "Z"}
-                 for h in held]
-        print(json.dumps({"store": state.shown_db, "runs": rows, "stale": stale}, indent=2))
+        print(json.dumps({"store": state.shown_db, "runs": rows, "stale": [h.as_json() for h in held]}, indent=2))
         return
     if not rows:
         state.console.print(f"the store {state.shown_db} holds no runs yet.")
@@ -587,10 +538,7 @@ def checkpoint_convert_cmd(
 
     Example: trl checkpoint convert 3 7  (or: trl checkpoint convert --all)
     """
-    import shutil
-
-    from tactile_rl.families.checkpoint import file_digest, is_legacy
-    from tactile_rl.families.legacy import convert
+    from tactile_rl.runner.legacy import ConversionRefused, convert_legacy_checkpoints
 
     state: AppState = ctx.obj
     if bool(runs) == every:
@@ -600,21 +548,13 @@ def checkpoint_convert_cmd(
         raise UsageError(f"the store {state.shown_db} holds no runs yet; nothing to convert")
     found = _stored_runs(state, store, runs) if runs else {r.id: r for r in store.list_runs()}
     converted = 0
-    for run in found.values():
-        for ref in store.checkpoints(run.id):
-            folder = Path(ref.path)
-            if ref.sha256 is not None or not is_legacy(folder):
-                continue
-            if run.status == "running":
-                raise UsageError(f"run {run.id} {run.label} is running; convert its checkpoints once it stopped")
-            new = convert(folder)
-            if not store.replace_checkpoint(ref.id, str(new), *file_digest(new)):
-                new.unlink(missing_ok=True)
-                raise UsageError(f"run {run.id} {run.label} started while converting; convert it once it stopped")
-            shutil.rmtree(folder, ignore_errors=True)
-            shutil.rmtree(folder.with_name(folder.name + ".old"), ignore_errors=True)
-            state.console.print(f"run {run.id} {run.label}: {folder.name} → {new.name}", highlight=False)
+    try:
+        for done in convert_legacy_checkpoints(store, found.values()):
+            state.console.print(f"run {done.run.id} {done.run.label}: {done.folder.name} → {done.file.name}",
+                                highlight=False)
             converted += 1
+    except ConversionRefused as exc:
+        raise UsageError(str(exc)) from None
     if not converted:
         state.console.print("nothing to convert: no old checkpoint folders among these runs.")
 
@@ -737,19 +677,13 @@ def export_cmd(
         return
     if fmt == "tensorboard":
         return _export_tensorboard(state, store, out)
-    runs = store.runs_frame()
-    runs["settings"] = runs["settings"].map(lambda s: json.dumps(s, sort_keys=True))
-    frames = {"runs": runs, "metrics": store.metrics_frame(), "artifacts": store.artifacts_frame()}
-    for name, frame in frames.items():
-        path = out / f"{name}.{fmt}"
-        try:
-            if fmt == "csv":
-                frame.to_csv(path, index=False)
-            else:
-                frame.to_parquet(path, index=False)
-        except OSError as exc:
-            raise UsageError(f"--out {out}: cannot write {path.name} ({exc.strerror or exc})") from None
-        state.console.print(f"wrote {path} ({len(frame)} rows)")
+    from tactile_rl.report.export import ExportError, write_frames
+
+    try:
+        for path, rows in write_frames(store, out, fmt):
+            state.console.print(f"wrote {path} ({rows} rows)")
+    except ExportError as exc:
+        raise UsageError(f"--out {out}: cannot write {exc.path.name} ({exc.cause.strerror or exc.cause})") from None
 
 
 def _export_tensorboard(state: AppState, store: Store, out: Path) -> None:

@@ -5,7 +5,9 @@
   figures (the only report module that reads the store);
 - :mod:`tactile_rl.report.render` prints tables as rich, markdown, CSV, LaTeX or JSON;
 - :mod:`tactile_rl.report.figures` selects the matplotlib backend once and saves figures
-  with their provenance stamp (``save_figure``); families use it.
+  with their provenance stamp (``save_figure``); families use it;
+- :mod:`tactile_rl.report.export` and :mod:`tactile_rl.report.export_tensorboard` write
+  ``trl export``'s files (CSV or Parquet frames; TensorBoard runs).
 
 The family modules hold the study-specific layout and the papers' reference values
 (``families/<name>/report.py``, ``paper.py``). ``ReportData.by_budget()`` and

@@ -141,3 +141,52 @@ def _settled(store: Store, covered: list[int], values: dict[int, dict[str, float
     unfinished = [r for r in runs if r.status not in (RunStatus.DONE, RunStatus.FAILED)]
     code = ExitCode.RUN_FAILED if failed or unfinished else ExitCode.OK
     return Outcome(code, covered, values, held, queued, None, unfinished)
+
+
+@dataclass(frozen=True)
+class SummaryRow:
+    """One run of a command's summary (``trl run`` and ``trl worker`` print them as a table)."""
+
+    run_id: int
+    label: str
+    status: str
+    tries: int
+    """Every attempt the run has had."""
+    seconds: float
+    """Their time added up (a resumed run's too); nan without attempts."""
+    result: dict[str, float]
+    """What it last showed: the values of its live display here, else for a done run its
+    family's ``summary_keys`` read back from the store (:func:`stored_result`)."""
+    error: str | None
+    """A failed run's error: its first line, at most 160 characters; else None."""
+
+
+def summary_rows(store: Store, run_ids: Sequence[int], values: dict[int, dict[str, float]] | None = None
+                 ) -> list[SummaryRow]:
+    """The summary of the runs ``run_ids``, in the store's order; ``values``: what each showed
+    while it ran here (an :class:`Outcome`'s ``values``)."""
+    runs = store.list_runs(list(run_ids)) if run_ids else []
+    totals = store.attempt_totals([r.id for r in runs]) if runs else {}
+    rows = []
+    for r in runs:
+        tries, seconds = totals.get(r.id, (0, float("nan")))
+        shown = (values or {}).get(r.id) or (stored_result(store, r) if r.status == RunStatus.DONE else {})
+        error = r.error.splitlines()[0][:160] if r.status == RunStatus.FAILED and r.error else None
+        rows.append(SummaryRow(r.id, r.label, r.status, tries, seconds, shown, error))
+    return rows
+
+
+def stored_result(store: Store, run: RunInfo) -> dict[str, float]:
+    """What a run finished earlier showed when it ended: its family's summary keys, read
+    back from the run's last metrics."""
+    from tactile_rl.families import get_family
+    from tactile_rl.families.base import FamilyError
+
+    try:
+        pairs = get_family(run.family).summary_keys
+    except (KeyError, FamilyError):  # a plug-in no longer installed: show the rest
+        return {}
+    if not pairs:
+        return {}
+    last = store.last_metrics(run.id)
+    return {label: last[key][1] for label, key in pairs if key in last}

@@ -62,6 +62,20 @@ def is_uri(location: str) -> bool:
     return bool(sep) and scheme.isalnum() and len(scheme) > 1
 
 
+def runs_root(runs_dir: str | None, db_url: str) -> str:
+    """Where run folders go: ``runs_dir`` (``--runs-dir`` / ``TRL_RUNS``: a directory, made
+    absolute, or a storage URI as given), else ``runs/`` beside a SQLite store, else ``runs/``
+    in the working directory."""
+    if runs_dir:
+        return runs_dir if is_uri(runs_dir) else str(Path(runs_dir).resolve())
+    from tactile_rl.store import sqlite_file
+
+    path = sqlite_file(db_url)
+    if path is not None:
+        return str(path.resolve().parent / "runs")
+    return str(Path("runs").resolve())
+
+
 def default_scratch() -> Path:
     """This node's scratch folder for runs whose storage is a URI."""
     env = os.environ.get(SCRATCH_ENV)

@@ -56,6 +56,11 @@ class HeldRun:
                     "beats again")
         return f"{head}{when}; `trl requeue {self.run_id}` requeues it now"
 
+    def as_json(self) -> dict[str, object]:
+        """As ``trl status --json`` lists it under ``stale``: times in UTC, ISO 8601 with ``Z``."""
+        return {"run": self.run_id, "label": self.label, "worker": self.worker,
+                "heartbeat_at": self.heartbeat_at.isoformat() + "Z", "requeue_at": self.requeue_at.isoformat() + "Z"}
+
 
 @dataclass(frozen=True)
 class AttemptInfo:

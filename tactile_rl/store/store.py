@@ -14,11 +14,13 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from sqlalchemy import Engine
 from sqlalchemy.exc import DatabaseError, OperationalError
 
-from tactile_rl.store.engine import create_store_engine, retry_locked
-from tactile_rl.store.models import utcnow
+from tactile_rl.store.engine import create_store_engine, retry_locked, sqlite_file
+from tactile_rl.store.models import RunStatus, utcnow
 from tactile_rl.store.queue import QueueMixin, git_revision, worker_name
 from tactile_rl.store.reads import ReadsMixin
 from tactile_rl.store.records import StoreError
@@ -54,6 +56,25 @@ class Store(QueueMixin, ReadsMixin):
             raise StoreError(f"--db {display_url(url)}: cannot open the store ({scrub(reason.splitlines()[0], url)})") from None
         return store
 
+    @classmethod
+    def open_existing(cls, url: str) -> Store | None:
+        """The store at ``url`` if trl has written to it, else None and nothing created: a SQLite
+        file that does not exist yet (its folder must, else a :class:`StoreError`), or a server
+        database without trl's schema. What read-only commands open (``trl status``)."""
+        try:
+            path = sqlite_file(url)
+        except Exception:  # Store.open words the error
+            path = None
+        if path is not None and not path.exists():
+            if not path.resolve().parent.is_dir():
+                raise StoreError(f"--db {display_url(url)}: directory {path.resolve().parent} does not exist")
+            return None
+        store = cls.open(url, create=False)
+        if not store.has_schema:  # a server database that trl has not written to yet
+            store.close()
+            return None
+        return store
+
     def _ensure_schema(self, create: bool) -> None:
         """Create the schema in a new store (``create``) or migrate an older one
         (``schema.py``: one ordered list of migrations)."""
@@ -61,6 +82,19 @@ class Store(QueueMixin, ReadsMixin):
             self.has_schema = ensure_schema(self.engine, display_url(self.url), create)
         except SchemaError as exc:
             raise StoreError(str(exc)) from None
+
+    def status_rows(self) -> list[dict[str, Any]]:
+        """What ``trl status`` lists: runs per (family, experiment, budget, status)
+        (:meth:`status_counts`), each row with the experiments its runs ``needs`` and, for
+        queued runs, how many are ``waiting`` on a run they need that is not done
+        (:meth:`waiting_counts`)."""
+        rows = self.status_counts()
+        links = self.waiting_counts()
+        for row in rows:
+            waiting, needs = links.get((row["experiment"], row["budget"]), (0, []))
+            row["needs"] = needs
+            row["waiting"] = waiting if row["status"] == RunStatus.QUEUED else 0
+        return rows
 
     def close(self) -> None:
         self.engine.dispose()

@@ -1,6 +1,6 @@
 """The PostgreSQL server restarted mid-run (`pg_ctl restart -m fast`, every connection cut):
-`trl run Q --budget small --seeds 4 --workers 2` as a real process on its own throwaway
-server. Every run finishes, and every run has exactly the rows an undisturbed run has."""
+`trl run Q --budget small --seeds 4 --workers 2` (with the 4 classifier runs Q needs) as a
+real process on its own throwaway server. Every run finishes, and every run has exactly the rows an undisturbed run has."""
 
 from __future__ import annotations
 
@@ -32,10 +32,12 @@ def test_a_postgresql_restart_mid_run_loses_and_doubles_no_row(tmp_path: Path) -
         assert proc.returncode == 0, out
         assert "Traceback" not in out
         store = Store.open(url)
-        runs = store.list_runs()
-        assert len(runs) == 4 and all(r.status == RunStatus.DONE for r in runs)
+        runs = store.list_runs()  # the 4 Q runs and the 4 classifier runs they need
+        assert len(runs) == 8 and all(r.status == RunStatus.DONE for r in runs)
         frame = store.metrics_frame([r.id for r in runs])
         assert frame.duplicated(["run_id", "step", "key"]).sum() == 0
-        # Q at small logs 3,919 rows a run (as measured undisturbed, on SQLite and PostgreSQL alike).
-        assert frame.groupby("run_id").size().tolist() == [3919] * 4
+        # Q at small logs 3,895 rows a run and its classifier run 23 (as measured undisturbed,
+        # on SQLite and PostgreSQL alike).
+        sizes = frame.groupby("run_id").size().to_dict()
+        assert sorted(sizes[r.id] for r in runs) == [23] * 4 + [3895] * 4
         store.close()

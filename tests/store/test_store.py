@@ -140,41 +140,55 @@ def test_a_missing_postgresql_driver_says_what_to_install(monkeypatch: pytest.Mo
 
 
 OPEN_AND_CLAIM = """
-import sys, time
+import os, sys, time, traceback
 from pathlib import Path
 from tactile_rl.specs import RunKey, load_registry
 from tactile_rl.store import Store
-url, registry, ready, go = sys.argv[1], sys.argv[2], Path(sys.argv[3]), Path(sys.argv[4])
+url, registry, folder, n = sys.argv[1], sys.argv[2], Path(sys.argv[3]), int(sys.argv[4])
 keys = load_registry(registry).expand(["S1"], list(range(6)), "tiny")
-ready.touch()
-while not go.exists():
-    time.sleep(0.002)
-store = Store.open(url)
-store.enqueue(keys)
-claimed = []
-while (run := store.claim_next(ready.name)) is not None:
-    claimed.append(run.id)
-print(" ".join(map(str, claimed)))
+# Imported once, then forked: n processes, each opening the store on its own, at once.
+children = []
+for i in range(n):
+    pid = os.fork()
+    if pid == 0:
+        code = 1
+        try:
+            (folder / f"ready{i}").touch()
+            while not (folder / "go").exists():
+                time.sleep(0.002)
+            store = Store.open(url)
+            store.enqueue(keys)
+            claimed = []
+            while (run := store.claim_next(f"ready{i}")) is not None:
+                claimed.append(run.id)
+            (folder / f"claimed{i}").write_text(" ".join(map(str, claimed)))
+            code = 0
+        except BaseException:
+            traceback.print_exc()
+        finally:
+            sys.stderr.flush()
+            os._exit(code)
+    children.append(pid)
+codes = [os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) for pid in children]
+print(" ".join(map(str, codes)))
 """
 
 
 def test_twelve_processes_opening_a_new_store_at_once_all_succeed(db_url: str, synthetic: Path, tmp_path: Path) -> None:
     """Fault 3: concurrent first opens created the tables, then one process read the version
-    before another had written it ("store schema version None")."""
+    before another had written it ("store schema version None"). The twelve are forked from
+    one process that imported everything once (twelve imports of the package cost a loaded
+    2-core machine tens of seconds), each opening the store on its own."""
     n = 12
-    go = tmp_path / "go"
-    procs = [
-        subprocess.Popen([sys.executable, "-c", OPEN_AND_CLAIM, db_url, str(synthetic), str(tmp_path / f"ready{i}"), str(go)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        for i in range(n)
-    ]
+    parent = subprocess.Popen([sys.executable, "-c", OPEN_AND_CLAIM, db_url, str(synthetic), str(tmp_path), str(n)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not all((tmp_path / f"ready{i}").exists() for i in range(n)) and time.monotonic() < deadline:
         time.sleep(0.01)
-    go.touch()  # every process imported everything: they now open the store within milliseconds
-    outputs = [p.communicate(timeout=120) for p in procs]
-    assert [p.returncode for p in procs] == [0] * n, "\n".join(err for _, err in outputs if err)
-    claimed = [int(i) for out, _ in outputs for i in out.split()]
+    (tmp_path / "go").touch()  # every process is waiting: they now open the store within milliseconds
+    out, err = parent.communicate(timeout=120)
+    assert parent.returncode == 0 and out.split() == ["0"] * n, err
+    claimed = [int(i) for k in range(n) for i in (tmp_path / f"claimed{k}").read_text().split()]
     store = Store.open(db_url)
     runs = store.list_runs()
     assert len(runs) == 6  # one run per key although twelve processes enqueued them

@@ -223,107 +223,133 @@ def default_registry_path(explicit: str | Path | None) -> Path:
 
 
 def load_registry(path: str | Path) -> Registry:
-    """Read and validate a registry file; :class:`SpecError` on the first problem found."""
+    """Read and validate a registry file; :class:`SpecError` on the first problem found.
+
+    In order: the TOML and its top level, the budgets, the families' tables
+    (:func:`_family_spec`), each experiment (:func:`_experiment_spec`), the ``needs`` and the
+    group names across them, then every settings object built once
+    (:func:`_check_every_settings`)."""
     path = Path(path)
-    if not path.is_file():
-        raise SpecError(f"{path}: registry file not found; pass --experiments PATH or set TRL_EXPERIMENTS")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise SpecError(f"{path}: not valid TOML: {exc}") from None
+    data = _read_toml(path)
     where = str(path)
     _check_keys(data, _TOP_KEYS, where, "top level")
     if data.get("schema", 1) != 1:
         raise SpecError(f"{where}: schema = {data.get('schema')!r}; this version of trl reads schema 1")
     budgets = _check_budget_names(data.get("budgets", list(DEFAULT_BUDGETS)), where)
 
-    families: dict[str, FamilySpec] = {}
     raw_families = data.get("families", {})
     if not isinstance(raw_families, dict):
         raise SpecError(f"{where}: 'families' must be a table of family names")
-    for name, raw in raw_families.items():
-        ctx = f"families.{name}"
-        if name not in known_families():
-            raise SpecError(f"{where}: [{ctx}]: unknown family {name!r}; expected one of {', '.join(known_families())}")
-        if not isinstance(raw, dict):
-            raise SpecError(f"{where}: [{ctx}] must be a table")
-        _check_keys(raw, _FAMILY_KEYS, where, f"[{ctx}]")
-        family_budgets = raw.get("budgets", {})
-        _check_budget_tables(family_budgets, budgets, where, f"{ctx}.budgets", name, allow_tasks=True)
-        families[name] = FamilySpec(
-            name=name,
-            title=_typed(raw.get("title", name), str, where, f"{ctx}.title"),
-            paper=_typed(raw.get("paper", ""), str, where, f"{ctx}.paper"),
-            budgets=family_budgets,
-        )
+    families = {name: _family_spec(name, raw, budgets, where) for name, raw in raw_families.items()}
 
     experiments: dict[str, ExperimentSpec] = {}
     raw_exps = data.get("experiments", [])
     if not isinstance(raw_exps, list):
         raise SpecError(f"{where}: 'experiments' must be an array of tables ([[experiments]])")
     for i, raw in enumerate(raw_exps):
-        ctx = f"experiments[{i}]"
-        if not isinstance(raw, dict):
-            raise SpecError(f"{where}: {ctx} must be a table")
-        _check_keys(raw, _EXPERIMENT_KEYS, where, ctx)
-        for required in ("id", "family", "tasks"):
-            if required not in raw:
-                raise SpecError(f"{where}: {ctx}: missing key {required!r}")
-        exp_id = _safe_name(_typed(raw["id"], str, where, f"{ctx}.id"), where, f"{ctx}.id")
-        ctx = f"experiments[{i}] (id {exp_id!r})"
-        if exp_id in experiments:
-            raise SpecError(f"{where}: {ctx}: duplicate experiment id {exp_id!r}")
-        if exp_id in known_families():
-            raise SpecError(f"{where}: {ctx}: id {exp_id!r} clashes with a family (group) name")
-        family = _typed(raw["family"], str, where, f"{ctx}.family")
-        if family not in known_families():
-            raise SpecError(f"{where}: {ctx}.family: unknown family {family!r}; expected one of {', '.join(known_families())}")
-        if family not in families:
-            raise SpecError(f"{where}: {ctx}.family: family {family!r} has no [families.{family}] table")
-        tasks = raw["tasks"]
-        if not (isinstance(tasks, list) and tasks and all(isinstance(t, str) for t in tasks)):
-            raise SpecError(f"{where}: {ctx}.tasks: expected a non-empty list of strings, got {tasks!r}")
-        known_tasks = get_family(family).tasks
-        for t in tasks:
-            _safe_name(t, where, f"{ctx}.tasks")
-            if known_tasks and t not in known_tasks:
-                raise SpecError(f"{where}: {ctx}.tasks: unknown task {t!r} for family {family}; expected one of {', '.join(known_tasks)}")
-        settings = raw.get("settings", {})
-        if not isinstance(settings, dict):
-            raise SpecError(f"{where}: {ctx}.settings: expected a table")
-        _check_settings(settings, family, where, f"{ctx}.settings")
-        budget_settings = raw.get("budgets", {})
-        _check_budget_tables(budget_settings, budgets, where, f"{ctx}.budgets", family, allow_tasks=False)
-        missing = [b for b in budgets if b not in families[family].budgets and b not in budget_settings]
-        if missing:
-            raise SpecError(
-                f"{where}: {ctx}: no settings for budget {missing[0]!r}; add [families.{family}.budgets.{missing[0]}] "
-                f"or a budgets.{missing[0]} table to the experiment (budgets: {', '.join(budgets)})"
-            )
-        needs = raw.get("needs", [])
-        needs = [needs] if isinstance(needs, str) else needs
-        if not (isinstance(needs, list) and all(isinstance(n, str) for n in needs)):
-            raise SpecError(f"{where}: {ctx}.needs: expected an experiment id or a list of them, got {needs!r}")
-        experiments[exp_id] = ExperimentSpec(
-            id=exp_id,
-            family=family,
-            title=_typed(raw.get("title", exp_id), str, where, f"{ctx}.title"),
-            tasks=tuple(tasks),
-            settings=settings,
-            budget_settings=budget_settings,
-            needs=tuple(needs),
-            in_group=_typed(raw.get("in_group", True), bool, where, f"{ctx}.in_group"),
-            groups=_groups(raw.get("groups", []), experiments, where, ctx),
-        )
+        exp = _experiment_spec(i, raw, experiments, families, budgets, where)
+        experiments[exp.id] = exp
     _check_needs(experiments, where)
     clash = sorted({g for e in experiments.values() for g in e.groups} & set(experiments))
     if clash:
         raise SpecError(f"{where}: group {clash[0]!r} is also an experiment id; rename the group or the experiment")
     registry = Registry(path=path, families=families, experiments=experiments, budgets=budgets)
-    # Build every settings object once so that a bad combination fails at load, not at run.
-    for exp in experiments.values():
+    _check_every_settings(registry, where)
+    return registry
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise SpecError(f"{path}: registry file not found; pass --experiments PATH or set TRL_EXPERIMENTS")
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise SpecError(f"{path}: not valid TOML: {exc}") from None
+
+
+def _family_spec(name: str, raw: Any, budgets: tuple[str, ...], where: str) -> FamilySpec:
+    """``[families.<name>]``: a known family, its keys, its budget tables."""
+    ctx = f"families.{name}"
+    if name not in known_families():
+        raise SpecError(f"{where}: [{ctx}]: unknown family {name!r}; expected one of {', '.join(known_families())}")
+    if not isinstance(raw, dict):
+        raise SpecError(f"{where}: [{ctx}] must be a table")
+    _check_keys(raw, _FAMILY_KEYS, where, f"[{ctx}]")
+    family_budgets = raw.get("budgets", {})
+    _check_budget_tables(family_budgets, budgets, where, f"{ctx}.budgets", name, allow_tasks=True)
+    return FamilySpec(
+        name=name,
+        title=_typed(raw.get("title", name), str, where, f"{ctx}.title"),
+        paper=_typed(raw.get("paper", ""), str, where, f"{ctx}.paper"),
+        budgets=family_budgets,
+    )
+
+
+def _experiment_spec(i: int, raw: Any, experiments: Mapping[str, ExperimentSpec],
+                     families: Mapping[str, FamilySpec], budgets: tuple[str, ...], where: str) -> ExperimentSpec:
+    """The ``i``-th ``[[experiments]]`` entry, checked against the families and the
+    experiments before it: id, family, tasks, settings, budget tables, ``needs``."""
+    ctx = f"experiments[{i}]"
+    if not isinstance(raw, dict):
+        raise SpecError(f"{where}: {ctx} must be a table")
+    _check_keys(raw, _EXPERIMENT_KEYS, where, ctx)
+    for required in ("id", "family", "tasks"):
+        if required not in raw:
+            raise SpecError(f"{where}: {ctx}: missing key {required!r}")
+    exp_id = _safe_name(_typed(raw["id"], str, where, f"{ctx}.id"), where, f"{ctx}.id")
+    ctx = f"experiments[{i}] (id {exp_id!r})"
+    if exp_id in experiments:
+        raise SpecError(f"{where}: {ctx}: duplicate experiment id {exp_id!r}")
+    if exp_id in known_families():
+        raise SpecError(f"{where}: {ctx}: id {exp_id!r} clashes with a family (group) name")
+    family = _typed(raw["family"], str, where, f"{ctx}.family")
+    if family not in known_families():
+        raise SpecError(f"{where}: {ctx}.family: unknown family {family!r}; expected one of {', '.join(known_families())}")
+    if family not in families:
+        raise SpecError(f"{where}: {ctx}.family: family {family!r} has no [families.{family}] table")
+    tasks = raw["tasks"]
+    if not (isinstance(tasks, list) and tasks and all(isinstance(t, str) for t in tasks)):
+        raise SpecError(f"{where}: {ctx}.tasks: expected a non-empty list of strings, got {tasks!r}")
+    known_tasks = get_family(family).tasks
+    for t in tasks:
+        _safe_name(t, where, f"{ctx}.tasks")
+        if known_tasks and t not in known_tasks:
+            raise SpecError(f"{where}: {ctx}.tasks: unknown task {t!r} for family {family}; expected one of {', '.join(known_tasks)}")
+    settings = raw.get("settings", {})
+    if not isinstance(settings, dict):
+        raise SpecError(f"{where}: {ctx}.settings: expected a table")
+    _check_settings(settings, family, where, f"{ctx}.settings")
+    budget_settings = raw.get("budgets", {})
+    _check_budget_tables(budget_settings, budgets, where, f"{ctx}.budgets", family, allow_tasks=False)
+    missing = [b for b in budgets if b not in families[family].budgets and b not in budget_settings]
+    if missing:
+        raise SpecError(
+            f"{where}: {ctx}: no settings for budget {missing[0]!r}; add [families.{family}.budgets.{missing[0]}] "
+            f"or a budgets.{missing[0]} table to the experiment (budgets: {', '.join(budgets)})"
+        )
+    needs = raw.get("needs", [])
+    needs = [needs] if isinstance(needs, str) else needs
+    if not (isinstance(needs, list) and all(isinstance(n, str) for n in needs)):
+        raise SpecError(f"{where}: {ctx}.needs: expected an experiment id or a list of them, got {needs!r}")
+    return ExperimentSpec(
+        id=exp_id,
+        family=family,
+        title=_typed(raw.get("title", exp_id), str, where, f"{ctx}.title"),
+        tasks=tuple(tasks),
+        settings=settings,
+        budget_settings=budget_settings,
+        needs=tuple(needs),
+        in_group=_typed(raw.get("in_group", True), bool, where, f"{ctx}.in_group"),
+        groups=_groups(raw.get("groups", []), experiments, where, ctx),
+    )
+
+
+def _check_every_settings(registry: Registry, where: str) -> None:
+    """Build every (experiment, task, budget)'s settings once, and check them against the task
+    (``Family.check_task``), so that a bad combination fails at load, not at run."""
+    for exp in registry.experiments.values():
         check_task = getattr(get_family(exp.family), "check_task", None)
-        for budget in budgets:
+        for budget in registry.budgets:
             for task in exp.tasks:
                 try:
                     settings = registry.resolve_settings(exp, task, budget)
@@ -332,7 +358,6 @@ def load_registry(path: str | Path) -> Registry:
                 except (TypeError, ValueError) as exc:
                     # The settings dataclass's own checks (__post_init__) speak for themselves.
                     raise SpecError(f"{where}: experiment {exp.id!r}, budget {budget}, task {task}: {exc}") from None
-    return registry
 
 
 def _check_needs(experiments: Mapping[str, ExperimentSpec], where: str) -> None:

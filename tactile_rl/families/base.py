@@ -435,9 +435,6 @@ def check_family(family: object, name: str | None = None, *, resolve_lazy: bool 
     which must equal ``family.name``. ``resolve_lazy`` imports :class:`Lazy` targets to
     check their signatures too (slow: it loads the family's simulator).
     """
-    import dataclasses
-    import inspect
-
     label = f"family {name or getattr(family, 'name', family)!r}"
     if not isinstance(family, FamilyContract):
         wanted = ("name", "settings_type", "run", "tables", "figures", "report_keys", "tasks", "summary_keys")
@@ -449,16 +446,35 @@ def check_family(family: object, name: str | None = None, *, resolve_lazy: bool 
         problems.append(f"name {family.name!r} is not a safe name (letters, digits, _ - .)")
     elif name is not None and family.name != name:
         problems.append(f"registered as {name!r} but its name is {family.name!r}")
-    st = family.settings_type
+    problems += _settings_type_problems(family.settings_type)
+    problems += _declaration_problems(family, resolve_lazy)
+    for attr, n_args in _CALLABLES:
+        problems += _callable_problems(attr, getattr(family, attr), n_args, resolve_lazy)
+    if problems:
+        raise FamilyError(f"{label}: " + "; ".join(problems))
+    return family
+
+
+def _settings_type_problems(st: object) -> list[str]:
+    """A frozen dataclass whose every field has a default, or what it is not."""
+    import dataclasses
+
     if not (isinstance(st, type) and dataclasses.is_dataclass(st)):
-        problems.append(f"settings_type {st!r} is not a dataclass")
-    else:
-        if not st.__dataclass_params__.frozen:  # type: ignore[attr-defined]
-            problems.append(f"settings_type {st.__name__} is not frozen (@dataclass(frozen=True))")
-        no_default = [f.name for f in dataclasses.fields(st)
-                      if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
-        if no_default:
-            problems.append(f"settings {', '.join(no_default)} of {st.__name__} have no default")
+        return [f"settings_type {st!r} is not a dataclass"]
+    problems = []
+    if not st.__dataclass_params__.frozen:  # type: ignore[attr-defined]
+        problems.append(f"settings_type {st.__name__} is not frozen (@dataclass(frozen=True))")
+    no_default = [f.name for f in dataclasses.fields(st)
+                  if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    if no_default:
+        problems.append(f"settings {', '.join(no_default)} of {st.__name__} have no default")
+    return problems
+
+
+def _declaration_problems(family: FamilyContract, resolve_lazy: bool) -> list[str]:
+    """What is wrong with the family's data: ``tasks``, ``report_keys`` (imported with
+    ``resolve_lazy`` where lazy) and ``summary_keys``."""
+    problems: list[str] = []
     tasks = family.tasks
     if not isinstance(tasks, tuple) or not tasks:
         problems.append(f"tasks must be a non-empty tuple of names, got {tasks!r}")
@@ -479,35 +495,36 @@ def check_family(family: object, name: str | None = None, *, resolve_lazy: bool 
     if not (isinstance(pairs, tuple) and all(isinstance(p, tuple) and len(p) == 2 and all(isinstance(x, str) for x in p)
                                              for p in pairs)):
         problems.append(f"summary_keys must be a tuple of (label, metric key) pairs, got {pairs!r}")
-    for attr, n_args in _CALLABLES:
-        fn = getattr(family, attr)
-        if fn is None:
-            if attr == "run":
-                problems.append("run is None; a family needs run(job, recorder)")
-            continue
-        if not callable(fn):
-            problems.append(f"{attr} is not callable")
-            continue
-        if isinstance(fn, Lazy):
-            if not resolve_lazy:
-                continue
-            try:
-                fn = fn.resolve()
-            except (ImportError, AttributeError) as exc:
-                problems.append(f"{attr} = {fn!r} cannot be loaded ({exc})")
-                continue
+    return problems
+
+
+def _callable_problems(attr: str, fn: Any, n_args: int, resolve_lazy: bool) -> list[str]:
+    """``fn`` (the family's ``attr``) can be called with ``n_args`` positional arguments, or
+    what is wrong; only ``run`` may not be None. A :class:`Lazy` is imported to check it only
+    with ``resolve_lazy``."""
+    import inspect
+
+    if fn is None:
+        return ["run is None; a family needs run(job, recorder)"] if attr == "run" else []
+    if not callable(fn):
+        return [f"{attr} is not callable"]
+    if isinstance(fn, Lazy):
+        if not resolve_lazy:
+            return []
         try:
-            signature = inspect.signature(fn)
-        except ValueError:
-            continue  # no signature to inspect (a builtin): trust it
-        try:
-            signature.bind(*range(n_args))
-        except TypeError:
-            params = ", ".join(signature.parameters)
-            problems.append(f"{attr}({params}) cannot be called with {n_args} positional argument(s)")
-    if problems:
-        raise FamilyError(f"{label}: " + "; ".join(problems))
-    return family
+            fn = fn.resolve()
+        except (ImportError, AttributeError) as exc:
+            return [f"{attr} = {fn!r} cannot be loaded ({exc})"]
+    try:
+        signature = inspect.signature(fn)
+    except ValueError:
+        return []  # no signature to inspect (a builtin): trust it
+    try:
+        signature.bind(*range(n_args))
+    except TypeError:
+        params = ", ".join(signature.parameters)
+        return [f"{attr}({params}) cannot be called with {n_args} positional argument(s)"]
+    return []
 
 
 def _is_keys(keys: object) -> bool:

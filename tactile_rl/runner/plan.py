@@ -41,13 +41,16 @@ import statistics
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import datetime
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tactile_rl.families import get_family
 from tactile_rl.families.base import run_resources, run_work
 from tactile_rl.families.costs import CostPart, Measurement, short_runs
 from tactile_rl.specs import RunKey, settings_from_json
 from tactile_rl.store import RunInfo, RunStatus, Store
+
+if TYPE_CHECKING:
+    from tactile_rl.store.calibrations import Machine
 
 
 class PlanError(ValueError):
@@ -223,15 +226,31 @@ def make_plan(keys: Sequence[RunKey], store: Store | None, nodes: int, cpus_per_
     measuring the cost classes the store does not hold yet (all with ``recalibrate``) and
     storing what it measures. With ``cached_only`` it measures nothing (no simulator starts):
     runs it has no finished runs or cached calibrations for are left out and counted in
-    ``Plan.unknown_runs``."""
-    from tactile_rl import __version__
-    from tactile_rl.store.calibrations import add_calibration, find_calibrations, this_machine
-    from tactile_rl.store.store import git_revision
+    ``Plan.unknown_runs``.
+
+    In three steps: each run's cost from finished runs of its settings, else its cost parts
+    (:func:`_run_costs`); each cost class those parts need, cached or measured now
+    (:func:`_class_costs`); the runs' costs from their classes (:func:`_calibrated`). Then
+    rows per experiment, task and budget (:func:`_plan_rows`) and the runs packed onto nodes."""
+    from tactile_rl.store.calibrations import this_machine
 
     if nodes < 1 or cpus_per_node < 1:
         raise PlanError(f"--nodes and --cpus-per-node must be at least 1, got {nodes} and {cpus_per_node}")
     machine = this_machine()
-    revision = git_revision()
+    runs, parts_of = _run_costs(keys, store)
+    classes = _class_costs(runs, parts_of, store, machine, log, recalibrate, cached_only)
+    unknown = _calibrated(runs, parts_of, classes)
+    runs = [rc for i, rc in enumerate(runs) if i not in unknown]
+    fitting = [(rc.wall_s / 3600.0, rc.cpus) for rc in runs if rc.cpus <= cpus_per_node]
+    wall = pack(fitting, nodes, cpus_per_node) if fitting else None
+    return Plan(_plan_rows(runs, cpus_per_node), nodes, cpus_per_node, wall,
+                sorted(classes.values(), key=lambda c: c.index), machine.describe(), len(unknown))
+
+
+def _run_costs(keys: Sequence[RunKey], store: Store | None) -> tuple[list[_RunCost], dict[int, list[CostPart]]]:
+    """Every run of ``keys`` and the runs they need, with its CPUs and work; its cost measured
+    by finished runs of the same settings (the median wall-clock × CPUs) where the store has
+    some, else its cost parts (index into the runs → parts) for the classes to price."""
     runs: list[_RunCost] = []
     finished: dict[str, dict[tuple[str, str, str, str], list[RunInfo]]] = {}
     parts_of: dict[int, list[CostPart]] = {}
@@ -250,8 +269,19 @@ def make_plan(keys: Sequence[RunKey], store: Store | None, nodes: int, cpus_per_
         else:
             parts_of[len(runs)] = cost_parts(key)
         runs.append(rc)
+    return runs, parts_of
 
-    # Every cost class the plan needs: cached, else measured now (once) and stored.
+
+def _class_costs(runs: list[_RunCost], parts_of: dict[int, list[CostPart]], store: Store | None, machine: Machine,
+                 log: Callable[[str], None], recalibrate: bool, cached_only: bool
+                 ) -> dict[tuple[str, str, str], ClassCost]:
+    """Every cost class the parts need, numbered in order of first use: cached, else measured
+    now (once) and stored; with ``cached_only`` a class not cached is left out."""
+    from tactile_rl import __version__
+    from tactile_rl.store.calibrations import add_calibration, find_calibrations
+    from tactile_rl.store.store import git_revision
+
+    revision = git_revision()
     cached = {} if store is None or recalibrate else find_calibrations(store, machine, __version__)
     classes: dict[tuple[str, str, str], ClassCost] = {}
     for i, parts in parts_of.items():
@@ -277,7 +307,14 @@ def make_plan(keys: Sequence[RunKey], store: Store | None, nodes: int, cpus_per_
                 classes[ident] = ClassCost(len(classes) + 1, family, part.name, part.class_json, info.cpu_s_per_item,
                                            info.detail, "cached", info.measured_at, info.machine.describe(),
                                            info.package_version, info.git_revision, info.load_average)
+    return classes
 
+
+def _calibrated(runs: list[_RunCost], parts_of: dict[int, list[CostPart]],
+                classes: dict[tuple[str, str, str], ClassCost]) -> set[int]:
+    """Price each run that has parts from its classes (a part ``shared`` by runs of a seed
+    counted once), adding its items to the classes; returns the runs left unknown (a class
+    missing)."""
     shared_done: set[tuple[str, str, int, str, str]] = set()
     unknown = {i for i, parts in parts_of.items()
                if any((runs[i].key.family, p.name, p.class_json) not in classes for p in parts)}
@@ -305,8 +342,11 @@ def make_plan(keys: Sequence[RunKey], store: Store | None, nodes: int, cpus_per_
         rc.wall_s = serial + parallel / max(rc.cpus, 1.0)
         rc.classes.sort()
         rc.basis = "calibrated: " + ", ".join(f"#{n}" for n in rc.classes)
+    return unknown
 
-    runs = [rc for i, rc in enumerate(runs) if i not in unknown]
+
+def _plan_rows(runs: list[_RunCost], cpus_per_node: int) -> list[PlanRow]:
+    """One row per (experiment, task, budget), in the order of its first run."""
     rows: list[PlanRow] = []
     groups: dict[tuple[str, str, str], list[_RunCost]] = {}
     for rc in runs:
@@ -322,10 +362,7 @@ def make_plan(keys: Sequence[RunKey], store: Store | None, nodes: int, cpus_per_
         rows.append(PlanRow(experiment, task, budget, n, cpus, group[0].units, cpu_h / n, cpu_h,
                             sum(r.wall_s for r in group) / 3600.0 / n, cpus <= cpus_per_node, "; ".join(bases),
                             row_classes))
-    fitting = [(rc.wall_s / 3600.0, rc.cpus) for rc in runs if rc.cpus <= cpus_per_node]
-    wall = pack(fitting, nodes, cpus_per_node) if fitting else None
-    return Plan(rows, nodes, cpus_per_node, wall, sorted(classes.values(), key=lambda c: c.index), machine.describe(),
-                len(unknown))
+    return rows
 
 
 def pack(runs: Sequence[tuple[float, float]], nodes: int, cpus_per_node: int) -> float:

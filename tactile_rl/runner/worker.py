@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TypeVar
 
 from tactile_rl.families import get_family
-from tactile_rl.families.base import KEEP_CHECKPOINTS, SAFE_NAME, Job
+from tactile_rl.families.base import KEEP_CHECKPOINTS, SAFE_NAME, FamilyContract, Job
 from tactile_rl.families.checkpoint import (
     checkpoint_index,
     is_legacy,
@@ -216,18 +216,8 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
     cache_dir = runs_root / "_cache"
     cache_dir.mkdir(parents=True, exist_ok=True)
     lost = threading.Event()
-    # Any earlier attempt's checkpoint (dead worker or node, Ctrl-C, failure), fetched from
-    # the run storage when another node wrote it and checked against what was recorded;
-    # a damaged one falls back to the one before (--force clears them).
     retry_s = config.db_retry_s
-    resume, checkpoint, warning = db_retry(lambda: resume_point(store, storage, run.id), emit, run.label, retry_s)
-    try:
-        if warning:
-            db_retry(lambda: store.add_warning(lease, warning), emit, run.label, retry_s)
-            emit(WorkerLog(f"{run.label}: {warning}"))
-        db_retry(lambda: store.rewind_metrics(lease, checkpoint), emit, run.label, retry_s)
-    except RunLost:
-        lost.set()
+    resume = _resume_from(store, storage, run, emit, retry_s, lost)
     if resume is not None and is_legacy(resume):
         # Written by trl before checkpoint files: loading it would unpickle it.
         store.finish(lease, RunStatus.FAILED, legacy_message(resume))
@@ -246,11 +236,49 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
     recorder = StoreRecorder(store, run, config, emit, storage, lost)
     emit(RunStarted(run.id, run.label))
     t0 = time.perf_counter()
+    status, error, stop = _run_family(family, job, recorder, store, run, config, emit, lost)
+    if lost.is_set() or not db_retry(lambda: store.finish(lease, status, error), emit, run.label, retry_s):
+        # Fenced: another attempt (or the queue) has the run; this worker records nothing more.
+        now = db_retry(lambda: store.get_run(run.id), emit, run.label, retry_s)
+        status = now.status if now is not None else RunStatus.QUEUED
+        emit(WorkerLog(f"{run.label}: this worker lost the run (it was requeued; now {status}); "
+                       "stopped without recording more"))
+    emit(RunEnded(run.id, status, time.perf_counter() - t0, recorder.last_values))
+    if stop is not None:
+        raise stop
+    return status
+
+
+def _resume_from(store: Store, storage: RunStorage, run: RunInfo, emit: EmitFn, retry_s: float,
+                 lost: threading.Event) -> Path | None:
+    """The checkpoint this attempt resumes from, or None: any earlier attempt's (dead worker or
+    node, Ctrl-C, failure), fetched from the run storage when another node wrote it and
+    checked against what was recorded; a damaged one falls back to the one before (--force
+    clears them). Its warning, if any, is recorded and said; the metric rows after its mark
+    are rewound. ``lost`` is set when the run is no longer this attempt's."""
+    lease = run.lease
+    resume, checkpoint, warning = db_retry(lambda: resume_point(store, storage, run.id), emit, run.label, retry_s)
+    try:
+        if warning:
+            db_retry(lambda: store.add_warning(lease, warning), emit, run.label, retry_s)
+            emit(WorkerLog(f"{run.label}: {warning}"))
+        db_retry(lambda: store.rewind_metrics(lease, checkpoint), emit, run.label, retry_s)
+    except RunLost:
+        lost.set()
+    return resume
+
+
+def _run_family(family: FamilyContract, job: Job, recorder: StoreRecorder, store: Store, run: RunInfo,
+                config: WorkerConfig, emit: EmitFn, lost: threading.Event
+                ) -> tuple[RunStatus, str | None, KeyboardInterrupt | None]:
+    """``family.run`` under a heartbeat; returns the status to record, its error, and the
+    Ctrl-C / SIGTERM that stopped it (re-raised once the run is recorded). A failure is
+    recorded, not raised; ``lost`` is set when the run was taken from this attempt."""
     status: RunStatus = RunStatus.DONE
     error: str | None = None
     stop: KeyboardInterrupt | None = None
     try:
-        with _Heartbeat(store, lease, config.heartbeat_s, lost):
+        with _Heartbeat(store, run.lease, config.heartbeat_s, lost):
             recorder._check_held()
             family.run(job, recorder)
         recorder.flush()
@@ -264,16 +292,7 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
         status = RunStatus.FAILED
         error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
         _safe(recorder.flush, emit, f"{run.label}: metrics of the failed attempt not flushed")
-    if lost.is_set() or not db_retry(lambda: store.finish(lease, status, error), emit, run.label, retry_s):
-        # Fenced: another attempt (or the queue) has the run; this worker records nothing more.
-        now = db_retry(lambda: store.get_run(run.id), emit, run.label, retry_s)
-        status = now.status if now is not None else RunStatus.QUEUED
-        emit(WorkerLog(f"{run.label}: this worker lost the run (it was requeued; now {status}); "
-                       "stopped without recording more"))
-    emit(RunEnded(run.id, status, time.perf_counter() - t0, recorder.last_values))
-    if stop is not None:
-        raise stop
-    return status
+    return status, error, stop
 
 
 T = TypeVar("T")

@@ -1,13 +1,19 @@
 """Gathering: each family's finished runs (and, asked, its unfinished ones) from the store, handed to the family's
-``tables`` and ``figures``. The only report module that reads the store."""
+``tables`` and ``figures``. Besides ``trl export``'s writers, the only report module that reads the store."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from tactile_rl.families import get_family, known_families
-from tactile_rl.families.base import DEFAULT_BUDGETS, ReportData, ReportTable, report_keys_of
+from tactile_rl.families.base import (
+    DEFAULT_BUDGETS,
+    FamilyContract,
+    ReportData,
+    ReportTable,
+    report_keys_of,
+)
 from tactile_rl.store import RunStatus, Store, display_url
 
 
@@ -44,15 +50,21 @@ def families_with_reports(family: str | None) -> list[str]:
     return [n for n in names if get_family(n).tables is not None or get_family(n).figures is not None]
 
 
+def _families_data(store: Store, family: str | None, include_unfinished: bool,
+                   budgets: Sequence[str]) -> Iterator[tuple[FamilyContract, ReportData]]:
+    """Each family with a report (``family`` alone if given) and the runs it has to report."""
+    for name in families_with_reports(family):
+        data = report_data(store, name, include_unfinished, budgets)
+        if data is not None:
+            yield get_family(name), data
+
+
 def build_tables(store: Store, family: str | None = None, include_unfinished: bool = False,
                  budgets: Sequence[str] = DEFAULT_BUDGETS) -> list[ReportTable]:
     tables: list[ReportTable] = []
-    for name in families_with_reports(family):
-        fam = get_family(name)
-        data = report_data(store, name, include_unfinished, budgets)
-        if data is None or fam.tables is None:
-            continue
-        tables.extend(fam.tables(data))
+    for fam, data in _families_data(store, family, include_unfinished, budgets):
+        if fam.tables is not None:
+            tables.extend(fam.tables(data))
     return tables
 
 
@@ -60,10 +72,7 @@ def build_figures(store: Store, out_dir: Path, fmt: str, family: str | None = No
                   include_unfinished: bool = False, budgets: Sequence[str] = DEFAULT_BUDGETS) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
-    for name in families_with_reports(family):
-        fam = get_family(name)
-        data = report_data(store, name, include_unfinished, budgets)
-        if data is None or fam.figures is None:
-            continue
-        paths.extend(fam.figures(data, out_dir, fmt))
+    for fam, data in _families_data(store, family, include_unfinished, budgets):
+        if fam.figures is not None:
+            paths.extend(fam.figures(data, out_dir, fmt))
     return paths

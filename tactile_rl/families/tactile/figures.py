@@ -92,6 +92,11 @@ def _figure(curves: dict[tuple[str, str], pd.DataFrame], experiments: Sequence[s
     return save_figure(fig, path, prov, layout=(0, 0.03, 1, 0.88))
 
 
+def _smoothing_caption(align: SmoothingAlign) -> str:
+    """How every figure's caption begins: the IQR, and the smoothing window and where it sits."""
+    return f"IQR shaded; curves median-smoothed over {SMOOTHING_WINDOW} epochs ({ALIGN_WORDS[align]})."
+
+
 def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
     """Fig. 4 (E1–E7) and Fig. 6 (E1, E8–E10): median test success rate per epoch with IQR
     and convergence lines; Fig. 5: mean test Q of E1–E7 (as the paper's); per budget."""
@@ -109,8 +114,7 @@ def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
             rows = convergence_rows(part, experiments, align)
             path = _figure(success, experiments,
                            f"{figure} — median test success rate across seeds",
-                           f"IQR shaded; curves median-smoothed over {SMOOTHING_WINDOW} epochs "
-                           f"({ALIGN_WORDS[align]}). Dotted: "
+                           f"{_smoothing_caption(align)} Dotted: "
                            f"each curve's convergence level; dashed: E1's level and the convergence "
                            f"epochs; ◁: the paper's level ({level_title}).",
                            "success rate", part.provenance(experiments), rows,
@@ -120,8 +124,7 @@ def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
         trained = [e for e in paper.FIGURE4_EXPERIMENTS if e in present]  # Fig. 5: E1–E7
         path = _figure(mean_q, trained,
                        "Fig. 5 — median mean test Q across seeds",
-                       f"IQR shaded; curves median-smoothed over {SMOOTHING_WINDOW} epochs "
-                       f"({ALIGN_WORDS[align]}).",
+                       _smoothing_caption(align),
                        "mean Q", part.provenance(trained), None,
                        out_dir / f"tactile_fig5_mean_q_{budget}.{fmt}", align)
         if path is not None:

@@ -4,7 +4,8 @@ PandaPickAndPlace-v3 (issue 16, part 4), with random actions, in one run.
 Every configuration — each phase × curriculum of ``CurriculaEnv`` and the two panda-gym envs
 — has its own env, created once. A *block* steps every configuration ``--steps`` times with
 uniform random actions in [−1, 1] (the same sequence for all of ours; panda-gym's from its
-own action space, seeded), in a rotating order; resets are not timed (ours at the end of
+own action space, seeded), in chunks of 50 steps that take turns (so every configuration
+meets the same drift of machine load), in a rotating order; resets are not timed (ours at the end of
 its episode, panda-gym's every 50 steps, its registered TimeLimit, or when it terminates).
 The timed call is the unwrapped env's ``step`` (no Gymnasium wrappers on either side), in
 CPU time of the calling thread (``time.thread_time``), which a shared machine disturbs far
@@ -61,7 +62,6 @@ class Ours:
 
     def block(self, actions: np.ndarray, seed: int) -> float:
         env = self.env
-        env.reset(seed=seed)
         total = 0.0
         for a in actions:
             t0 = _clock()
@@ -89,7 +89,7 @@ class Physics(Ours):
         )
 
         env = self.env
-        env.reset(seed=seed)
+        env.reset(seed=seed)  # a chunk is shorter than an episode
         arm, c = env.arm, env.world.client
         uid, joints, forces = arm.uid, arm.joints, arm._forces
         cam_link = arm.link_index["camera_link"]
@@ -128,7 +128,7 @@ class Panda:
 
     def block(self, actions: np.ndarray, seed: int) -> float:
         env = self.env
-        env.reset(seed=seed)
+        env.reset(seed=seed)  # a chunk is one of its episodes
         env.action_space.seed(seed)
         acts = [env.action_space.sample() for _ in range(len(actions))]
         total = 0.0
@@ -155,9 +155,17 @@ def worker(steps: int, blocks: list[int], phases: list[str]) -> dict[str, list[f
     rates: dict[str, list[float]] = {k: [] for k in names}
     for b in blocks:
         actions = np.random.default_rng(1000 + b).uniform(-1, 1, (steps, 5)).astype(np.float32)
+        for name in names:
+            if isinstance(configs[name], Ours) and not isinstance(configs[name], Physics):
+                configs[name].env.reset(seed=b)
         k = b % len(names)
-        for name in names[k:] + names[:k]:
-            rates[name].append(steps / configs[name].block(actions, seed=b))
+        cpu = dict.fromkeys(names, 0.0)
+        for i, start in enumerate(range(0, steps, PANDA_EPISODE_STEPS)):
+            chunk = actions[start:start + PANDA_EPISODE_STEPS]
+            for name in names[k:] + names[:k]:
+                cpu[name] += configs[name].block(chunk, seed=1000 * b + i)
+        for name in names:
+            rates[name].append(steps / cpu[name])
     return rates
 
 

@@ -30,6 +30,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy import text
 
+from tactile_rl.specs import PACKAGED_REGISTRY
 from tactile_rl.store import RunInfo, Store
 from tactile_rl.store.models import utcnow
 
@@ -142,7 +143,13 @@ def _trl(cluster: RayCluster, cwd: Path, *args: str, env: dict[str, str] | None 
 
 def _start_driver(cluster: RayCluster, cwd: Path, env: dict[str, str], seeds: int) -> subprocess.Popen[str]:
     """``trl run Q`` on the cluster, its seeds' classifier runs (which Q needs) done first on
-    this machine, so that the Q runs are all the driver has to run."""
+    this machine: the two Q runs then start together, so a node killed kills one mid-run."""
+    # What is tested is the Q runs on the cluster: their classifier a small one (the registry
+    # in cwd, which trl reads first), so that training it costs a loaded machine little.
+    small = "[families.contour.budgets.small]\nclassifier_samples = 2000\nclassifier_iterations = 2000\n"
+    registry = PACKAGED_REGISTRY.read_text()
+    assert small in registry
+    (cwd / "experiments.toml").write_text(registry.replace(small, small.replace("= 2000", "= 300")))
     first = subprocess.run([*TRL, "run", "classifier", "--budget", "small", "--seeds", str(seeds)], cwd=cwd, env=env,
                            capture_output=True, text=True, timeout=300)
     assert first.returncode == 0, first.stdout + first.stderr
@@ -152,7 +159,8 @@ def _start_driver(cluster: RayCluster, cwd: Path, env: dict[str, str], seeds: in
                             text=True, start_new_session=True)
 
 
-def _wait_running(store_url: str, runs: int, proc: subprocess.Popen[str], timeout: float = 180) -> tuple[Store, list[RunInfo]]:
+def _wait_running(store_url: str, runs: int, proc: subprocess.Popen[str], timeout: float = 240) -> tuple[Store, list[RunInfo]]:
+    """The store once ``runs`` Q runs all run, and those runs."""
     deadline = time.monotonic() + timeout
     store: Store | None = None
     while time.monotonic() < deadline and proc.poll() is None:
@@ -194,7 +202,7 @@ def test_the_driver_survives_a_worker_node_killed_mid_run_and_finishes_every_run
     out, _ = proc.communicate(timeout=300)
     assert proc.returncode == 0, out
     assert "Traceback" not in out and "[state-dump]" not in out and "Raylet is terminated" not in out, out
-    runs = [r for r in store.list_runs() if r.experiment == "Q"]  # the classifier runs: done before
+    runs = [r for r in store.list_runs() if r.experiment == "Q"]  # the classifier runs: done before them
     assert [r.status for r in runs] == ["done", "done"]  # none left `running`
     lost = [r for r in runs if r.attempts == 2]
     kept = [r for r in runs if r.attempts == 1]

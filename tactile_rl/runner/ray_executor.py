@@ -327,103 +327,38 @@ class RayExecutor(Executor):
 
     # -------------------------------------------------------------- executing
     def execute(self, config: WorkerConfig, run_ids: Sequence[int] | None, emit: EmitFn) -> None:
+        """A task for every queued run among ``run_ids`` (every queued run, and those queued
+        meanwhile, when None) once its needs are done, until none is in flight; a task that
+        died has its run requeued and submitted again (:class:`_Dispatch`). Ctrl-C, SIGTERM or
+        a failure here cancels the tasks, marks their runs interrupted and is re-raised."""
         ray = import_ray()
         self.connect(config.db_url)
         info = self.info
         assert info is not None
         store = Store.open(config.db_url)
-        events = _events_actor(ray)
-        remote_run = ray.remote(max_retries=0)(_run_task)
-        inflight: dict[Any, tuple[int, str]] = {}
-        tries: dict[int, int] = {}
-        """Tasks lost per run: a run whose tasks keep dying is not resubmitted for ever."""
-        driver = worker_name()
-        """``host:pid`` of this driver: its tasks' worker names start with it, so `trl status`
-        says whose tasks went silent when a driver is killed."""
-
-        def submit(run: Any) -> None:
-            from tactile_rl.families import get_family
-            from tactile_rl.families.base import run_resources
-            from tactile_rl.specs import settings_from_json
-
-            needs = run_resources(get_family(run.family), settings_from_json(run.family, run.settings))
-            options = ray_options(needs)
-            if options["num_cpus"] > info.max_node_cpus and info.max_node_cpus > 0:
-                emit(WorkerLog(f"run {run.id}: needs {options['num_cpus']:g} CPUs but the largest node has "
-                               f"{info.max_node_cpus:g}; Ray holds it until such a node joins"))
-            worker = ray_worker_name(driver, run.id)
-            ref = remote_run.options(**options, name=f"trl-{run.label}").remote(config, run.id, worker, events)
-            inflight[ref] = (run.id, worker)
-
-        waiting: set[int] = set()
-        """Queued runs without a task: their needs are not done yet."""
-        last_scan = 0.0
-
-        def submit_queued(candidates: set[int] | None = None) -> None:
-            """A task for every queued run (among ``candidates``; all of ``run_ids`` when None)
-            whose needs are done; the others wait for them."""
-            nonlocal last_scan
-            store.fail_blocked()
-            if candidates is None:
-                last_scan = time.monotonic()
-            busy = {rid for rid, _ in inflight.values()}
-            ids = run_ids if candidates is None else sorted(candidates)
-            for run in store.list_runs(ids):
-                waiting.discard(run.id)
-                if run.status != RunStatus.QUEUED or run.id in busy or tries.get(run.id, 0) > config.max_attempts:
-                    continue
-                if all(d.status == RunStatus.DONE for d in store.needs_of(run.id)):
-                    submit(run)
-                else:
-                    waiting.add(run.id)
-
-        def drain() -> None:
-            nonlocal events
-            try:
-                batch = ray.get(events.drain.remote(), timeout=DRAIN_TIMEOUT_S)
-            except (ray.exceptions.ActorUnavailableError, ray.exceptions.GetTimeoutError):
-                return  # unreachable for now (restarting, a network blip, a loaded node): asked again next time
-            except ray.exceptions.RayActorError as exc:
-                # Gone for good: a new one for the tasks submitted from now on. The tasks running
-                # keep the old one, so their progress bars stop; the store records them as ever.
-                emit(WorkerLog(f"progress events lost ({type(exc).__name__}); runs go on, "
-                               "the summary reads the store"))
-                events = _events_actor(ray)
-                return
-            for event in batch:
-                emit(event)
-
+        tasks = _Dispatch(ray, store, config, run_ids, emit, info)
         stop: BaseException | None = None
         try:
             store.requeue_stale(config.lease_s, config.max_attempts)
-            submit_queued()
-            while inflight:
-                ready, _ = ray.wait(list(inflight), num_returns=1, timeout=self.poll_s)
-                drain()
-                finished: set[int] = set()
-                for ref in ready:
-                    run_id, worker = inflight.pop(ref)
-                    finished.add(run_id)
-                    try:
-                        ray.get(ref)
-                    except ray.exceptions.RayError as exc:  # the task's worker or node died
-                        tries[run_id] = tries.get(run_id, 0) + 1
-                        reason = f"Ray task of worker {worker} died ({type(exc).__name__})"
-                        requeue_dead_worker(store, worker, reason, config.max_attempts, emit)
-                if run_ids is None and time.monotonic() - last_scan > RESCAN_S:
-                    submit_queued()  # `trl worker`: runs queued meanwhile by other commands
+            tasks.submit_queued()
+            while tasks.inflight:
+                ready, _ = ray.wait(list(tasks.inflight), num_returns=1, timeout=self.poll_s)
+                tasks.drain()
+                finished = tasks.collect(ready)
+                if run_ids is None and time.monotonic() - tasks.last_scan > RESCAN_S:
+                    tasks.submit_queued()  # `trl worker`: runs queued meanwhile by other commands
                 elif finished:
-                    submit_queued(waiting | finished)  # a lost run again; runs that needed a finished one
+                    tasks.submit_queued(tasks.waiting | finished)  # a lost run again; runs that needed a finished one
         except BaseException as exc:  # re-raised as it came: SIGTERM's kind is kept
             stop = exc
             # Ctrl-C, SIGTERM, or a failure of this driver: no run it submitted stays `running`
             # until its lease runs out — each is marked interrupted, and the same command resumes it.
             why = ("interrupted by the user (Ctrl-C); the same command resumes it" if isinstance(exc, KeyboardInterrupt)
                    else f"interrupted: the driver failed ({type(exc).__name__}: {exc}); the same command resumes it")
-            self._cancel(ray, store, inflight, drain, why)
+            self._cancel(ray, store, tasks.inflight, tasks.drain, why)
         finally:
             with contextlib.suppress(Exception):  # the cluster may be gone; the store holds the truth
-                drain()
+                tasks.drain()
             store.close()
         if stop is not None:
             raise stop
@@ -448,6 +383,93 @@ class RayExecutor(Executor):
         for run in store.list_runs(list(held)):
             if run.status == RunStatus.RUNNING and run.worker == held[run.id]:
                 store.finish(run.lease, RunStatus.INTERRUPTED, why)
+
+
+class _Dispatch:
+    """One :meth:`RayExecutor.execute`'s tasks: which are in flight, which queued runs wait on
+    their needs, how many tasks each run has lost, and the actor their events come through."""
+
+    def __init__(self, ray: Any, store: Store, config: WorkerConfig, run_ids: Sequence[int] | None,
+                 emit: EmitFn, info: ClusterInfo) -> None:
+        self.ray, self.store, self.config, self.run_ids, self.emit, self.info = ray, store, config, run_ids, emit, info
+        self.events = _events_actor(ray)
+        self.remote_run = ray.remote(max_retries=0)(_run_task)
+        self.inflight: dict[Any, tuple[int, str]] = {}
+        """Task → (run id, the worker name it claims the run under)."""
+        self.tries: dict[int, int] = {}
+        """Tasks lost per run: a run whose tasks keep dying is not resubmitted for ever."""
+        self.driver = worker_name()
+        """``host:pid`` of this driver: its tasks' worker names start with it, so `trl status`
+        says whose tasks went silent when a driver is killed."""
+        self.waiting: set[int] = set()
+        """Queued runs without a task: their needs are not done yet."""
+        self.last_scan = 0.0
+        """When every run (``run_ids``) was last looked at (``time.monotonic()``)."""
+
+    def submit(self, run: Any) -> None:
+        """A task for ``run``, reserving what its family says it needs."""
+        from tactile_rl.families import get_family
+        from tactile_rl.families.base import run_resources
+        from tactile_rl.specs import settings_from_json
+
+        needs = run_resources(get_family(run.family), settings_from_json(run.family, run.settings))
+        options = ray_options(needs)
+        if options["num_cpus"] > self.info.max_node_cpus and self.info.max_node_cpus > 0:
+            self.emit(WorkerLog(f"run {run.id}: needs {options['num_cpus']:g} CPUs but the largest node has "
+                                f"{self.info.max_node_cpus:g}; Ray holds it until such a node joins"))
+        worker = ray_worker_name(self.driver, run.id)
+        ref = self.remote_run.options(**options, name=f"trl-{run.label}").remote(self.config, run.id, worker,
+                                                                               self.events)
+        self.inflight[ref] = (run.id, worker)
+
+    def submit_queued(self, candidates: set[int] | None = None) -> None:
+        """A task for every queued run (among ``candidates``; all of ``run_ids`` when None)
+        whose needs are done; the others wait for them."""
+        self.store.fail_blocked()
+        if candidates is None:
+            self.last_scan = time.monotonic()
+        busy = {rid for rid, _ in self.inflight.values()}
+        ids = self.run_ids if candidates is None else sorted(candidates)
+        for run in self.store.list_runs(ids):
+            self.waiting.discard(run.id)
+            if run.status != RunStatus.QUEUED or run.id in busy or self.tries.get(run.id, 0) > self.config.max_attempts:
+                continue
+            if all(d.status == RunStatus.DONE for d in self.store.needs_of(run.id)):
+                self.submit(run)
+            else:
+                self.waiting.add(run.id)
+
+    def drain(self) -> None:
+        """Hand on the events the actor holds."""
+        ray = self.ray
+        try:
+            batch = ray.get(self.events.drain.remote(), timeout=DRAIN_TIMEOUT_S)
+        except (ray.exceptions.ActorUnavailableError, ray.exceptions.GetTimeoutError):
+            return  # unreachable for now (restarting, a network blip, a loaded node): asked again next time
+        except ray.exceptions.RayActorError as exc:
+            # Gone for good: a new one for the tasks submitted from now on. The tasks running
+            # keep the old one, so their progress bars stop; the store records them as ever.
+            self.emit(WorkerLog(f"progress events lost ({type(exc).__name__}); runs go on, "
+                                "the summary reads the store"))
+            self.events = _events_actor(ray)
+            return
+        for event in batch:
+            self.emit(event)
+
+    def collect(self, ready: Sequence[Any]) -> set[int]:
+        """The runs of the tasks in ``ready``, which ended; a task that died (its worker or node)
+        has its run requeued at once (``requeue_dead_worker``) and counted against it."""
+        finished: set[int] = set()
+        for ref in ready:
+            run_id, worker = self.inflight.pop(ref)
+            finished.add(run_id)
+            try:
+                self.ray.get(ref)
+            except self.ray.exceptions.RayError as exc:  # the task's worker or node died
+                self.tries[run_id] = self.tries.get(run_id, 0) + 1
+                reason = f"Ray task of worker {worker} died ({type(exc).__name__})"
+                requeue_dead_worker(self.store, worker, reason, self.config.max_attempts, self.emit)
+        return finished
 
 
 def ray_worker_name(driver: str, run_id: int) -> str:

@@ -10,11 +10,18 @@ import sys
 import time
 from pathlib import Path
 
+from tactile_rl.specs import PACKAGED_REGISTRY
 from tactile_rl.store import RunStatus, Store
 from tests.pg import PostgresServer
 
 
 def test_a_postgresql_restart_mid_run_loses_and_doubles_no_row(tmp_path: Path) -> None:
+    # The Q runs are what the restart hits; the classifier runs they need are made small (the
+    # registry in the command's folder, which trl reads first), so they cost a loaded machine little.
+    small = "[families.contour.budgets.small]\nclassifier_samples = 2000\nclassifier_iterations = 2000\n"
+    registry = PACKAGED_REGISTRY.read_text()
+    assert small in registry
+    (tmp_path / "experiments.toml").write_text(registry.replace(small, small.replace("= 2000", "= 300")))
     with PostgresServer() as server:
         url = server.create_database()
         command = [sys.executable, "-m", "tactile_rl.cli", "--db", url, "--runs-dir", str(tmp_path / "runs"),

@@ -171,6 +171,7 @@ def failures(db: str, run_id: int, phase: str, episodes: int, n_envs: int, seed:
     height (m), any-step success, last-step success and the closest distance reached."""
     from stable_baselines3.common.vec_env import DummyVecEnv
 
+    from tactile_rl.families.curricula.env import CurriculaEnv
     from tactile_rl.families.curricula.ppo import build_model, make_env, read_checkpoint
     from tactile_rl.specs import settings_from_json
 
@@ -195,11 +196,13 @@ def failures(db: str, run_id: int, phase: str, episodes: int, n_envs: int, seed:
     model.policy.load_state_dict(payload["policy"])
     venv.seed(seed)
     obs = venv.reset()
-    envs = venv.envs
-    targets = [np.array(e.unwrapped._target) for e in envs]
+    envs = [e.unwrapped for e in venv.envs]
+    assert all(isinstance(e, CurriculaEnv) for e in envs)
+    targets = [np.array(e.target) for e in envs]  # type: ignore[attr-defined]
     closest = np.full(n_envs, np.inf)
     rows: list[dict[str, float]] = []
     while len(rows) < episodes:
+        assert isinstance(obs, dict)
         actions, _ = model.predict(obs, deterministic=True)
         obs, _, dones, infos = venv.step(actions)
         for i in range(n_envs):
@@ -212,7 +215,7 @@ def failures(db: str, run_id: int, phase: str, episodes: int, n_envs: int, seed:
                              "success": float(infos[i].get("is_success", False)),
                              "success_final_step": float(infos[i].get("success_now", False)),
                              "closest_m": float(closest[i])})
-                targets[i] = np.array(envs[i].unwrapped._target)
+                targets[i] = np.array(envs[i].target)  # type: ignore[attr-defined]  # the next episode's
                 closest[i] = np.inf
     venv.close()
     return pd.DataFrame(rows[:episodes])

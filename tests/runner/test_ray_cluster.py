@@ -30,7 +30,9 @@ from pathlib import Path
 import pytest
 from sqlalchemy import text
 
-from tactile_rl.specs import PACKAGED_REGISTRY
+from tactile_rl.runner.executor import InlineExecutor
+from tactile_rl.runner.worker import WorkerConfig
+from tactile_rl.specs import PACKAGED_REGISTRY, load_registry
 from tactile_rl.store import RunInfo, Store
 from tactile_rl.store.models import utcnow
 
@@ -142,17 +144,20 @@ def _trl(cluster: RayCluster, cwd: Path, *args: str, env: dict[str, str] | None 
 
 
 def _start_driver(cluster: RayCluster, cwd: Path, env: dict[str, str], seeds: int) -> subprocess.Popen[str]:
-    """``trl run Q`` on the cluster, its seeds' classifier runs (which Q needs) done first on
-    this machine: the two Q runs then start together, so a node killed kills one mid-run."""
+    """``trl run Q`` on the cluster, its seeds' classifier runs (which Q needs) done first in
+    this process: the two Q runs then start together, so a node killed kills one mid-run."""
     # What is tested is the Q runs on the cluster: their classifier a small one (the registry
     # in cwd, which trl reads first), so that training it costs a loaded machine little.
     small = "[families.contour.budgets.small]\nclassifier_samples = 2000\nclassifier_iterations = 2000\n"
     registry = PACKAGED_REGISTRY.read_text()
     assert small in registry
     (cwd / "experiments.toml").write_text(registry.replace(small, small.replace("= 2000", "= 300")))
-    first = subprocess.run([*TRL, "run", "classifier", "--budget", "small", "--seeds", str(seeds)], cwd=cwd, env=env,
-                           capture_output=True, text=True, timeout=300)
-    assert first.returncode == 0, first.stdout + first.stderr
+    store = Store.open(env["TRL_DB"])
+    queued = store.enqueue(load_registry(cwd / "experiments.toml").expand(["classifier"], list(range(seeds)), "small"))
+    InlineExecutor().execute(WorkerConfig(db_url=env["TRL_DB"], runs_root=env["TRL_RUNS"],
+                                          scratch_root=str(cwd / "scratch-here")), queued.all_ids, lambda e: None)
+    assert all(r.status == "done" for r in store.list_runs(queued.all_ids))
+    store.close()
     cmd = [*TRL, "run", "Q", "--budget", "small", "--seeds", str(seeds), "--executor", "ray",
            "--ray-address", cluster.address]
     return subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,

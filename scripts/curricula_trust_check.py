@@ -86,7 +86,7 @@ def plot(frames: pd.DataFrame, path: Path, sources: list[str] | None = None,
     rows do not say); without CPU time and without it, the caption says why there is no
     seconds panel. ``sources``: the names of the CSV files the rows came from, for the
     provenance line."""
-    from tactile_rl.families.curricula.report import engineering_ticks, figure_texts, write_figure
+    from tactile_rl.families.curricula.figures import engineering_ticks, figure_texts, write_figure
     from tactile_rl.report.figures import pyplot
 
     frames = frames.copy()

@@ -21,7 +21,7 @@ FAMILY = Family(
     settings_type=CurriculaSettings,
     run=lazy("tactile_rl.families.curricula.experiment:run"),
     tables=lazy("tactile_rl.families.curricula.report:tables"),
-    figures=lazy("tactile_rl.families.curricula.report:figures"),
+    figures=lazy("tactile_rl.families.curricula.figures:figures"),
     report_keys=lazy("tactile_rl.families.curricula.report:REPORT_KEYS"),
     tasks=("chain", *PHASES),
     # the live display's "success" (the phase in training's success rate), read back for done runs

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from tactile_rl.families.base import Job, MemoryRecorder, ReportData
-from tactile_rl.families.curricula import FAMILY, paper, report
+from tactile_rl.families.curricula import FAMILY, figures, paper, report
 from tactile_rl.report.figures import pyplot
 from tactile_rl.specs import PACKAGED_REGISTRY, load_registry
 from tests.families.report_keys import assert_tables_read_only_declared_keys
@@ -124,7 +124,7 @@ def test_the_phase1_study_gets_its_own_tables_and_figure_1(tmp_path: Path) -> No
     assert ratios.loc["reach", "seeds"] == "2, 2"
     assert list(tables[0].frame["experiment"].unique()) == ["phase1-all", "phase1-developed"]
     assert tables[1].provenance.startswith("experiments phase1-all, phase1-developed · budget paper")
-    written = report.figures(data, tmp_path, "svg")
+    written = figures.figures(data, tmp_path, "svg")
     assert [p.name for p in written] == ["curricula_96envs_fig1_phase1_paper.svg"]
     text = html.unescape(written[0].read_text())
     assert "Fig. 1 (phase 1 at 96 envs) — Phase 1A" in text
@@ -138,7 +138,7 @@ def test_tables_and_figures_name_experiments_budget_seeds_and_store(tmp_path: Pa
         "Curricula — final success per curriculum and phase (small)",
         "Curricula — training-time ratio developed / all per phase (small)"]
     assert tables[0].provenance == "experiments all, developed, scratch · budget small · seeds 0–1 · store sqlite:///t.db"
-    written = report.figures(data, tmp_path, "svg")
+    written = figures.figures(data, tmp_path, "svg")
     names = sorted(p.name for p in written)
     # no grasp or pick-and-place evaluations of the chain: Figures 2–5 are left out
     assert names == ["curricula_fig1_phase1_small.svg", "curricula_fig6_scratch_small.svg"]
@@ -253,7 +253,7 @@ def svg_text(path: Path) -> str:
 
 
 def test_figures_say_what_they_show(tmp_path: Path) -> None:
-    written = {p.name: svg_text(p) for p in report.figures(realistic(), tmp_path, "svg")}
+    written = {p.name: svg_text(p) for p in figures.figures(realistic(), tmp_path, "svg")}
     assert sorted(written) == ["curricula_fig1_phase1_small.svg", "curricula_fig3_pick_place_small.svg",
                                "curricula_fig4_offset_small.svg", "curricula_fig5_matched_time_small.svg",
                                "curricula_fig6_scratch_small.svg"]
@@ -282,7 +282,7 @@ def test_figures_say_what_they_show(tmp_path: Path) -> None:
 
 def test_no_figure_has_overlapping_tick_labels() -> None:
     part = realistic()
-    drawn = [d for spec in report.figure_specs() if (d := report.draw(part, spec)) is not None]
+    drawn = [d for spec in figures.figure_specs() if (d := figures.draw(part, spec)) is not None]
     assert len(drawn) == 5
     for d in drawn:
         assert overlapping_tick_labels(d.figure) == []
@@ -293,7 +293,7 @@ def test_engineering_ticks_part_labels_that_overlap() -> None:
     fig, ax = pyplot().subplots(figsize=(2.0, 2.0))  # half a panel: 200000 and 400000 collide
     ax.plot([0, 540_672], [0, 1])
     assert ("200000", "400000") in overlapping_tick_labels(fig)
-    report.engineering_ticks(ax, y=False)
+    figures.engineering_ticks(ax, y=False)
     assert overlapping_tick_labels(fig) == []
     assert [t.get_text() for t in ax.get_xticklabels()][1:4] == ["0", "200k", "400k"]
     pyplot().close(fig)
@@ -301,11 +301,11 @@ def test_engineering_ticks_part_labels_that_overlap() -> None:
 
 def test_a_phase_never_reaching_the_tables_level_is_named_in_the_caption() -> None:
     evals = {"reach": report.evaluations(realistic(), "reach")}
-    assert report.goal_captions(evals, ["random"], level=0.99) == [
+    assert figures.goal_captions(evals, ["random"], level=0.99) == [
         "Phase 1A (Reach): no run reached success 0.99 at any evaluation (best 0.90)."]
-    assert report.goal_captions(evals, ["random"]) == []
+    assert figures.goal_captions(evals, ["random"]) == []
 
 
 def test_si_labels_have_no_milli_prefix_and_no_offset() -> None:
-    labels = [report.si_label(v) for v in (0.0, 0.15, 500.0, 1_250.0, 200_000.0, 1_500_000.0, -200_000.0)]
+    labels = [figures.si_label(v) for v in (0.0, 0.15, 500.0, 1_250.0, 200_000.0, 1_500_000.0, -200_000.0)]
     assert labels == ["0", "0.15", "500", "1.25k", "200k", "1.5M", "−200k"]

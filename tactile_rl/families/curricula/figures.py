@@ -1,0 +1,322 @@
+"""Figures of the curricula study: the paper's Figures 1–6 from the store, ours beside its claims.
+
+``figures(data, out_dir, fmt)`` draws them per study and budget from the frames the tables
+read (``report.py``: :func:`~.report.evaluations`, :func:`~.report.curve`,
+:data:`~.report.STUDIES`). Every time axis is drawn in training CPU time and in
+wall-clock; a title says what the plot shows and the paper's claim is on its own line,
+marked ``paper:``. Plot functions take data and an ``Axes``; only :func:`figures` writes
+files (``report.figures.save_figure``: provenance stamp, Agg backend).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pandas as pd
+
+from tactile_rl.families.base import ReportData
+from tactile_rl.families.curricula import paper
+from tactile_rl.families.curricula.report import (
+    CHAIN,
+    COLORS,
+    EXPERIMENTS,
+    STUDIES,
+    SUCCESS_LEVEL,
+    Study,
+    curriculum_of,
+    curve,
+    evaluations,
+)
+from tactile_rl.report.figures import pyplot, save_figure
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+
+# ------------------------------------------------------------------ plots
+SECONDS = {"train_s": "training wall-clock (s)", "train_cpu_s": "training CPU time (s)",
+           "chain_train_s": "chain's training wall-clock (s)",
+           "chain_train_cpu_s": "chain's training CPU time (s)"}
+LOAD_SPREAD = 1.25
+"""CPU ÷ wall-clock ratios of the drawn runs more than this factor apart: the runs did not
+share one load, and the caption says to read the CPU panels."""
+
+
+@dataclass(frozen=True)
+class Panel:
+    """One axes of a figure: ``y`` of ``phase``'s evaluations against ``x``
+    (a column of :func:`evaluations`)."""
+
+    phase: str
+    y: str
+    x: str
+    xlabel: str
+    ylabel: str
+
+
+@dataclass(frozen=True)
+class FigureSpec:
+    """One figure: its file ``name``, panel grid, the experiments it may draw, its ``title``
+    (what the plot shows), and ``claim`` (the paper's, printed on a line marked ``paper:``)."""
+
+    name: str
+    panels: tuple[tuple[Panel, ...], ...]
+    experiments: tuple[str, ...]
+    title: str
+    claim: str
+    symlog: bool = False
+
+
+@dataclass
+class Drawn:
+    """A drawn figure before it is saved: the figure, its provenance line (only the runs
+    drawn), and its caption lines."""
+
+    figure: Figure
+    provenance: str
+    caption: list[str]
+
+
+def _success(phase: str, x: str, xlabel: str) -> Panel:
+    return Panel(phase, "success_rate", x, xlabel, "success rate (any step)")
+
+
+def _reward(phase: str, x: str, xlabel: str, symlog: bool = False) -> Panel:
+    return Panel(phase, "mean_reward", x, xlabel, "mean episode reward" + (" (symlog)" if symlog else ""))
+
+
+def figure_specs(study: Study = STUDIES[0]) -> list[FigureSpec]:
+    """Figures 1–6 as the paper's Results describe them, those of ``study`` (the phase-1
+    study draws Figure 1 only); every time axis is drawn twice, in training CPU time and in
+    wall-clock."""
+    specs = [s for s in _chain_figure_specs() if int(s.name.removeprefix("fig").split("_")[0]) in study.figures]
+    if study is STUDIES[0]:
+        return specs
+    return [dataclasses.replace(
+        s, name=study.name + s.name, experiments=study.experiments,
+        title=s.title.replace("Fig. 1 — ", f"Fig. 1 ({study.label}) — ")) for s in specs]
+
+
+def _chain_figure_specs() -> list[FigureSpec]:
+    ts = "timesteps"
+    phase1 = tuple(
+        (_success(p, "timesteps", ts), _success(p, "train_cpu_s", SECONDS["train_cpu_s"]),
+         _success(p, "train_s", SECONDS["train_s"])) for p in ("reach", "reach_hold"))
+    specs = [FigureSpec(
+        "fig1_phase1", phase1, CHAIN,
+        "Fig. 1 — Phase 1A (top) and 1B (bottom): success rate against timesteps, training CPU time "
+        "and wall-clock; median and IQR across seeds", paper.FIGURES[1])]
+    for n, phase in ((2, "grasp"), (3, "pick_place")):
+        specs.append(FigureSpec(
+            f"fig{n}_{phase}",
+            ((_success(phase, "timesteps", ts), _success(phase, "train_cpu_s", SECONDS["train_cpu_s"]),
+              _success(phase, "train_s", SECONDS["train_s"]), _reward(phase, "timesteps", ts)),),
+            CHAIN, f"Fig. {n} — {paper.PHASE_TITLES[phase]}: success rate against timesteps, CPU time "
+                   "and wall-clock, and mean episode reward; median and IQR across seeds",
+            paper.FIGURES[n]))
+    specs.append(FigureSpec(
+        "fig4_offset",
+        tuple((_success("pick_place", x, SECONDS[x]), _reward("pick_place", x, SECONDS[x]))
+              for x in ("chain_train_cpu_s", "chain_train_s")),
+        CHAIN, "Fig. 4 — Phase 3 (Pick-and-Place) against the chain's cumulative training time (each "
+               "curriculum offset by its earlier phases), CPU (top) and wall-clock (bottom)",
+        paper.FIGURES[4]))
+    specs.append(FigureSpec(
+        "fig5_matched_time",
+        ((_reward("pick_place", "chain_train_cpu_s", SECONDS["chain_train_cpu_s"], True),
+          _reward("pick_place", "chain_train_s", SECONDS["chain_train_s"], True)),),
+        CHAIN, "Fig. 5 — Phase 3 (Pick-and-Place) mean episode reward against the chain's cumulative "
+               "training time, symlog y; developed is not extended to all's time here",
+        paper.FIGURES[5], symlog=True))
+    specs.append(FigureSpec(
+        "fig6_scratch",
+        ((_success("pick_place", "chain_timesteps", "cumulative timesteps"),
+          _reward("pick_place", "chain_timesteps", "cumulative timesteps")),),
+        EXPERIMENTS, "Fig. 6 — Pick-and-Place from scratch beside the chains' Phase 3, against "
+                     "cumulative timesteps", paper.FIGURES[6]))
+    return specs
+
+
+def plot_curves(ax: Axes, curves: dict[str, pd.DataFrame], xlabel: str, ylabel: str,
+                offsets: dict[str, float] | None = None) -> None:
+    """Median curve and IQR band per experiment; ``offsets`` shift an experiment's x."""
+    for exp, c in curves.items():
+        if c.empty:
+            continue
+        x = c["x"].to_numpy(dtype=float) + (offsets or {}).get(exp, 0.0)
+        color = COLORS.get(curriculum_of(exp), "black")
+        ax.plot(x, c["median"], color=color, lw=1.5, marker=".", ms=3,
+                label=f"{exp} (n={int(c['n'].max())})")
+        ax.fill_between(x, c["q25"].to_numpy(dtype=float), c["q75"].to_numpy(dtype=float),
+                        color=color, alpha=0.2, lw=0)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+
+
+def si_label(value: float, _pos: object = None) -> str:
+    """A tick label with an SI multiplier for thousands and up (200k, 1.5M), plain below
+    (0.15, 500): no milli- prefix on seconds, no ×10⁵ offset."""
+    text = f"{value:.4g}"
+    for scale, suffix in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
+        if abs(value) >= scale:
+            text = f"{value / scale:.4g}{suffix}"
+            break
+    return text.replace("-", "−")
+
+
+def engineering_ticks(ax: Axes, *, y: bool) -> None:
+    """At most 4 ticks per axis, labelled by :func:`si_label`: long plain numbers (200000)
+    or an offset (×10⁵) crowd and overlap in a 4-inch panel."""
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
+
+    axes = [ax.xaxis, ax.yaxis] if y else [ax.xaxis]
+    for axis in axes:
+        axis.set_major_locator(MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10]))
+        axis.set_major_formatter(FuncFormatter(si_label))
+
+
+def goal_captions(evals: dict[str, pd.DataFrame], drawn: Sequence[str], level: float = SUCCESS_LEVEL) -> list[str]:
+    """One caption line per phase whose drawn runs never reached its goal: no evaluation
+    episode succeeded, or no evaluation reached success ``level`` (the tables' level)."""
+    lines = []
+    for phase, frame in evals.items():
+        sel = frame[frame["experiment"].isin(list(drawn))]
+        if sel.empty:
+            continue
+        best = float(sel["success_rate"].max())
+        title = paper.PHASE_TITLES[phase]
+        if best <= 0.0:
+            lines.append(f"{title}: no run reached the phase's goal — success 0 at every evaluation.")
+        elif best < level:
+            lines.append(f"{title}: no run reached success {level:g} at any evaluation (best {best:.2f}).")
+    return lines
+
+
+def load_caption(evals: dict[str, pd.DataFrame], drawn: Sequence[str], wall: bool) -> list[str]:
+    """Where a figure has wall-clock panels: the drawn runs' training CPU ÷ wall-clock per
+    run and phase, and whether they shared a load (the CPU panels compare like for like)."""
+    if not wall:
+        return []
+    ratios: list[float] = []
+    for frame in evals.values():
+        sel = frame[frame["experiment"].isin(list(drawn))]
+        finals = sel.groupby("run_id").tail(1)
+        r = (finals["train_cpu_s"] / finals["train_s"]).replace([np.inf, -np.inf], np.nan).dropna()
+        ratios.extend(float(v) for v in r if v > 0)
+    if not ratios:
+        return ["wall-clock panels: no CPU time logged for these runs, so whether they shared one "
+                "machine load is unknown."]
+    lo, hi = min(ratios), max(ratios)
+    verdict = ("unequal: the runs did not share one load (or one vec-env kind); compare them in the "
+               "CPU panels" if hi > LOAD_SPREAD * lo else "similar loads")
+    return [f"training CPU ÷ wall-clock per run and phase {lo:.2f}–{hi:.2f}: {verdict}."]
+
+
+def draw(part: ReportData, spec: FigureSpec) -> Drawn | None:
+    """Draw ``spec`` from ``part`` (one budget); None when no panel has a curve."""
+    plt = pyplot()
+    runs = part.runs[part.runs["experiment"].isin(list(spec.experiments))]
+    if runs.empty:
+        return None
+    phases = list(dict.fromkeys(p.phase for row in spec.panels for p in row))
+    evals = {phase: evaluations(part, phase) for phase in phases}
+    drawn = [e for e in spec.experiments
+             if any(not f[f["experiment"] == e].empty for f in evals.values())]
+    if not drawn:
+        return None
+    n_rows, n_cols = len(spec.panels), max(len(row) for row in spec.panels)
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(3.6 * n_cols, 2.9 * n_rows + 0.9), squeeze=False)
+    for r, row in enumerate(spec.panels):
+        for c in range(n_cols):
+            ax = axes[r][c]
+            if c >= len(row):
+                ax.set_visible(False)
+                continue
+            panel = row[c]
+            frame = evals[panel.phase]
+            curves = {e: curve(frame, e, panel.y, panel.x) for e in drawn}
+            curves = {e: k.dropna(subset=["x"]) for e, k in curves.items()}
+            plot_curves(ax, curves, panel.xlabel, panel.ylabel)
+            if all(k.empty for k in curves.values()):
+                ax.text(0.5, 0.5, f"no {panel.xlabel.split(' (')[0]} logged", ha="center", va="center",
+                        transform=ax.transAxes, fontsize=8, color="0.4")
+            if spec.symlog:
+                ax.set_yscale("symlog")
+            if panel.y == "success_rate":
+                ax.set_ylim(-0.02, 1.02)
+            engineering_ticks(ax, y=panel.y != "success_rate" and not spec.symlog)
+            ax.set_title(paper.PHASE_TITLES[panel.phase], fontsize=9)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    if handles:
+        axes[0][0].legend(fontsize=7, loc="best")
+    wall = any(p.x in ("train_s", "chain_train_s") for row in spec.panels for p in row)
+    caption = goal_captions(evals, drawn) + load_caption(evals, drawn, wall)
+    ids = set()
+    for f in evals.values():
+        ids |= set(f[f["experiment"].isin(drawn)]["run_id"])
+    drawn_runs = ReportData(part.runs[part.runs["run_id"].isin(ids)], part.metrics, part.artifacts, part.source)
+    figure_texts(fig, spec.title, spec.claim, caption)
+    return Drawn(fig, drawn_runs.provenance(), caption)
+
+
+def _wrap(text: str, width_in: float, points: float) -> list[str]:
+    """``text`` in lines that fit ``width_in`` inches at ``points`` (DejaVu Sans averages
+    about 0.6 em per character)."""
+    import textwrap
+
+    return textwrap.wrap(text, width=max(30, int(width_in * 72 / (0.6 * points)) - 4))
+
+
+def figure_texts(fig: Figure, title: str, claim: str, caption: list[str]) -> None:
+    """Title and the ``paper:`` line(s) at the top, each wrapped to the figure's width and
+    each line its own text; caption lines at the bottom, above the provenance stamp; the
+    panels laid out between them."""
+    width, height = fig.get_figwidth(), fig.get_figheight()
+    line = 0.16 / height  # one line of 8-point text, in figure fractions
+    y = 1 - 0.4 * line
+    for text in _wrap(title, width, 9):
+        fig.text(0.5, y, text, ha="center", va="top", fontsize=9, weight="bold")
+        y -= 1.15 * line
+    y -= 0.15 * line
+    for text in _wrap(f"paper: {claim}", width, 8):
+        fig.text(0.5, y, text, ha="center", va="top", fontsize=8, style="italic", color="0.25")
+        y -= line
+    lines = [part for text in caption for part in _wrap(text, width, 7)]
+    for i, text in enumerate(lines):  # top to bottom, so that the file reads in order
+        fig.text(0.01, (1.6 + len(lines) - 1 - i) * line, text, ha="left", va="bottom", fontsize=7)
+    fig.tight_layout(rect=(0, (1.8 + len(lines)) * line, 1, y - 0.3 * line))
+
+
+def write_figure(fig: Figure, path: Path, provenance: str) -> Path:
+    """Write a figure laid out by :func:`figure_texts`, with its provenance (SVG text kept
+    as text, so a file's title, ``paper:`` line and caption can be read back and searched)."""
+    import matplotlib
+
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        return save_figure(fig, path, provenance, layout=None)
+
+
+def save(drawn: Drawn, path: Path) -> Path:
+    """Write a :class:`Drawn` figure to ``path``."""
+    return write_figure(drawn.figure, path, drawn.provenance)
+
+
+def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
+    """The paper's Figures 1–6 from the store, per budget (:func:`figure_specs`; the
+    paper's claims in :data:`.paper.FIGURES`)."""
+    out_dir = Path(out_dir)
+    written: list[Path] = []
+    for study in STUDIES:
+        for budget, part in data.by_budget(study.experiments):
+            for spec in figure_specs(study):
+                drawn = draw(part, spec)
+                if drawn is not None:
+                    written.append(save(drawn, out_dir / f"curricula_{spec.name}_{budget}.{fmt}"))
+    return written

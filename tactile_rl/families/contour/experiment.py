@@ -49,7 +49,7 @@ import dataclasses
 import functools
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -68,6 +68,9 @@ from tactile_rl.families.contour.trials import (
     run_trials,
     summarize,
 )
+
+if TYPE_CHECKING:  # torch loads only when a run is made
+    from tactile_rl.families.contour.classifier import ClassifierSettings
 
 CENTER = STATES.index("center")
 CLASSIFIER = "classifier"
@@ -279,7 +282,7 @@ def run(job: Job, recorder: Recorder) -> None:
         learn_and_test(job, recorder, settings, classifier_settings)
 
 
-def train_and_record_classifier(job: Job, recorder: Recorder, classifier_settings: Any) -> None:
+def train_and_record_classifier(job: Job, recorder: Recorder, classifier_settings: ClassifierSettings) -> None:
     """The ``classifier`` run: train the seed's state classifier, log its metrics
     (``classifier/*`` at step 0) and record it as the run's checkpoint, which the runner
     hands to the learning runs that need this one. A resumed attempt whose checkpoint was
@@ -308,7 +311,9 @@ def train_and_record_classifier(job: Job, recorder: Recorder, classifier_setting
     recorder.progress(iterations, iterations, "done", val_accuracy=clf.val_accuracy)
 
 
-def learn_and_test(job: Job, recorder: Recorder, settings: ContourSettings, classifier_settings: Any) -> None:
+def learn_and_test(
+    job: Job, recorder: Recorder, settings: ContourSettings, classifier_settings: ClassifierSettings
+) -> None:
     """A learning run: online learning with the classifier of the ``classifier`` run this
     one needs, then the evaluation trials of the learned policy."""
     from tactile_rl.families.contour.classifier import load_for

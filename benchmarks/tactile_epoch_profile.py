@@ -138,8 +138,10 @@ def profile(task: str, condition: ConditionId, cycles: int, test_rounds: int,
 def _profile(task: str, condition: ConditionId, cycles: int, test_rounds: int,
              reference: bool) -> dict[str, float]:
     TOTALS.clear()
+    # 10⁵ transitions per worker hold far more than the profile writes (only the rows written
+    # are sampled, so the size sets no cost); the paper's 10⁶ would reserve 70 GB for E6.
     s = dataclasses.replace(TactileSettings(condition=condition), cycles=cycles,
-                            buffer_size=10**6)
+                            buffer_size=10**5)
     n_envs, T = s.workers * s.rollouts_per_worker, s.max_episode_steps
 
     def env_fn() -> Any:
@@ -164,8 +166,8 @@ def _profile(task: str, condition: ConditionId, cycles: int, test_rounds: int,
     t0 = time.process_time()
     evaluate(model, test_env, test_rounds, T)
     test_s = time.process_time() - t0
-    if "per gradient step" not in FLOPS:
-        FLOPS["per gradient step"] = gradient_step_flops(model)
+    if condition not in FLOPS:
+        FLOPS[condition] = gradient_step_flops(model)
     gc.unfreeze()
     train_env.close()
     test_env.close()
@@ -185,6 +187,7 @@ def _profile(task: str, condition: ConditionId, cycles: int, test_rounds: int,
 
 
 GRAD = "gradient steps (40 per cycle) and target updates"
+ENV_TRAIN, ENV_TEST = "env stepping (training rollouts)", "env stepping (test rollouts)"
 
 
 def compare(task: str, conditions: list[str], cycles: int, test_rounds: int, repeats: int) -> None:
@@ -195,9 +198,10 @@ def compare(task: str, conditions: list[str], cycles: int, test_rounds: int, rep
             order = PATHS if repeat % 2 == 0 else PATHS[::-1]
             for path in order:
                 runs[condition, path].append(profile(task, condition, cycles, test_rounds, path))  # type: ignore[arg-type]
-                print(f"  repeat {repeat + 1}/{repeats} {condition} {path}: "
-                      f"{sum(runs[condition, path][-1].values()) / 60:.2f} CPU-min, load {os.getloadavg()[0]:.1f}",
-                      flush=True)
+                last = runs[condition, path][-1]
+                print(f"  repeat {repeat + 1}/{repeats} {condition} {path}: {sum(last.values()) / 60:.2f} CPU-min "
+                      f"(gradient steps {last[GRAD] / 60:.2f}, env stepping "
+                      f"{(last[ENV_TRAIN] + last[ENV_TEST]) / 60:.2f}), load {os.getloadavg()[0]:.1f}", flush=True)
     print()
     summary = []
     for condition in conditions:
@@ -214,11 +218,10 @@ def compare(task: str, conditions: list[str], cycles: int, test_rounds: int, rep
         print(f"| **one paper epoch, one core** | **{totals['reference'] / 60:.2f}** | | "
               f"**{totals['current'] / 60:.2f}** | | **{totals['current'] / totals['reference']:.2f}** |")
         grad = {path: med[path][GRAD] / 2000 for path in PATHS}
-        flops = FLOPS["per gradient step"]
+        flops = FLOPS[condition]
         print(f"\ngradient step: {flops / 1e9:.1f} GFLOP; reference {grad['reference']:.3f} CPU-s "
               f"({flops / grad['reference'] / 1e9:.0f} GFLOP/s), current {grad['current']:.3f} CPU-s "
               f"({flops / grad['current'] / 1e9:.0f} GFLOP/s)\n")
-        FLOPS.clear()
         summary.append((condition, totals))
     print("| condition | reference CPU-min per paper epoch | current | current / reference |")
     print("|---|---|---|---|")
@@ -271,7 +274,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"\nbaselines: {BASELINES_EPOCH_CORE_MIN:.0f} core-minutes per epoch (3 min on 19 cores); "
           f"ours {total / 60:.1f} core-minutes: {BASELINES_EPOCH_CORE_MIN / (total / 60):.1f}× less CPU per epoch")
     grad_s = parts["gradient steps (40 per cycle) and target updates"] / 2000
-    flops = FLOPS["per gradient step"]
+    flops = FLOPS[args.condition]
     print(f"gradient step: {flops / 1e9:.1f} GFLOP (torch FlopCounterMode) in {grad_s:.3f} CPU-s = "
           f"{flops / grad_s / 1e9:.0f} GFLOP/s; a bare 4864 × 256 × 256 float32 matmul on this core: "
           f"{matmul_gflops():.0f} GFLOP/s")

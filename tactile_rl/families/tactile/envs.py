@@ -150,9 +150,9 @@ class SensorsOnLastSubstep:
     sensor on each of them, but the observation reads ``sensordata`` once, after the last.
     Sensors are outputs only (no actuator, plugin or callback of the hand reads them), so
     switching them off (``mjDSBL_SENSOR``) for the first ``n_substeps − 1`` substeps leaves
-    the simulation and the last substep's readings bit-identical (``test_envs.py``) and saves
-    about 11 % of ``mj_step`` on the 92-sensor hand and 45 % on the dense hand (E6: 859
-    sensors), ``benchmarks/tactile_env_step.py``. Resets keep the upstream sequence.
+    the simulation and the last substep's readings bit-identical (``test_envs.py``); it
+    saves most on the dense hand (E6: 922 touch sensors instead of 92),
+    ``benchmarks/tactile_epoch_profile.py --compare``. Resets keep the upstream sequence.
     """
 
     def __init__(self, env: Any) -> None:

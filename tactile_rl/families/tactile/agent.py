@@ -225,7 +225,7 @@ class PaperDDPG(DDPG):
         ``−mean Q(s, π(s)) + action_l2 · mean(π(s)²)`` (π in [−1, 1], i.e. baselines' π/max_u).
 
         The same operations as SB3's ``critic(obs, a)`` / ``actor(obs)`` calls
-        (:meth:`reference_losses`), bit for bit (``test_agent.py``), with less work: the
+        (:meth:`reference_losses`), bit for bit (``test_fast_paths.py``), with less work: the
         normalised inputs of ``s`` are computed once for the three passes that read them
         and those of ``s'`` once for both target networks (SB3 renormalises for every
         call; actor and critic share the extractor, targets share the target's), and
@@ -242,8 +242,8 @@ class PaperDDPG(DDPG):
 
     def reference_losses(self, data: DictReplayBufferSamples) -> tuple[th.Tensor, th.Tensor]:
         """:meth:`losses` through SB3's own forward calls, as before it was fused: kept
-        only to show the two equal (``test_agent.py``) and to time the old path
-        (``benchmarks/tactile_epoch_profile.py --reference``)."""
+        only to show the two equal (``test_fast_paths.py``) and to time the old path
+        (``benchmarks/tactile_epoch_profile.py --compare``)."""
         with th.no_grad():
             next_q = self.critic_target(data.next_observations, self.actor_target(data.next_observations))[0]
             target = th.clamp(data.rewards + (1.0 - data.dones) * self.gamma * next_q, -self.clip_return, 0.0)
@@ -283,13 +283,14 @@ def _mlp(net: nn.Module, x: th.Tensor) -> th.Tensor:
     """``net(x)`` for SB3's ``Linear``/``ReLU``/``Tanh`` stacks, each ReLU in place on the
     fresh output of the layer before it (that output is saved by no backward pass, so
     autograd allows it): the same values as ``net(x)`` without a second buffer per layer."""
+    fresh = False  # whether x is a linear layer's own output (never the caller's tensor)
     for module in net.children():
         if isinstance(module, nn.Linear):
-            x = F.linear(x, module.weight, module.bias)
-        elif isinstance(module, nn.ReLU):
-            x = th.relu_(x)
+            x, fresh = F.linear(x, module.weight, module.bias), True
+        elif isinstance(module, nn.ReLU) and fresh:
+            x, fresh = th.relu_(x), False
         else:
-            x = module(x)
+            x, fresh = module(x), False
     return x
 
 

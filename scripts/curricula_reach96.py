@@ -48,12 +48,15 @@ EVAL_KEYS = ("success_rate", "success_final_step", "mean_reward", "timesteps", "
 PHASES = ("reach", "reach_hold")
 
 
-def _frames(db: str, experiments: Sequence[str] | None) -> tuple[pd.DataFrame, pd.DataFrame]:
+def _frames(db: str, experiments: Sequence[str] | None,
+            run_ids: Sequence[int] | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     store = Store.open(db, create=False)
     try:
         runs = store.runs_frame(family="curricula")
         if experiments:
             runs = runs[runs["experiment"].isin(list(experiments))]
+        if run_ids:
+            runs = runs[runs["run_id"].isin(list(run_ids))]
         keys = [f"{p}/*" for p in PHASES]
         metrics = store.metrics_frame(list(runs["run_id"]), keys) if len(runs) else pd.DataFrame(
             columns=["run_id", "step", "key", "value", "wall_s"])
@@ -248,6 +251,7 @@ def bin_failures(frame: pd.DataFrame, az_bins: int = 8, h_bins: int = 3) -> pd.D
 # ------------------------------------------------------------------ figure
 def figure(updates: pd.DataFrame, runs: pd.DataFrame, metrics: pd.DataFrame, phase: str,
            experiments: Sequence[str], out: Path, source: str) -> Path:
+    from tactile_rl.families.curricula.figures import engineering_ticks
     from tactile_rl.report.figures import pyplot, save_figure
 
     plt = pyplot()
@@ -271,6 +275,7 @@ def figure(updates: pd.DataFrame, runs: pd.DataFrame, metrics: pd.DataFrame, pha
         ax.set_xlabel(f"{phase} timesteps")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
+        engineering_ticks(ax, y=False)
     axes[0].legend(fontsize=7)
     names = ", ".join(experiments)
     fig.suptitle(f"Curricula {phase} at 96 envs, per update and per evaluation, one line per seed: {names}",
@@ -288,6 +293,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.add_argument("--db", required=True, help="the store the runs are in (a SQLAlchemy URL)")
         p.add_argument("--experiments", nargs="*", default=None)
         p.add_argument("--out", type=Path, default=None)
+        if name != "failures":
+            p.add_argument("--runs", nargs="*", type=int, default=None, help="only these run ids")
         if name in ("failures", "figure"):
             p.add_argument("--phase", choices=PHASES, default="reach")
         if name == "failures":
@@ -304,7 +311,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"at the last step {frame['success_final_step'].mean():.3f}")
         print(markdown(bin_failures(frame)))
         return 0
-    runs, metrics = _frames(args.db, args.experiments)
+    runs, metrics = _frames(args.db, args.experiments, args.runs)
     if runs.empty:
         print(f"error: no curricula runs in {display_url(args.db)}", file=sys.stderr)
         return 2

@@ -49,8 +49,10 @@ class Job:
     run_dir: Path
     """A directory that belongs to this run alone (checkpoints, artifacts)."""
     cache_dir: Path
-    """A directory shared by every run of the store, for artifacts several runs reuse
-    (the contour classifier of a seed). Families lock what they write there."""
+    """A directory shared by every run of the store (``runs/_cache``), for a plug-in's
+    artifacts several runs reuse; a family locks what it writes there. No built-in family
+    uses it: what one run makes for others is its own run, handed over by ``needs``
+    (contour's classifier, tactile E4 → E11)."""
     resume_from: Path | None = None
     """The last checkpoint an earlier attempt of this run recorded, or None."""
     run_id: int = 0

@@ -151,7 +151,10 @@ def _start_driver(cluster: RayCluster, cwd: Path, env: dict[str, str], seeds: in
     small = "[families.contour.budgets.small]\nclassifier_samples = 2000\nclassifier_iterations = 2000\n"
     registry = PACKAGED_REGISTRY.read_text()
     assert small in registry
-    (cwd / "experiments.toml").write_text(registry.replace(small, small.replace("= 2000", "= 300")))
+    # ... and its Q runs long enough (about ten times the trials: tens of seconds, where a Q
+    # run of the packaged small budget takes 2-4 s) that the node is killed while one runs.
+    (cwd / "experiments.toml").write_text(registry.replace(
+        small, small.replace("= 2000", "= 300") + "test_bag_trials = 100\nindustrial_bag_trials = 30\n"))
     store = Store.open(env["TRL_DB"])
     queued = store.enqueue(load_registry(cwd / "experiments.toml").expand(["classifier"], list(range(seeds)), "small"))
     InlineExecutor().execute(WorkerConfig(db_url=env["TRL_DB"], runs_root=env["TRL_RUNS"],

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import os
+import shutil
 import statistics
+import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -34,3 +36,20 @@ def timed(fn: Callable[[], object]) -> float:
 
 def median(values: list[float]) -> float:
     return statistics.median(values)
+
+
+ENV_MODULES = tuple(f"tactile_rl/families/curricula/{m}.py"
+                    for m in ("env", "world", "robot", "sensors", "kinematics", "rewards"))
+"""What ``--baseline`` takes from the commit: the env's modules, the rest from this checkout
+(so a difference is the env's, not that of PPO code edited since)."""
+
+
+def export_env_baseline(commit: str, folder: Path) -> None:
+    """This checkout's ``tactile_rl`` in ``folder``, with :data:`ENV_MODULES` as of ``commit``."""
+    repo = Path(__file__).resolve().parents[1]
+    shutil.copytree(repo / "tactile_rl", folder / "tactile_rl",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    for path in ENV_MODULES:
+        text = subprocess.run(["git", "-C", str(repo), "show", f"{commit}:{path}"],
+                              check=True, capture_output=True).stdout
+        (folder / path).write_bytes(text)

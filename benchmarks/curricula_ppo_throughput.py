@@ -37,7 +37,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import statistics
 import subprocess
 import sys
@@ -50,6 +49,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
+from _common import export_env_baseline
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
@@ -286,23 +286,6 @@ def d_round(curriculum: str, phase: str, n_envs: int, n_steps: int, seed: int) -
     return ms
 
 
-ENV_MODULES = tuple(f"tactile_rl/families/curricula/{m}.py"
-                    for m in ("env", "world", "robot", "sensors", "kinematics", "rewards"))
-"""What ``--baseline`` takes from the commit: the env's modules, the rest from this checkout
-(so a difference is the env's, not that of PPO code edited since)."""
-
-
-def _export(commit: str, folder: Path) -> None:
-    """This checkout's ``tactile_rl`` in ``folder``, with :data:`ENV_MODULES` as of ``commit``."""
-    repo = Path(__file__).resolve().parents[1]
-    shutil.copytree(repo / "tactile_rl", folder / "tactile_rl",
-                    ignore=shutil.ignore_patterns("__pycache__"))
-    for path in ENV_MODULES:
-        text = subprocess.run(["git", "-C", str(repo), "show", f"{commit}:{path}"],
-                              check=True, capture_output=True).stdout
-        (folder / path).write_bytes(text)
-
-
 def part_d(args: argparse.Namespace) -> None:
     codes: dict[str, str | None] = {"this checkout": None}
     results: dict[tuple[str, str], list[dict[str, float]]] = {}
@@ -311,7 +294,7 @@ def part_d(args: argparse.Namespace) -> None:
           f"fresh process; load average at start {os.getloadavg()[0]:.1f}")
     with tempfile.TemporaryDirectory() as tmp:
         if args.baseline:
-            _export(args.baseline, Path(tmp))
+            export_env_baseline(args.baseline, Path(tmp))
             codes = {f"baseline {args.baseline}": tmp, "this checkout": None}
         turn = 0
         for r in range(args.repeats):

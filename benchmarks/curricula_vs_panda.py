@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import statistics
 import subprocess
 import sys
@@ -42,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _common import export_env_baseline
 
 PHASES = ("reach", "reach_hold", "grasp", "pick_place")
 CURRICULA = ("all", "developed", "random")
@@ -169,23 +169,6 @@ def worker(steps: int, blocks: list[int], phases: list[str]) -> dict[str, list[f
     return rates
 
 
-ENV_MODULES = tuple(f"tactile_rl/families/curricula/{m}.py"
-                    for m in ("env", "world", "robot", "sensors", "kinematics", "rewards"))
-"""What ``--baseline`` takes from the commit: the env's modules, the rest from this checkout
-(so a difference is the env's, not that of PPO code edited since)."""
-
-
-def _export(commit: str, folder: Path) -> None:
-    """This checkout's ``tactile_rl`` in ``folder``, with :data:`ENV_MODULES` as of ``commit``."""
-    repo = Path(__file__).resolve().parents[1]
-    shutil.copytree(repo / "tactile_rl", folder / "tactile_rl",
-                    ignore=shutil.ignore_patterns("__pycache__"))
-    for path in ENV_MODULES:
-        text = subprocess.run(["git", "-C", str(repo), "show", f"{commit}:{path}"],
-                              check=True, capture_output=True).stdout
-        (folder / path).write_bytes(text)
-
-
 def _run_worker(pythonpath: str | None, args: argparse.Namespace, block: int) -> dict[str, list[float]]:
     env = dict(os.environ)
     if pythonpath:
@@ -226,7 +209,7 @@ def main() -> None:
     codes: dict[str, str | None] = {"this checkout": None}
     with tempfile.TemporaryDirectory() as tmp:
         if args.baseline:
-            _export(args.baseline, Path(tmp))
+            export_env_baseline(args.baseline, Path(tmp))
             codes = {f"baseline {args.baseline}": tmp, "this checkout": None}
         results: dict[str, dict[str, list[float]]] = {k: {} for k in codes}
         for b in range(args.blocks):

@@ -63,6 +63,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3 import PPO
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
 from tactile_rl.families.base import Recorder, checkpoint_path
@@ -177,6 +178,9 @@ class CurriculaPPO(PPO):
         (:func:`train_chain` empties it after each chunk, once it has logged them)."""
         kwargs["ent_coef"] = ent_coef0
         super().__init__(*args, **kwargs)
+        # SB3's default logger makes an empty tempdir/SB3-<time> folder at every ``learn``
+        # call (one per chunk); ours writes nothing and keeps the values for :meth:`train`.
+        self.set_logger(Logger(folder=None, output_formats=[]))
 
     def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
         # ``learn`` runs in chunks; the schedules follow the whole phase.

@@ -62,6 +62,7 @@ import torch as th
 import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3 import DDPG
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.utils import polyak_update
@@ -132,6 +133,9 @@ class PaperDDPG(DDPG):
         self.lr_critic = float(lr_critic)
         self._clip_return = clip_return
         super().__init__(*args, **kwargs)
+        # SB3's default logger makes an empty tempdir/SB3-<time> folder at every ``learn``
+        # call, one per epoch; this one writes nothing.
+        self.set_logger(Logger(folder=None, output_formats=[]))
 
     def _setup_model(self) -> None:
         super()._setup_model()

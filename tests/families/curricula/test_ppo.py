@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -104,9 +105,13 @@ def test_vecnormalize_is_new_in_grasp_and_obs_seeded_in_pick_and_place() -> None
     raw.close()
 
 
-def test_the_whole_chain_logs_every_phase_and_checkpoints(tmp_path: Path) -> None:
+def test_the_whole_chain_logs_every_phase_and_checkpoints(tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
     rec = MemoryRecorder()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
     train_chain(tiny(), 0, rec, tmp_path)
+    assert list((tmp_path / "tmp").glob("SB3-*")) == []  # no SB3-<time> log folder per learn call
     frame = rec.frame()
     keys = set(frame["key"])
     for phase in PHASES:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import tempfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -139,6 +140,14 @@ def test_episode_length_must_match_settings():
     model = make_agent(env, TINY, 0)
     with pytest.raises(RuntimeError, match="max_episode_steps"):
         model.learn(T * 2, reset_num_timesteps=False)
+
+
+def test_learning_leaves_no_sb3_log_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    model = tiny_agent()
+    model.learn(T * 2, reset_num_timesteps=False)
+    model.learn(T * 2, reset_num_timesteps=False)
+    assert model.num_timesteps == 2 * T * 2 and list(tmp_path.glob("SB3-*")) == []
 
 
 def _metrics(rec: MemoryRecorder):

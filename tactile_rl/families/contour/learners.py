@@ -46,7 +46,30 @@ def _argmax_random(values: np.ndarray, rng: np.random.Generator) -> int:
     return int(best[0]) if best.size == 1 else int(rng.choice(best))
 
 
-class QLearner:
+class _Tabular:
+    """The reads both learners share, over their [states, arms] table of values
+    (:meth:`values`) and visit counts ``n``."""
+
+    rng: np.random.Generator
+    n: np.ndarray
+
+    def values(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def expected_reward(self) -> np.ndarray:
+        return self.values().copy()
+
+    def counts(self) -> np.ndarray:
+        return self.n.copy()
+
+    def arrivals(self) -> np.ndarray:
+        return self.n.sum(axis=1)
+
+    def policy(self) -> np.ndarray:
+        return np.array([_argmax_random(row, self.rng) for row in self.values()], dtype=np.int64)
+
+
+class QLearner(_Tabular):
     """ε-greedy tabular Q-learning (§2.3.1): Q ← Q + α (r + γ max Q(s′) − Q).
 
     With probability ε the action is uniform over all arms, otherwise the greedy arm
@@ -97,20 +120,11 @@ class QLearner:
         self.n[state, action] += 1
         self.t += 1
 
-    def expected_reward(self) -> np.ndarray:
-        return self.q.copy()
-
-    def counts(self) -> np.ndarray:
-        return self.n.copy()
-
-    def arrivals(self) -> np.ndarray:
-        return self.n.sum(axis=1)
-
-    def policy(self) -> np.ndarray:
-        return np.array([_argmax_random(row, self.rng) for row in self.q], dtype=np.int64)
+    def values(self) -> np.ndarray:
+        return self.q
 
 
-class CLUPLearner:
+class CLUPLearner(_Tabular):
     """Contextual Learning with Uniform Partition for a single learner (§2.3.2, Fig. 3).
 
     The partitions are the classifier's three states. At time t (1, 2, …: every call of
@@ -156,17 +170,8 @@ class CLUPLearner:
         self.mean[state, action] = (self.mean[state, action] * n + reward) / (n + 1)
         self.n[state, action] = n + 1
 
-    def expected_reward(self) -> np.ndarray:
-        return self.mean.copy()
-
-    def counts(self) -> np.ndarray:
-        return self.n.copy()
-
-    def arrivals(self) -> np.ndarray:
-        return self.n.sum(axis=1)
-
-    def policy(self) -> np.ndarray:
-        return np.array([_argmax_random(row, self.rng) for row in self.mean], dtype=np.int64)
+    def values(self) -> np.ndarray:
+        return self.mean
 
 
 def clup_explored(

@@ -47,7 +47,8 @@ def create_store_engine(url: str) -> Engine:
         path = sqlite_file(parsed)
         if path is not None:
             _check_sqlite_file(url, path)
-        engine = create_engine(url, connect_args={"timeout": SQLITE_BUSY_TIMEOUT_S, "check_same_thread": False})
+            parsed = parsed.set(database=str(path))  # SQLite itself would read ``~`` literally
+        engine = create_engine(parsed, connect_args={"timeout": SQLITE_BUSY_TIMEOUT_S, "check_same_thread": False})
         _configure_sqlite(engine)
         return engine
     try:

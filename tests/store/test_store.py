@@ -128,6 +128,16 @@ def test_bad_urls_are_one_line_store_errors(tmp_path: Path) -> None:
         Store.open("postgresql+psycopg://nobody@127.0.0.1:1/none")
 
 
+def test_a_sqlite_url_with_a_tilde_opens_the_file_in_home(tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "stores").mkdir()
+    Store.open("sqlite:///~/stores/results.db").close()
+    assert (tmp_path / "stores" / "results.db").is_file()
+    assert not (tmp_path / "~").exists()
+
+
 def test_a_missing_postgresql_driver_says_what_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "psycopg", None)  # as on an install without the extra
     with pytest.raises(StoreError, match=r"psycopg is not installed; pip install 'tactile-rl\[cluster\]'"):

@@ -95,6 +95,16 @@ def next_claimable(run_ids: Sequence[int] | None) -> Select[int]:
     return query
 
 
+
+def lease_expired(heartbeat_at: datetime | None, own_lease_s: float | None, default_lease_s: float,
+                  now: datetime) -> bool:
+    """Whether a running run's worker has been silent past its lease: its own (``own_lease_s``,
+    kept with the attempt) or, where the attempt recorded none, ``default_lease_s``. A run
+    with no heartbeat on record (only a store older than heartbeats has one) never expires,
+    as before."""
+    lease_s = own_lease_s if own_lease_s is not None else default_lease_s
+    return heartbeat_at is not None and heartbeat_at < now - timedelta(seconds=lease_s)
+
 class QueueMixin:
     """Enqueue, claim, heartbeat, finish and requeue runs; the writes a lease fences."""
 
@@ -352,16 +362,33 @@ class QueueMixin:
     def requeue_stale(self, lease_s: float, max_attempts: int) -> tuple[list[int], list[int]]:
         """Runs whose worker stopped heartbeating: requeue them, or fail them past ``max_attempts``.
 
+        A run is stale once its worker has been silent for that worker's own lease (kept with
+        the attempt); ``lease_s``, the caller's, stands in for attempts that recorded none. So
+        a worker with a short lease never takes runs from a healthy one that heartbeats at a
+        long lease's pace, and ``trl status`` (:meth:`held_runs`) tells the same time.
+
         Returns (requeued ids, failed ids).
         """
-        cutoff = utcnow() - timedelta(seconds=lease_s)
         requeued: list[int] = []
         failed: list[int] = []
+        now = utcnow()
+        with Session(self.engine) as s:
+            candidates = [run_id for run_id, heartbeat, own in s.execute(
+                select(Run.id, Run.heartbeat_at, Attempt.lease_s)
+                .outerjoin(Attempt, Attempt.id == Run.attempt_id)
+                .where(Run.status == RunStatus.RUNNING)
+            ).all() if lease_expired(heartbeat, own, lease_s, now)]
+        if not candidates:
+            return requeued, failed
         with Session(self.engine) as s, s.begin():
-            stale = s.scalars(
-                select(Run).where(Run.status == RunStatus.RUNNING, Run.heartbeat_at < cutoff).with_for_update()
+            locked = s.scalars(
+                select(Run).where(Run.id.in_(candidates), Run.status == RunStatus.RUNNING)
+                .order_by(Run.id).with_for_update()
             ).all()
-            for run in stale:
+            for run in locked:
+                own = s.scalar(select(Attempt.lease_s).where(Attempt.id == run.attempt_id))
+                if not lease_expired(run.heartbeat_at, own, lease_s, utcnow()):
+                    continue  # it heartbeated between the read and the lock
                 error = f"worker {run.worker} stopped heartbeating"
                 if self._release(s, run, AttemptStatus.LOST, error, max_attempts):
                     requeued.append(run.id)
@@ -423,7 +450,7 @@ class QueueMixin:
         held: list[HeldRun] = []
         with Session(self.engine) as s:
             for run, lease_s in s.execute(query).all():
-                lease = timedelta(seconds=lease_s or default_lease_s)
+                lease = timedelta(seconds=lease_s if lease_s is not None else default_lease_s)
                 if run.heartbeat_at is None or now - run.heartbeat_at < lease / 2:
                     continue
                 info = RunInfo.of(run)

@@ -237,6 +237,18 @@ def test_fencing_refuses_every_write_of_an_attempt_that_lost_its_run(store: Stor
     assert store.metric_count(run_id) == 2
 
 
+def test_a_run_is_stale_only_past_its_own_workers_lease(store: Store, synthetic: Path) -> None:
+    """A worker with a short lease does not take a run from one that heartbeats at a long
+    lease's pace; ``trl status`` (held_runs) and the requeue tell the same time."""
+    slow, fast = store.enqueue(keys(synthetic, 2)).queued
+    store.claim_next("patient", [slow], lease_s=3600.0)
+    store.claim_next("hasty", [fast], lease_s=0.01)
+    time.sleep(0.05)
+    assert store.requeue_stale(lease_s=0.01, max_attempts=3) == ([fast], [])
+    assert store.get_run(slow).status == RunStatus.RUNNING and store.get_run(fast).status == RunStatus.QUEUED
+    assert store.held_runs(default_lease_s=0.01) == []  # 0.05 s of silence is not half an hour
+
+
 def test_attempts_are_counted_and_timed_over_the_runs_whole_life(store: Store, synthetic: Path) -> None:
     """Fault 7: after a resume, tries shows every attempt and the time adds up over them."""
     (run_id,) = store.enqueue(keys(synthetic, 1)).queued

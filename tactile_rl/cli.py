@@ -13,15 +13,14 @@ import functools
 import json
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Literal, overload
 
 import typer
-from rich.console import Console
-from rich.table import Table
+from rich.console import Console, RenderableType
 from typer.core import TyperGroup
 
 from tactile_rl import __version__
@@ -30,8 +29,9 @@ if TYPE_CHECKING:  # the CLI imports these on use, so that `trl --help` stays in
     from typer._click.core import Command, Context  # the click that Typer ships and runs on
 
     from tactile_rl.runner.executor import Executor
+    from tactile_rl.runner.views import Line
     from tactile_rl.specs import Registry, RunKey
-    from tactile_rl.store import EnqueueResult, HeldRun, RunInfo, Store
+    from tactile_rl.store import EnqueueResult, RunInfo, Store
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 
@@ -204,6 +204,18 @@ def _queue(
     return store, store.enqueue(keys, force=force), keys
 
 
+def _show(state: AppState, items: Iterable[Line | RenderableType | None], soft_wrap: bool | None = None) -> None:
+    """Print what ``runner.views`` built: each :class:`Line` as it says, tables as they are."""
+    from tactile_rl.runner.views import Line
+
+    for item in items:
+        if isinstance(item, Line):
+            state.console.print(item.text, markup=item.markup, highlight=item.highlight, style=item.style,
+                                soft_wrap=soft_wrap)
+        elif item is not None:
+            state.console.print(item, soft_wrap=soft_wrap)
+
+
 def _check_runs_dir(state: AppState) -> None:
     from tactile_rl.runner.storage import RunStorage
 
@@ -217,17 +229,11 @@ def list_cmd(ctx: typer.Context) -> None:
 
     Example: trl list
     """
+    from tactile_rl.runner.views import experiments_table, registry_lines
+
     state: AppState = ctx.obj
     registry = state.registry()
-    table = Table(title=f"Experiments in {registry.path}")
-    for col in ("id", "family", "tasks", "title"):
-        table.add_column(col)
-    for exp in registry.experiments.values():
-        table.add_row(exp.id, exp.family, ", ".join(exp.tasks), exp.title)
-    state.console.print(table)
-    groups = registry.groups()
-    state.console.print("groups: " + "; ".join(f"{g} = {' '.join(m)}" for g, m in groups.items()))
-    state.console.print("budgets, in order: " + ", ".join(registry.budgets))
+    _show(state, [experiments_table(registry), *registry_lines(registry)])
 
 
 @app.command("run")
@@ -358,67 +364,22 @@ def _make_executor(state: AppState, executor: ExecutorName, ray_address: str | N
 def _execute(state: AppState, store: Store, run_ids: list[int] | None, engine: Executor) -> int:
     """Run the queued runs among ``run_ids`` (all queued runs if None), then print a summary;
     returns the exit code :func:`~tactile_rl.runner.orchestrate.execute_runs` decided."""
-    from tactile_rl.runner.orchestrate import execute_runs
+    from tactile_rl.runner.orchestrate import execute_runs, summary_rows
     from tactile_rl.runner.progress import ProgressDisplay
+    from tactile_rl.runner.views import held_lines, outcome_line, summary_table
     from tactile_rl.runner.worker import WorkerConfig
 
     config = WorkerConfig(db_url=store.url, runs_root=state.runs_root())
     outcome = execute_runs(
         store, run_ids, engine,
         lambda total: ProgressDisplay(state.console, total_runs=total, live=state.console.is_terminal),
-        config, on_held=lambda held: _show_held(state, held),
+        config, on_held=lambda held: _show(state, held_lines(held), soft_wrap=True),
     )
     if not outcome.queued:
         state.console.print("nothing to run: no queued runs.")
-    _summary(state, store, outcome.run_ids, outcome.values)
-    if outcome.stopped is not None:
-        what = "terminated (SIGTERM)" if outcome.stopped == "terminated" else "interrupted"
-        if run_ids is None:  # `trl worker` claims queued runs only: say how to queue these again
-            stopped = [r.id for r in store.list_runs(outcome.run_ids) if r.status == "interrupted"]
-            ids = " ".join(map(str, stopped)) or "ID…"
-            state.console.print(f"{what}: running runs are marked interrupted; resume them with "
-                                f"`trl requeue {ids}` and `trl worker`.")
-        else:
-            state.console.print(f"{what}: running runs are marked interrupted; repeat the command to resume them.")
-    elif outcome.unfinished:
-        statuses = ", ".join(sorted({r.status for r in outcome.unfinished}))
-        state.console.print(f"{len(outcome.unfinished)} run(s) not done ({statuses}); repeat the command to finish them.")
+    summary = summary_rows(store, outcome.run_ids, outcome.values)
+    _show(state, [summary_table(summary), outcome_line(outcome, store, given_runs=run_ids is not None)])
     return int(outcome.code)
-
-
-def _print_held(state: AppState, store: Store, run_ids: list[int] | None, lease_s: float) -> list[HeldRun]:
-    """Say which runs are held by workers that went silent but are still inside their lease."""
-    held = store.held_runs(run_ids, default_lease_s=lease_s)
-    _show_held(state, held)
-    return held
-
-
-def _show_held(state: AppState, held: list[HeldRun]) -> None:
-    from tactile_rl.runner.ray_executor import describe_ray_worker
-    from tactile_rl.store.store import utcnow
-
-    now = utcnow()
-    for h in held:
-        line = h.describe(now, describe_ray_worker(h.worker))
-        state.console.print(f"[yellow]stale:[/] {line}", highlight=False, soft_wrap=True)
-
-
-def _summary(state: AppState, store: Store, run_ids: list[int], values: dict[int, dict[str, float]] | None = None) -> None:
-    """One line per run: status, attempts, duration, and the key metrics it last showed (or its error)."""
-    from tactile_rl.runner.orchestrate import summary_rows
-
-    rows = summary_rows(store, run_ids, values)
-    if not rows:
-        return
-    table = Table(title="Runs", expand=False)
-    for col in ("run", "experiment/task/seed/budget", "status", "tries", "s", "result"):
-        table.add_column(col, overflow="fold")
-    for r in rows:
-        text = " ".join(f"{k} {v:.3g}" for k, v in list(r.result.items())[:3])
-        if r.error is not None:
-            text = "[red]" + r.error + "[/]"
-        table.add_row(str(r.run_id), r.label, r.status, str(r.tries), f"{r.seconds:.1f}", text)
-    state.console.print(table)
 
 
 @app.command("plan")
@@ -443,7 +404,9 @@ def plan_cmd(
 
     Example: trl plan tactile --seeds 5 --budget paper --nodes 8 --cpus-per-node 64
     """
-    from tactile_rl.runner.plan import PlanError, compact, make_plan, source_text, summary_line
+    from tactile_rl.runner.plan import PlanError, make_plan, summary_line
+    from tactile_rl.runner.views import plan_tables
+    from tactile_rl.store.store import git_revision
 
     state: AppState = ctx.obj
     keys = state.registry().expand(ids, _seeds(seeds, seed), budget, task)
@@ -461,27 +424,9 @@ def plan_cmd(
     if as_json:
         print(json.dumps(plan.as_json(), indent=2))
         return
-    table = Table(title=f"Plan: budget {budget}, {len({k.seed for k in keys})} seed(s), store {state.shown_db}")
-    for col in ("experiment", "task", "runs", "CPUs/run", "CPU-h/run", "CPU-h", "h/run", "basis"):
-        table.add_column(col, overflow="fold")
-    for r in plan.rows:
-        hours = f"{r.wall_hours_per_run:.3g}" if r.fits else \
-            f"[yellow]needs {r.cpus_per_run:g} CPUs, a node has {plan.cpus_per_node}[/] ({r.wall_hours_per_run:.3g} h on {r.cpus_per_run:g})"
-        table.add_row(r.experiment, r.task, str(r.runs), f"{r.cpus_per_run:g}", f"{r.cpu_hours_per_run:.3g}",
-                      f"{r.cpu_hours:.3g}", hours, r.basis)
-    state.console.print(table)
-    if plan.calibrations:
-        from tactile_rl.store.store import git_revision
-
-        revision = git_revision()
-        cal = Table(title=f"Calibrations: CPU-seconds per item on {plan.machine}")
-        for col in ("#", "family", "part", "cost class", "CPU-s/item", "CPU-h in plan", "source"):
-            cal.add_column(col, overflow="fold")
-        for c in plan.calibrations:
-            cal.add_row(str(c.index), c.family, c.part, compact(c.cost_class), f"{c.cpu_s_per_item:.4g}",
-                        f"{c.cpu_hours:.3g}", source_text(c, revision))
-        state.console.print(cal)
-    state.console.print(summary_line(plan))
+    title = f"Plan: budget {budget}, {len({k.seed for k in keys})} seed(s), store {state.shown_db}"
+    revision = git_revision() if plan.calibrations else None  # which cached calibrations measured older code
+    _show(state, [*plan_tables(plan, title, revision), summary_line(plan)])
 
 
 @app.command("status")
@@ -490,6 +435,7 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
 
     Example: trl status --json
     """
+    from tactile_rl.runner.views import held_lines, status_table
     from tactile_rl.runner.worker import WorkerConfig
 
     state: AppState = ctx.obj
@@ -503,17 +449,9 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
     if not rows:
         state.console.print(f"the store {state.shown_db} holds no runs yet.")
         return
-    table = Table(title=f"Runs in {state.shown_db}")
-    for col in ("family", "experiment", "budget", "status", "runs", "needs"):
-        table.add_column(col)
-    for row in rows:
-        needs_text = ", ".join(row["needs"])
-        if needs_text and row["waiting"]:
-            needs_text += f" ({row['waiting']} waiting)"
-        table.add_row(*(str(row[c]) for c in ("family", "experiment", "budget", "status", "runs")), needs_text)
-    state.console.print(table)
+    state.console.print(status_table(rows, f"Runs in {state.shown_db}"))
     assert store is not None  # it holds runs
-    _print_held(state, store, None, lease_s)
+    _show(state, held_lines(store.held_runs(default_lease_s=lease_s)), soft_wrap=True)
 
 
 def _stored_runs(state: AppState, store: Store, ids: list[int]) -> dict[int, RunInfo]:
@@ -570,6 +508,7 @@ def requeue_cmd(
 
     Example: trl requeue 3 7  (or: trl requeue --stale)
     """
+    from tactile_rl.runner.views import requeue_lines
     from tactile_rl.runner.worker import WorkerConfig
     from tactile_rl.store import RunStatus
 
@@ -591,15 +530,7 @@ def requeue_cmd(
         if done:
             raise UsageError(f"run {', '.join(map(str, done))} is done; `trl run … --force` redoes a done run")
     before = {r.id: r for r in store.list_runs(ids)}
-    requeued = store.requeue(ids)
-    for i in requeued:
-        r = before[i]
-        how = f"taken from worker {r.worker}" if r.status == RunStatus.RUNNING else f"was {r.status}"
-        state.console.print(f"requeued run {i} {r.label} ({how})", highlight=False)
-    for i in sorted(set(ids) - set(requeued)):
-        state.console.print(f"run {i} {before[i].label} is already {before[i].status}", highlight=False)
-    if requeued:
-        state.console.print("`trl worker` (or the `trl run` command that queued them) runs them.")
+    _show(state, requeue_lines(before, ids, store.requeue(ids)))
 
 
 @app.command("show")
@@ -608,43 +539,14 @@ def show_cmd(ctx: typer.Context, run: Annotated[int, typer.Argument(help="Run id
 
     Example: trl show 3
     """
+    from tactile_rl.runner.views import run_details
+
     state: AppState = ctx.obj
     store = state.store(must_exist=True)
     info = store.get_run(run) if store else None
     if store is None or info is None:
         raise UsageError(f"no run with id {run} in {state.shown_db}; `trl status` lists what is stored")
-    c = state.console
-    attempts = store.attempts_of(info.id)
-    c.print(f"[bold]run {info.id}[/]  {info.label}  status [bold]{info.status}[/]  attempts {len(attempts)}")
-    c.print(f"worker {info.worker}  created {info.created_at}  started {info.started_at}  finished {info.finished_at}  heartbeat {info.heartbeat_at}")
-    c.print(f"trl {info.package_version}  git {info.git_revision}  settings hash {info.settings_hash}")
-    c.print("settings: " + json.dumps(info.settings, sort_keys=True), markup=False, highlight=False)
-    for dep in store.needs_of(info.id):
-        checkpoint = store.last_checkpoint(dep.id)
-        c.print(f"needs run {dep.id} {dep.label} ({dep.status})"
-                + (f", checkpoint {checkpoint}" if checkpoint else ""), markup=False, highlight=False)
-    for dep in store.needed_by(info.id):
-        c.print(f"needed by run {dep.id} {dep.label} ({dep.status})", markup=False, highlight=False)
-    if info.error:
-        c.print("error: " + info.error, markup=False, highlight=False)
-    for line in (info.warning or "").splitlines():
-        c.print("warning: " + line, style="yellow", markup=False, highlight=False)
-    for a in attempts:
-        ended = f"{a.ended_at:%Y-%m-%d %H:%M:%S}" if a.ended_at else "…"
-        c.print(f"attempt {a.number}: {a.status} on {a.worker}, {a.started_at:%Y-%m-%d %H:%M:%S} → {ended} "
-                f"({a.seconds(a.ended_at or a.started_at):.1f} s)", markup=False, highlight=False)
-    last = store.last_metrics(info.id)
-    if last:
-        table = Table(title=f"last metrics ({store.metric_count(info.id)} rows)")
-        for col in ("key", "step", "value"):
-            table.add_column(col)
-        for key in sorted(last):
-            step, value = last[key]
-            table.add_row(key, str(step), f"{value:.6g}")
-        c.print(table)
-    arts = store.artifacts_frame([info.id])
-    for row in arts.itertuples(index=False):
-        c.print(f"artifact {row.kind}: {row.path}", markup=False, highlight=False)
+    _show(state, run_details(store, info))
 
 
 @app.command("export")

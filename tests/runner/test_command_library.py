@@ -1,18 +1,27 @@
 """What the commands print, computed by the library without the CLI: the run summary, the
-status rows, where run folders go, opening a store only where one exists, the export's files."""
+status rows, where run folders go, opening a store only where one exists, the export's files,
+and the tables and lines of ``runner.views`` that the commands print."""
 
 from __future__ import annotations
 
+import io
 import os
+from datetime import datetime, timedelta
 from pathlib import Path
 
 import pytest
+from rich.console import Console, RenderableType
+from rich.table import Table
 
 from tactile_rl.cli import main
 from tactile_rl.report.export import ExportError, write_frames
-from tactile_rl.runner.orchestrate import summary_rows
+from tactile_rl.runner import views
+from tactile_rl.runner.orchestrate import ExitCode, Outcome, summary_rows
+from tactile_rl.runner.plan import ClassCost, Plan, PlanRow
 from tactile_rl.runner.storage import runs_root
-from tactile_rl.store import Store, StoreError
+from tactile_rl.runner.views import Line
+from tactile_rl.specs import load_registry
+from tactile_rl.store import HeldRun, Store, StoreError
 
 
 @pytest.fixture
@@ -65,3 +74,114 @@ def test_run_folders_go_beside_a_sqlite_store_unless_told(tmp_path: Path, monkey
     assert runs_root(None, "postgresql+psycopg://trl@db/trl") == str(tmp_path.resolve() / "runs")
     assert runs_root("elsewhere", "sqlite:///results.db") == str(tmp_path.resolve() / "elsewhere")
     assert runs_root("s3://bucket/runs", "sqlite:///results.db") == "s3://bucket/runs"
+
+
+# ------------------------------------------------------------------ runner.views
+def text(renderable: RenderableType) -> str:
+    """What a table prints on a console without colours, wide enough that no cell wraps."""
+    console = Console(file=io.StringIO(), width=300, color_system=None)
+    console.print(renderable)
+    out = console.file.getvalue()  # type: ignore[attr-defined]
+    assert isinstance(out, str)
+    return out
+
+
+def cells(table: Table) -> list[list[str]]:
+    """The table's rows, cell by cell."""
+    columns = [[str(c) for c in col.cells] for col in table.columns]
+    return [list(row) for row in zip(*columns, strict=True)]
+
+
+def test_the_summary_table_shows_three_values_or_the_error_in_red(store: Store) -> None:
+    table = views.summary_table(summary_rows(store, [r.id for r in store.list_runs()]))
+    assert table is not None and table.title == "Runs"
+    done, failed = cells(table)
+    assert done[:4] == ["1", "S1/work/seed0/tiny", "done", "1"] and done[5].startswith("value ")
+    assert failed[2] == "failed" and failed[5] == "[red]RuntimeError: synthetic failure at step 3[/]"
+    assert views.summary_table([]) is None
+
+
+def test_the_status_table_names_what_queued_runs_wait_on() -> None:
+    rows = [{"family": "contour", "experiment": "Q", "budget": "tiny", "status": "queued", "runs": 2,
+             "needs": ["classifier"], "waiting": 2},
+            {"family": "contour", "experiment": "classifier", "budget": "tiny", "status": "done", "runs": 1,
+             "needs": [], "waiting": 0}]
+    table = views.status_table(rows, "Runs in here")
+    assert table.title == "Runs in here"
+    assert cells(table) == [["contour", "Q", "tiny", "queued", "2", "classifier (2 waiting)"],
+                            ["contour", "classifier", "tiny", "done", "1", ""]]
+
+
+def test_the_run_details_print_what_the_run_wrote_as_it_is(store: Store) -> None:
+    failed = next(r for r in store.list_runs() if r.status == "failed")
+    details = views.run_details(store, failed)
+    lines = [d for d in details if isinstance(d, Line)]
+    assert lines[0] == Line(f"[bold]run {failed.id}[/]  S2/work/seed0/tiny  status [bold]failed[/]  attempts 1")
+    settings = next(line for line in lines if line.text.startswith("settings: "))
+    assert not settings.markup and not settings.highlight and '"fail_at_step": 3' in settings.text
+    error = next(line for line in lines if line.text.startswith("error: "))
+    assert error == Line.literal("error: " + (failed.error or ""))
+    assert any(line.text.startswith("attempt 1: failed on ") and line.text.endswith(" s)") for line in lines)
+    (metrics,) = [d for d in details if isinstance(d, Table)]
+    assert metrics.title == f"last metrics ({store.metric_count(failed.id)} rows)"
+    assert [row[:2] for row in cells(metrics)] == [["value", "2"], ["work_checksum", "2"]]  # failed at step 3
+    done = next(r for r in store.list_runs() if r.status == "done")
+    assert [d.text.split(":")[0] for d in views.run_details(store, done) if isinstance(d, Line)
+            and d.text.startswith("artifact ")] == ["artifact checkpoint"]
+
+
+def test_requeue_lines_say_how_each_run_was_requeued_or_left(store: Store) -> None:
+    before = {r.id: r for r in store.list_runs()}
+    done, failed = sorted(before)
+    assert views.requeue_lines(before, [done, failed], [failed]) == [
+        Line(f"requeued run {failed} S2/work/seed0/tiny (was failed)", highlight=False),
+        Line(f"run {done} S1/work/seed0/tiny is already done", highlight=False),
+        Line("`trl worker` (or the `trl run` command that queued them) runs them.")]
+    assert views.requeue_lines(before, [done], []) == [Line(f"run {done} S1/work/seed0/tiny is already done", highlight=False)]
+
+
+def test_the_outcome_line_says_how_to_resume_or_finish(store: Store) -> None:
+    run = store.list_runs()[0]
+    stopped = Outcome(ExitCode.RUN_FAILED, [run.id], {}, [], 1, "terminated", [])
+    assert views.outcome_line(stopped, store, given_runs=True) == Line(
+        "terminated (SIGTERM): running runs are marked interrupted; repeat the command to resume them.")
+    assert views.outcome_line(stopped, store, given_runs=False) == Line(
+        "terminated (SIGTERM): running runs are marked interrupted; resume them with `trl requeue ID…` and `trl worker`.")
+    unfinished = Outcome(ExitCode.RUN_FAILED, [run.id], {}, [], 1, None, [run, run])
+    assert views.outcome_line(unfinished, store, given_runs=True) == Line(
+        f"2 run(s) not done ({run.status}); repeat the command to finish them.")
+    assert views.outcome_line(Outcome(ExitCode.OK, [], {}, [], 0, None, []), store, given_runs=True) is None
+
+
+def test_held_lines_name_the_silent_worker() -> None:
+    now = datetime.now()
+    held = HeldRun(7, "S1/work/seed0/tiny", "host:123", now - timedelta(seconds=40), now + timedelta(seconds=80))
+    (line,) = views.held_lines([held])
+    assert line.text.startswith("[yellow]stale:[/] run 7 S1/work/seed0/tiny is held by worker host:123, silent for ")
+    assert line.markup and not line.highlight
+
+
+def test_the_plan_tables_mark_runs_too_large_for_a_node_and_list_calibrations() -> None:
+    rows = [PlanRow("E1", "Egg", "paper", 5, 2.0, 1.0, 3.0, 15.0, 1.5, True, "calibrated: #1", (1,)),
+            PlanRow("E2", "Egg", "paper", 5, 16.0, 1.0, 3.0, 15.0, 0.25, False, "calibrated: #1", (1,))]
+    cost = ClassCost(1, "tactile", "env", '{"task":"Egg"}', 0.002, "", "measured now", items=1e6)
+    plan = Plan(rows, nodes=2, cpus_per_node=8, wall_hours=4.0, calibrations=[cost], machine="here")
+    table, calibrations = views.plan_tables(plan, "Plan: budget paper", revision=None)
+    assert table.title == "Plan: budget paper"
+    assert cells(table)[0] == ["E1", "Egg", "5", "2", "3", "15", "1.5", "calibrated: #1"]
+    assert cells(table)[1][6] == "[yellow]needs 16 CPUs, a node has 8[/] (0.25 h on 16)"
+    assert calibrations.title == "Calibrations: CPU-seconds per item on here"
+    assert cells(calibrations) == [["1", "tactile", "env", "task=Egg", "0.002", "0.556", "measured now (code )"]]
+    assert len(views.plan_tables(Plan(rows, 2, 8, 4.0), "no calibrations", None)) == 1
+    assert "needs 16 CPUs, a node has 8 (0.25 h on 16)" in text(table)  # the markup is read
+
+
+def test_the_experiments_table_and_the_registry_lines(synthetic: Path) -> None:
+    registry = load_registry(synthetic)
+    table = views.experiments_table(registry)
+    assert table.title == f"Experiments in {registry.path}"
+    assert [row[:3] for row in cells(table)] == [["S1", "synthetic", "work"], ["S2", "synthetic", "work"],
+                                                 ["CRASH", "synthetic", "work"]]
+    groups, budgets = views.registry_lines(registry)
+    assert groups.text.startswith("groups: ") and "synthetic = S1 S2 CRASH" in groups.text
+    assert budgets == Line("budgets, in order: tiny, small, paper")

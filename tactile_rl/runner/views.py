@@ -1,0 +1,190 @@
+"""What the commands show, built from library data as rich renderables; the CLI prints them
+and nothing here prints.
+
+A line is a :class:`Line`: its text and how to print it (console markup or not, rich's
+highlighting or not), so that what a run or the user wrote (settings, errors, paths) prints as
+it is.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
+
+from rich.table import Table
+
+from tactile_rl.store import RunStatus
+
+if TYPE_CHECKING:
+    from tactile_rl.runner.orchestrate import Outcome, SummaryRow
+    from tactile_rl.runner.plan import Plan
+    from tactile_rl.specs import Registry
+    from tactile_rl.store import HeldRun, RunInfo, Store
+
+
+@dataclass(frozen=True)
+class Line:
+    """One line to print (``Console.print(text, markup=…, highlight=…, style=…)``)."""
+
+    text: str
+    markup: bool = True
+    """Read ``[bold]…[/]`` in ``text`` as console markup."""
+    highlight: bool = True
+    """Colour numbers, brackets and the like (rich's highlighter)."""
+    style: str | None = None
+
+    @classmethod
+    def literal(cls, text: str, style: str | None = None) -> Line:
+        """Text printed as it is: no markup, no highlighting."""
+        return cls(text, markup=False, highlight=False, style=style)
+
+
+def _table(title: str, columns: Sequence[str], overflow: Literal["fold", "ellipsis"] = "ellipsis") -> Table:
+    table = Table(title=title)
+    for col in columns:
+        table.add_column(col, overflow=overflow)
+    return table
+
+
+# --------------------------------------------------------------------------- trl list
+def experiments_table(registry: Registry) -> Table:
+    """Every registered experiment: id, family, tasks, title."""
+    table = _table(f"Experiments in {registry.path}", ("id", "family", "tasks", "title"))
+    for exp in registry.experiments.values():
+        table.add_row(exp.id, exp.family, ", ".join(exp.tasks), exp.title)
+    return table
+
+
+def registry_lines(registry: Registry) -> list[Line]:
+    """The registry's groups with their members, and its budgets in order."""
+    groups = "; ".join(f"{g} = {' '.join(m)}" for g, m in registry.groups().items())
+    return [Line("groups: " + groups), Line("budgets, in order: " + ", ".join(registry.budgets))]
+
+
+# ------------------------------------------------------------------ trl run / worker
+def summary_table(rows: Sequence[SummaryRow]) -> Table | None:
+    """One line per run (``orchestrate.summary_rows``): status, attempts, seconds, and the
+    first three values it last showed, or its error in red; None without rows."""
+    if not rows:
+        return None
+    table = _table("Runs", ("run", "experiment/task/seed/budget", "status", "tries", "s", "result"), "fold")
+    for r in rows:
+        text = " ".join(f"{k} {v:.3g}" for k, v in list(r.result.items())[:3])
+        if r.error is not None:
+            text = "[red]" + r.error + "[/]"
+        table.add_row(str(r.run_id), r.label, r.status, str(r.tries), f"{r.seconds:.1f}", text)
+    return table
+
+
+def held_lines(held: Sequence[HeldRun]) -> list[Line]:
+    """A line per run held by a worker that went silent but is still inside its lease."""
+    from tactile_rl.runner.ray_executor import describe_ray_worker
+    from tactile_rl.store.store import utcnow
+
+    now = utcnow()
+    return [Line(f"[yellow]stale:[/] {h.describe(now, describe_ray_worker(h.worker))}", highlight=False) for h in held]
+
+
+def outcome_line(outcome: Outcome, store: Store, given_runs: bool) -> Line | None:
+    """After the summary: a stop (Ctrl-C or SIGTERM) and how to resume, or the runs not done;
+    None when every run is done or failed. ``given_runs``: the command queued its runs
+    (``trl run``), so repeating it resumes them; else (``trl worker``) the interrupted runs
+    are named for ``trl requeue``."""
+    if outcome.stopped is not None:
+        what = "terminated (SIGTERM)" if outcome.stopped == "terminated" else "interrupted"
+        if given_runs:
+            return Line(f"{what}: running runs are marked interrupted; repeat the command to resume them.")
+        stopped = [r.id for r in store.list_runs(outcome.run_ids) if r.status == RunStatus.INTERRUPTED]
+        ids = " ".join(map(str, stopped)) or "ID…"
+        return Line(f"{what}: running runs are marked interrupted; resume them with `trl requeue {ids}` and `trl worker`.")
+    if outcome.unfinished:
+        statuses = ", ".join(sorted({r.status for r in outcome.unfinished}))
+        return Line(f"{len(outcome.unfinished)} run(s) not done ({statuses}); repeat the command to finish them.")
+    return None
+
+
+# --------------------------------------------------------------------------- trl plan
+def plan_tables(plan: Plan, title: str, revision: str | None) -> list[Table]:
+    """The plan's rows, then (where it used any) its calibrations; ``revision``: the code's
+    git revision now, to say which cached calibrations measured older code."""
+    from tactile_rl.runner.plan import compact, source_text
+
+    table = _table(title, ("experiment", "task", "runs", "CPUs/run", "CPU-h/run", "CPU-h", "h/run", "basis"), "fold")
+    for r in plan.rows:
+        hours = f"{r.wall_hours_per_run:.3g}" if r.fits else \
+            f"[yellow]needs {r.cpus_per_run:g} CPUs, a node has {plan.cpus_per_node}[/] ({r.wall_hours_per_run:.3g} h on {r.cpus_per_run:g})"
+        table.add_row(r.experiment, r.task, str(r.runs), f"{r.cpus_per_run:g}", f"{r.cpu_hours_per_run:.3g}",
+                      f"{r.cpu_hours:.3g}", hours, r.basis)
+    if not plan.calibrations:
+        return [table]
+    columns = ("#", "family", "part", "cost class", "CPU-s/item", "CPU-h in plan", "source")
+    cal = _table(f"Calibrations: CPU-seconds per item on {plan.machine}", columns, "fold")
+    for c in plan.calibrations:
+        cal.add_row(str(c.index), c.family, c.part, compact(c.cost_class), f"{c.cpu_s_per_item:.4g}",
+                    f"{c.cpu_hours:.3g}", source_text(c, revision))
+    return [table, cal]
+
+
+# ------------------------------------------------------------------------- trl status
+def status_table(rows: Sequence[dict[str, Any]], title: str) -> Table:
+    """``Store.status_rows``: runs per family, experiment, budget and status, with what they
+    need (and how many queued runs wait on it)."""
+    table = _table(title, ("family", "experiment", "budget", "status", "runs", "needs"))
+    for row in rows:
+        needs_text = ", ".join(row["needs"])
+        if needs_text and row["waiting"]:
+            needs_text += f" ({row['waiting']} waiting)"
+        table.add_row(*(str(row[c]) for c in ("family", "experiment", "budget", "status", "runs")), needs_text)
+    return table
+
+
+# ------------------------------------------------------------------------ trl requeue
+def requeue_lines(before: dict[int, RunInfo], ids: Sequence[int], requeued: Sequence[int]) -> list[Line]:
+    """What ``Store.requeue(ids)`` did: each run requeued and how (``before``: the runs as they
+    were), each left as it was, and who runs them now."""
+    lines: list[Line] = []
+    for i in requeued:
+        r = before[i]
+        how = f"taken from worker {r.worker}" if r.status == RunStatus.RUNNING else f"was {r.status}"
+        lines.append(Line(f"requeued run {i} {r.label} ({how})", highlight=False))
+    for i in sorted(set(ids) - set(requeued)):
+        lines.append(Line(f"run {i} {before[i].label} is already {before[i].status}", highlight=False))
+    if requeued:
+        lines.append(Line("`trl worker` (or the `trl run` command that queued them) runs them."))
+    return lines
+
+
+# --------------------------------------------------------------------------- trl show
+def run_details(store: Store, info: RunInfo) -> list[Line | Table]:
+    """A run's settings, timings, the runs it needs and that need it, its error and warnings,
+    its attempts, its last metrics (a table) and its artifacts."""
+    attempts = store.attempts_of(info.id)
+    lines: list[Line | Table] = [
+        Line(f"[bold]run {info.id}[/]  {info.label}  status [bold]{info.status}[/]  attempts {len(attempts)}"),
+        Line(f"worker {info.worker}  created {info.created_at}  started {info.started_at}  "
+             f"finished {info.finished_at}  heartbeat {info.heartbeat_at}"),
+        Line(f"trl {info.package_version}  git {info.git_revision}  settings hash {info.settings_hash}"),
+        Line.literal("settings: " + json.dumps(info.settings, sort_keys=True)),
+    ]
+    for dep in store.needs_of(info.id):
+        checkpoint = store.last_checkpoint(dep.id)
+        lines.append(Line.literal(f"needs run {dep.id} {dep.label} ({dep.status})" + (f", checkpoint {checkpoint}" if checkpoint else "")))
+    lines += [Line.literal(f"needed by run {dep.id} {dep.label} ({dep.status})") for dep in store.needed_by(info.id)]
+    if info.error:
+        lines.append(Line.literal("error: " + info.error))
+    lines += [Line.literal("warning: " + line, style="yellow") for line in (info.warning or "").splitlines()]
+    for a in attempts:
+        ended = f"{a.ended_at:%Y-%m-%d %H:%M:%S}" if a.ended_at else "…"
+        lines.append(Line.literal(f"attempt {a.number}: {a.status} on {a.worker}, {a.started_at:%Y-%m-%d %H:%M:%S} → {ended} "
+                                  f"({a.seconds(a.ended_at or a.started_at):.1f} s)"))
+    last = store.last_metrics(info.id)
+    if last:
+        table = _table(f"last metrics ({store.metric_count(info.id)} rows)", ("key", "step", "value"))
+        for key in sorted(last):
+            step, value = last[key]
+            table.add_row(key, str(step), f"{value:.6g}")
+        lines.append(table)
+    lines += [Line.literal(f"artifact {row.kind}: {row.path}") for row in store.artifacts_frame([info.id]).itertuples(index=False)]
+    return lines

@@ -7,7 +7,6 @@ import _thread
 import io
 import os
 import signal
-import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -15,7 +14,7 @@ from pathlib import Path
 import pytest
 from rich.console import Console
 
-from tactile_rl.runner.events import EmitFn
+from tactile_rl.runner.events import EmitFn, Event, RunProgress
 from tactile_rl.runner.executor import Executor, InlineExecutor, LocalPoolExecutor, make_executor
 from tactile_rl.runner.orchestrate import ExitCode, execute_runs
 from tactile_rl.runner.progress import ProgressDisplay
@@ -30,20 +29,39 @@ family = "synthetic"
 tasks = ["work"]
 settings = { steps = 400, step_s = 0.02, checkpoint_every = 20 }
 """
+PAST_FIRST_CHECKPOINT = 30
+"""A step of LONG's after its first checkpoint (step 20) is in the store."""
 
 
 class Shown:
-    """The real progress display, printing into a string, and the totals it was opened with."""
+    """The real progress display, printing into a string, and the totals it was opened with.
 
-    def __init__(self) -> None:
+    ``act_past_step``: call ``act`` once, from the display itself, when a run's progress is
+    past that step: in the event's own path (for the inline executor, the run's own thread),
+    so the stop lands mid-run however loaded the machine is."""
+
+    def __init__(self, act_past_step: int | None = None, act: Callable[[], None] | None = None) -> None:
         self.out = io.StringIO()
         self.totals: list[int] = []
+        self._act_past_step = act_past_step
+        self._act = act
 
     @contextmanager
     def __call__(self, total: int) -> Iterator[EmitFn]:
         self.totals.append(total)
         with ProgressDisplay(Console(file=self.out, width=160), total_runs=total, live=False) as display:
-            yield display
+            if self._act is None:
+                yield display
+                return
+
+            def emit(event: Event) -> None:
+                display(event)
+                if (self._act is not None and isinstance(event, RunProgress)
+                        and self._act_past_step is not None and event.step > self._act_past_step):
+                    act, self._act = self._act, None
+                    act()
+
+            yield emit
 
 
 def _setup(tmp_path: Path, registry: Path, ids: list[str], seeds: int = 1) -> tuple[Store, list[int], WorkerConfig]:
@@ -124,10 +142,9 @@ def test_sigterm_stops_like_ctrl_c_exits_143_and_restores_the_handler(
     store, ids, config = _setup(tmp_path, synthetic, ["LONG"])
     executor: Executor = InlineExecutor() if executor_kind == "inline" else LocalPoolExecutor(1)
     before = signal.getsignal(signal.SIGTERM)
-    timer = _when_past_a_checkpoint(store, ids[0], lambda: os.kill(os.getpid(), signal.SIGTERM))
+    shown = Shown(PAST_FIRST_CHECKPOINT, lambda: os.kill(os.getpid(), signal.SIGTERM))
     with executor:
-        outcome = execute_runs(store, ids, executor, Shown(), config)
-    timer.join()
+        outcome = execute_runs(store, ids, executor, shown, config)
     assert outcome.code == ExitCode.TERMINATED and outcome.stopped == "terminated"
     assert [r.status for r in store.list_runs(ids)] == ["interrupted"]
     assert signal.getsignal(signal.SIGTERM) is before
@@ -135,10 +152,9 @@ def test_sigterm_stops_like_ctrl_c_exits_143_and_restores_the_handler(
 
 def test_ctrl_c_exits_130_and_the_same_call_resumes(synthetic: Path, tmp_path: Path) -> None:
     store, ids, config = _setup(tmp_path, synthetic, ["LONG"])
-    timer = _when_past_a_checkpoint(store, ids[0], lambda: _thread.interrupt_main(signal.SIGINT))
+    shown = Shown(PAST_FIRST_CHECKPOINT, lambda: _thread.interrupt_main(signal.SIGINT))
     with InlineExecutor() as executor:
-        outcome = execute_runs(store, ids, executor, Shown(), config)
-        timer.join()
+        outcome = execute_runs(store, ids, executor, shown, config)
         assert outcome.code == ExitCode.INTERRUPTED and outcome.stopped == "interrupted"
         assert [r.status for r in store.list_runs(ids)] == ["interrupted"]
         store.enqueue(load_registry(synthetic).expand(["LONG"], [0], "tiny"))  # what repeating `trl run` does
@@ -147,18 +163,3 @@ def test_ctrl_c_exits_130_and_the_same_call_resumes(synthetic: Path, tmp_path: P
     steps = store.metrics_frame(ids, keys=["value"])["step"]
     assert steps.size == steps.nunique() == 400
     assert store.metrics_frame(ids, keys=["resumed_from"])["value"].tolist()  # resumed, not redone
-
-
-def _when_past_a_checkpoint(store: Store, run_id: int, act: Callable[[], None]) -> threading.Thread:
-    """Call ``act`` from another thread once the run is running past its first checkpoint."""
-    def watch() -> None:
-        waiter = threading.Event()
-        for _ in range(1200):
-            run = store.get_run(run_id)
-            if run is not None and run.status == RunStatus.RUNNING and store.last_checkpoint_ref(run_id):
-                act()
-                return
-            waiter.wait(0.1)
-    thread = threading.Thread(target=watch, daemon=True)
-    thread.start()
-    return thread

@@ -13,11 +13,11 @@ import functools
 import json
 import os
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Literal, overload
+from typing import TYPE_CHECKING, Annotated, Literal, TypeVar, overload
 
 import typer
 from rich.console import Console, RenderableType
@@ -33,6 +33,7 @@ if TYPE_CHECKING:  # the CLI imports these on use, so that `trl --help` stays in
     from tactile_rl.specs import Registry, RunKey
     from tactile_rl.store import EnqueueResult, RunInfo, Store
 
+T = TypeVar("T")
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 
 
@@ -170,6 +171,15 @@ class ExecutorName(StrEnum):
 
 ExecutorOpt = Annotated[ExecutorName, typer.Option("--executor", help="local (processes on this machine) | ray (a Ray cluster or local instance).")]
 RayAddressOpt = Annotated[str | None, typer.Option("--ray-address", envvar="TRL_RAY_ADDRESS", help="Ray cluster to join (auto, ray://head:10001, host:6379); none starts a local instance.")]
+# trl report tables and trl report figures
+FamilyOpt = Annotated[str | None, typer.Option("--family", help="Only this family (built in or plug-in); default every family.")]
+UnfinishedOpt = Annotated[bool, typer.Option(
+    "--include-unfinished",
+    help="Also report runs not done yet (running, queued again, interrupted, failed), read as they stand; "
+         "each table and figure then says how many.")]
+TableFormatOpt = Annotated[str, typer.Option("--format", help="rich | markdown | csv | latex | json")]
+FigureFormatOpt = Annotated[str, typer.Option("--format", help="png | pdf | svg")]
+FiguresOutOpt = Annotated[Path, typer.Option("--out", help="Folder for the figure files.")]
 
 
 def _seeds(seeds: int | None, seed: list[int] | None) -> list[int]:
@@ -454,6 +464,16 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
     _show(state, held_lines(store.held_runs(default_lease_s=lease_s)), soft_wrap=True)
 
 
+def _store_with_runs(state: AppState, runs: list[int] | None, flag: bool, usage: str, verb: str) -> Store:
+    """The store of a command given either run ids or a flag (``usage`` says how), where it holds runs."""
+    if bool(runs) == flag:
+        raise UsageError(usage)
+    store = state.store(must_exist=True)
+    if store is None:
+        raise UsageError(f"the store {state.shown_db} holds no runs yet; nothing to {verb}")
+    return store
+
+
 def _stored_runs(state: AppState, store: Store, ids: list[int]) -> dict[int, RunInfo]:
     """The runs with these ids; a usage error naming the ids the store does not hold."""
     found = {r.id: r for r in store.list_runs(list(dict.fromkeys(ids)))}
@@ -479,11 +499,8 @@ def checkpoint_convert_cmd(
     from tactile_rl.runner.legacy import ConversionRefused, convert_legacy_checkpoints
 
     state: AppState = ctx.obj
-    if bool(runs) == every:
-        raise UsageError("give run ids or --all (e.g. trl checkpoint convert 3, trl checkpoint convert --all)")
-    store = state.store(must_exist=True)
-    if store is None:
-        raise UsageError(f"the store {state.shown_db} holds no runs yet; nothing to convert")
+    store = _store_with_runs(state, runs, every, "give run ids or --all (e.g. trl checkpoint convert 3, "
+                             "trl checkpoint convert --all)", "convert")
     found = _stored_runs(state, store, runs) if runs else {r.id: r for r in store.list_runs()}
     converted = 0
     try:
@@ -513,11 +530,8 @@ def requeue_cmd(
     from tactile_rl.store import RunStatus
 
     state: AppState = ctx.obj
-    if bool(runs) == stale:
-        raise UsageError("give run ids or --stale (e.g. trl requeue 3 7, trl requeue --stale)")
-    store = state.store(must_exist=True)
-    if store is None:
-        raise UsageError(f"the store {state.shown_db} holds no runs yet; nothing to requeue")
+    store = _store_with_runs(state, runs, stale, "give run ids or --stale (e.g. trl requeue 3 7, trl requeue --stale)",
+                             "requeue")
     if stale:
         ids = [h.run_id for h in store.held_runs(default_lease_s=WorkerConfig.lease_s)]
         if not ids:
@@ -603,34 +617,35 @@ def _export_tensorboard(state: AppState, store: Store, out: Path) -> None:
     state.console.print(f"{len(exported)} run(s); open them with: tensorboard --logdir {out}", markup=False, highlight=False)
 
 
-FamilyOpt = Annotated[str | None, typer.Option("--family", help="Only this family (built in or plug-in); default every family.")]
-
-
-def _report_store(state: AppState, family: str | None, fmt: str, formats: tuple[str, ...], kind: str) -> Store | None:
-    """Validate the options, open the store read-only; None when there is nothing to report."""
+def _report(state: AppState, kind: str, formats: tuple[str, ...], fmt: str, family: str | None,
+            include_unfinished: bool, build: Callable[..., Sequence[T]], out: Path | None = None) -> Sequence[T]:
+    """Check the options (and that ``out`` can be written, where the report writes files), then
+    ``build`` the tables or figures from the store; none, after saying so, where nothing is to report."""
     _check_family(family)
     if fmt not in formats:
         raise UsageError(f"--format {fmt!r} is not a {kind} format; choose one of {', '.join(formats)}")
-    return state.store(must_exist=True)
-
-
-def _nothing_to_report(state: AppState, family: str | None, include_unfinished: bool) -> None:
-    what = "no runs with metrics" if include_unfinished else "no finished runs"
-    hint = "" if include_unfinished else " (--include-unfinished reports runs still in progress)"
-    state.console.print(f"nothing to report: {what}{' of ' + family if family else ''} in {state.shown_db}{hint}.")
-
-
-UnfinishedOpt = Annotated[bool, typer.Option(
-    "--include-unfinished",
-    help="Also report runs not done yet (running, queued again, interrupted, failed), read as they stand; "
-         "each table and figure then says how many.")]
+    store = state.store(must_exist=True)
+    if out is not None:
+        _writable_folder(out)
+    try:
+        built = build(store, family=family, include_unfinished=include_unfinished,
+                      budgets=state.registry().budgets) if store else []
+    except OSError as exc:
+        if out is None:
+            raise
+        raise UsageError(f"--out {out}: cannot write the {kind}s ({exc.strerror or exc})") from None
+    if not built:
+        what = "no runs with metrics" if include_unfinished else "no finished runs"
+        hint = "" if include_unfinished else " (--include-unfinished reports runs still in progress)"
+        state.console.print(f"nothing to report: {what}{' of ' + family if family else ''} in {state.shown_db}{hint}.")
+    return built
 
 
 @report_app.command("tables")
 def report_tables(
     ctx: typer.Context,
     family: FamilyOpt = None,
-    fmt: Annotated[str, typer.Option("--format", help="rich | markdown | csv | latex | json")] = "rich",
+    fmt: TableFormatOpt = "rich",
     include_unfinished: UnfinishedOpt = False,
 ) -> None:
     """The papers' tables, our numbers beside theirs.
@@ -641,19 +656,17 @@ def report_tables(
     from tactile_rl.report.render import TABLE_FORMATS, render_tables
 
     state: AppState = ctx.obj
-    store = _report_store(state, family, fmt, TABLE_FORMATS, "table")
-    tables = build_tables(store, family, include_unfinished, state.registry().budgets) if store else []
-    if not tables:
-        return _nothing_to_report(state, family, include_unfinished)
-    render_tables(tables, fmt, state.console)
+    tables = _report(state, "table", TABLE_FORMATS, fmt, family, include_unfinished, build_tables)
+    if tables:
+        render_tables(tables, fmt, state.console)
 
 
 @report_app.command("figures")
 def report_figures(
     ctx: typer.Context,
-    out: Annotated[Path, typer.Option("--out", help="Folder for the figure files.")] = Path("figures"),
+    out: FiguresOutOpt = Path("figures"),
     family: FamilyOpt = None,
-    fmt: Annotated[str, typer.Option("--format", help="png | pdf | svg")] = "png",
+    fmt: FigureFormatOpt = "png",
     include_unfinished: UnfinishedOpt = False,
 ) -> None:
     """The papers' figures, redrawn from the store.
@@ -664,16 +677,9 @@ def report_figures(
     from tactile_rl.report.figures import FIGURE_FORMATS
 
     state: AppState = ctx.obj
-    store = _report_store(state, family, fmt, FIGURE_FORMATS, "figure")
-    _writable_folder(out)
-    try:
-        paths = build_figures(store, out, fmt, family, include_unfinished, state.registry().budgets) if store else []
-    except OSError as exc:
-        raise UsageError(f"--out {out}: cannot write the figures ({exc.strerror or exc})") from None
-    if not paths:
-        return _nothing_to_report(state, family, include_unfinished)
-    for p in paths:
-        state.console.print(f"wrote {p}")
+    build = functools.partial(build_figures, out_dir=out, fmt=fmt)
+    for path in _report(state, "figure", FIGURE_FORMATS, fmt, family, include_unfinished, build, out):
+        state.console.print(f"wrote {path}")
 
 
 def _writable_folder(out: Path) -> None:

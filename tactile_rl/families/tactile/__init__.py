@@ -10,10 +10,11 @@ torch, MuJoCo and SB3 load only when a run or a report is made.
 from __future__ import annotations
 
 from tactile_rl.families.base import Family, lazy
-from tactile_rl.families.tactile.paper import TASKS
+from tactile_rl.families.tactile.paper import PEER_TASKS, TASKS
 from tactile_rl.families.tactile.settings import (
     TactileSettings,
     calibration_settings,
+    check_task,
     run_resources,
     run_work,
 )
@@ -25,10 +26,11 @@ FAMILY = Family(
     tables=lazy("tactile_rl.families.tactile.report:tables"),
     figures=lazy("tactile_rl.families.tactile.figures:figures"),
     report_keys=lazy("tactile_rl.families.tactile.report:REPORT_KEYS"),
-    tasks=TASKS,
+    tasks=TASKS + PEER_TASKS,  # the paper's four, then FetchPush (E1 only: the agent check)
     summary_keys=(("test_success", "test/success_rate"),),
     resources=run_resources,
     work=run_work,
     calibration=calibration_settings,
+    check_task=check_task,
     costs=lazy("tactile_rl.families.tactile.costs:cost_parts"),
 )

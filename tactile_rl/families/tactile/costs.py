@@ -16,6 +16,10 @@ A training run (E1–E10) is two parts:
   the networks read: 61 for E1, 153 for E2–E4 and E8–E10, 77 for E5, 983 for E6, 105 for
   E7), the network, the gradient batch, batches per cycle, envs, T and test rounds per cycle.
 
+The peer task FetchPush (E1 only, the agent check of issue 15) has the same two parts; its
+env step is one step of the Fetch arm (class: the task and T), its learner cycle's class
+also names the goal and action sizes, which differ from the hand's (3 and 4, not 7 and 20).
+
 E11 trains nothing: it runs ``probe_episodes`` episodes of the trained E4 agent on one env,
 counted as env steps of the 92-sensor hand (loading the agent and the probe's critic passes
 take seconds and are left out).
@@ -51,6 +55,12 @@ TIMED_CONDITION = {False: "E2", True: "E6"}
 """The condition each hand's env steps are timed with (dense hand → E6)."""
 GOAL_SIZE = 7
 ACTION_SIZE = 20
+PEER_SIZES: dict[str, tuple[int, int, int]] = {"FetchPush": (25, 3, 4)}
+"""A peer task's ``(observation, desired_goal, action)`` sizes (FetchPush-v4: gripper and
+object state 25, object position 3, gripper motion and opening 4); checked against the built
+env when its learner cycle is timed."""
+PEER_BODY = "none (Fetch arm)"
+"""The ``hand`` of a peer task's env-step class: it has none."""
 COST_REVISION = 2
 """Part of every tactile cost class: raised when a change to the code makes its steps
 cheaper or dearer, so that the plan measures again rather than reuse the store's
@@ -88,6 +98,12 @@ def observation_size(condition: str) -> int:
     return int(head + np.asarray(values).shape[0])
 
 
+def task_observation_size(task: str, condition: str) -> int:
+    """Values of ``observation`` of ``task`` under ``condition``: a peer task's own
+    (:data:`PEER_SIZES`), else the hand's (:func:`observation_size`)."""
+    return PEER_SIZES[task][0] if task in PEER_SIZES else observation_size(condition)
+
+
 def gradient_batch(s: TactileSettings) -> int:
     """Transitions per gradient step (``agent.gradient_batch_size``, without importing torch)."""
     return s.batch_size * (s.workers if s.pool_worker_batches else 1)
@@ -102,22 +118,25 @@ def cost_parts(task: str, settings: Any) -> list[CostPart]:
     n_envs = s.workers * s.rollouts_per_worker
     env_steps = s.epochs * (s.cycles + s.test_rollouts) * n_envs * T
     key = {
-        "observation": observation_size(s.condition), "hidden": s.hidden, "layers": s.layers,
+        "observation": task_observation_size(task, s.condition), "hidden": s.hidden, "layers": s.layers,
         "gradient_batch": gradient_batch(s), "batches_per_cycle": s.batches_per_cycle, "envs": n_envs,
         "episode_steps": T, "test_rounds_per_cycle": s.test_rollouts / s.cycles, "revision": COST_REVISION,
     }
+    if task in PEER_SIZES:  # the hand's classes keep their keys: their stored calibrations stay valid
+        key.update(goal=PEER_SIZES[task][1], action=PEER_SIZES[task][2])
     learner = CostPart("learner cycle", key, float(s.epochs * s.cycles),
                        functools.partial(measure_learner_cycle, task, s))
     return [_env_part(task, s.condition, s, env_steps, parallel=s.vec_env == "subproc"), learner]
 
 
 def _env_part(task: str, condition: str, s: TactileSettings, items: float, parallel: bool) -> CostPart:
-    dense = hand(condition) == "dense"
-    key = {"task": task, "hand": hand(condition), "episode_steps": s.max_episode_steps, "env_version": s.env_version,
+    peer = task in PEER_SIZES
+    body = PEER_BODY if peer else hand(condition)
+    key = {"task": task, "hand": body, "episode_steps": s.max_episode_steps, "env_version": s.env_version,
            "revision": COST_REVISION}
+    timed = condition if peer else TIMED_CONDITION[body == "dense"]
     return CostPart("env step", key, float(items),
-                    functools.partial(measure_env_step, task, TIMED_CONDITION[dense], s.env_version,
-                                      s.max_episode_steps),
+                    functools.partial(measure_env_step, task, timed, s.env_version, s.max_episode_steps),
                     parallel=parallel)
 
 
@@ -175,11 +194,17 @@ def measure_learner_cycle(task: str, settings: TactileSettings, repeats: int = 5
     try:
         with single_torch_thread():
             model = make_agent(vec, probe, seed=0)
-            expected = observation_size(s.condition)
+            expected = task_observation_size(task, s.condition)
             got = model.observation_space["observation"].shape[0]  # type: ignore[index]
             if got != expected:
-                raise RuntimeError(f"{s.condition}: the env's observation has {got} values, "
-                                   f"costs.observation_size says {expected}")
+                raise RuntimeError(f"{s.condition} on {task}: the env's observation has {got} values, "
+                                   f"costs.task_observation_size says {expected}")
+            if task in PEER_SIZES:
+                sizes = (got, model.observation_space["desired_goal"].shape[0],  # type: ignore[index]
+                         model.action_space.shape[0])  # type: ignore[index]
+                if sizes != PEER_SIZES[task]:
+                    raise RuntimeError(f"{task}: the env's (observation, goal, action) sizes are {sizes}, "
+                                       f"costs.PEER_SIZES says {PEER_SIZES[task]}")
 
             def learner_cpu(fn: Any) -> float:
                 env_cpu[0] = 0.0

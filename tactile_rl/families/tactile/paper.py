@@ -4,6 +4,9 @@ Tables 4–7 (Melnik et al. 2021, §3): success-rate convergence levels, perform
 convergence epochs and sample-efficiency ratios per experiment and task, exactly as
 printed (two digits for levels and ratios), and the rows of Table 8 (E11) that our OCR'd
 copy prints legibly. Where a cell is garbled the note says how it was read.
+
+The last section holds the one set of values not from this paper: the peer task FetchPush,
+on which the paper's agent is checked against a published run of baselines (issue 15).
 """
 
 from __future__ import annotations
@@ -191,3 +194,26 @@ BL``/``BR``, ``ME PP BR`` → ``MF PP BR``, ``ME ND EL`` → ``MF MP FL``, ``ME 
 not adding up): IF PP BR (62 ≠ 60 + 110 + 2 + 0), IF PP Tip, IF MP FL, IF MP FR, MF PP Tip,
 MF MP FR, MF MP BL, MF DP FL ("1.280"), RF PP BR ("/8"), RF PP Tip, RF MP FL, LF PP BL,
 LF PP BR, LF PP Tip, LF MP FL, LF MP FR."""
+
+
+# --- Not the paper's: the agent check on a standard task (issue 15) ---------------------
+
+PEER_TASKS = ("FetchPush",)
+"""Tasks of the family that are not the paper's: Gymnasium-Robotics tasks on which the
+paper's agent is checked against published runs of OpenAI baselines' HER, at the paper's
+per-epoch layout. They have no touch sensors, so E1 is their only condition; the report's
+tables and figures never read them (they read E1–E11 on :data:`TASKS`)."""
+
+PEER_EPISODE_STEPS: dict[str, int] = {"FetchPush": 50}
+"""T of each peer task: the Fetch tasks' own time limit (so γ = 1 − 1/T = 0.98, as
+baselines derives it)."""
+
+FETCHPUSH_BASELINES_591: dict[int, float] = {0: 0.06052631578947369, 8: 0.6868421052631579,
+                                             9: 0.8947368421052632}
+"""openai/baselines issue #591 ("Is hindsight experience replay(HER) reproducible?"), a
+maintainer's (pzhokhov) log of ``baselines.her`` on ``FetchPush-v1`` with ``--num_cpu 19``,
+one seed, γ 0.98, 50 cycles × 40 batches, 10 test rollouts: ``test/success_rate`` per
+``epoch`` as printed, baselines counting epochs from 0 (so its epoch 8 is the ninth epoch
+trained; our stores count epochs trained, step + 1). Only these three epochs of the log
+could be read here (excerpts of the thread); its other epochs are left out, not guessed.
+380 test episodes per epoch (0.6868… = 261/380)."""

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from tactile_rl.families.base import check_choices
+from tactile_rl.families.tactile.paper import PEER_TASKS
 
 ConditionId = Literal["E1", "E2", "E3", "E4", "E5", "E6", "E7", "E8", "E9", "E10", "E11"]
 """The observation conditions of :data:`~tactile_rl.families.tactile.conditions.CONDITIONS`
@@ -104,6 +105,24 @@ class TactileSettings:
         for name in ("polyak", "gamma", "random_eps", "her_future_p"):
             if not 0.0 <= getattr(self, name) <= 1.0:  # also refuses nan
                 raise ValueError(f"{name} = {getattr(self, name)}: must be in [0, 1]")
+
+
+PEER_CONDITION: ConditionId = "E1"
+"""The one condition of a peer task (``paper.PEER_TASKS``): no touch sensors (a Fetch arm
+has none)."""
+
+
+def check_peer_condition(task: str, condition: str) -> None:
+    """``ValueError`` in one line unless ``condition`` is E1 where ``task`` is a peer task."""
+    if task in PEER_TASKS and condition != PEER_CONDITION:
+        raise ValueError(f"{task} has no touch sensors, so {PEER_CONDITION} (no sensors) is its only "
+                         f"condition; got {condition!r}")
+
+
+def check_task(task: str, settings: TactileSettings) -> None:
+    """The registry's check of each experiment's tasks (``Family.check_task``): a peer task
+    runs under E1 only, so an experiment naming it with another condition fails at load."""
+    check_peer_condition(task, settings.condition)
 
 
 def run_resources(settings: TactileSettings) -> dict[str, float]:

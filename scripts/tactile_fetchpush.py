@@ -1,0 +1,272 @@
+"""The agent check of the tactile study (issue 15 part 1): our DDPG + HER on FetchPush.
+
+The runs are the registry experiment ``fetchpush`` (``experiments.toml``): E1 on
+Gymnasium-Robotics ``FetchPush-v4`` (T = 50, γ = 0.98) at the paper's per-epoch settings,
+19 workers × 2 rollouts × 50 cycles, 40 batches of 19 × 256 per cycle, 380 test episodes
+per epoch, 20 epochs at ``paper``. They are queued and run by the runner, which resumes
+each from its last epoch's checkpoint after an interruption::
+
+    trl queue fetchpush --budget paper --seeds 3
+    OMP_NUM_THREADS=1 trl worker --workers 2
+
+This script only reads what they stored, whatever their status (so a measurement still
+under way can be drawn as it stands), and writes:
+
+- ``--csv``: one row per run and epoch — ``run_id, seed, budget, status, epoch`` (epochs
+  trained, the stored step + 1), ``test_success_rate``, ``epoch_cpu_s`` and ``epoch_wall_s``
+  (``time/epoch_cpu_s``, ``time/epoch_s``: training, the epoch's test episodes and nothing
+  else; CPU of the run's own process, so with ``vec_env = "subproc"`` the env processes'
+  CPU is not in it) and their running sums ``cpu_s``, ``wall_s`` (empty where a run did not
+  log them);
+- ``--figure``: test success against epochs and against CPU-hours, the median over seeds
+  with the seeds' min–max band, beside the reference points;
+- on stdout: the median per epoch and the first epoch (and CPU-hours) at which the median
+  reaches 0.5 and 0.9.
+
+Reference points: the only published values of this layout we could read here, a
+maintainer's run of baselines' HER in openai/baselines issue #591 (``FetchPush-v1``,
+``--num_cpu 19``, one seed; ``paper.FETCHPUSH_BASELINES_591``, baselines' epochs counted
+from 0 and drawn at epochs trained, its epoch 8 at our 9). That run's time is not
+published, so on the CPU-hours axis its points sit at our own median CPU-hours of the same
+epoch. Plappert et al. 2018 (arXiv 1802.09464), the technical report that introduced these
+environments, plots DDPG + HER median test success on FetchPush against epochs; its values
+are not available on this machine (no copy of the report or of its data), so they are
+neither plotted nor guessed.
+
+    python scripts/tactile_fetchpush.py --db sqlite:///results.db \\
+        --csv docs/results/tactile-fetchpush.csv --figure docs/img/tactile_fetchpush.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import textwrap
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pandas as pd
+
+from tactile_rl.families.base import ReportData
+from tactile_rl.families.tactile import paper
+from tactile_rl.report.figures import pyplot, save_figure
+from tactile_rl.store import Store, display_url
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+EXPERIMENT = "fetchpush"
+TASK = "FetchPush"
+SUCCESS, CPU, WALL = "test/success_rate", "time/epoch_cpu_s", "time/epoch_s"
+KEYS = (SUCCESS, CPU, WALL)
+"""What the script reads of each run (``agent.train`` logs them after every epoch)."""
+COLUMNS = ["run_id", "seed", "budget", "status", "epoch", "test_success_rate", "epoch_cpu_s",
+           "epoch_wall_s", "cpu_s", "wall_s"]
+"""The CSV's columns."""
+LEVELS = (0.5, 0.9)
+"""The median test success levels whose first epoch is reported (issue 15's closing note)."""
+REFERENCE_LABEL = "baselines HER (openai/baselines#591)"
+
+
+def read_runs(store: Store, experiment: str = EXPERIMENT,
+              budget: str | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The runs of ``experiment`` on FetchPush in ``store`` (any status) and their metrics
+    of :data:`KEYS`. ``budget`` None: the store must hold one budget of them, else
+    ``ValueError`` naming those it holds."""
+    runs = store.runs_frame(family="tactile")
+    runs = runs[(runs["experiment"] == experiment) & (runs["task"] == TASK)]
+    budgets = sorted(str(b) for b in runs["budget"].unique())
+    if budget is None and len(budgets) > 1:
+        raise ValueError(f"{experiment} has runs at budgets {', '.join(budgets)}; name one with --budget")
+    if budget is not None:
+        runs = runs[runs["budget"] == budget]
+    runs = runs.reset_index(drop=True)
+    metrics = store.metrics_frame([int(i) for i in runs["run_id"]], keys=list(KEYS))
+    return runs, metrics
+
+
+def epochs_frame(runs: pd.DataFrame, metrics: pd.DataFrame) -> pd.DataFrame:
+    """One row per run and epoch, :data:`COLUMNS`: ``epoch`` counts epochs trained (step + 1);
+    ``cpu_s`` / ``wall_s`` are the running sums of the per-epoch seconds (nan from the first
+    epoch a run did not time). Sorted by seed, then epoch."""
+    if metrics.empty:
+        return pd.DataFrame(columns=COLUMNS)
+    frame = metrics.assign(key=metrics["key"].astype(str))
+    wide = frame.pivot_table(index=["run_id", "step"], columns="key", values="value",
+                             aggfunc="last").reset_index()
+    for key in KEYS:
+        if key not in wide:
+            wide[key] = np.nan
+    wide = wide.merge(runs[["run_id", "seed", "budget", "status"]], on="run_id")
+    wide = wide.rename(columns={SUCCESS: "test_success_rate", CPU: "epoch_cpu_s", WALL: "epoch_wall_s"})
+    wide["epoch"] = wide["step"].astype(int) + 1
+    wide = wide.sort_values(["seed", "run_id", "epoch"]).reset_index(drop=True)
+    by_run = wide.groupby("run_id")
+    # cumsum skips nan; a run that stops timing must not look cheaper from then on
+    wide["cpu_s"] = by_run["epoch_cpu_s"].cumsum().where(by_run["epoch_cpu_s"].transform(
+        lambda s: s.isna().cumsum() == 0))
+    wide["wall_s"] = by_run["epoch_wall_s"].cumsum().where(by_run["epoch_wall_s"].transform(
+        lambda s: s.isna().cumsum() == 0))
+    wide["status"] = wide["status"].astype(str)
+    return wide[COLUMNS]
+
+
+def median_band(epochs: pd.DataFrame) -> pd.DataFrame:
+    """Per epoch, over the seeds that reached it: ``seeds``, test success ``median``, ``low``
+    and ``high`` (the seeds' min and max), and ``cpu_hours`` (the median of the seeds'
+    cumulative CPU-hours at that epoch)."""
+    grouped = epochs.groupby("epoch")
+    success = grouped["test_success_rate"]
+    return pd.DataFrame({
+        "seeds": grouped["seed"].nunique(),
+        "median": success.median(), "low": success.min(), "high": success.max(),
+        "cpu_hours": grouped["cpu_s"].median() / 3600.0,
+    }).reset_index()
+
+
+def first_reaching(band: pd.DataFrame, level: float) -> tuple[float, float]:
+    """``(epoch, cpu_hours)`` of the first epoch whose median is ≥ ``level``; nan, nan if none."""
+    hit = band[band["median"] >= level]
+    if hit.empty:
+        return math.nan, math.nan
+    row = hit.iloc[0]
+    return float(row["epoch"]), float(row["cpu_hours"])
+
+
+def reference_points() -> pd.DataFrame:
+    """The baselines run's points at epochs trained: ``epoch, success`` (baselines' epoch + 1)."""
+    items = sorted(paper.FETCHPUSH_BASELINES_591.items())
+    return pd.DataFrame({"epoch": [e + 1 for e, _ in items], "success": [v for _, v in items]})
+
+
+def layout_words(runs: pd.DataFrame) -> tuple[str, str]:
+    """How the axes name an epoch's episodes, from the runs' stored settings: ``("1,900
+    training episodes", "380 test episodes")`` at ``paper``; empty where the runs differ."""
+    def count(settings: dict[str, float], per: str) -> int:
+        return int(settings["workers"] * settings["rollouts_per_worker"] * settings[per])
+
+    words = []
+    for per, what in (("cycles", "training"), ("test_rollouts", "test")):
+        counts = {count(dict(s), per) for s in runs["settings"]}
+        n = counts.pop() if len(counts) == 1 else 0
+        words.append(f"{n:,} {what} episode{'s' if n != 1 else ''}" if n else "")
+    return words[0], words[1]
+
+
+def plot_success(ax_epochs: Axes, ax_cpu: Axes, band: pd.DataFrame, reference: pd.DataFrame,
+                 layout: tuple[str, str] = ("", "")) -> None:
+    """Our median and min–max band against epochs (``ax_epochs``) and CPU-hours (``ax_cpu``),
+    with the reference points; on the CPU axis they sit at our CPU-hours of their epoch.
+    ``layout``: how an epoch's training and test episodes are named on the axes."""
+    seeds = int(band["seeds"].max()) if len(band) else 0
+    ours = f"ours: median of {seeds} seed{'s' if seeds != 1 else ''}"
+    for ax, x in ((ax_epochs, "epoch"), (ax_cpu, "cpu_hours")):
+        ax.fill_between(band[x], band["low"], band["high"], color="tab:blue", alpha=0.25,
+                        label="ours: the seeds' min–max", lw=0)
+        ax.plot(band[x], band["median"], "o-", color="tab:blue", ms=3, label=ours)
+    ax_epochs.plot(reference["epoch"], reference["success"], "*", color="black", ms=10,
+                   ls="none", label=REFERENCE_LABEL)
+    at_ours = reference.merge(band[["epoch", "cpu_hours"]], on="epoch").dropna()
+    if len(at_ours):
+        ax_cpu.plot(at_ours["cpu_hours"], at_ours["success"], "*", color="black", ms=10, ls="none",
+                    label=f"{REFERENCE_LABEL}, at our CPU-hours")
+    training, test = layout
+    ax_epochs.set_xlabel("epochs trained" + (f" ({training} each)" if training else ""), fontsize=8)
+    ax_cpu.set_xlabel("cumulative CPU-hours of the run's process (training and test)", fontsize=8)
+    for ax in (ax_epochs, ax_cpu):
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_ylabel("test success rate" + (f" ({test} per epoch)" if test else ""), fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+
+
+CAPTION = ("★ openai/baselines#591: a maintainer's run of baselines' HER on FetchPush-v1, 19 MPI workers, "
+           "one seed, at epochs trained (its epoch 8 at our 9); on the right at our median CPU-hours of the same "
+           "epoch, its time not being published. Plappert et al. 2018's FetchPush curve: its values are not "
+           "available here, not plotted.")
+
+
+def write_figure(band: pd.DataFrame, provenance: str, out: Path, what: str,
+                 layout: tuple[str, str] = ("", "")) -> Path:
+    """The figure of :func:`plot_success`; ``what`` names the runs in the title
+    (``"fetchpush, budget paper"``)."""
+    from matplotlib.ticker import MaxNLocator
+
+    plt = pyplot()
+    fig, (ax_epochs, ax_cpu) = plt.subplots(1, 2, figsize=(10, 4.6))
+    plot_success(ax_epochs, ax_cpu, band, reference_points(), layout)
+    ax_cpu.xaxis.set_major_locator(MaxNLocator(6))
+    fig.suptitle(f"FetchPush-v4 ({what}): our median test success across seeds (band: min–max) "
+                 "against epochs and CPU-hours, beside baselines' HER", fontsize=9)
+    fig.text(0.5, 0.045, textwrap.fill(CAPTION, 150), fontsize=6.5, ha="center", va="bottom")
+    return save_figure(fig, out, provenance, layout=(0.0, 0.1, 1.0, 1.0))
+
+
+def provenance(runs: pd.DataFrame, metrics: pd.DataFrame, db: str) -> str:
+    """The report's provenance line (``ReportData.provenance``: experiments, budget, seeds,
+    store and unfinished runs) and this script's name."""
+    data = ReportData(runs=runs, metrics=metrics, artifacts=pd.DataFrame(), source=display_url(db))
+    return f"{data.provenance()} · scripts/tactile_fetchpush.py"
+
+
+def markdown(band: pd.DataFrame) -> str:
+    """The median per epoch beside the reference, as a markdown table."""
+    reference = dict(zip(reference_points()["epoch"], reference_points()["success"], strict=True))
+    lines = ["| epoch | seeds | median test success | min | max | CPU-hours (median) | baselines #591 |",
+             "|---:|---:|---:|---:|---:|---:|---:|"]
+    for row in band.itertuples(index=False):
+        ref = reference.get(int(row.epoch))
+        lines.append(f"| {int(row.epoch)} | {int(row.seeds)} | {row.median:.3f} | {row.low:.3f} | "
+                     f"{row.high:.3f} | {row.cpu_hours:.2f} | {'' if ref is None else f'{ref:.3f}'} |")
+    return "\n".join(lines)
+
+
+def default_db() -> str:
+    """``trl``'s own default: ``TRL_DB``, else ``sqlite:///results.db``."""
+    return os.environ.get("TRL_DB") or "sqlite:///results.db"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--db", default=default_db(), help="store URL (default: $TRL_DB or sqlite:///results.db)")
+    parser.add_argument("--csv", type=Path, default=Path("docs/results/tactile-fetchpush.csv"))
+    parser.add_argument("--figure", type=Path, default=Path("docs/img/tactile_fetchpush.png"))
+    parser.add_argument("--experiment", default=EXPERIMENT, help="registry id of the runs (default: fetchpush)")
+    parser.add_argument("--budget", default=None, help="the budget to read (default: the one the runs have)")
+    args = parser.parse_args(argv)
+    store = Store.open_existing(args.db)
+    if store is None:
+        print(f"error: no trl store at {display_url(args.db)}", file=sys.stderr)
+        return 2
+    try:
+        runs, metrics = read_runs(store, args.experiment, args.budget)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    finally:
+        store.close()
+    epochs = epochs_frame(runs, metrics)
+    if epochs.empty:
+        print(f"error: {display_url(args.db)} holds no epochs of {args.experiment} on {TASK} yet", file=sys.stderr)
+        return 2
+    args.csv.parent.mkdir(parents=True, exist_ok=True)
+    epochs.to_csv(args.csv, index=False)
+    band = median_band(epochs)
+    print(markdown(band))
+    for level in LEVELS:
+        epoch, hours = first_reaching(band, level)
+        reached = "not reached" if math.isnan(epoch) else f"epoch {epoch:.0f}, {hours:.2f} CPU-hours"
+        print(f"median test success ≥ {level}: {reached}")
+    print(f"wrote {args.csv}")
+    what = f"{args.experiment}, budget {', '.join(sorted(set(epochs['budget'])))}"
+    written = write_figure(band, provenance(runs, metrics, args.db), args.figure, what, layout_words(runs))
+    print(f"wrote {written}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,85 @@
+"""``scripts/tactile_fetchpush.py`` on hand-built store frames with known values: the
+per-epoch rows and running sums, the median and band over seeds, the first epoch at a level,
+and the reference points at epochs trained. (The script on a real tiny store:
+``test_fetchpush.py``.)"""
+
+from __future__ import annotations
+
+import math
+from types import ModuleType
+
+import pandas as pd
+import pytest
+
+from tactile_rl.families.tactile import paper
+from tests.families.tactile.test_fetchpush import _script
+
+
+@pytest.fixture(scope="module")
+def script() -> ModuleType:
+    return _script()
+
+
+def _frames() -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Three seeds: seeds 0 and 1 ran 3 epochs, seed 2 (still running) 2; seed 1 logged no
+    CPU time for its last epoch."""
+    layout = {"workers": 19, "rollouts_per_worker": 2, "cycles": 50, "test_rollouts": 10}
+    runs = pd.DataFrame({"run_id": [1, 2, 3], "experiment": ["fetchpush"] * 3, "task": ["FetchPush"] * 3,
+                         "seed": [0, 1, 2], "budget": ["paper"] * 3, "status": ["done", "done", "running"],
+                         "settings": [layout] * 3})
+    success = {1: [0.1, 0.5, 0.9], 2: [0.2, 0.6, 0.95], 3: [0.0, 0.3]}
+    rows = []
+    for run_id, values in success.items():
+        for step, value in enumerate(values):
+            rows.append((run_id, step, "test/success_rate", value))
+            rows.append((run_id, step, "time/epoch_s", 100.0))
+            if not (run_id == 2 and step == 2):
+                rows.append((run_id, step, "time/epoch_cpu_s", 360.0 * (step + 1)))
+    metrics = pd.DataFrame(rows, columns=["run_id", "step", "key", "value"]).assign(wall_s=0.0)
+    return runs, metrics
+
+
+def test_epochs_count_from_one_and_the_seconds_add_up(script: ModuleType) -> None:
+    epochs = script.epochs_frame(*_frames())
+    assert list(epochs.columns) == script.COLUMNS
+    assert list(zip(epochs["seed"], epochs["epoch"], strict=True)) == [
+        (0, 1), (0, 2), (0, 3), (1, 1), (1, 2), (1, 3), (2, 1), (2, 2)]
+    seed0 = epochs[epochs["seed"] == 0]
+    assert list(seed0["cpu_s"]) == [360.0, 1080.0, 2160.0] and list(seed0["wall_s"]) == [100.0, 200.0, 300.0]
+    seed1 = epochs[epochs["seed"] == 1]
+    assert seed1["cpu_s"].iloc[1] == 1080.0 and math.isnan(seed1["cpu_s"].iloc[2])  # not timed: no sum
+    assert list(epochs[epochs["seed"] == 2]["status"]) == ["running", "running"]
+
+
+def test_the_band_is_the_median_min_and_max_of_the_seeds_that_reached_each_epoch(script: ModuleType) -> None:
+    band = script.median_band(script.epochs_frame(*_frames())).set_index("epoch")
+    assert list(band["seeds"]) == [3, 3, 2]
+    assert band.loc[1, "median"] == pytest.approx(0.1) and band.loc[1, "low"] == 0.0 and band.loc[1, "high"] == 0.2
+    assert band.loc[2, "median"] == pytest.approx(0.5) and band.loc[3, "median"] == pytest.approx(0.925)
+    assert band.loc[2, "cpu_hours"] == pytest.approx(0.3)  # 1,080 CPU-s for every seed
+    assert band.loc[3, "cpu_hours"] == pytest.approx(0.6)  # seed 1's untimed epoch left out
+    reset = band.reset_index()
+    assert script.first_reaching(reset, 0.5) == pytest.approx((2.0, 0.3))
+    assert script.first_reaching(reset, 0.9) == pytest.approx((3.0, 0.6))
+    assert all(math.isnan(v) for v in script.first_reaching(reset, 0.99))
+
+
+def test_the_reference_points_are_baselines_epochs_plus_one(script: ModuleType) -> None:
+    reference = script.reference_points()
+    assert list(reference["epoch"]) == [1, 9, 10]  # baselines' epochs 0, 8, 9
+    assert list(reference["success"]) == [paper.FETCHPUSH_BASELINES_591[e] for e in (0, 8, 9)]
+    assert paper.FETCHPUSH_BASELINES_591[8] * 380 == pytest.approx(261)  # of 380 test episodes
+
+
+def test_the_axes_name_the_papers_episodes_per_epoch(script: ModuleType) -> None:
+    runs, _ = _frames()
+    assert script.layout_words(runs) == ("1,900 training episodes", "380 test episodes")
+    mixed = runs.assign(settings=[runs["settings"][0], {**runs["settings"][0], "cycles": 2}, runs["settings"][0]])
+    assert script.layout_words(mixed) == ("", "380 test episodes")
+
+
+def test_the_markdown_puts_baselines_beside_our_epochs(script: ModuleType) -> None:
+    text = script.markdown(script.median_band(script.epochs_frame(*_frames())))
+    lines = text.splitlines()
+    assert lines[2] == "| 1 | 3 | 0.100 | 0.000 | 0.200 | 0.10 | 0.061 |"
+    assert lines[4] == "| 3 | 2 | 0.925 | 0.900 | 0.950 | 0.60 |  |"

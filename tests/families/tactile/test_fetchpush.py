@@ -99,6 +99,28 @@ def test_make_env_refuses_touch_on_fetchpush_in_one_line() -> None:
     assert "\n" not in str(error.value)
 
 
+def test_a_fetchpush_run_resumes_from_its_checkpoint_bit_for_bit(tmp_path: Path) -> None:
+    import functools
+
+    from tactile_rl.families.base import MemoryRecorder
+    from tactile_rl.families.tactile.agent import train
+
+    registry = load_registry(PACKAGED_REGISTRY)
+    settings = dataclasses.replace(registry.resolve_settings(registry.experiments["fetchpush"], "FetchPush", "tiny"),
+                                   epochs=3)
+    env_fn = functools.partial(make_env, "FetchPush", "E1", max_episode_steps=settings.max_episode_steps)
+    whole, parts = MemoryRecorder(), MemoryRecorder()
+    train(env_fn, settings, 0, whole, tmp_path / "whole")
+    train(env_fn, settings, 0, parts, tmp_path / "parts", stop_after_epochs=2)
+    checkpoint = [path for kind, path in parts.artifacts if kind == "checkpoint"][-1]
+    train(env_fn, settings, 0, parts, tmp_path / "parts", resume_from=checkpoint)
+    keys = ["test/success_rate", "test/mean_q", "train/critic_loss", "train/actor_loss", "train/timesteps"]
+    frames = [f[f["key"].isin(keys)][["step", "key", "value"]].reset_index(drop=True)
+              for f in (whole.frame(), parts.frame())]
+    assert len(frames[0]) == 3 * len(keys)
+    pd.testing.assert_frame_equal(frames[0], frames[1])
+
+
 # --- a tiny run through the runner, the report, the script ------------------------------
 
 

@@ -150,7 +150,19 @@ def test_sigterm_stops_like_ctrl_c_exits_143_and_restores_the_handler(
     assert signal.getsignal(signal.SIGTERM) is before
 
 
-def test_ctrl_c_exits_130_and_the_same_call_resumes(synthetic: Path, tmp_path: Path) -> None:
+@pytest.fixture
+def python_sigint() -> Iterator[None]:
+    """Python's own SIGINT handler (KeyboardInterrupt), as in a terminal. A test process
+    started in the background by a shell inherits SIGINT ignored, and then Ctrl-C — and
+    ``_thread.interrupt_main`` — does nothing."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
+def test_ctrl_c_exits_130_and_the_same_call_resumes(synthetic: Path, tmp_path: Path, python_sigint: None) -> None:
     store, ids, config = _setup(tmp_path, synthetic, ["LONG"])
     shown = Shown(PAST_FIRST_CHECKPOINT, lambda: _thread.interrupt_main(signal.SIGINT))
     with InlineExecutor() as executor:

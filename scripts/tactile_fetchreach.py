@@ -3,7 +3,8 @@
 FetchReach (Gymnasium-Robotics ``FetchReach-v4``, T = 50) is the task HER solves fastest;
 an agent with the paper's settings that does not reach ≥ 90 % test success on it within a
 few small epochs is broken. Network, optimiser, normaliser, exploration, HER and the
-target rules are the paper's (``TactileSettings`` defaults); only the scale is small:
+target rules are the paper's (``TactileSettings`` defaults), γ = 1 − 1/T = 0.98 (baselines
+derives γ from the horizon; the default 0.99 is the hand's T = 100); only the scale is small:
 2 workers × 2 rollouts, 10 cycles per epoch, 40 batches per cycle, 5 test rollouts per
 worker (10 test episodes per epoch), a 10⁵-transition buffer.
 
@@ -29,11 +30,14 @@ from tactile_rl.families.base import MemoryRecorder
 from tactile_rl.families.tactile.agent import train
 from tactile_rl.families.tactile.settings import TactileSettings
 
+T = 50
+"""FetchReach's own episode limit."""
 FETCH_REACH = TactileSettings(
     epochs=5, workers=2, rollouts_per_worker=2, cycles=10, batches_per_cycle=40,
-    test_rollouts=5, max_episode_steps=50, buffer_size=100_000,
+    test_rollouts=5, max_episode_steps=T, buffer_size=100_000, gamma=1.0 - 1.0 / T,
 )
-"""The paper's agent settings at FetchReach scale (T = 50 is FetchReach's own limit)."""
+"""The paper's agent settings at FetchReach scale, with γ = 1 − 1/T = 0.98 as baselines
+derives it from the horizon (the settings' default 0.99 is the hand's, T = 100)."""
 THRESHOLD = 0.9
 
 

@@ -2,25 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from types import ModuleType
 
 import pandas as pd
 import pytest
 
-from tests.families.curricula.test_trust_check_figure import SCRIPT
-
-SCRIPT = SCRIPT.with_name("curricula_reach96.py")
+from tests.scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def diag() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("curricula_reach96", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("curricula_reach96")
 
 
 def _store_frames() -> tuple[pd.DataFrame, pd.DataFrame]:

@@ -2,23 +2,17 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 from types import ModuleType
 
 import pandas as pd
 
 from tests.families.curricula.test_report import svg_text
-
-SCRIPT = Path(__file__).resolve().parents[3] / "scripts" / "curricula_trust_check.py"
+from tests.scripts import load_script
 
 
 def script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("curricula_trust_check", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("curricula_trust_check")
 
 
 def rows(n_envs: int, seed: int, success: list[float], cpu: bool) -> pd.DataFrame:

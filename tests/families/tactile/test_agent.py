@@ -25,6 +25,7 @@ from tactile_rl.families.tactile.agent import (
     train,
 )
 from tactile_rl.families.tactile.settings import TactileSettings
+from tests.scripts import load_script
 
 T = 10
 TINY = TactileSettings(epochs=3, workers=1, rollouts_per_worker=2, cycles=2, batches_per_cycle=3,
@@ -213,14 +214,7 @@ def test_a_checkpoint_restores_an_agent_from_one_file(tmp_path: Path):
 @pytest.mark.slow
 def test_learns_fetch_reach():
     """The trust check of issue #4 (about a minute on 2 cores): ≥ 90 % test success."""
-    import importlib.util
-
-    path = Path(__file__).resolve().parents[3] / "scripts" / "tactile_fetchreach.py"
-    spec = importlib.util.spec_from_file_location("tactile_fetchreach", path)
-    assert spec is not None and spec.loader is not None
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
-    frame = script.run(seed=0)
+    frame = load_script("tactile_fetchreach").run(seed=0)
     assert frame["test/success_rate"].max() >= 0.9
 
 

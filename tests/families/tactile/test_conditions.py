@@ -4,9 +4,7 @@ zeros, E9 copies, E3 preserves the total before noise, E10 range and freshness."
 
 from __future__ import annotations
 
-import importlib.util
 from functools import cache
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,6 +20,7 @@ from tactile_rl.families.tactile.conditions import (
     spread_to_neighbours,
 )
 from tactile_rl.families.tactile.envs import make_upstream
+from tests.scripts import load_script
 
 STEPS = 120
 
@@ -203,11 +202,7 @@ def test_e3_sigma_is_calibrated_per_task_from_non_zero_readings() -> None:
     """``NOISE_SIGMA_N`` is what ``scripts/tactile_calibrate_e3.py`` measures."""
     from tactile_rl.families.tactile.envs import make_env
 
-    script = Path(__file__).resolve().parents[3] / "scripts" / "tactile_calibrate_e3.py"
-    spec = importlib.util.spec_from_file_location("tactile_calibrate_e3", script)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script("tactile_calibrate_e3")
     c = module.calibrate_noise_sigma("PenRotate", episodes=20)
     assert c["sigma"] == pytest.approx(NOISE_SIGMA_N["PenRotate"]) == NOISE_SIGMA * c["median"]
     assert make_env("Egg", "E3").get_wrapper_attr("_touch").keywords == {

@@ -5,7 +5,6 @@ tactile report blind to it, and ``scripts/tactile_fetchpush.py`` on that store."
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 from collections.abc import Iterator
 from pathlib import Path
@@ -20,16 +19,11 @@ from tactile_rl.families.tactile import FAMILY, paper
 from tactile_rl.families.tactile.envs import make_env
 from tactile_rl.specs import PACKAGED_REGISTRY, SpecError, load_registry
 from tactile_rl.store import Store
-
-SCRIPT = Path(__file__).resolve().parents[3] / "scripts" / "tactile_fetchpush.py"
+from tests.scripts import load_script
 
 
 def _script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("tactile_fetchpush", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("tactile_fetchpush")
 
 
 # --- the registry -----------------------------------------------------------------------

@@ -4,25 +4,18 @@ exactly two epochs after the centred one."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 from types import ModuleType
 
 import numpy as np
 import pytest
 
 from tactile_rl.families.tactile import paper
-
-SCRIPT = Path(__file__).resolve().parents[3] / "scripts" / "tactile_smoothing_shift.py"
+from tests.scripts import load_script
 
 
 def _script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("tactile_smoothing_shift", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("tactile_smoothing_shift")
 
 
 def test_the_synthetic_curves_rise_to_the_papers_levels_at_the_papers_epochs() -> None:

@@ -22,11 +22,13 @@ import io
 import json
 import os
 import shutil
+import socket
 import tempfile
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
+from urllib.parse import parse_qs, urlsplit
 
 from tactile_rl.families.checkpoint import file_digest, newest_first
 
@@ -34,6 +36,9 @@ if TYPE_CHECKING:
     import pyarrow.fs as pafs
 
 SCRATCH_ENV = "TRL_SCRATCH"
+ENDPOINT_TIMEOUT_S = 5.0
+"""How long :meth:`RunStorage.check` waits for an S3 ``endpoint_override`` to accept a TCP
+connection before it reports the endpoint unreachable."""
 
 
 class StorageError(ValueError):
@@ -60,6 +65,27 @@ def is_uri(location: str) -> bool:
     """``s3://…``, ``file:///…``: a URI (the filesystem layer); anything else is a plain path."""
     scheme, sep, _ = location.partition("://")
     return bool(sep) and scheme.isalnum() and len(scheme) > 1
+
+
+def endpoint_address(location: str) -> tuple[str, int] | None:
+    """The host and port that an ``s3://…?endpoint_override=HOST:PORT`` location sends its
+    requests to (port 80 with ``scheme=http``, else 443 when the override names none), or
+    None where the location names no endpoint of its own (AWS's, or another filesystem)."""
+    if not location.startswith("s3://") or "?" not in location:
+        return None
+    query = parse_qs(location.split("?", 1)[1])
+    endpoint = query.get("endpoint_override", [""])[0]
+    if not endpoint:
+        return None
+    scheme = query.get("scheme", ["https"])[0]
+    parts = urlsplit(endpoint if "://" in endpoint else f"//{endpoint}")
+    try:
+        port = parts.port
+    except ValueError:
+        return None  # not a port number: pyarrow reports the location itself
+    if not parts.hostname:
+        return None
+    return parts.hostname, port or (80 if scheme == "http" else 443)
 
 
 def runs_root(runs_dir: str | None, db_url: str) -> str:
@@ -144,6 +170,7 @@ class RunStorage:
             return
         import pyarrow.fs as pafs
 
+        self._check_endpoint()
         fs, root = self._fs()
         marker = f"{root}/.trl-write-probe-{uuid.uuid4().hex[:8]}"
         try:
@@ -160,6 +187,22 @@ class RunStorage:
             raise StorageError(f"--runs-dir {self.shown}: cannot write there ({reason[:300]}); check the "
                                "bucket or folder exists, the endpoint is reachable and the credentials "
                                "may write") from None
+
+    def _check_endpoint(self) -> None:
+        """Refuse an S3 ``endpoint_override`` that accepts no connection, at once: pyarrow's
+        S3 client retries a refused endpoint with back-off for about 13 s before it fails."""
+        address = endpoint_address(self.location)
+        if address is None:
+            return
+        host, port = address
+        try:
+            socket.create_connection((host, port), timeout=ENDPOINT_TIMEOUT_S).close()
+        except OSError as exc:
+            reason = exc.strerror or type(exc).__name__
+            if isinstance(exc, TimeoutError):
+                reason = f"no answer in {ENDPOINT_TIMEOUT_S:g} s"
+            raise StorageError(f"--runs-dir {self.shown}: cannot reach the endpoint {host}:{port} ({reason}); "
+                               "start the S3 server there or correct endpoint_override") from None
 
     # -------------------------------------------------------------- artifacts
     def publish(self, path: Path) -> Published:

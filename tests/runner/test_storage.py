@@ -9,8 +9,9 @@ from pathlib import Path
 import pytest
 
 from tactile_rl.cli import main
-from tactile_rl.runner.storage import RunStorage, StorageError, is_uri
+from tactile_rl.runner.storage import RunStorage, StorageError, endpoint_address, is_uri
 from tactile_rl.store import Store
+from tests.s3 import MotoServer
 
 
 def test_uris_and_paths_are_told_apart() -> None:
@@ -94,6 +95,29 @@ def test_bad_runs_dir_and_missing_ray_are_one_line_errors(
     assert code == 2 and "pip install 'tactile-rl[cluster]'" in err and err.count("\n") == 1
     store = Store.open(f"sqlite:///{tmp_path / 'results.db'}")
     assert store.list_runs() == []  # neither queued anything
+
+
+def test_the_endpoint_an_s3_location_names_is_read_from_its_query() -> None:
+    assert endpoint_address("s3://b/p?endpoint_override=127.0.0.1:9000&scheme=http") == ("127.0.0.1", 9000)
+    assert endpoint_address("s3://b/p?scheme=http&endpoint_override=minio.lab") == ("minio.lab", 80)
+    assert endpoint_address("s3://b/p?endpoint_override=https://minio.lab:9443") == ("minio.lab", 9443)
+    assert endpoint_address("s3://b/p?endpoint_override=minio.lab") == ("minio.lab", 443)
+    assert endpoint_address("s3://b/p") is None  # AWS's own endpoint: nothing of ours to probe
+    assert endpoint_address("s3://b/p?region=eu-west-1") is None
+    assert endpoint_address("gs://b/p?endpoint_override=x:1") is None
+    assert endpoint_address("s3://b/p?endpoint_override=x:notaport") is None  # pyarrow reports it
+
+
+def test_a_refused_s3_endpoint_is_a_one_line_error_before_anything_is_queued(
+        synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    port = MotoServer.free_port()  # bound and released: nothing listens there
+    location = f"s3://bucket/study?endpoint_override=127.0.0.1:{port}&scheme=http"
+    code = main(["--runs-dir", location, "run", "S1", "--budget", "tiny"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert f"cannot reach the endpoint 127.0.0.1:{port} (Connection refused)" in err
+    assert "correct endpoint_override" in err
+    assert Store.open(f"sqlite:///{tmp_path / 'results.db'}").list_runs() == []
 
 
 def test_a_folder_artifact_is_uploaded_with_its_manifest_last_and_fetched_verified(tmp_path: Path) -> None:

@@ -211,7 +211,14 @@ def _queue(
         confirm(keys)
     store = state.store()
     _check_runs_dir(state)
-    return store, store.enqueue(keys, force=force), keys
+    result = store.enqueue(keys, force=force)
+    for experiment, fields in result.changed_settings.items():
+        shown = ", ".join(fields[:6]) + (f" and {len(fields) - 6} more" if len(fields) > 6 else "")
+        state.console.print(
+            f"[yellow]note:[/] {experiment}: the store holds earlier runs of these seeds with other settings "
+            f"({shown}); the new settings run anew, and reports draw only the newest settings "
+            "(`trl status` lists both).", highlight=False, soft_wrap=True)
+    return store, result, keys
 
 
 def _show(state: AppState, items: Iterable[Line | RenderableType | None], soft_wrap: bool | None = None) -> None:

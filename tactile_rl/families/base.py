@@ -140,6 +140,9 @@ class ReportData:
     ``source``: a one-line provenance string (store URL) to print on every table/figure.
     ``budgets``: the registry's budgets in its order, which :meth:`by_budget` and
     :meth:`provenance` follow (a stored budget the registry no longer declares comes last).
+    ``superseded``: runs left out because their experiment, task and budget have newer runs
+    of other settings (``report.build.newest_settings``), the same columns as ``runs``;
+    :meth:`provenance` counts them.
     """
 
     runs: pd.DataFrame
@@ -147,6 +150,7 @@ class ReportData:
     artifacts: pd.DataFrame
     source: str
     budgets: tuple[str, ...] = DEFAULT_BUDGETS
+    superseded: pd.DataFrame | None = None
 
     def _budget_order(self, names: Iterable[str]) -> list[str]:
         """``names`` in the registry's budget order; budgets it does not declare after them,
@@ -180,8 +184,18 @@ class ReportData:
                 if "run_id" in self.artifacts.columns
                 else self.artifacts
             )
-            out.append((budget, ReportData(part, metrics, artifacts, self.source, self.budgets)))
+            older = self._superseded(experiments)
+            if older is not None:
+                older = older[older["budget"] == budget]
+            out.append((budget, ReportData(part, metrics, artifacts, self.source, self.budgets, older)))
         return out
+
+    def _superseded(self, experiments: Iterable[str] | None) -> pd.DataFrame | None:
+        """The left-out runs of ``experiments`` (all where None)."""
+        older = self.superseded
+        if older is None or experiments is None:
+            return older
+        return older[older["experiment"].isin(list(experiments))]
 
     def joined(self, experiments: Iterable[str] | None = None) -> pd.DataFrame:
         """The metrics with their run's ``experiment, task, seed, budget`` attached.
@@ -205,7 +219,8 @@ class ReportData:
 
     def provenance(self, experiments: Iterable[str] | None = None) -> str:
         """``experiments E1, E2 · budget tiny · seeds 0–4 · store sqlite:///results.db``, and
-        ``· unfinished runs, as they stand: 2 running`` where runs not done are in it."""
+        ``· unfinished runs, as they stand: 2 running`` where runs not done are in it, and
+        ``· 3 runs of older settings left out`` where :attr:`superseded` holds some."""
         runs = self.runs
         if experiments is not None:
             runs = runs[runs["experiment"].isin(list(experiments))]
@@ -220,6 +235,11 @@ class ReportData:
                 counts = unfinished["status"].value_counts().sort_index()
                 text += " · unfinished runs, as they stand: " + ", ".join(
                     f"{n} {status}" for status, n in counts.items())
+        older = self._superseded(experiments)
+        if older is not None and len(older):
+            older = older[older["budget"].isin(runs["budget"].unique())]
+            if len(older):
+                text += f" · {len(older)} run{'s' if len(older) != 1 else ''} of older settings left out"
         return text
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from tactile_rl.families import get_family, known_families
 from tactile_rl.families.base import (
@@ -15,6 +16,9 @@ from tactile_rl.families.base import (
     report_keys_of,
 )
 from tactile_rl.store import RunStatus, Store, display_url
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def report_data(store: Store, family: str, include_unfinished: bool = False,
@@ -28,7 +32,7 @@ def report_data(store: Store, family: str, include_unfinished: bool = False,
     named as it was opened (``store.url``, a relative SQLite path stays relative), its
     password masked."""
     statuses = None if include_unfinished else [RunStatus.DONE]
-    runs = store.runs_frame(family=family, statuses=statuses)
+    runs, superseded = newest_settings(store.runs_frame(family=family, statuses=statuses))
     if runs.empty:
         return None
     fam = get_family(family)
@@ -42,7 +46,26 @@ def report_data(store: Store, family: str, include_unfinished: bool = False,
         ids = runs["run_id"].tolist()
     artifacts = store.artifacts_frame(ids)
     return ReportData(runs=runs, metrics=metrics, artifacts=artifacts, source=display_url(store.url),
-                      budgets=tuple(budgets))
+                      budgets=tuple(budgets), superseded=superseded)
+
+
+def newest_settings(runs: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """``runs`` split into the runs a report draws and the ones it leaves out: of each
+    experiment, task and budget, only the runs with the settings of its newest run (the
+    highest id) are drawn.
+
+    A store keeps the runs of an experiment's earlier settings (an edited
+    ``experiments.toml``, a field a new version added) under other settings hashes, and
+    pooling them with the new runs would mix two configurations in one median, or count a
+    seed twice. Returns ``(drawn, left_out)``, both in the order of ``runs``.
+    """
+    if runs.empty:
+        return runs, runs.iloc[0:0]
+    group = ["experiment", "task", "budget"]
+    newest = runs.loc[runs.groupby(group)["run_id"].idxmax(), [*group, "settings_hash"]]
+    merged = runs.merge(newest.rename(columns={"settings_hash": "_newest"}), on=group, how="left")
+    keep = (merged["settings_hash"] == merged["_newest"]).to_numpy()
+    return runs[keep].reset_index(drop=True), runs[~keep].reset_index(drop=True)
 
 
 def families_with_reports(family: str | None) -> list[str]:

@@ -9,6 +9,7 @@ requeued by hand) cannot add metrics, artifacts or a final status to it. A mixin
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import socket
@@ -164,6 +165,7 @@ class QueueMixin:
             )
         )
         if existing is None:
+            self._note_changed_settings(s, key, result)
             run = Run(
                 experiment=key.experiment, family=key.family, task=key.task, seed=key.seed,
                 budget=key.budget, settings_hash=key.settings_hash, settings=dict(key.settings),
@@ -193,6 +195,25 @@ class QueueMixin:
             existing.git_revision = revision
             result.queued.append(existing.id)
         return existing.id
+
+    @staticmethod
+    def _note_changed_settings(s: Session, key: Any, result: EnqueueResult) -> None:
+        """Where the store holds runs of ``key``'s experiment, task, seed and budget under
+        other settings, add the fields that differ from the newest of them to
+        ``result.changed_settings``."""
+        earlier = s.scalar(
+            select(Run.settings).where(
+                Run.experiment == key.experiment, Run.task == key.task, Run.seed == key.seed,
+                Run.budget == key.budget, Run.settings_hash != key.settings_hash,
+            ).order_by(Run.id.desc()).limit(1)
+        )
+        if earlier is None:
+            return
+        new = json.loads(json.dumps(dict(key.settings)))  # as the JSON column gives it back
+        fields = {name for name in {*earlier, *new} if name not in earlier or name not in new
+                  or earlier[name] != new[name]}
+        noted = result.changed_settings.setdefault(key.experiment, [])
+        noted[:] = sorted({*noted, *fields})
 
     # ------------------------------------------------------------------- claiming
     def claim_next(

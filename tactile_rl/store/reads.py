@@ -127,12 +127,13 @@ class ReadsMixin:
             return int(s.scalar(query) or 0)
 
     def runs_frame(self, family: str | None = None, statuses: Sequence[RunStatus] | None = None) -> pd.DataFrame:
-        """One row per run: ``run_id, experiment, family, task, seed, budget, status, settings``."""
+        """One row per run, in id order: ``run_id, experiment, family, task, seed, budget,
+        status, attempts, settings, settings_hash, started_at, finished_at``."""
         import pandas as pd
 
         query = select(
             Run.id.label("run_id"), Run.experiment, Run.family, Run.task, Run.seed, Run.budget,
-            Run.status, Run.attempts, Run.settings, Run.started_at, Run.finished_at,
+            Run.status, Run.attempts, Run.settings, Run.settings_hash, Run.started_at, Run.finished_at,
         ).order_by(Run.id)
         if family is not None:
             query = query.where(Run.family == family)
@@ -141,7 +142,7 @@ class ReadsMixin:
         with Session(self.engine) as s:
             rows = s.execute(query).all()
         columns = ["run_id", "experiment", "family", "task", "seed", "budget", "status",
-                   "attempts", "settings", "started_at", "finished_at"]
+                   "attempts", "settings", "settings_hash", "started_at", "finished_at"]
         return pd.DataFrame([tuple(r) for r in rows], columns=columns)
 
     def metrics_frame(

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any
 
@@ -143,6 +143,10 @@ class EnqueueResult:
     """Run ids already done (repeat with --force to redo)."""
     skipped_active: list[int]
     """Run ids already queued or running."""
+    changed_settings: dict[str, list[str]] = field(default_factory=dict)
+    """Experiments whose newly queued runs have other settings than the store's earlier runs
+    of the same experiment, task, seed and budget: the settings fields that differ, sorted
+    (a field only one side has counts). Reports draw the newest settings only."""
 
     @property
     def all_ids(self) -> list[int]:

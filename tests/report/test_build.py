@@ -94,6 +94,60 @@ def test_a_fourth_budget_is_listed_run_and_reported_in_the_registry_s_order(
     store.close()
 
 
+def test_reports_draw_only_the_newest_settings_of_an_experiment_and_say_how_many_runs_they_left_out(
+    capsys: pytest.CaptureFixture[str], medium: Path
+) -> None:
+    assert main(["run", "S1", "--budget", "tiny", "--seeds", "2"]) == 0
+    medium.write_text(MEDIUM.replace('tasks = ["work"]', 'tasks = ["work"]\nsettings = { increment = "uniform" }'))
+    capsys.readouterr()
+    assert main(["run", "S1", "--budget", "tiny", "--seed", "0"]) == 0  # the edited registry: new settings
+    out = _words(capsys.readouterr().out)
+    assert ("note: S1: the store holds earlier runs of these seeds with other settings (increment); "
+            "the new settings run anew") in out
+    store = Store.open("sqlite:///results.db")
+    runs = store.list_runs()
+    assert [(r.seed, r.settings["increment"]) for r in runs] == [(0, "normal"), (1, "normal"), (0, "uniform")]
+    newest = store.last_metrics(runs[2].id)["value"][1]
+    store.close()
+    assert main(["report", "tables", "--family", "ordered", "--format", "json"]) == 0
+    [table] = json.loads(capsys.readouterr().out)
+    # Seed 1 ran only under the old settings: left out with the old seed 0, never mixed in.
+    assert table["records"] == [{"seed": 0, "value": newest}]
+    assert table["provenance"] == ("experiments S1 · budget tiny · seeds 0 · store sqlite:///results.db"
+                                   " · 2 runs of older settings left out")
+    assert main(["run", "S1", "--budget", "tiny", "--seed", "0"]) == 0  # nothing new to say
+    assert "note:" not in capsys.readouterr().out
+
+
+def test_a_real_family_s_report_leaves_out_the_runs_of_an_edited_experiment_s_older_settings(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    registry = tmp_path / "experiments.toml"
+    text = PACKAGED_REGISTRY.read_text()
+    registry.write_text(text)
+    monkeypatch.setenv("TRL_EXPERIMENTS", str(registry))
+    monkeypatch.setenv("TRL_DB", "sqlite:///results.db")
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "Q", "--budget", "tiny", "--seed", "0"]) == 0
+    edited = text.replace('settings = { learner = "q" }', 'settings = { learner = "q", alpha = 0.5 }')
+    assert edited != text
+    registry.write_text(edited)
+    capsys.readouterr()
+    assert main(["run", "Q", "--budget", "tiny", "--seed", "0"]) == 0
+    assert "note: Q: the store holds earlier runs of these seeds with other settings (alpha)" in _words(
+        capsys.readouterr().out)
+    assert main(["report", "tables", "--family", "contour", "--format", "json"]) == 0
+    tables = {t["title"]: t for t in json.loads(capsys.readouterr().out)}
+    quarters = tables["Table 1 — sum of rewards for each quarter of learning"]
+    assert quarters["provenance"].endswith("store sqlite:///results.db · 1 run of older settings left out")
+    assert {r["seeds"] for r in quarters["records"] if r["learner"] == "Q"} == {1.0}
+    # The classifier's settings did not change: its one run is drawn, and the table that
+    # names both experiments counts only Q's older run.
+    classifier = next(t for title, t in tables.items() if title.startswith("Classifier accuracy"))
+    assert classifier["provenance"] == ("experiments Q, classifier · budget tiny · seeds 0 · store "
+                                        "sqlite:///results.db · 1 run of older settings left out")
+
+
 SCRATCH_ROWS = [(step, key, value, 0.0) for i, step in enumerate((64, 128)) for key, value in (
     ("pick_place/success_rate", 0.25 * i), ("pick_place/mean_reward", -300.0 + i), ("pick_place/timesteps", step),
     ("pick_place/train_s", 5.0 * (i + 1)), ("chain/timesteps", step), ("chain/train_s", 5.0 * (i + 1)))]

@@ -18,8 +18,9 @@ read), and the same plus one bare 64 × 64 ``getCameraImage`` from the wrist cam
 (what a camera-on step cannot avoid while it renders the same image).
 ``--solver-iterations N …`` adds ``physics (solver N)`` rows: the same raw stepping with
 PyBullet's constraint solver at N iterations per step instead of its default 50, which the
-env uses and the paper does not state — what a cheaper physics setting would buy, and a
-change of every trajectory, so no setting of the env offers it.
+env uses and the paper does not state; and ``developed (solver N)`` and ``all (solver N)``
+rows, the env itself with the setting ``solver_iterations = N`` (a change of every
+trajectory, off by default; a ``--baseline`` commit without the setting has no such rows).
 
 ``--baseline COMMIT`` measures the env code of that commit too, in the same run: blocks
 alternate between two worker processes, one importing this checkout's ``tactile_rl``, the
@@ -59,10 +60,13 @@ _clock = time.thread_time
 
 
 class Ours:
-    def __init__(self, phase: str, curriculum: str) -> None:
+    def __init__(self, phase: str, curriculum: str, solver_iterations: int | None = None) -> None:
         from tactile_rl.families.curricula.env import CurriculaEnv
 
-        self.env = CurriculaEnv(phase, sensors=curriculum)
+        if solver_iterations is None:  # the env's default (a baseline commit may lack the setting)
+            self.env = CurriculaEnv(phase, sensors=curriculum)
+        else:
+            self.env = CurriculaEnv(phase, sensors=curriculum, solver_iterations=solver_iterations)
         self.env.reset(seed=0)
 
     def block(self, actions: np.ndarray, seed: int) -> float:
@@ -165,6 +169,9 @@ def worker(steps: int, blocks: list[int], phases: list[str],
         configs[f"{phase}/physics+camera"] = Physics(phase, camera=True)
         for n in solver_iterations:
             configs[f"{phase}/physics (solver {n})"] = Physics(phase, camera=False, solver_iterations=n)
+            if _env_has_solver_setting():
+                for curriculum in ("developed", "all"):
+                    configs[f"{phase}/{curriculum} (solver {n})"] = Ours(phase, curriculum, solver_iterations=n)
     names = list(configs)
     rates: dict[str, list[float]] = {k: [] for k in names}
     for b in blocks:
@@ -183,6 +190,16 @@ def worker(steps: int, blocks: list[int], phases: list[str],
     return rates
 
 
+def _env_has_solver_setting() -> bool:
+    """Whether the env code imported here has ``solver_iterations`` (a ``--baseline`` commit
+    may not)."""
+    import inspect
+
+    from tactile_rl.families.curricula.env import CurriculaEnv
+
+    return "solver_iterations" in inspect.signature(CurriculaEnv).parameters
+
+
 def _run_worker(pythonpath: str | None, args: argparse.Namespace, block: int) -> dict[str, list[float]]:
     env = dict(os.environ)
     if pythonpath:
@@ -199,8 +216,11 @@ def _table(label: str, rates: dict[str, list[float]], phases: list[str], solver_
         print(f"  {env_id:26s} {statistics.median(rates[env_id]):8,.0f}")
     for phase in phases:
         panda = rates[PANDA[phase]]
-        for name in (*CURRICULA, "physics", "physics+camera", *(f"physics (solver {n})" for n in solver_iterations)):
+        solver_rows = [f"{kind} (solver {n})" for n in solver_iterations for kind in ("physics", "developed", "all")]
+        for name in (*CURRICULA, "physics", "physics+camera", *solver_rows):
             key = f"{phase}/{name}"
+            if key not in rates:
+                continue  # an env without the setting (a baseline commit)
             ratios = [o / p for o, p in zip(rates[key], panda, strict=True)]
             print(f"  {key:26s} {statistics.median(rates[key]):8,.0f}   × {PANDA[phase]}: "
                   f"{statistics.median(ratios):5.2f} (blocks {min(ratios):.2f}–{max(ratios):.2f})")

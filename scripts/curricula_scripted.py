@@ -3,6 +3,7 @@
     python scripts/curricula_scripted.py                    # 50 seeded episodes per phase
     python scripts/curricula_scripted.py --episodes 10 --phases grasp pick_place
     python scripts/curricula_scripted.py --first-seed 50 --episodes 100 --phases pick_place
+    python scripts/curricula_scripted.py --solver-iterations 10   # cheaper physics (not the default)
 
 Episode i of a phase is ``env.reset(seed=i)``; the controller reads the simulator's
 privileged state (:func:`tactile_rl.families.curricula.scripted.read_state`) and acts
@@ -34,6 +35,7 @@ import tactile_rl.families.curricula  # noqa: F401  registers the Gymnasium ids
 from tactile_rl.families.curricula import scripted
 from tactile_rl.families.curricula.registration import GYM_IDS
 from tactile_rl.families.curricula.sensors import SENSOR_NAMES
+from tactile_rl.families.curricula.world import SOLVER_ITERATIONS
 
 TARGETS = {"reach": 0.95, "reach_hold": 0.95, "grasp": 0.80, "pick_place": 0.60}
 """Success-rate targets of issue #3 (Reach-Hold shares Reach's)."""
@@ -46,6 +48,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--phases", nargs="+", default=list(GYM_IDS), choices=list(GYM_IDS))
     parser.add_argument("--sensors", default="vector",
                         help="'vector' (all but the camera), or any env sensors argument ('all', 'developed')")
+    parser.add_argument("--solver-iterations", type=int, default=SOLVER_ITERATIONS,
+                        help=f"PyBullet constraint-solver iterations per physics step (default {SOLVER_ITERATIONS}, "
+                             "PyBullet's and every measured run's)")
     args = parser.parse_args(argv)
     sensors: object = [n for n in SENSOR_NAMES if n != "rgbd"] if args.sensors == "vector" else args.sensors
 
@@ -53,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---|---|---|---|---|---|")
     missed = False
     for phase in args.phases:
-        env = gym.make(GYM_IDS[phase], sensors=sensors)
+        env = gym.make(GYM_IDS[phase], sensors=sensors, solver_iterations=args.solver_iterations)
         controller = scripted.controller_for(env)
         t0 = time.perf_counter()
         seeds = range(args.first_seed, args.first_seed + args.episodes)

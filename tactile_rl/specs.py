@@ -83,8 +83,13 @@ class RunKey:
     """The runs this one needs (the registry's ``needs``, same task, seed and budget)."""
 
     @property
+    def neutral_settings(self) -> Mapping[str, Any]:
+        """The family's fields that stay out of the hash at these values (:func:`hash_neutral`)."""
+        return hash_neutral(self.family)
+
+    @property
     def settings_hash(self) -> str:
-        return settings_hash(self.settings)
+        return settings_hash(self.settings, self.neutral_settings)
 
 
 @dataclass(frozen=True)
@@ -198,10 +203,28 @@ def settings_to_json(settings: Any) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(settings)))
 
 
-def settings_hash(settings: Mapping[str, Any]) -> str:
-    """Stable 12-hex-digit hash of resolved settings (key order does not matter)."""
+def settings_hash(settings: Mapping[str, Any], neutral: Mapping[str, Any] | None = None) -> str:
+    """Stable 12-hex-digit hash of resolved settings (key order does not matter).
+
+    ``neutral``: fields a family added after runs were stored, each with the value that
+    reproduces the behaviour before it existed (the settings type's ``HASH_NEUTRAL``); a
+    field at that value is left out of the hash, so adding it keeps every stored run's key.
+    A field at another value is hashed as any other.
+    """
+    if neutral:
+        settings = {k: v for k, v in settings.items() if not (k in neutral and v == neutral[k])}
     text = json.dumps(settings, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def hash_neutral(family: str) -> Mapping[str, Any]:
+    """The family's ``HASH_NEUTRAL`` fields (:func:`settings_hash`); none for a family
+    whose settings type declares none, or an unknown one."""
+    try:
+        settings_type = get_family(family).settings_type
+    except KeyError:
+        return {}
+    return getattr(settings_type, "HASH_NEUTRAL", {})
 
 
 def settings_from_json(family: str, settings: Mapping[str, Any]) -> Any:

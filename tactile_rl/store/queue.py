@@ -209,7 +209,9 @@ class QueueMixin:
         )
         if earlier is None:
             return
-        new = json.loads(json.dumps(dict(key.settings)))  # as the JSON column gives it back
+        neutral = getattr(key, "neutral_settings", {})  # a field added since: the earlier run had its value
+        earlier = {**neutral, **earlier}
+        new = {**neutral, **json.loads(json.dumps(dict(key.settings)))}  # as the JSON column gives it back
         fields = {name for name in {*earlier, *new} if name not in earlier or name not in new
                   or earlier[name] != new[name]}
         noted = result.changed_settings.setdefault(key.experiment, [])

@@ -7,7 +7,7 @@ Each phase of a run's chain is three parts:
   (whole rollouts), spread over the env processes with ``vec_env = "subproc"``; evaluation:
   ``evaluations × eval_episodes × the phase's episode length`` (an upper bound: an episode
   that succeeds ends earlier), in the run's own process. Cost class: phase, curriculum,
-  dropout probability.
+  dropout probability, and the solver's iterations where they are not the default.
 - **PPO epoch-step** — one PPO epoch's share of one collected timestep (minibatch gradient
   steps: ``timesteps × n_epochs`` of them; ``n_epochs`` is the bound, a ``target_kl`` stop
   runs fewer). Cost class: what the image branch does in the phase (off; frozen with its
@@ -81,9 +81,12 @@ def cost_parts(task: str, settings: Any) -> list[CostPart]:
     parts: list[CostPart] = []
     for phase in s.phases:
         timesteps = phase_timesteps(s, phase)
-        env_key = {"phase": phase, "curriculum": s.curriculum,
-                   "dropout_p": s.dropout_p if s.curriculum == "random" else None}
-        env_measure = functools.partial(measure_env_step, phase, s.curriculum, s.dropout_p)
+        env_key: dict[str, Any] = {"phase": phase, "curriculum": s.curriculum,
+                                   "dropout_p": s.dropout_p if s.curriculum == "random" else None}
+        if s.solver_iterations != CurriculaSettings.HASH_NEUTRAL["solver_iterations"]:
+            env_key["solver_iterations"] = s.solver_iterations  # the default's classes keep their keys
+        env_measure = functools.partial(measure_env_step, phase, s.curriculum, s.dropout_p,
+                                        solver_iterations=s.solver_iterations)
         eval_steps = evaluations(s, phase) * s.eval_episodes * phase_spec(phase).max_episode_steps
         net = {"image": image_mode(s, phase), "vector": vector_size(s, phase), "vector_features": s.vector_features,
                "image_features": s.image_features, "head_width": s.head_width}
@@ -98,7 +101,8 @@ def cost_parts(task: str, settings: Any) -> list[CostPart]:
     return parts
 
 
-def measure_env_step(phase: str, curriculum: str, dropout_p: float, steps: int = 400) -> Measurement:
+def measure_env_step(phase: str, curriculum: str, dropout_p: float, steps: int = 400,
+                     solver_iterations: int = 50) -> Measurement:
     """CPU-seconds of one step of one env of ``phase`` with ``curriculum``'s sensors, in a
     VecEnv (as a run steps them), resets included: half the steps driven by the phase's
     scripted controller (an arm doing the task, as a trained policy does: the camera sees
@@ -111,7 +115,8 @@ def measure_env_step(phase: str, curriculum: str, dropout_p: float, steps: int =
     from tactile_rl.families.curricula.ppo import make_env
     from tactile_rl.families.curricula.scripted import controller_for, read_state
 
-    vec = DummyVecEnv([functools.partial(make_env, phase, curriculum, dropout_p)])
+    vec = DummyVecEnv([functools.partial(make_env, phase, curriculum, dropout_p,
+                                         solver_iterations=solver_iterations)])
     env = vec.envs[0]
     controller = controller_for(env)
     rng = np.random.default_rng(0)

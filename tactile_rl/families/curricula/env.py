@@ -67,6 +67,7 @@ from tactile_rl.families.curricula.sensors import (
 from tactile_rl.families.curricula.world import (
     CUBE_JITTER_M,
     CUBE_SPAWN_Z_M,
+    SOLVER_ITERATIONS,
     World,
     resting_cube_centre,
     table_position,
@@ -123,6 +124,8 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     module docstring. ``dropout_p``: random mode's per-episode drop probability.
     ``render_mode="rgb_array"``: :meth:`render` returns a 320 × 240 third-person view.
     ``hold_penalty``: how Reach-Hold reads ‖Δx_EE‖ (:data:`.rewards.HOLD_PENALTY_SCALE`).
+    ``solver_iterations``: PyBullet's constraint-solver iterations per physics step
+    (:data:`.world.SOLVER_ITERATIONS`, PyBullet's default of 50).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 24}
@@ -135,7 +138,10 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         render_mode: str | None = None,
         urdf_path: str | None = None,
         hold_penalty: str = "displacement",
+        solver_iterations: int = SOLVER_ITERATIONS,
     ) -> None:
+        if solver_iterations < 1:
+            raise ValueError(f"solver_iterations = {solver_iterations}: must be at least 1")
         self.scene = _scene(phase)
         self.spec_phase = rewards.phase_spec(phase)
         self.phase = phase
@@ -147,7 +153,7 @@ class CurriculaEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
         self.urdf_path = urdf_path or DEFAULT_URDF
         self.world = World(self.urdf_path, with_cube=self.scene.with_cube,
-                           with_target=self.scene.with_target)
+                           with_target=self.scene.with_target, solver_iterations=solver_iterations)
         self.arm = Arm(self.world)
         self.world.snapshot()
         # What a step reads, bound once: PyBullet ids and the joint scaling.

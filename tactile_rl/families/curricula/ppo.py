@@ -231,15 +231,18 @@ class CurriculaPPO(PPO):
 # --- environments ------------------------------------------------------------------------
 
 
-def make_env(phase: str, curriculum: str, dropout_p: float, hold_penalty: str = "displacement") -> gym.Env:
+def make_env(phase: str, curriculum: str, dropout_p: float, hold_penalty: str = "displacement",
+             solver_iterations: int = 50) -> gym.Env:
     """One training or evaluation env of ``phase`` with the curriculum's sensors."""
     from tactile_rl.families.curricula.env import CurriculaEnv
 
-    return CurriculaEnv(phase, sensors=curriculum, dropout_p=dropout_p, hold_penalty=hold_penalty)
+    return CurriculaEnv(phase, sensors=curriculum, dropout_p=dropout_p, hold_penalty=hold_penalty,
+                        solver_iterations=solver_iterations)
 
 
 def make_vec_env(phase: str, settings: CurriculaSettings, n: int, kind: str) -> VecEnv:
-    fn = functools.partial(make_env, phase, settings.curriculum, settings.dropout_p, settings.hold_penalty)
+    fn = functools.partial(make_env, phase, settings.curriculum, settings.dropout_p, settings.hold_penalty,
+                           settings.solver_iterations)
     if kind == "dummy" or n == 1:
         return DummyVecEnv([fn] * n)
     if kind == "subproc":

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Literal, get_args
+from typing import ClassVar, Literal, get_args
 
 from tactile_rl.families.base import check_choices
 
@@ -139,6 +139,17 @@ class CurriculaSettings:
     carry_optimizer: bool = False
     """Whether Adam's moments carry across phases (not in the paper; default: a fresh
     optimiser per phase, as a new SB3 model per phase has)."""
+    solver_iterations: int = 50
+    """PyBullet's constraint-solver iterations per 1/240 s physics step (not in the paper,
+    which gives 240 Hz and 10 sub-steps). Default 50, PyBullet's own and every measured run's.
+    Fewer step the world faster and change every trajectory; what 20 and 10 buy, and what
+    they do to the scripted controller, is in ``docs/results/curricula-env.md`` ("What
+    cheaper physics would buy"). No training run has been measured at another value."""
+
+    HASH_NEUTRAL: ClassVar[dict[str, object]] = {"solver_iterations": 50}
+    """Fields added after runs were stored, with the value that reproduces the behaviour
+    before they existed: at that value a field stays out of the settings hash, so the
+    store's earlier runs keep their keys (``specs.settings_hash``)."""
 
     def __post_init__(self) -> None:
         """Raise ``ValueError`` naming the fault: phases out of the chain's order, an unknown
@@ -172,7 +183,8 @@ class CurriculaSettings:
         for p in s.phases:
             if s.timesteps[p] <= 0:
                 raise ValueError(f"timesteps.{p} = {s.timesteps[p]}: a trained phase needs timesteps > 0")
-        for name in ("n_envs", "n_eval_envs", "eval_episodes", "evals_per_phase", "n_steps", "batch_size"):
+        for name in ("n_envs", "n_eval_envs", "eval_episodes", "evals_per_phase", "n_steps", "batch_size",
+                     "solver_iterations"):
             if getattr(s, name) <= 0:
                 raise ValueError(f"{name} = {getattr(s, name)}: must be > 0")
         for p, kl in s.target_kl.items():

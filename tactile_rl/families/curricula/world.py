@@ -24,6 +24,10 @@ SIM_HZ = 240
 """Physics rate f_sim (Hz)."""
 SUBSTEPS = 10
 """Physics steps per agent action k (control at 24 Hz)."""
+SOLVER_ITERATIONS = 50
+"""Constraint-solver iterations per physics step: PyBullet's default, which the paper does
+not state and every measured run used. Fewer make stepping cheaper and change every
+trajectory (``docs/results/curricula-env.md``, "What cheaper physics would buy")."""
 
 TABLE_RADIUS_M = 0.20
 """Distance r of both tables' centres from the arm's base axis (m)."""
@@ -60,7 +64,8 @@ class World:
     the episodes before it.
     """
 
-    def __init__(self, urdf_path: str, *, with_cube: bool, with_target: bool) -> None:
+    def __init__(self, urdf_path: str, *, with_cube: bool, with_target: bool,
+                 solver_iterations: int = SOLVER_ITERATIONS) -> None:
         self.client = pb.connect(pb.DIRECT)
         self.bodies: dict[str, int] = {}
         self._state_id: int | None = None
@@ -69,6 +74,8 @@ class World:
         pb.setTimeStep(1.0 / SIM_HZ, physicsClientId=c)
         # Deterministic broadphase pair order: same seed + same actions → same contacts.
         pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
+        if solver_iterations != SOLVER_ITERATIONS:  # the default is PyBullet's own
+            pb.setPhysicsEngineParameter(numSolverIterations=solver_iterations, physicsClientId=c)
         with self.no_rendering():
             plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
             self.bodies["floor"] = pb.createMultiBody(0.0, plane, physicsClientId=c)

@@ -74,6 +74,25 @@ def test_same_seed_same_actions_same_observations(phase: str) -> None:
         b.close()
 
 
+def test_fewer_solver_iterations_step_another_world_and_the_default_the_same_one() -> None:
+    """The default is PyBullet's own 50: an env told 50 steps exactly as one told nothing;
+    10 iterations move the arm differently from the first steps on."""
+    envs = [CurriculaEnv("reach", sensors="developed"), CurriculaEnv("reach", sensors="developed", solver_iterations=50),
+            CurriculaEnv("reach", sensors="developed", solver_iterations=10)]
+    try:
+        actions = _actions(20)
+        vectors = []
+        for env in envs:
+            obs, _ = env.reset(seed=3)
+            vectors.append(np.stack([obs["vector"], *(env.step(a)[0]["vector"] for a in actions)]))
+        np.testing.assert_array_equal(vectors[0], vectors[1])
+        assert np.array_equal(vectors[0][0], vectors[2][0])  # the same scene at reset
+        assert np.abs(vectors[0] - vectors[2]).max() > 1e-4  # then other physics
+    finally:
+        for env in envs:
+            env.close()
+
+
 def test_different_seeds_give_different_scenes() -> None:
     env = CurriculaEnv("reach", sensors="all")
     try:
@@ -262,6 +281,7 @@ def test_grasp_drop_terminates() -> None:
         ({"phase": "reach", "sensors": ["lidar"]}, "valid sensors: " + ", ".join(SENSOR_NAMES)),
         ({"phase": "reach", "sensors": [True] * 7}, "needs 8 values"),
         ({"phase": "reach", "render_mode": "human"}, "unknown render_mode 'human'"),
+        ({"phase": "reach", "solver_iterations": 0}, "solver_iterations = 0: must be at least 1"),
     ],
 )
 def test_bad_input_names_the_valid_choices(kwargs: dict[str, object], message: str) -> None:

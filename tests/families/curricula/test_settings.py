@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sqlite3
 from pathlib import Path
 
@@ -55,6 +56,7 @@ def test_budgets_and_scratch_match_the_chains_length() -> None:
          r"the rollout n_steps × n_envs = 100 × 3 = 300 is not a multiple of batch_size = 64 "
          r"\(every epoch would end on a truncated minibatch of 44\)"),
         ({"batch_size": 1}, "batch_size = 1: must be > 1"),
+        ({"solver_iterations": 0}, "solver_iterations = 0: must be > 0"),
     ],
 )
 def test_bad_settings_name_what_is_wrong(changes: dict[str, object], message: str) -> None:
@@ -142,3 +144,25 @@ def test_ppo_sizes_and_target_kl_refused_at_load_by_the_cli(
         assert code == 2 and err.startswith("error: ") and err.count("\n") == 1, err
         assert message in err and "experiment 'all', budget small" in err
     assert not db.exists()
+
+
+STORED_HASHES = {"phase1-developed": "ee3479fe952b", "phase1-all": "6616eb6fdcff",
+                 "phase1-random": "0743c780d231", "reach96-2m": "16703ebebbde"}
+"""The settings hashes under which the phase-1 study's runs are stored (paper, seed 0),
+queued before ``solver_iterations`` existed."""
+
+
+def test_a_field_added_at_its_neutral_value_keeps_the_stored_runs_keys() -> None:
+    registry = load_registry(PACKAGED_REGISTRY)
+    for experiment, stored in STORED_HASHES.items():
+        key = registry.expand([experiment], [0], "paper")[-1]
+        assert key.settings["solver_iterations"] == 50
+        # A new field enters CurriculaSettings.HASH_NEUTRAL with the value that reproduces the
+        # code before it, or the change says that stored runs will be queued anew.
+        assert key.settings_hash == stored, experiment
+        cheaper = dataclasses.replace(key, settings={**key.settings, "solver_iterations": 20})
+        assert cheaper.settings_hash != stored  # another value is other settings
+    from tactile_rl.families.curricula.world import SOLVER_ITERATIONS
+
+    assert CurriculaSettings().solver_iterations == SOLVER_ITERATIONS == CurriculaSettings.HASH_NEUTRAL[
+        "solver_iterations"] == 50  # PyBullet's own default, which every measured run used

@@ -65,6 +65,15 @@ def test_physics_rate_is_240_hz(world: World) -> None:
     assert params["fixedTimeStep"] == pytest.approx(1.0 / SIM_HZ)
 
 
+def test_the_solver_keeps_pybullet_s_50_iterations_unless_told_otherwise(world: World) -> None:
+    assert pb.getPhysicsEngineParameters(physicsClientId=world.client)["numSolverIterations"] == 50
+    cheaper = World(DEFAULT_URDF, with_cube=True, with_target=False, solver_iterations=10)
+    try:
+        assert pb.getPhysicsEngineParameters(physicsClientId=cheaper.client)["numSolverIterations"] == 10
+    finally:
+        cheaper.close()
+
+
 def test_pads_and_cube_friction(arm: Arm, world: World) -> None:
     for link in arm.pads:
         info = pb.getDynamicsInfo(arm.uid, link, physicsClientId=arm.client)

@@ -213,7 +213,7 @@ def _run_worker(pythonpath: str | None, args: argparse.Namespace, block: int) ->
 def _table(label: str, rates: dict[str, list[float]], phases: list[str], solver_iterations: tuple[int, ...] = ()) -> None:
     print(f"\n{label}: steps per CPU second, median over blocks (ratio to panda-gym within a block)")
     for env_id in sorted({PANDA[p] for p in phases}):
-        print(f"  {env_id:26s} {statistics.median(rates[env_id]):8,.0f}")
+        print(f"  {env_id:34s} {statistics.median(rates[env_id]):8,.0f}")
     for phase in phases:
         panda = rates[PANDA[phase]]
         solver_rows = [f"{kind} (solver {n})" for n in solver_iterations for kind in ("physics", "developed", "all")]
@@ -222,7 +222,7 @@ def _table(label: str, rates: dict[str, list[float]], phases: list[str], solver_
             if key not in rates:
                 continue  # an env without the setting (a baseline commit)
             ratios = [o / p for o, p in zip(rates[key], panda, strict=True)]
-            print(f"  {key:26s} {statistics.median(rates[key]):8,.0f}   × {PANDA[phase]}: "
+            print(f"  {key:34s} {statistics.median(rates[key]):8,.0f}   × {PANDA[phase]}: "
                   f"{statistics.median(ratios):5.2f} (blocks {min(ratios):.2f}–{max(ratios):.2f})")
 
 

@@ -32,18 +32,19 @@ def report_data(store: Store, family: str, include_unfinished: bool = False,
     named as it was opened (``store.url``, a relative SQLite path stays relative), its
     password masked."""
     statuses = None if include_unfinished else [RunStatus.DONE]
-    runs, superseded = newest_settings(store.runs_frame(family=family, statuses=statuses))
+    runs = store.runs_frame(family=family, statuses=statuses)
     if runs.empty:
         return None
     fam = get_family(family)
-    ids = runs["run_id"].tolist()
-    metrics = store.metrics_frame(ids, keys=report_keys_of(fam))
-    if include_unfinished:
+    metrics = store.metrics_frame(runs["run_id"].tolist(), keys=report_keys_of(fam))
+    if include_unfinished:  # a run that has logged nothing yet draws nothing and sets no settings
         logged = set(metrics["run_id"])
         runs = runs[(runs["status"] == RunStatus.DONE) | runs["run_id"].isin(logged)].reset_index(drop=True)
-        if runs.empty:
-            return None
-        ids = runs["run_id"].tolist()
+    runs, superseded = newest_settings(runs)
+    if runs.empty:
+        return None
+    ids = runs["run_id"].tolist()
+    metrics = metrics[metrics["run_id"].isin(ids)].reset_index(drop=True)
     artifacts = store.artifacts_frame(ids)
     return ReportData(runs=runs, metrics=metrics, artifacts=artifacts, source=display_url(store.url),
                       budgets=tuple(budgets), superseded=superseded)

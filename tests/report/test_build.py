@@ -117,6 +117,13 @@ def test_reports_draw_only_the_newest_settings_of_an_experiment_and_say_how_many
                                    " · 2 runs of older settings left out")
     assert main(["run", "S1", "--budget", "tiny", "--seed", "0"]) == 0  # nothing new to say
     assert "note:" not in capsys.readouterr().out
+    # Settings queued but not run yet: a run that has logged nothing does not displace them.
+    medium.write_text(MEDIUM.replace('tasks = ["work"]', 'tasks = ["work"]\nsettings = { increment = "uniform", steps = 7 }'))
+    assert main(["queue", "S1", "--budget", "tiny", "--seed", "0"]) == 0
+    assert "other settings (steps)" in _words(capsys.readouterr().out)
+    assert main(["report", "tables", "--family", "ordered", "--format", "json", "--include-unfinished"]) == 0
+    [table] = json.loads(capsys.readouterr().out)
+    assert table["records"] == [{"seed": 0, "value": newest}]
 
 
 def test_a_real_family_s_report_leaves_out_the_runs_of_an_edited_experiment_s_older_settings(

@@ -11,7 +11,6 @@ import pytest
 from tactile_rl.cli import main
 from tactile_rl.runner.storage import RunStorage, StorageError, endpoint_address, is_uri
 from tactile_rl.store import Store
-from tests.s3 import MotoServer
 
 
 def test_uris_and_paths_are_told_apart() -> None:
@@ -106,18 +105,6 @@ def test_the_endpoint_an_s3_location_names_is_read_from_its_query() -> None:
     assert endpoint_address("s3://b/p?region=eu-west-1") is None
     assert endpoint_address("gs://b/p?endpoint_override=x:1") is None
     assert endpoint_address("s3://b/p?endpoint_override=x:notaport") is None  # pyarrow reports it
-
-
-def test_a_refused_s3_endpoint_is_a_one_line_error_before_anything_is_queued(
-        synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    port = MotoServer.free_port()  # bound and released: nothing listens there
-    location = f"s3://bucket/study?endpoint_override=127.0.0.1:{port}&scheme=http"
-    code = main(["--runs-dir", location, "run", "S1", "--budget", "tiny"])
-    err = capsys.readouterr().err
-    assert code == 2 and err.count("\n") == 1
-    assert f"cannot reach the endpoint 127.0.0.1:{port} (Connection refused)" in err
-    assert "correct endpoint_override" in err
-    assert Store.open(f"sqlite:///{tmp_path / 'results.db'}").list_runs() == []
 
 
 def test_a_folder_artifact_is_uploaded_with_its_manifest_last_and_fetched_verified(tmp_path: Path) -> None:

@@ -120,10 +120,13 @@ def test_a_storage_uri_that_cannot_be_written_is_one_line_before_anything_is_que
     monkeypatch.chdir(tmp_path)
     db = f"sqlite:///{tmp_path / 'results.db'}"
     closed = MotoServer.free_port()  # nothing listens there
-    for uri, cause in ((moto_server.uri("no-such-bucket"), "no-such-bucket"),
-                       (f"s3://trl-runs/study?endpoint_override=127.0.0.1:{closed}&scheme=http", "connect")):
+    for uri, fault, cause in (
+            (moto_server.uri("no-such-bucket"), "cannot write there", "no-such-bucket"),
+            # refused at once by a TCP probe (pyarrow's own client retries for ~13 s)
+            (f"s3://trl-runs/study?endpoint_override=127.0.0.1:{closed}&scheme=http",
+             f"cannot reach the endpoint 127.0.0.1:{closed}", "connection refused")):
         code = main(["--db", db, "--runs-dir", uri, "run", "Q", "--budget", "tiny", "--seeds", "1"])
         err = capsys.readouterr().err
-        assert code == 2 and err.startswith(f"error: --runs-dir {uri}: cannot write there") and err.count("\n") == 1
+        assert code == 2 and err.startswith(f"error: --runs-dir {uri}: {fault}") and err.count("\n") == 1
         assert cause in err.lower()
     assert Store.open(db).list_runs() == []  # nothing was queued, let alone claimed

@@ -157,13 +157,27 @@ def layout_words(runs: pd.DataFrame) -> tuple[str, str]:
     return words[0], words[1]
 
 
+def seed_spans(band: pd.DataFrame) -> str:
+    """How many seeds each epoch's median has, as spans: ``3 seeds at epochs 1–3, 2 at 4–10,
+    1 at 11–12`` (runs still under way have fewer epochs)."""
+    spans: list[tuple[int, int, int]] = []  # (seeds, first epoch, last epoch)
+    for epoch, n in zip(band["epoch"].astype(int), band["seeds"].astype(int), strict=True):
+        if spans and spans[-1][0] == n and spans[-1][2] == epoch - 1:
+            spans[-1] = (n, spans[-1][1], epoch)
+        else:
+            spans.append((n, epoch, epoch))
+    parts = [f"{n} at epoch{'s' if a != b else ''} {a}" + (f"–{b}" if a != b else "") for n, a, b in spans]
+    if parts:
+        parts[0] = parts[0].replace(" at", f" seed{'s' if spans[0][0] != 1 else ''} at", 1)
+    return ", ".join(parts) or "no seeds"
+
+
 def plot_success(ax_epochs: Axes, ax_cpu: Axes, band: pd.DataFrame, reference: pd.DataFrame,
                  layout: tuple[str, str] = ("", "")) -> None:
     """Our median and min–max band against epochs (``ax_epochs``) and CPU-hours (``ax_cpu``),
     with the reference points; on the CPU axis they sit at our CPU-hours of their epoch.
     ``layout``: how an epoch's training and test episodes are named on the axes."""
-    seeds = int(band["seeds"].max()) if len(band) else 0
-    ours = f"ours: median of {seeds} seed{'s' if seeds != 1 else ''}"
+    ours = "ours: median over seeds"
     for ax, x in ((ax_epochs, "epoch"), (ax_cpu, "cpu_hours")):
         ax.fill_between(band[x], band["low"], band["high"], color="tab:blue", alpha=0.25,
                         label="ours: the seeds' min–max", lw=0)
@@ -202,7 +216,8 @@ def write_figure(band: pd.DataFrame, provenance: str, out: Path, what: str,
     ax_cpu.xaxis.set_major_locator(MaxNLocator(6))
     fig.suptitle(f"FetchPush-v4 ({what}): our median test success across seeds (band: min–max) "
                  "against epochs and CPU-hours, beside baselines' HER", fontsize=9)
-    fig.text(0.5, 0.045, textwrap.fill(CAPTION, 150), fontsize=6.5, ha="center", va="bottom")
+    caption = f"Ours: the median and range of {seed_spans(band)}. {CAPTION}"
+    fig.text(0.5, 0.045, textwrap.fill(caption, 150), fontsize=6.5, ha="center", va="bottom")
     return save_figure(fig, out, provenance, layout=(0.0, 0.1, 1.0, 1.0))
 
 

@@ -23,6 +23,11 @@ under way can be drawn as it stands), and writes:
 - on stdout: the median per epoch and the first epoch (and CPU-hours) at which the median
   reaches 0.5 and 0.9.
 
+``--peer-csv`` (default ``docs/results/tactile-fetchpush-sb3.csv``, where it exists): the
+epochs of SB3's own DDPG + HER at the same layout, written by
+``scripts/tactile_fetchpush_sb3.py``; drawn beside ours the same way (median over its seeds,
+min–max band) and given columns of their own in the table.
+
 Reference points: the only published values of this layout we could read here, a
 maintainer's run of baselines' HER in openai/baselines issue #591 (``FetchPush-v1``,
 ``--num_cpu 19``, one seed; ``paper.FETCHPUSH_BASELINES_591``, baselines' epochs counted
@@ -67,9 +72,15 @@ KEYS = (SUCCESS, CPU, WALL)
 COLUMNS = ["run_id", "seed", "budget", "status", "epoch", "test_success_rate", "epoch_cpu_s",
            "epoch_wall_s", "cpu_s", "wall_s"]
 """The CSV's columns."""
+PEER_CSV = Path("docs/results/tactile-fetchpush-sb3.csv")
+"""Where ``scripts/tactile_fetchpush_sb3.py`` writes SB3's epochs by default."""
 LEVELS = (0.5, 0.9)
 """The median test success levels whose first epoch is reported (issue 15's closing note)."""
 REFERENCE_LABEL = "baselines HER (openai/baselines#591)"
+PEER_LABEL = "SB3 DDPG + HerReplayBuffer"
+PEER_COLUMNS = ["implementation", "seed", "epoch", "test_success_rate", "epoch_cpu_s", "epoch_wall_s",
+                "cpu_s", "wall_s"]
+"""The columns of ``scripts/tactile_fetchpush_sb3.py``'s CSV."""
 
 
 def read_runs(store: Store, experiment: str = EXPERIMENT,
@@ -137,6 +148,16 @@ def first_reaching(band: pd.DataFrame, level: float) -> tuple[float, float]:
     return float(row["epoch"]), float(row["cpu_hours"])
 
 
+def read_peer(path: Path) -> pd.DataFrame:
+    """The epochs of ``scripts/tactile_fetchpush_sb3.py``'s CSV at ``path``; ``ValueError``
+    naming the missing columns if it is not one."""
+    frame = pd.read_csv(path)
+    missing = [c for c in PEER_COLUMNS if c not in frame]
+    if missing:
+        raise ValueError(f"{path} is not a CSV of scripts/tactile_fetchpush_sb3.py (no {', '.join(missing)})")
+    return frame.sort_values(["seed", "epoch"]).reset_index(drop=True)
+
+
 def reference_points() -> pd.DataFrame:
     """The baselines run's points at epochs trained: ``epoch, success`` (baselines' epoch + 1)."""
     items = sorted(paper.FETCHPUSH_BASELINES_591.items())
@@ -173,15 +194,21 @@ def seed_spans(band: pd.DataFrame) -> str:
 
 
 def plot_success(ax_epochs: Axes, ax_cpu: Axes, band: pd.DataFrame, reference: pd.DataFrame,
-                 layout: tuple[str, str] = ("", "")) -> None:
+                 layout: tuple[str, str] = ("", ""), peer: pd.DataFrame | None = None) -> None:
     """Our median and min–max band against epochs (``ax_epochs``) and CPU-hours (``ax_cpu``),
     with the reference points; on the CPU axis they sit at our CPU-hours of their epoch.
-    ``layout``: how an epoch's training and test episodes are named on the axes."""
-    ours = "ours: median over seeds"
+    ``layout``: how an epoch's training and test episodes are named on the axes. ``peer``:
+    SB3's band (:func:`median_band` of :func:`read_peer`), drawn the same way."""
+    curves = [(band, "ours", "tab:blue", "o-")]
+    if peer is not None and len(peer):
+        curves.append((peer, PEER_LABEL, "tab:orange", "s--"))
     for ax, x in ((ax_epochs, "epoch"), (ax_cpu, "cpu_hours")):
-        ax.fill_between(band[x], band["low"], band["high"], color="tab:blue", alpha=0.25,
-                        label="ours: the seeds' min–max", lw=0)
-        ax.plot(band[x], band["median"], "o-", color="tab:blue", ms=3, label=ours)
+        for frame, name, color, style in curves:
+            seeds = int(frame["seeds"].max())
+            ax.fill_between(frame[x], frame["low"], frame["high"], color=color, alpha=0.2,
+                            label=f"{name}: the seeds' min–max", lw=0)
+            ax.plot(frame[x], frame["median"], style, color=color, ms=3,
+                    label=f"{name}: median over {seeds} seed{'s' if seeds != 1 else ''}")
     ax_epochs.plot(reference["epoch"], reference["success"], "*", color="black", ms=10,
                    ls="none", label=REFERENCE_LABEL)
     at_ours = reference.merge(band[["epoch", "cpu_hours"]], on="epoch").dropna()
@@ -205,20 +232,28 @@ CAPTION = ("★ openai/baselines#591: a maintainer's run of baselines' HER on Fe
 
 
 def write_figure(band: pd.DataFrame, provenance: str, out: Path, what: str,
-                 layout: tuple[str, str] = ("", "")) -> Path:
+                 layout: tuple[str, str] = ("", ""), peer: pd.DataFrame | None = None) -> Path:
     """The figure of :func:`plot_success`; ``what`` names the runs in the title
-    (``"fetchpush, budget paper"``)."""
+    (``"fetchpush, budget paper"``); ``peer``: SB3's band, if any."""
     from matplotlib.ticker import MaxNLocator
 
     plt = pyplot()
-    fig, (ax_epochs, ax_cpu) = plt.subplots(1, 2, figsize=(10, 4.6))
-    plot_success(ax_epochs, ax_cpu, band, reference_points(), layout)
+    fig, (ax_epochs, ax_cpu) = plt.subplots(1, 2, figsize=(10, 5.0))
+    plot_success(ax_epochs, ax_cpu, band, reference_points(), layout, peer)
     ax_cpu.xaxis.set_major_locator(MaxNLocator(6))
-    fig.suptitle(f"FetchPush-v4 ({what}): our median test success across seeds (band: min–max) "
-                 "against epochs and CPU-hours, beside baselines' HER", fontsize=9)
-    caption = f"Ours: the median and range of {seed_spans(band)}. {CAPTION}"
-    fig.text(0.5, 0.045, textwrap.fill(caption, 150), fontsize=6.5, ha="center", va="bottom")
-    return save_figure(fig, out, provenance, layout=(0.0, 0.1, 1.0, 1.0))
+    with_peer = peer is not None and len(peer)
+    title = (f"FetchPush-v4 ({what}): our median test success across seeds (band: min–max) "
+             "against epochs and CPU-hours, beside baselines' HER"
+             + (" and SB3's DDPG + HER at the same layout" if with_peer else ""))
+    fig.suptitle(textwrap.fill(title, 130), fontsize=9)
+    caption = f"Ours: the median and range of {seed_spans(band)}."
+    if with_peer:
+        caption += (f" SB3 (scripts/tactile_fetchpush_sb3.py, its CSV): {seed_spans(peer)}; what its API "
+                    "cannot match (random actions, action penalty, target clipping, per-cycle target "
+                    "updates) is listed in that script.")
+    caption += f" {CAPTION}"
+    fig.text(0.5, 0.04, textwrap.fill(caption, 160), fontsize=6.5, ha="center", va="bottom")
+    return save_figure(fig, out, provenance, layout=(0.0, 0.13, 1.0, 1.0))
 
 
 def provenance(runs: pd.DataFrame, metrics: pd.DataFrame, db: str) -> str:
@@ -228,15 +263,26 @@ def provenance(runs: pd.DataFrame, metrics: pd.DataFrame, db: str) -> str:
     return f"{data.provenance()} · scripts/tactile_fetchpush.py"
 
 
-def markdown(band: pd.DataFrame) -> str:
-    """The median per epoch beside the reference, as a markdown table."""
+def markdown(band: pd.DataFrame, peer: pd.DataFrame | None = None) -> str:
+    """The median per epoch beside the reference (and SB3's median, seeds and CPU-hours where
+    ``peer`` is given), as a markdown table."""
     reference = dict(zip(reference_points()["epoch"], reference_points()["success"], strict=True))
-    lines = ["| epoch | seeds | median test success | min | max | CPU-hours (median) | baselines #591 |",
-             "|---:|---:|---:|---:|---:|---:|---:|"]
+    head = "| epoch | seeds | median test success | min | max | CPU-hours (median) | baselines #591 |"
+    rule = "|---:|---:|---:|---:|---:|---:|---:|"
+    peers = {} if peer is None else {int(r.epoch): r for r in peer.itertuples(index=False)}
+    if peer is not None:
+        head += " SB3 median | SB3 seeds | SB3 CPU-hours |"
+        rule += "---:|---:|---:|"
+    lines = [head, rule]
     for row in band.itertuples(index=False):
         ref = reference.get(int(row.epoch))
-        lines.append(f"| {int(row.epoch)} | {int(row.seeds)} | {row.median:.3f} | {row.low:.3f} | "
-                     f"{row.high:.3f} | {row.cpu_hours:.2f} | {'' if ref is None else f'{ref:.3f}'} |")
+        line = (f"| {int(row.epoch)} | {int(row.seeds)} | {row.median:.3f} | {row.low:.3f} | "
+                f"{row.high:.3f} | {row.cpu_hours:.2f} | {'' if ref is None else f'{ref:.3f}'} |")
+        if peer is not None:
+            other = peers.get(int(row.epoch))
+            line += ("  |  |  |" if other is None else
+                     f" {other.median:.3f} | {int(other.seeds)} | {other.cpu_hours:.2f} |")
+        lines.append(line)
     return "\n".join(lines)
 
 
@@ -252,7 +298,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--figure", type=Path, default=Path("docs/img/tactile_fetchpush.png"))
     parser.add_argument("--experiment", default=EXPERIMENT, help="registry id of the runs (default: fetchpush)")
     parser.add_argument("--budget", default=None, help="the budget to read (default: the one the runs have)")
+    parser.add_argument("--peer-csv", type=Path, default=PEER_CSV,
+                        help="SB3's epochs from scripts/tactile_fetchpush_sb3.py (default: drawn where it exists)")
+    parser.add_argument("--no-peer", action="store_true", help="draw ours and baselines' points only")
     args = parser.parse_args(argv)
+    peer = None
+    if args.no_peer:
+        pass
+    elif args.peer_csv.exists():
+        try:
+            peer = median_band(read_peer(args.peer_csv))
+        except ValueError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+    elif args.peer_csv != PEER_CSV:
+        print(f"error: no such file {args.peer_csv}; run scripts/tactile_fetchpush_sb3.py first or leave "
+              "--peer-csv out", file=sys.stderr)
+        return 2
     store = Store.open_existing(args.db)
     if store is None:
         print(f"error: no trl store at {display_url(args.db)}", file=sys.stderr)
@@ -271,14 +333,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.csv.parent.mkdir(parents=True, exist_ok=True)
     epochs.to_csv(args.csv, index=False)
     band = median_band(epochs)
-    print(markdown(band))
-    for level in LEVELS:
-        epoch, hours = first_reaching(band, level)
-        reached = "not reached" if math.isnan(epoch) else f"epoch {epoch:.0f}, {hours:.2f} CPU-hours"
-        print(f"median test success ≥ {level}: {reached}")
+    print(markdown(band, peer))
+    for name, frame in (("ours", band), ("SB3", peer)):
+        for level in LEVELS if frame is not None else ():
+            epoch, hours = first_reaching(frame, level)
+            reached = "not reached" if math.isnan(epoch) else f"epoch {epoch:.0f}, {hours:.2f} CPU-hours"
+            print(f"{name}: median test success ≥ {level}: {reached}")
     print(f"wrote {args.csv}")
     what = f"{args.experiment}, budget {', '.join(sorted(set(epochs['budget'])))}"
-    written = write_figure(band, provenance(runs, metrics, args.db), args.figure, what, layout_words(runs))
+    line = provenance(runs, metrics, args.db) + ("" if peer is None else f" · SB3: {args.peer_csv}")
+    written = write_figure(band, line, args.figure, what, layout_words(runs), peer)
     print(f"wrote {written}")
     return 0
 

@@ -183,7 +183,8 @@ def test_the_tactile_report_of_a_store_with_fetchpush_runs_is_unchanged(store: T
 def test_the_script_writes_the_csv_and_the_figure_of_the_tiny_store(
         store: TinyStore, capsys: pytest.CaptureFixture[str]) -> None:
     csv, figure = store.tmp / "out" / "fetchpush.csv", store.tmp / "out" / "fetchpush.svg"
-    assert _script().main(["--db", store.db, "--csv", str(csv), "--figure", str(figure)]) == 0
+    # --no-peer: the default SB3 CSV exists in a checkout
+    assert _script().main(["--db", store.db, "--csv", str(csv), "--figure", str(figure), "--no-peer"]) == 0
     frame = pd.read_csv(csv)
     assert list(frame.columns) == ["run_id", "seed", "budget", "status", "epoch", "test_success_rate",
                                    "epoch_cpu_s", "epoch_wall_s", "cpu_s", "wall_s"]
@@ -194,4 +195,8 @@ def test_the_script_writes_the_csv_and_the_figure_of_the_tiny_store(
     assert f"experiments fetchpush · budget tiny · seeds 0 · store {store.db} · scripts/tactile_fetchpush.py" in text
     out = capsys.readouterr().out
     assert "| 1 | 1 |" in out and "| 0.061 |" in out  # our epoch 1 beside baselines' epoch 0
-    assert "median test success ≥ 0.9:" in out
+    assert "ours: median test success ≥ 0.9:" in out and "SB3" not in out
+    missing = store.tmp / "no-such.csv"
+    assert _script().main(["--db", store.db, "--csv", str(csv), "--figure", str(figure),
+                           "--peer-csv", str(missing)]) == 2
+    assert "no such file" in capsys.readouterr().err

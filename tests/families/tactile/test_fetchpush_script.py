@@ -6,6 +6,7 @@ and the reference points at epochs trained. (The script on a real tiny store:
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from types import ModuleType
 
 import pandas as pd
@@ -83,3 +84,30 @@ def test_the_markdown_puts_baselines_beside_our_epochs(script: ModuleType) -> No
     lines = text.splitlines()
     assert lines[2] == "| 1 | 3 | 0.100 | 0.000 | 0.200 | 0.10 | 0.061 |"
     assert lines[4] == "| 3 | 2 | 0.925 | 0.900 | 0.950 | 0.60 |  |"
+
+
+def _peer(tmp: Path) -> Path:
+    """An SB3 CSV as ``scripts/tactile_fetchpush_sb3.py`` writes it: seed 0 for 2 epochs,
+    seed 1 for 1."""
+    path = tmp / "sb3.csv"
+    pd.DataFrame({"implementation": ["sb3-ddpg-her"] * 3, "seed": [0, 0, 1], "epoch": [1, 2, 1],
+                  "test_success_rate": [0.05, 0.2, 0.15], "epoch_cpu_s": [540.0] * 3,
+                  "epoch_wall_s": [600.0] * 3, "cpu_s": [540.0, 1080.0, 540.0],
+                  "wall_s": [600.0, 1200.0, 600.0]}).to_csv(path, index=False)
+    return path
+
+
+def test_sb3s_epochs_get_columns_of_their_own_beside_ours(script: ModuleType, tmp_path: Path) -> None:
+    peer = script.median_band(script.read_peer(_peer(tmp_path)))
+    assert list(peer["seeds"]) == [2, 1] and peer["median"].tolist() == pytest.approx([0.1, 0.2])
+    lines = script.markdown(script.median_band(script.epochs_frame(*_frames())), peer).splitlines()
+    assert lines[0].endswith("| SB3 median | SB3 seeds | SB3 CPU-hours |")
+    assert lines[2] == "| 1 | 3 | 0.100 | 0.000 | 0.200 | 0.10 | 0.061 | 0.100 | 2 | 0.15 |"
+    assert lines[4] == "| 3 | 2 | 0.925 | 0.900 | 0.950 | 0.60 |  |  |  |  |"  # SB3 has no epoch 3
+
+
+def test_a_csv_that_is_not_sb3s_is_refused(script: ModuleType, tmp_path: Path) -> None:
+    wrong = tmp_path / "ours.csv"
+    pd.DataFrame({"seed": [0], "epoch": [1]}).to_csv(wrong, index=False)
+    with pytest.raises(ValueError, match="not a CSV of scripts/tactile_fetchpush_sb3.py"):
+        script.read_peer(wrong)

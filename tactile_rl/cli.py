@@ -170,6 +170,7 @@ class ExecutorName(StrEnum):
 
 
 ExecutorOpt = Annotated[ExecutorName, typer.Option("--executor", help="local (processes on this machine) | ray (a Ray cluster or local instance).")]
+PidfileOpt = Annotated[Path | None, typer.Option("--pidfile", help="Write the worker's process id to this file while it runs (stop it with kill $(cat FILE)); refused while a running process holds the file.")]
 RayAddressOpt = Annotated[str | None, typer.Option("--ray-address", envvar="TRL_RAY_ADDRESS", help="Ray cluster to join (auto, ray://head:10001, host:6379); none starts a local instance.")]
 # trl report tables and trl report figures
 FamilyOpt = Annotated[str | None, typer.Option("--family", help="Only this family (built in or plug-in); default every family.")]
@@ -347,15 +348,19 @@ def worker_cmd(
     workers: WorkersOpt = 1,
     executor: ExecutorOpt = ExecutorName.local,
     ray_address: RayAddressOpt = None,
+    pidfile: PidfileOpt = None,
 ) -> None:
     """Claim and run queued runs until none are left.
 
     Example: trl worker --workers 2
+    Example: nohup trl worker --workers 2 --pidfile worker.pid > worker.log 2>&1 &   (later: kill $(cat worker.pid))
     Example: trl --db postgresql+psycopg://trl@db/trl worker --executor ray --ray-address auto
     """
+    from tactile_rl.runner.pidfile import holding
+
     state: AppState = ctx.obj
     _check_workers(workers)
-    with _make_executor(state, executor, ray_address, workers) as engine:
+    with holding(pidfile), _make_executor(state, executor, ray_address, workers) as engine:
         store = state.store()
         _check_runs_dir(state)
         code = _execute(state, store, None, engine)
@@ -740,6 +745,7 @@ def version_cmd() -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``trl`` and ``python cli.py``; domain errors → one line, exit 2."""
     from tactile_rl.families.base import FamilyError
+    from tactile_rl.runner.pidfile import PidfileError
     from tactile_rl.runner.ray_executor import RayUnavailable
     from tactile_rl.runner.storage import StorageError
     from tactile_rl.specs import SpecError
@@ -748,7 +754,7 @@ def main(argv: list[str] | None = None) -> int:
     debug = "--debug" in (argv if argv is not None else sys.argv[1:])
     try:
         code = app(args=argv, standalone_mode=False)
-    except (SpecError, StoreError, UsageError, FamilyError, RayUnavailable, StorageError) as exc:
+    except (SpecError, StoreError, UsageError, FamilyError, RayUnavailable, StorageError, PidfileError) as exc:
         if debug:
             raise
         print(f"error: {exc}", file=sys.stderr)

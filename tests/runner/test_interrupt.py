@@ -105,3 +105,37 @@ def test_a_stopped_worker_names_the_runs_to_requeue_and_doing_so_resumes_them(tm
         assert done.returncode == 0, done.stdout + done.stderr
     assert [r.status for r in store.list_runs()] == ["done"]
     assert store.metrics_frame([run_id], keys=["value"])["step"].nunique() == 1500
+
+
+def test_a_worker_with_a_pidfile_stops_cleanly_on_kill_of_the_pid_it_wrote(tmp_path: Path) -> None:
+    """``trl worker --pidfile F`` in the background, then ``kill $(cat F)``: what a user does."""
+    (tmp_path / "experiments.toml").write_text(REGISTRY)
+    env = {**os.environ, "TRL_FAMILY_MODULES": "synthetic=tactile_rl.runner.synthetic",
+           "TRL_EXPERIMENTS": str(tmp_path / "experiments.toml"), "TRL_DB": f"sqlite:///{tmp_path / 'results.db'}"}
+    trl = [sys.executable, "-m", "tactile_rl.cli"]
+    pidfile = tmp_path / "run" / "worker.pid"
+    queued = subprocess.run([*trl, "queue", "LONG", "--seeds", "1", "--budget", "tiny"], cwd=tmp_path, env=env,
+                            capture_output=True, text=True, timeout=120)
+    assert queued.returncode == 0, queued.stdout + queued.stderr
+    proc = subprocess.Popen([*trl, "worker", "--pidfile", str(pidfile)], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True, text=True)
+    store = Store.open(env["TRL_DB"])
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        time.sleep(0.3)
+        running = [r for r in store.list_runs() if r.status == "running"]
+        if running and store.metric_count(running[0].id) > 0:
+            break
+    else:
+        proc.kill()
+        pytest.fail("the run never started")
+    assert pidfile.read_text().strip() == str(proc.pid)
+    second = subprocess.run([*trl, "worker", "--pidfile", str(pidfile)], cwd=tmp_path, env=env,
+                            capture_output=True, text=True, timeout=120)
+    assert second.returncode == 2 and second.stdout == ""
+    assert second.stderr.strip() == (f"error: {pidfile} belongs to a running worker (pid {proc.pid}); "
+                                     f"stop it with `kill {proc.pid}` or give another --pidfile")
+    os.kill(int(pidfile.read_text()), signal.SIGTERM)
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 143, out
+    assert [r.status for r in store.list_runs()] == ["interrupted"] and not pidfile.exists()

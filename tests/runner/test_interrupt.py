@@ -75,6 +75,19 @@ def test_ctrl_c_marks_running_runs_interrupted_and_the_same_command_resumes(tmp_
             assert resumed == [float(checkpoints[r.id].stem.split("-")[1])]
 
 
+def _wait_until_a_run_logs(store: Store, proc: subprocess.Popen[str]) -> None:
+    """Return once a run of ``proc`` (a worker) runs and has logged a metric; kill it and fail
+    the test if none has within 120 s."""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        time.sleep(0.3)
+        running = [r for r in store.list_runs() if r.status == "running"]
+        if running and store.metric_count(running[0].id) > 0:
+            return
+    proc.kill()
+    pytest.fail("the run never started")
+
+
 def test_a_stopped_worker_names_the_runs_to_requeue_and_doing_so_resumes_them(tmp_path: Path) -> None:
     (tmp_path / "experiments.toml").write_text(REGISTRY)
     env = {**os.environ, "TRL_FAMILY_MODULES": "synthetic=tactile_rl.runner.synthetic",
@@ -86,15 +99,7 @@ def test_a_stopped_worker_names_the_runs_to_requeue_and_doing_so_resumes_them(tm
     proc = subprocess.Popen([*trl, "worker"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, start_new_session=True, text=True)
     store = Store.open(env["TRL_DB"])
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        time.sleep(0.3)
-        running = [r for r in store.list_runs() if r.status == "running"]
-        if running and store.metric_count(running[0].id) > 0:
-            break
-    else:
-        proc.kill()
-        pytest.fail("the run never started")
+    _wait_until_a_run_logs(store, proc)
     os.killpg(proc.pid, signal.SIGTERM)
     out, _ = proc.communicate(timeout=120)
     assert [r.status for r in store.list_runs()] == ["interrupted"]
@@ -120,15 +125,7 @@ def test_a_worker_with_a_pidfile_stops_cleanly_on_kill_of_the_pid_it_wrote(tmp_p
     proc = subprocess.Popen([*trl, "worker", "--pidfile", str(pidfile)], cwd=tmp_path, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True, text=True)
     store = Store.open(env["TRL_DB"])
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        time.sleep(0.3)
-        running = [r for r in store.list_runs() if r.status == "running"]
-        if running and store.metric_count(running[0].id) > 0:
-            break
-    else:
-        proc.kill()
-        pytest.fail("the run never started")
+    _wait_until_a_run_logs(store, proc)
     assert pidfile.read_text().strip() == str(proc.pid)
     second = subprocess.run([*trl, "worker", "--pidfile", str(pidfile)], cwd=tmp_path, env=env,
                             capture_output=True, text=True, timeout=120)

@@ -28,7 +28,8 @@ What SB3's API cannot match (each would take a subclass, so none is done):
   goal keeps statistics of its own, and the actor and critic see it (SB3 flattens every key of
   the observation; baselines feeds observation and desired goal only);
 - one replay buffer for all envs, sampled as one batch (baselines: one per worker, 256 from
-  each). Its capacity, 19 × 10⁵ transitions, holds 20 epochs, as 10⁶ per worker does.
+  each). Its capacity, 19 × 10⁵ transitions, holds 20 epochs, as 10⁶ per worker does;
+- HER relabels a fixed 80 % of each batch (baselines: each transition with p = 0.8).
 
 One seed per invocation; each epoch's row is appended to ``--csv`` as it ends (columns:
 ``implementation, seed, epoch, test_success_rate, epoch_cpu_s, epoch_wall_s, cpu_s,

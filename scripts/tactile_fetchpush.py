@@ -222,7 +222,7 @@ def plot_success(ax_epochs: Axes, ax_cpu: Axes, band: pd.DataFrame, reference: p
         ax.set_ylim(-0.02, 1.02)
         ax.set_ylabel("test success rate" + (f" ({test} per epoch)" if test else ""), fontsize=8)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="lower right")
+        ax.legend(fontsize=6, loc="upper left")
 
 
 CAPTION = ("★ openai/baselines#591: a maintainer's run of baselines' HER on FetchPush-v1, 19 MPI workers, "

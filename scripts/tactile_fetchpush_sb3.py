@@ -96,6 +96,7 @@ def build(layout: Layout, seed: int, max_episode_steps: int):  # noqa: ANN201 (S
     vector."""
     import torch
     from stable_baselines3 import DDPG, HerReplayBuffer
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.noise import NormalActionNoise
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -128,6 +129,7 @@ def build(layout: Layout, seed: int, max_episode_steps: int):  # noqa: ANN201 (S
         replay_buffer_kwargs={"n_sampled_goal": round(s.her_future_p / (1.0 - s.her_future_p)),
                               "goal_selection_strategy": "future"},
         policy_kwargs={"net_arch": {"pi": net, "qf": net}}, seed=seed, device="cpu", verbose=0)
+    model.set_logger(Logger(folder=None, output_formats=[]))  # else every learn() leaves a /tmp/SB3-* folder
     return model, train, test
 
 

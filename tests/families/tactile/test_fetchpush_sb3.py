@@ -6,6 +6,7 @@ already in the CSV is refused unless replaced."""
 from __future__ import annotations
 
 import csv
+import tempfile
 from pathlib import Path
 from types import ModuleType
 
@@ -45,7 +46,9 @@ def test_the_model_has_the_runs_settings_and_an_epoch_its_steps(script: ModuleTy
 
 
 def test_each_epoch_is_a_row_and_a_stored_seed_is_refused(script: ModuleType, tmp_path: Path,
-                                                          capsys: pytest.CaptureFixture[str]) -> None:
+                                                          capsys: pytest.CaptureFixture[str],
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     out = tmp_path / "sb3.csv"
     tiny = ["--envs", "2", "--cycles", "1", "--batches", "1", "--test-episodes", "1", "--hidden", "8",
             "--csv", str(out)]
@@ -61,3 +64,4 @@ def test_each_epoch_is_a_row_and_a_stored_seed_is_refused(script: ModuleType, tm
     assert script.main(["--seed", "3", "--epochs", "1", "--replace", *tiny]) == 0
     assert script.seeds_in(out) == {3} and len(out.read_text().splitlines()) == 2
     assert script.main(["--seed", "4", "--epochs", "0", *tiny]) == 2
+    assert list(tmp_path.glob("SB3-*")) == []  # SB3's default logger would leave a folder per learn()

@@ -18,15 +18,23 @@ under way can be drawn as it stands), and writes:
   else; CPU of the run's own process, so with ``vec_env = "subproc"`` the env processes'
   CPU is not in it) and their running sums ``cpu_s``, ``wall_s`` (empty where a run did not
   log them);
-- ``--figure``: test success against epochs and against CPU-hours, the median over seeds
-  with the seeds' min–max band, beside the reference points;
+- ``--figure``: test success against epochs and against CPU-hours, the median over the
+  seeds that reached each epoch (the legend gives how many, epoch by epoch) with the seeds'
+  min–max band where at least two seeds did (none for one seed), beside the reference
+  points;
 - on stdout: the median per epoch and the first epoch (and CPU-hours) at which the median
   reaches 0.5 and 0.9.
 
 ``--peer-csv`` (default ``docs/results/tactile-fetchpush-sb3.csv``, where it exists): the
 epochs of SB3's own DDPG + HER at the same layout, written by
 ``scripts/tactile_fetchpush_sb3.py``; drawn beside ours the same way (median over its seeds,
-min–max band) and given columns of their own in the table.
+min–max band where ≥ 2 seeds) and given columns of their own in the table.
+
+``--from-csv PATH``: read our epochs from a CSV this script wrote earlier (e.g. the committed
+``docs/results/tactile-fetchpush.csv``) instead of a store, and redraw the figure and the table
+from it; no store is opened and ``--csv`` is not written. The CSV holds no settings, so the
+axes' episode counts come from the registry's settings of ``--experiment`` at the CSV's budget
+(``experiments.toml``).
 
 Reference points: the only published values of this layout we could read here, a
 maintainer's run of baselines' HER in openai/baselines issue #591 (``FetchPush-v1``,
@@ -40,6 +48,8 @@ neither plotted nor guessed.
 
     python scripts/tactile_fetchpush.py --db sqlite:///results.db \\
         --csv docs/results/tactile-fetchpush.csv --figure docs/img/tactile_fetchpush.png
+    python scripts/tactile_fetchpush.py --from-csv docs/results/tactile-fetchpush.csv \\
+        --figure docs/img/tactile_fetchpush.png        # the committed figure, from the committed CSVs
 """
 
 from __future__ import annotations
@@ -158,6 +168,35 @@ def read_peer(path: Path) -> pd.DataFrame:
     return frame.sort_values(["seed", "epoch"]).reset_index(drop=True)
 
 
+def read_epochs(path: Path) -> pd.DataFrame:
+    """Our epochs from a CSV this script wrote (:data:`COLUMNS`), sorted as
+    :func:`epochs_frame` sorts them; ``ValueError`` naming the missing columns if it is not one."""
+    frame = pd.read_csv(path)
+    missing = [c for c in COLUMNS if c not in frame]
+    if missing:
+        raise ValueError(f"{path} is not a CSV of scripts/tactile_fetchpush.py (no {', '.join(missing)})")
+    frame = frame[COLUMNS].sort_values(["seed", "run_id", "epoch"]).reset_index(drop=True)
+    frame["status"] = frame["status"].astype(str)
+    frame["budget"] = frame["budget"].astype(str)
+    return frame
+
+
+def runs_from_epochs(epochs: pd.DataFrame, experiment: str = EXPERIMENT,
+                     registry: str | Path | None = None) -> pd.DataFrame:
+    """The runs of a CSV's epochs, one row each as :func:`read_runs` gives them (``run_id,
+    experiment, task, seed, budget, status, settings``); ``settings`` are the registry's for
+    ``experiment`` on FetchPush at the run's budget, the CSV holding none."""
+    from tactile_rl.specs import default_registry_path, load_registry, settings_to_json
+
+    reg = load_registry(default_registry_path(registry))
+    if experiment not in reg.experiments:
+        raise ValueError(f"the registry {reg.path} has no experiment {experiment!r}")
+    spec = reg.experiments[experiment]
+    runs = epochs.groupby("run_id", sort=True).last().reset_index()[["run_id", "seed", "budget", "status"]]
+    settings = {b: settings_to_json(reg.resolve_settings(spec, TASK, b)) for b in runs["budget"].unique()}
+    return runs.assign(experiment=experiment, task=TASK, settings=[settings[b] for b in runs["budget"]])
+
+
 def reference_points() -> pd.DataFrame:
     """The baselines run's points at epochs trained: ``epoch, success`` (baselines' epoch + 1)."""
     items = sorted(paper.FETCHPUSH_BASELINES_591.items())
@@ -178,37 +217,68 @@ def layout_words(runs: pd.DataFrame) -> tuple[str, str]:
     return words[0], words[1]
 
 
-def seed_spans(band: pd.DataFrame) -> str:
-    """How many seeds each epoch's median has, as spans: ``3 seeds at epochs 1–3, 2 at 4–10,
-    1 at 11–12`` (runs still under way have fewer epochs)."""
-    spans: list[tuple[int, int, int]] = []  # (seeds, first epoch, last epoch)
+def _spans(band: pd.DataFrame) -> list[tuple[int, int, int]]:
+    """``(seeds, first epoch, last epoch)`` of each run of consecutive epochs with one count."""
+    spans: list[tuple[int, int, int]] = []
     for epoch, n in zip(band["epoch"].astype(int), band["seeds"].astype(int), strict=True):
         if spans and spans[-1][0] == n and spans[-1][2] == epoch - 1:
             spans[-1] = (n, spans[-1][1], epoch)
         else:
             spans.append((n, epoch, epoch))
+    return spans
+
+
+def seed_spans(band: pd.DataFrame) -> str:
+    """How many seeds each epoch's median has, as spans: ``3 seeds at epochs 1–3, 2 at epochs
+    4–10, 1 at epochs 11–12`` (runs still under way have fewer epochs)."""
+    spans = _spans(band)
     parts = [f"{n} at epoch{'s' if a != b else ''} {a}" + (f"–{b}" if a != b else "") for n, a, b in spans]
     if parts:
         parts[0] = parts[0].replace(" at", f" seed{'s' if spans[0][0] != 1 else ''} at", 1)
     return ", ".join(parts) or "no seeds"
 
 
+def seed_counts(band: pd.DataFrame) -> str:
+    """:func:`seed_spans` in the legend's fewer words: ``3 at epochs 1–10, 2 at 11–12, 1 at 13``."""
+    parts = [f"{n} at {a}" + (f"–{b}" if a != b else "") for n, a, b in _spans(band)]
+    if parts:
+        parts[0] = parts[0].replace(" at ", " at epochs " if "–" in parts[0] else " at epoch ", 1)
+    return ", ".join(parts) or "no seeds"
+
+
+def curve_labels(name: str, band: pd.DataFrame) -> tuple[str, str | None]:
+    """The legend's words for one curve of :func:`median_band`: the line's, giving how many
+    seeds each epoch's point has (:func:`seed_spans` where the count changes), and the band's,
+    None where no epoch has two seeds (a min–max of one seed is no range)."""
+    counts = sorted({int(n) for n in band["seeds"]})
+    if counts == [1]:
+        line = f"{name}: 1 seed"
+    elif len(counts) == 1:
+        line = f"{name}: median over {counts[0]} seeds"
+    else:
+        line = f"{name}: median over the seeds at each epoch\n({seed_counts(band)})"
+    has_band = bool((band["seeds"] >= 2).any())
+    return line, (f"{name}: the seeds' min–max" + ("" if min(counts) >= 2 else " (where ≥ 2 seeds)")
+                  if has_band else None)
+
+
 def plot_success(ax_epochs: Axes, ax_cpu: Axes, band: pd.DataFrame, reference: pd.DataFrame,
                  layout: tuple[str, str] = ("", ""), peer: pd.DataFrame | None = None) -> None:
-    """Our median and min–max band against epochs (``ax_epochs``) and CPU-hours (``ax_cpu``),
-    with the reference points; on the CPU axis they sit at our CPU-hours of their epoch.
-    ``layout``: how an epoch's training and test episodes are named on the axes. ``peer``:
-    SB3's band (:func:`median_band` of :func:`read_peer`), drawn the same way."""
+    """Our median against epochs (``ax_epochs``) and CPU-hours (``ax_cpu``), with the seeds'
+    min–max band over the epochs that at least two seeds reached, and the reference points; on
+    the CPU axis they sit at our CPU-hours of their epoch. ``layout``: how an epoch's training
+    and test episodes are named on the axes. ``peer``: SB3's band (:func:`median_band` of
+    :func:`read_peer`), drawn the same way (no band for a single seed)."""
     curves = [(band, "ours", "tab:blue", "o-")]
     if peer is not None and len(peer):
         curves.append((peer, PEER_LABEL, "tab:orange", "s--"))
     for ax, x in ((ax_epochs, "epoch"), (ax_cpu, "cpu_hours")):
         for frame, name, color, style in curves:
-            seeds = int(frame["seeds"].max())
-            ax.fill_between(frame[x], frame["low"], frame["high"], color=color, alpha=0.2,
-                            label=f"{name}: the seeds' min–max", lw=0)
-            ax.plot(frame[x], frame["median"], style, color=color, ms=3,
-                    label=f"{name}: median over {seeds} seed{'s' if seeds != 1 else ''}")
+            line, band_label = curve_labels(name, frame)
+            if band_label is not None:
+                ax.fill_between(frame[x], frame["low"], frame["high"], where=(frame["seeds"] >= 2).to_numpy(),
+                                color=color, alpha=0.2, label=band_label, lw=0)
+            ax.plot(frame[x], frame["median"], style, color=color, ms=3, label=line)
     ax_epochs.plot(reference["epoch"], reference["success"], "*", color="black", ms=10,
                    ls="none", label=REFERENCE_LABEL)
     at_ours = reference.merge(band[["epoch", "cpu_hours"]], on="epoch").dropna()
@@ -241,26 +311,32 @@ def write_figure(band: pd.DataFrame, provenance: str, out: Path, what: str,
     fig, (ax_epochs, ax_cpu) = plt.subplots(1, 2, figsize=(10, 5.0))
     plot_success(ax_epochs, ax_cpu, band, reference_points(), layout, peer)
     ax_cpu.xaxis.set_major_locator(MaxNLocator(6))
+    ax_epochs.xaxis.set_major_locator(MaxNLocator(8, integer=True))
     with_peer = peer is not None and len(peer)
-    title = (f"FetchPush-v4 ({what}): our median test success across seeds (band: min–max) "
+    title = (f"FetchPush-v4 ({what}): our median test success across seeds (band: min–max where ≥ 2 seeds) "
              "against epochs and CPU-hours, beside baselines' HER"
-             + (" and SB3's DDPG + HER at the same layout" if with_peer else ""))
+             + (" and SB3's DDPG + HER without baselines' additions at the same layout" if with_peer else ""))
     fig.suptitle(textwrap.fill(title, 130), fontsize=9)
-    caption = f"Ours: the median and range of {seed_spans(band)}."
+    caption = f"Ours: the median of {seed_spans(band)}; the band where ≥ 2 seeds."
     if with_peer:
-        caption += (f" SB3 (scripts/tactile_fetchpush_sb3.py, its CSV): {seed_spans(peer)}; what its API "
-                    "cannot match (random actions, action penalty, target clipping, per-cycle target "
-                    "updates) is listed in that script.")
+        caption += (f" SB3's DDPG + HerReplayBuffer without baselines' additions (scripts/tactile_fetchpush_sb3.py, "
+                    f"its CSV): {seed_spans(peer)}; what it leaves out (random actions, action-L2 term, target "
+                    "clip, per-cycle target updates, baselines' normaliser, per-worker buffers and relabelling) "
+                    "is listed in that script.")
     caption += f" {CAPTION}"
     fig.text(0.5, 0.04, textwrap.fill(caption, 160), fontsize=6.5, ha="center", va="bottom")
-    return save_figure(fig, out, provenance, layout=(0.0, 0.13, 1.0, 1.0))
+    return save_figure(fig, out, provenance, layout=(0.0, 0.15, 1.0, 1.0))
 
 
-def provenance(runs: pd.DataFrame, metrics: pd.DataFrame, db: str) -> str:
+def provenance(runs: pd.DataFrame, source: str, kind: str = "store") -> str:
     """The report's provenance line (``ReportData.provenance``: experiments, budget, seeds,
-    store and unfinished runs) and this script's name."""
-    data = ReportData(runs=runs, metrics=metrics, artifacts=pd.DataFrame(), source=display_url(db))
-    return f"{data.provenance()} · scripts/tactile_fetchpush.py"
+    store and unfinished runs) and this script's name; ``kind`` ``"CSV"``: ``source`` is the
+    CSV the epochs were read from, named as such instead of as a store."""
+    data = ReportData(runs=runs, metrics=pd.DataFrame(), artifacts=pd.DataFrame(), source=source)
+    text = data.provenance()
+    if kind != "store":
+        text = text.replace(f" · store {source}", f" · {kind} {source}", 1)
+    return f"{text} · scripts/tactile_fetchpush.py"
 
 
 def markdown(band: pd.DataFrame, peer: pd.DataFrame | None = None) -> str:
@@ -301,6 +377,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--peer-csv", type=Path, default=PEER_CSV,
                         help="SB3's epochs from scripts/tactile_fetchpush_sb3.py (default: drawn where it exists)")
     parser.add_argument("--no-peer", action="store_true", help="draw ours and baselines' points only")
+    parser.add_argument("--from-csv", type=Path, default=None,
+                        help="read our epochs from a CSV this script wrote (e.g. docs/results/tactile-fetchpush.csv) "
+                             "instead of --db; --csv is then not written")
     args = parser.parse_args(argv)
     peer = None
     if args.no_peer:
@@ -315,23 +394,39 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: no such file {args.peer_csv}; run scripts/tactile_fetchpush_sb3.py first or leave "
               "--peer-csv out", file=sys.stderr)
         return 2
-    store = Store.open_existing(args.db)
-    if store is None:
-        print(f"error: no trl store at {display_url(args.db)}", file=sys.stderr)
-        return 2
-    try:
-        runs, metrics = read_runs(store, args.experiment, args.budget)
-    except ValueError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    finally:
-        store.close()
-    epochs = epochs_frame(runs, metrics)
-    if epochs.empty:
-        print(f"error: {display_url(args.db)} holds no epochs of {args.experiment} on {TASK} yet", file=sys.stderr)
-        return 2
-    args.csv.parent.mkdir(parents=True, exist_ok=True)
-    epochs.to_csv(args.csv, index=False)
+    if args.from_csv is not None:
+        try:
+            epochs = read_epochs(args.from_csv)
+            if args.budget is not None:
+                epochs = epochs[epochs["budget"] == args.budget].reset_index(drop=True)
+            runs = runs_from_epochs(epochs, args.experiment)
+        except (OSError, ValueError) as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+        if epochs.empty:
+            print(f"error: {args.from_csv} holds no epochs" + (f" at budget {args.budget}" if args.budget else ""),
+                  file=sys.stderr)
+            return 2
+        source, kind = str(args.from_csv), "CSV"
+    else:
+        store = Store.open_existing(args.db)
+        if store is None:
+            print(f"error: no trl store at {display_url(args.db)}", file=sys.stderr)
+            return 2
+        try:
+            runs, metrics = read_runs(store, args.experiment, args.budget)
+        except ValueError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+        finally:
+            store.close()
+        epochs = epochs_frame(runs, metrics)
+        if epochs.empty:
+            print(f"error: {display_url(args.db)} holds no epochs of {args.experiment} on {TASK} yet", file=sys.stderr)
+            return 2
+        args.csv.parent.mkdir(parents=True, exist_ok=True)
+        epochs.to_csv(args.csv, index=False)
+        source, kind = display_url(args.db), "store"
     band = median_band(epochs)
     print(markdown(band, peer))
     for name, frame in (("ours", band), ("SB3", peer)):
@@ -339,9 +434,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             epoch, hours = first_reaching(frame, level)
             reached = "not reached" if math.isnan(epoch) else f"epoch {epoch:.0f}, {hours:.2f} CPU-hours"
             print(f"{name}: median test success ≥ {level}: {reached}")
-    print(f"wrote {args.csv}")
+    if args.from_csv is None:
+        print(f"wrote {args.csv}")
     what = f"{args.experiment}, budget {', '.join(sorted(set(epochs['budget'])))}"
-    line = provenance(runs, metrics, args.db) + ("" if peer is None else f" · SB3: {args.peer_csv}")
+    line = provenance(runs, source, kind) + ("" if peer is None else f" · SB3: {args.peer_csv}")
     written = write_figure(band, line, args.figure, what, layout_words(runs), peer)
     print(f"wrote {written}")
     return 0

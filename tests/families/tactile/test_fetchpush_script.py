@@ -111,3 +111,76 @@ def test_a_csv_that_is_not_sb3s_is_refused(script: ModuleType, tmp_path: Path) -
     pd.DataFrame({"seed": [0], "epoch": [1]}).to_csv(wrong, index=False)
     with pytest.raises(ValueError, match="not a CSV of scripts/tactile_fetchpush_sb3.py"):
         script.read_peer(wrong)
+
+
+def _axes():  # noqa: ANN202 - matplotlib's Axes, imported lazily
+    from tactile_rl.report.figures import pyplot
+
+    plt = pyplot()
+    fig, (left, right) = plt.subplots(1, 2)
+    return plt, fig, left, right
+
+
+def test_the_legend_gives_the_seeds_at_each_epoch_and_one_seed_gets_no_band(
+        script: ModuleType, tmp_path: Path) -> None:
+    band = script.median_band(script.epochs_frame(*_frames()))  # 3, 3, 2 seeds
+    line, band_label = script.curve_labels("ours", band)
+    assert line == "ours: median over the seeds at each epoch\n(3 at epochs 1–2, 2 at 3)"
+    assert band_label == "ours: the seeds' min–max"
+    one = script.median_band(script.read_peer(_peer(tmp_path)).query("seed == 0"))  # one seed, 2 epochs
+    assert list(one["seeds"]) == [1, 1]
+    assert script.curve_labels(script.PEER_LABEL, one) == (f"{script.PEER_LABEL}: 1 seed", None)
+    three = band.assign(seeds=3)
+    assert script.curve_labels("ours", three)[0] == "ours: median over 3 seeds"
+    plt, fig, left, right = _axes()
+    try:
+        script.plot_success(left, right, band, script.reference_points(), peer=one)
+        for ax in (left, right):
+            labels = [t.get_text() for t in ax.get_legend().get_texts()]
+            assert line in labels and f"{script.PEER_LABEL}: 1 seed" in labels
+            assert not any("SB3" in label and "min–max" in label for label in labels)
+            assert len(ax.collections) == 1  # ours' band only, none for SB3's single seed
+    finally:
+        plt.close(fig)
+
+
+def test_the_band_stops_where_fewer_than_two_seeds_remain(script: ModuleType) -> None:
+    band = script.median_band(script.epochs_frame(*_frames()))
+    tail = pd.DataFrame({"epoch": [4], "seeds": [1], "median": [0.97], "low": [0.97], "high": [0.97],
+                         "cpu_hours": [0.9]})
+    band = pd.concat([band, tail], ignore_index=True)  # 3, 3, 2, 1 seeds
+    line, band_label = script.curve_labels("ours", band)
+    assert line.endswith("(3 at epochs 1–2, 2 at 3, 1 at 4)")
+    assert band_label == "ours: the seeds' min–max (where ≥ 2 seeds)"
+    plt, fig, left, right = _axes()
+    try:
+        script.plot_success(left, right, band, script.reference_points())
+        [poly] = left.collections
+        xs = [x for path in poly.get_paths() for x, _ in path.vertices]
+        assert min(xs) == 1 and max(xs) == 3  # epoch 4 has one seed: no band there
+        [ours] = [ln for ln in left.get_lines() if ln.get_label() == line]
+        assert list(ours.get_xdata()) == [1, 2, 3, 4]  # the median is drawn at every epoch
+    finally:
+        plt.close(fig)
+
+
+def test_the_figure_is_redrawn_from_a_csv_of_the_script(script: ModuleType, tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    csv, figure = tmp_path / "fetchpush.csv", tmp_path / "fetchpush.svg"
+    script.epochs_frame(*_frames()).to_csv(csv, index=False)
+    read = script.read_epochs(csv)
+    assert list(read.columns) == script.COLUMNS and list(read["seed"]) == [0, 0, 0, 1, 1, 1, 2, 2]
+    runs = script.runs_from_epochs(read)
+    assert list(runs["seed"]) == [0, 1, 2] and list(runs["status"]) == ["done", "done", "running"]
+    assert script.layout_words(runs) == ("1,900 training episodes", "380 test episodes")  # the registry's
+    assert script.main(["--from-csv", str(csv), "--figure", str(figure), "--no-peer",
+                        "--csv", str(tmp_path / "not-written.csv")]) == 0
+    assert not (tmp_path / "not-written.csv").exists()
+    text = figure.read_text()
+    assert f"seeds 0–2 · CSV {csv} · unfinished runs, as they stand: 1 running · scripts/tactile_fetchpush.py" in text
+    assert "(3 at epochs 1–2, 2 at 3)" in text and "1,900 training episodes" in text
+    assert "| 3 | 2 | 0.925 |" in capsys.readouterr().out
+    wrong = tmp_path / "sb3.csv"
+    _peer(tmp_path)
+    assert script.main(["--from-csv", str(wrong), "--figure", str(figure)]) == 2
+    assert "not a CSV of scripts/tactile_fetchpush.py" in capsys.readouterr().err

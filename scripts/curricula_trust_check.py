@@ -33,6 +33,7 @@ import argparse
 import sys
 import tempfile
 import time
+from collections.abc import Mapping
 from pathlib import Path
 
 import pandas as pd
@@ -61,7 +62,7 @@ def run(seed: int, evals: int, episodes: int, stop_early: bool = True,
     ≥ 90 % *within* 5·10⁵ timesteps)."""
     recorder = MemoryRecorder()
 
-    def reached(values: dict[str, float]) -> bool:
+    def reached(values: Mapping[str, float]) -> bool:
         return stop_early and values["reach/success_rate"] >= THRESHOLD
 
     with tempfile.TemporaryDirectory() as run_dir:

@@ -157,6 +157,10 @@ SeedOpt = Annotated[list[int] | None, typer.Option("--seed", help="Run this seed
 BudgetOpt = Annotated[str, typer.Option("--budget", help="One of the budgets the registry declares; `trl list` shows them, in order.")]
 TaskOpt = Annotated[list[str] | None, typer.Option("--task", help="Only this task (repeatable).")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Redo runs that are already done.")]
+StopAtOpt = Annotated[int | None, typer.Option(
+    "--stop-at", help="Stop each run at this point, resumable, in its family's unit (tactile: epochs done; "
+                      "curricula: chain timesteps); the same runs continue later with a later --stop-at, "
+                      "or without one to their end.", show_default=False)]
 WorkersOpt = Annotated[int, typer.Option("--workers", help="Worker processes on this machine (local executor), or the CPUs of a local Ray instance.")]
 
 
@@ -203,16 +207,22 @@ def _check_workers(workers: int) -> None:
 
 def _queue(
     state: AppState, ids: list[str], seeds: list[int], budget: str, tasks: list[str] | None, force: bool,
-    confirm: Callable[[list[RunKey]], None] | None = None,
+    confirm: Callable[[list[RunKey]], None] | None = None, stop_at: int | None = None,
 ) -> tuple[Store, EnqueueResult, list[RunKey]]:
     """Validate everything, then enqueue: a bad request leaves the store untouched. ``confirm``
-    sees the runs first (and may stop the command, then nothing is stored)."""
+    sees the runs first (and may stop the command, then nothing is stored). ``stop_at``: the
+    runs' stop point (``--stop-at``), refused for a family whose runs have none."""
     keys = state.registry().expand(ids, seeds, budget, tasks)
+    if stop_at is not None:
+        _check_stop_at(keys, stop_at)
     if confirm is not None:
         confirm(keys)
     store = state.store()
     _check_runs_dir(state)
-    result = store.enqueue(keys, force=force)
+    result = store.enqueue(keys, force=force, stop_at=stop_at)
+    if result.skipped_stopped:
+        state.console.print(f"{len(result.skipped_stopped)} run(s) already stopped at --stop-at {stop_at} or later, "
+                            "left as they are.", soft_wrap=True)
     for experiment, fields in result.changed_settings.items():
         shown = ", ".join(fields[:6]) + (f" and {len(fields) - 6} more" if len(fields) > 6 else "")
         state.console.print(
@@ -220,6 +230,18 @@ def _queue(
             f"({shown}); the new settings run anew, and reports draw only the newest settings "
             "(`trl status` lists both).", highlight=False, soft_wrap=True)
     return store, result, keys
+
+
+def _check_stop_at(keys: list[RunKey], stop_at: int) -> None:
+    """``--stop-at`` needs a positive point and families whose training loop honours it."""
+    from tactile_rl.families import get_family
+
+    if stop_at < 1:
+        raise UsageError(f"--stop-at must be at least 1, got {stop_at}")
+    for family in sorted({k.family for k in keys}):
+        if getattr(get_family(family), "stop_unit", None) is None:
+            raise UsageError(f"--stop-at: the {family} family's runs have no stop points (its runs are short); "
+                             "leave --stop-at out for its experiments")
 
 
 def _show(state: AppState, items: Iterable[Line | RenderableType | None], soft_wrap: bool | None = None) -> None:
@@ -267,6 +289,7 @@ def run_cmd(
     executor: ExecutorOpt = ExecutorName.local,
     ray_address: RayAddressOpt = None,
     yes: Annotated[bool, typer.Option("--yes", "-y", help="Start a long local run without asking (its estimate is still printed).")] = False,
+    stop_at: StopAtOpt = None,
 ) -> None:
     """Queue the runs of experiments and execute them on a local worker pool or on Ray.
 
@@ -275,6 +298,7 @@ def run_cmd(
     start it (answering no stores nothing, exit 1); --yes does not ask.
 
     Example: trl run contour --seeds 5 --budget paper --workers 2
+    Example: trl run E1 E2 --task BlockRotateXYZ --budget paper --stop-at 70  (later, without --stop-at: on to 300)
     Example: trl --db postgresql+psycopg://trl@db/trl run tactile --seeds 5 --budget paper --executor ray --ray-address auto
     """
     state: AppState = ctx.obj
@@ -282,7 +306,7 @@ def run_cmd(
     confirm = functools.partial(_confirm_long_run, state, workers=workers, force=force, yes=yes) \
         if executor is ExecutorName.local else None
     with _make_executor(state, executor, ray_address, workers) as engine:  # refuses a bad setup before queuing
-        store, result, keys = _queue(state, ids, _seeds(seeds, seed), budget, task, force, confirm)
+        store, result, keys = _queue(state, ids, _seeds(seeds, seed), budget, task, force, confirm, stop_at)
         if result.skipped_done:
             state.console.print(f"{len(result.skipped_done)} run(s) already done, skipped (use --force to redo).")
         code = _execute(state, store, result.all_ids, engine)
@@ -329,13 +353,15 @@ def queue_cmd(
     budget: BudgetOpt = "small",
     task: TaskOpt = None,
     force: ForceOpt = False,
+    stop_at: StopAtOpt = None,
 ) -> None:
     """Queue runs without executing them; `trl worker` executes them.
 
     Example: trl queue E1 E2 --seeds 5 --budget tiny --task Egg
+    Example: trl queue E1 E2 --seed 0 --budget paper --task BlockRotateXYZ --stop-at 70
     """
     state: AppState = ctx.obj
-    _, result, _ = _queue(state, ids, _seeds(seeds, seed), budget, task, force)
+    _, result, _ = _queue(state, ids, _seeds(seeds, seed), budget, task, force, stop_at=stop_at)
     state.console.print(
         f"queued {len(result.queued)} run(s); {len(result.skipped_done)} already done; "
         f"{len(result.skipped_active)} already queued or running"
@@ -555,6 +581,11 @@ def requeue_cmd(
         done = [i for i in ids if found[i].status == RunStatus.DONE]
         if done:
             raise UsageError(f"run {', '.join(map(str, done))} is done; `trl run … --force` redoes a done run")
+        stopped = [i for i in ids if found[i].status == RunStatus.STOPPED]
+        if stopped:
+            raise UsageError(f"run {', '.join(map(str, stopped))} is stopped at its stop point (--stop-at "
+                             f"{found[stopped[0]].stop_at}); the command that queued it with a later --stop-at, "
+                             "or without --stop-at, continues it")
     before = {r.id: r for r in store.list_runs(ids)}
     _show(state, requeue_lines(before, ids, store.requeue(ids)))
 

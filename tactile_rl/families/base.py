@@ -60,6 +60,19 @@ class Job:
     needs: Mapping[str, Path | None] = field(default_factory=dict)
     """The runs this one needs (the registry's ``needs``), done before it started:
     experiment id → that run's final checkpoint (None if it recorded none)."""
+    stop_at: int | None = None
+    """The run's stop point (``trl run/queue --stop-at N``), in the family's
+    ``Family.stop_unit``: train no further than N (epochs done, chain timesteps), save, and
+    raise :class:`StopPointReached`; the run stays resumable. None: to the end."""
+
+
+class StopPointReached(Exception):
+    """A run reached its stop point (``Job.stop_at``) and saved what a resume needs: the runner
+    records it as ``stopped``, not done. Raised by the shared loop (``families/loop.py``)."""
+
+    def __init__(self, mark: int) -> None:
+        super().__init__(f"stopped at its stop point ({mark})")
+        self.mark = mark
 
 
 class Recorder(Protocol):
@@ -376,6 +389,10 @@ class Family:
     settings cannot serve ``task`` (curricula: a one-phase task whose ``phases`` differ).
     The registry calls it for every experiment, task and budget when it loads, so the
     mismatch is a one-line error then, not a failed run."""
+    stop_unit: str | None = None
+    """What ``--stop-at N`` counts for this family's runs (``"epochs"``, ``"timesteps"``), which
+    its training loop honours through ``Job.stop_at``; None: its runs have no stop points and
+    the CLI refuses ``--stop-at`` for them."""
     costs: Callable[[str, Any], Sequence[CostPart]] | None = None
     """``costs(task, settings)``: one run's cost parts, each with its cost class (the
     settings that change what one item costs) and a way to time a few items

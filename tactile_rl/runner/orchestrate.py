@@ -30,7 +30,7 @@ class ExitCode(IntEnum):
     """What a command that executes runs exits with."""
 
     OK = 0
-    """Every run of the command is done."""
+    """Every run of the command is done, or stopped at its stop point (``--stop-at``)."""
     RUN_FAILED = 1
     """A run failed, or is still not done (held by a silent worker, lost and not yet rerun)."""
     INTERRUPTED = 130
@@ -135,10 +135,11 @@ def execute_runs(store: Store, run_ids: Sequence[int] | None, executor: Executor
 
 def _settled(store: Store, covered: list[int], values: dict[int, dict[str, float]], held: list[HeldRun],
              queued: int) -> Outcome:
-    """The outcome once nothing of this command runs any more: 0 only when every run it covers is done."""
+    """The outcome once nothing of this command runs any more: 0 only when every run it covers
+    is done or stopped at its stop point (what was asked of it)."""
     runs = store.list_runs(covered) if covered else []
     failed = [r for r in runs if r.status == RunStatus.FAILED]
-    unfinished = [r for r in runs if r.status not in (RunStatus.DONE, RunStatus.FAILED)]
+    unfinished = [r for r in runs if r.status not in (RunStatus.DONE, RunStatus.FAILED, RunStatus.STOPPED)]
     code = ExitCode.RUN_FAILED if failed or unfinished else ExitCode.OK
     return Outcome(code, covered, values, held, queued, None, unfinished)
 

@@ -102,6 +102,12 @@ def outcome_line(outcome: Outcome, store: Store, given_runs: bool) -> Line | Non
     if outcome.unfinished:
         statuses = ", ".join(sorted({r.status for r in outcome.unfinished}))
         return Line(f"{len(outcome.unfinished)} run(s) not done ({statuses}); repeat the command to finish them.")
+    stopped_runs = [r for r in store.list_runs(outcome.run_ids) if r.status == RunStatus.STOPPED] \
+        if outcome.run_ids else []
+    if stopped_runs:
+        points = ", ".join(sorted({str(r.stop_at) for r in stopped_runs}))
+        return Line(f"{len(stopped_runs)} run(s) stopped at their stop point ({points}), resumable: the same "
+                    "command with a later --stop-at, or without --stop-at, continues them.")
     return None
 
 

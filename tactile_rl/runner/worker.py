@@ -16,7 +16,13 @@ from pathlib import Path
 from typing import TypeVar
 
 from tactile_rl.families import get_family
-from tactile_rl.families.base import KEEP_CHECKPOINTS, SAFE_NAME, FamilyContract, Job
+from tactile_rl.families.base import (
+    KEEP_CHECKPOINTS,
+    SAFE_NAME,
+    FamilyContract,
+    Job,
+    StopPointReached,
+)
 from tactile_rl.families.checkpoint import (
     checkpoint_index,
     is_legacy,
@@ -232,6 +238,7 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
         experiment=run.experiment, family=run.family, task=run.task, seed=run.seed,
         budget=run.budget, settings=settings_from_json(run.family, run.settings),
         run_dir=run_dir, cache_dir=cache_dir, resume_from=resume, run_id=run.id, needs=needs,
+        stop_at=run.stop_at,
     )
     recorder = StoreRecorder(store, run, config, emit, storage, lost)
     emit(RunStarted(run.id, run.label))
@@ -284,6 +291,10 @@ def _run_family(family: FamilyContract, job: Job, recorder: StoreRecorder, store
         recorder.flush()
     except RunLost:
         lost.set()
+    except StopPointReached as exc:  # its checkpoint is saved and recorded: resumable
+        status = RunStatus.STOPPED
+        error = f"{exc} {_stop_unit(family)}; continue it with a later --stop-at, or without one to its end"
+        _safe(recorder.flush, emit, f"{run.label}: metrics of the stopped attempt not flushed")
     except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM in the CLI process, a cancelled Ray task
         stop = exc
         status, error = RunStatus.INTERRUPTED, "interrupted by the user (Ctrl-C); the same command resumes it"
@@ -293,6 +304,10 @@ def _run_family(family: FamilyContract, job: Job, recorder: StoreRecorder, store
         error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
         _safe(recorder.flush, emit, f"{run.label}: metrics of the failed attempt not flushed")
     return status, error, stop
+
+
+def _stop_unit(family: FamilyContract) -> str:
+    return getattr(family, "stop_unit", None) or "units"
 
 
 T = TypeVar("T")

@@ -38,9 +38,12 @@ class RunStatus(StrEnum):
     """The family raised (error stored) or its workers died too often."""
     INTERRUPTED = "interrupted"
     """Stopped by Ctrl-C; the same command resumes it from its last checkpoint."""
+    STOPPED = "stopped"
+    """Reached its stop point (``runs.stop_at``, ``--stop-at N``) with its checkpoint saved:
+    a command without the stop point, or with a later one, continues it."""
 
 
-ENDED_STATUSES = (RunStatus.DONE, RunStatus.FAILED, RunStatus.INTERRUPTED)
+ENDED_STATUSES = (RunStatus.DONE, RunStatus.FAILED, RunStatus.INTERRUPTED, RunStatus.STOPPED)
 """Final statuses a worker records for the attempt it holds."""
 
 
@@ -53,6 +56,8 @@ class AttemptStatus(StrEnum):
     FAILED = "failed"
     INTERRUPTED = "interrupted"
     """Ctrl-C or SIGTERM; the run resumes in a later attempt."""
+    STOPPED = "stopped"
+    """The run reached its stop point; a later attempt continues it past that point."""
     LOST = "lost"
     """Its worker stopped heartbeating past the lease, or was seen to die; the run was requeued."""
     REQUEUED = "requeued"
@@ -110,6 +115,10 @@ class Run(Base):
     git_revision: Mapped[str | None] = mapped_column(String(64), nullable=True)
     warning: Mapped[str | None] = mapped_column(Text, nullable=True)
     """What an attempt had to work around (a damaged checkpoint it fell back from); ``trl show``."""
+    stop_at: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    """Where the run stops, resumable, in its family's stop unit (tactile: epochs done;
+    curricula: chain timesteps); set by ``trl run/queue --stop-at N``; NULL: to the end.
+    Not part of the run's key: the run stopped at 70 epochs is the same run at 300."""
 
 
 class RunNeed(Base):

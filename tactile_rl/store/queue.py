@@ -118,13 +118,18 @@ class QueueMixin:
             conn.execute(select(func.pg_advisory_xact_lock(key)))
 
     # ---------------------------------------------------------------- enqueueing
-    def enqueue(self, keys: Iterable[Any], *, force: bool = False) -> EnqueueResult:
+    def enqueue(self, keys: Iterable[Any], *, force: bool = False, stop_at: int | None = None) -> EnqueueResult:
         """Insert runs for ``keys`` (``specs.RunKey``) or requeue existing ones.
 
         Done runs are skipped unless ``force``; interrupted and failed runs are requeued
         with their attempt counter reset; queued and running runs are left alone. The runs
         a key needs (``key.needs``) are enqueued first the same way, never forced, and
         linked to it (:class:`RunNeed`); their ids are in the result too.
+        ``stop_at``: the stop point of every run of ``keys`` that is not done (``runs.stop_at``;
+        None: to the end). A run stopped at that point or later is left as it is
+        (``skipped_stopped``); one stopped earlier is queued again to go on to the new point. A
+        running run keeps the stop point it started with until its next attempt. The runs
+        they need always run to their end (a dependant waits for them to be done).
         Concurrent enqueues of the same keys are serialised (SQLite's write lock, an
         advisory lock on PostgreSQL), so each key gets exactly one run.
         """
@@ -133,12 +138,12 @@ class QueueMixin:
         revision = git_revision()
         seen: dict[tuple[Any, ...], int] = {}
 
-        def put(s: Session, key: Any, force: bool) -> int:
+        def put(s: Session, key: Any, force: bool, stop: int | None) -> int:
             ident = (key.experiment, key.task, key.seed, key.budget, key.settings_hash)
             if ident in seen:
                 return seen[ident]
-            needed = [put(s, n, False) for n in getattr(key, "needs", ())]
-            run_id = seen[ident] = self._enqueue_one(s, key, force, now, revision, result)
+            needed = [put(s, n, False, None) for n in getattr(key, "needs", ())]
+            run_id = seen[ident] = self._enqueue_one(s, key, force, stop, now, revision, result)
             for needs_id in needed:
                 if s.scalar(select(RunNeed.id).where(RunNeed.run_id == run_id,
                                                      RunNeed.needs_id == needs_id)) is None:
@@ -148,11 +153,11 @@ class QueueMixin:
         with Session(self.engine) as s, s.begin():
             self._lock(s, ENQUEUE_LOCK_KEY)
             for key in keys:
-                put(s, key, force)
+                put(s, key, force, stop_at)
         return result
 
-    def _enqueue_one(self, s: Session, key: Any, force: bool, now: datetime, revision: str | None,
-                     result: EnqueueResult) -> int:
+    def _enqueue_one(self, s: Session, key: Any, force: bool, stop_at: int | None, now: datetime,
+                     revision: str | None, result: EnqueueResult) -> int:
         """Insert or requeue the run of one key (see :meth:`enqueue`); its id, also added to
         the matching list of ``result``."""
         existing = s.scalar(
@@ -170,16 +175,20 @@ class QueueMixin:
                 experiment=key.experiment, family=key.family, task=key.task, seed=key.seed,
                 budget=key.budget, settings_hash=key.settings_hash, settings=dict(key.settings),
                 status=RunStatus.QUEUED, attempts=0, created_at=now,
-                package_version=__version__, git_revision=revision,
+                package_version=__version__, git_revision=revision, stop_at=stop_at,
             )
             s.add(run)
             s.flush()
             result.queued.append(run.id)
             return run.id
         if existing.status in (RunStatus.QUEUED, RunStatus.RUNNING):
+            existing.stop_at = stop_at
             result.skipped_active.append(existing.id)
         elif existing.status == RunStatus.DONE and not force:
             result.skipped_done.append(existing.id)
+        elif (existing.status == RunStatus.STOPPED and not force and stop_at is not None
+              and existing.stop_at is not None and existing.stop_at >= stop_at):
+            result.skipped_stopped.append(existing.id)
         else:
             if force and existing.status == RunStatus.DONE:
                 # A forced redo starts clean: old metrics would mix with new ones.
@@ -188,6 +197,7 @@ class QueueMixin:
                 s.execute(delete(Attempt).where(Attempt.run_id == existing.id))
                 existing.warning = None
             existing.status = RunStatus.QUEUED
+            existing.stop_at = stop_at
             existing.attempts = 0
             existing.error = None
             existing.worker = None
@@ -280,12 +290,12 @@ class QueueMixin:
             return bool(result.rowcount)  # type: ignore[attr-defined]
 
     def finish(self, lease: Lease, status: RunStatus, error: str | None = None) -> bool:
-        """Close a run we hold with ``done``, ``failed`` or ``interrupted``.
+        """Close a run we hold with ``done``, ``failed``, ``interrupted`` or ``stopped``.
 
         Returns False, and changes nothing, when the run is no longer held by ``lease``.
         """
         if status not in ENDED_STATUSES:
-            raise ValueError(f"a run ends done, failed or interrupted, not {status!r}")
+            raise ValueError(f"a run ends done, failed, interrupted or stopped, not {status!r}")
         now = utcnow()
         with Session(self.engine) as s, s.begin():
             result = s.execute(

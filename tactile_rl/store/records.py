@@ -102,6 +102,8 @@ class RunInfo:
     """The attempt holding the run while it runs (see :class:`Lease`)."""
     warning: str | None = None
     """What an attempt had to work around, e.g. a damaged checkpoint it fell back from."""
+    stop_at: int | None = None
+    """Where the run stops, resumable (its family's stop unit); None: to the end."""
 
     @classmethod
     def of(cls, run: Run) -> RunInfo:
@@ -143,6 +145,8 @@ class EnqueueResult:
     """Run ids already done (repeat with --force to redo)."""
     skipped_active: list[int]
     """Run ids already queued or running."""
+    skipped_stopped: list[int] = field(default_factory=list)
+    """Run ids already stopped at the stop point the command asks for."""
     changed_settings: dict[str, list[str]] = field(default_factory=dict)
     """Experiments whose newly queued runs have other settings than the store's earlier runs
     of the same experiment, task, seed and budget: the settings fields that differ, sorted
@@ -150,5 +154,5 @@ class EnqueueResult:
 
     @property
     def all_ids(self) -> list[int]:
-        return sorted({*self.queued, *self.skipped_done, *self.skipped_active})
+        return sorted({*self.queued, *self.skipped_done, *self.skipped_active, *self.skipped_stopped})
 

@@ -82,9 +82,15 @@ def _to_3(conn: Connection) -> None:
     Base.metadata.create_all(conn)  # checkfirst: only the missing tables
 
 
+def _to_4(conn: Connection) -> None:
+    """Stop points: ``runs.stop_at`` (NULL in every run from before: they run to their end)."""
+    _add_columns(conn, "runs", {"stop_at": "INTEGER"})
+
+
 MIGRATIONS: tuple[Migration, ...] = (
     Migration(2, "attempts: one row per claim", _to_2),
     Migration(3, "artifact size and sha256, run warnings, run_needs and calibrations tables", _to_3),
+    Migration(4, "run stop points (runs.stop_at)", _to_4),
 )
 SCHEMA_VERSION = MIGRATIONS[-1].version
 

@@ -331,6 +331,7 @@ def test_a_schema_1_store_is_upgraded_in_place(db_url: str, synthetic: Path) -> 
         conn.execute(text("DROP TABLE run_needs"))
         conn.execute(text("ALTER TABLE runs DROP COLUMN attempt_id"))
         conn.execute(text("ALTER TABLE runs DROP COLUMN warning"))
+        conn.execute(text("ALTER TABLE runs DROP COLUMN stop_at"))
         conn.execute(text("ALTER TABLE artifacts DROP COLUMN size"))
         conn.execute(text("ALTER TABLE artifacts DROP COLUMN sha256"))
         conn.execute(text("UPDATE schema_version SET version = 1"))
@@ -343,8 +344,9 @@ def test_a_schema_1_store_is_upgraded_in_place(db_url: str, synthetic: Path) -> 
     assert store.attempts_of(other) == []
     assert store.claim_next("new-worker").id == other  # and it works as a new store
     with store.engine.connect() as conn:
-        # One migration after the other, each recorded: 1 → 2 (attempts) → 3 (digests, warnings).
-        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [1, 2, SCHEMA_VERSION]
+        # One migration after the other, each recorded: 1 → 2 (attempts) → 3 (digests, warnings)
+        # → 4 (stop points).
+        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [1, 2, 3, SCHEMA_VERSION]
     store.close()
 
 
@@ -356,6 +358,7 @@ def test_a_schema_2_store_gains_digests_and_trusts_its_old_checkpoints(db_url: s
     store.add_artifact(run.lease, "checkpoint", "/runs/checkpoint-00000001")
     with store.engine.begin() as conn:  # back to what trl with schema 2 wrote
         conn.execute(text("ALTER TABLE runs DROP COLUMN warning"))
+        conn.execute(text("ALTER TABLE runs DROP COLUMN stop_at"))
         conn.execute(text("ALTER TABLE artifacts DROP COLUMN size"))
         conn.execute(text("ALTER TABLE artifacts DROP COLUMN sha256"))
         conn.execute(text("UPDATE schema_version SET version = 2"))
@@ -366,5 +369,39 @@ def test_a_schema_2_store_gains_digests_and_trusts_its_old_checkpoints(db_url: s
     store.add_warning(run.lease, "fell back")
     assert store.get_run(run_id).warning == "fell back"
     with store.engine.connect() as conn:
-        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [2, SCHEMA_VERSION]
+        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [2, 3, SCHEMA_VERSION]
+    store.close()
+
+
+def test_a_schema_3_store_gains_stop_points_and_its_runs_go_to_their_end(db_url: str, synthetic: Path) -> None:
+    store = Store.open(db_url)
+    (run_id,) = store.enqueue(keys(synthetic, 1)).queued
+    with store.engine.begin() as conn:  # back to what trl with schema 3 wrote
+        conn.execute(text("ALTER TABLE runs DROP COLUMN stop_at"))
+        conn.execute(text("UPDATE schema_version SET version = 3"))
+    store.close()
+    store = Store.open(db_url)
+    assert store.get_run(run_id).stop_at is None and store.get_run(run_id).status == "queued"
+    assert store.enqueue(keys(synthetic, 1), stop_at=7).skipped_active == [run_id]
+    assert store.get_run(run_id).stop_at == 7
+    with store.engine.connect() as conn:
+        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [3, SCHEMA_VERSION]
+    store.close()
+
+
+def test_a_stopped_run_waits_for_a_later_stop_point_or_none(db_url: str, synthetic: Path) -> None:
+    store = Store.open(db_url)
+    (run_id,) = store.enqueue(keys(synthetic, 1), stop_at=5).queued
+    run = store.claim_next("w")
+    assert run.stop_at == 5 and store.finish(run.lease, RunStatus.STOPPED)
+    # at that point, or an earlier one: left as it is
+    assert store.enqueue(keys(synthetic, 1), stop_at=5).skipped_stopped == [run_id]
+    assert store.enqueue(keys(synthetic, 1), stop_at=3).skipped_stopped == [run_id]
+    assert store.get_run(run_id).status == RunStatus.STOPPED
+    # a later one: queued again to go on to it
+    assert store.enqueue(keys(synthetic, 1), stop_at=9).queued == [run_id]
+    assert (store.get_run(run_id).status, store.get_run(run_id).stop_at) == (RunStatus.QUEUED, 9)
+    # none: to its end
+    assert store.enqueue(keys(synthetic, 1)).skipped_active == [run_id]
+    assert store.get_run(run_id).stop_at is None
     store.close()

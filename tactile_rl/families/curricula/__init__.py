@@ -31,4 +31,5 @@ FAMILY = Family(
     calibration=calibration_settings,
     check_task=check_task,
     costs=lazy("tactile_rl.families.curricula.costs:cost_parts"),
+    stop_unit="timesteps",
 )

@@ -4,7 +4,9 @@ One run is one experiment (``all``, ``random``, ``developed`` on task ``chain``,
 ``scratch`` on task ``pick_place``) and one seed; :func:`~.ppo.train_chain` trains
 ``settings.phases`` in order and logs what its docstring lists. Resume: ``job.resume_from``
 (the last checkpoint artifact) continues mid-phase or at the next phase; the runner has
-already dropped the metrics logged after that checkpoint. Torch, SB3 and PyBullet load
+already dropped the metrics logged after that checkpoint. Stop point: ``job.stop_at``
+(``--stop-at N``, chain timesteps) ends the chain at the first chunk boundary at or past N,
+resumable. Torch, SB3 and PyBullet load
 only in here.
 """
 
@@ -20,4 +22,4 @@ def run(job: Job, recorder: Recorder) -> None:
 
     settings = resolve_settings(job.settings, CurriculaSettings)
     check_task(job.task, settings)  # the registry checked it at load; a run queued by another registry too
-    train_chain(settings, job.seed, recorder, job.run_dir, resume_from=job.resume_from)
+    train_chain(settings, job.seed, recorder, job.run_dir, resume_from=job.resume_from, stop_at=job.stop_at)

@@ -54,7 +54,7 @@ import math
 import os
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -66,7 +66,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
-from tactile_rl.families.base import Recorder, checkpoint_path
+from tactile_rl.families.base import Recorder
 from tactile_rl.families.checkpoint import (
     Checkpoint,
     CheckpointError,
@@ -79,6 +79,7 @@ from tactile_rl.families.checkpoint import read_checkpoint as read_checkpoint_fi
 from tactile_rl.families.curricula import policy as net
 from tactile_rl.families.curricula.sensors import DEVELOPED_MASKS
 from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings, Phase
+from tactile_rl.families.loop import Chunk, Pending, Stop, run_chunks
 
 # --- schedules ---------------------------------------------------------------------------
 
@@ -542,28 +543,40 @@ def train_chain(
     *,
     device: str = "cpu",
     stop_after_chunks: int | None = None,
-    stop_when: Callable[[dict[str, float]], bool] | None = None,
+    stop_when: Callable[[Mapping[str, float]], bool] | None = None,
+    stop_at: int | None = None,
 ) -> PPO | None:
     """Train every phase of ``settings.phases`` in order; returns the last phase's model.
 
     ``resume_from``: a checkpoint of this run (same settings and seed, else ``ValueError``);
     training continues after it — mid-phase or at the next phase — and reproduces the
-    uninterrupted run's weights and metrics. ``stop_after_chunks``: return after that many
-    chunks of this call (tests); the model is then None if none ran. ``stop_when``: called
-    with each evaluation's logged values; True ends training there (scripts).
+    uninterrupted run's weights and metrics. ``stop_at``: the run's stop point in chain
+    timesteps (``Job.stop_at``): no chunk starts at or past it, then
+    :class:`~tactile_rl.families.base.StopPointReached`. ``stop_after_chunks``: return after
+    that many chunks of this call (tests); the model is then None if none ran. ``stop_when``:
+    called with each evaluation's logged values; True ends training there (scripts).
 
     Each phase: its environments (:func:`_open_phase_envs`), its model, new or restored
-    (:func:`_phase_model`), then chunk by chunk training (:func:`_train_chunk`), an
-    evaluation and the chunk's metric rows (:func:`_evaluate_and_log`), a checkpoint, and at
-    the phase's end its final model (:func:`_keep_phase_model`).
+    (:func:`_phase_model`), then chunk by chunk through the shared loop
+    (``families/loop.py``): training (:func:`_train_chunk`), an evaluation and the chunk's
+    metric rows (:func:`_evaluate`), a checkpoint, and at the phase's end its final model
+    (:func:`_keep_phase_model`).
     """
-    s = settings
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
+    models: list[CurriculaPPO] = []
+    run_chunks(_chain_chunks(settings, seed, recorder, run_dir, resume_from, device, models), recorder, run_dir,
+               Stop(at=stop_at, after_chunks=stop_after_chunks, when=stop_when))
+    return models[-1] if models else None
+
+
+def _chain_chunks(s: CurriculaSettings, seed: int, recorder: Recorder, run_dir: Path, resume_from: Path | None,
+                  device: str, models: list[CurriculaPPO]) -> Iterator[Pending]:
+    """The chain's chunks from where ``resume_from`` left it, phase by phase; each phase's
+    model is appended to ``models`` once built. A phase's envs close when it ends or when the
+    loop closes this generator."""
     state, previous, payload = _chain_start(s, seed, resume_from)
     chain_total = sum(phase_timesteps(s, p) for p in s.phases)
-    model: PPO | None = None
-    chunks_run = 0
     for index in range(state.phase_index, len(s.phases)):
         phase = s.phases[index]
         chunks = chunk_rollouts(s, phase)
@@ -573,24 +586,12 @@ def train_chain(
         envs = _open_phase_envs(s, phase, previous)
         try:
             model = _phase_model(s, phase, index, envs, seed, state, previous, payload, recorder, device)
+            models.append(model)
             payload = None
             for k in range(state.chunks_done, len(chunks)):
-                steps = chunks[k] * rollout_size(s)
-                dt = _train_chunk(model, envs.train, state, k, steps, stream_seed(seed, index, k, 1))
-                chain_steps, values = _evaluate_and_log(model, envs, s, state, phase, index, steps, dt,
-                                                        stream_seed(seed, index, k, 2), recorder)
-                # A new name per checkpoint, recorded, then the older ones dropped: the last
-                # recorded checkpoint and its metric mark always agree (base.checkpoint_path).
-                path = save_checkpoint(checkpoint_path(run_dir, chain_steps), model, envs.normalizer, state, s, seed)
-                recorder.artifact("checkpoint", path)
-                recorder.progress(chain_steps, chain_total, phase, success=values["chain/success_rate"])
-                if k == len(chunks) - 1:  # the phase is done: keep its final model
-                    _keep_phase_model(path, run_dir, phase, recorder)
-                chunks_run += 1
-                if stop_after_chunks is not None and chunks_run >= stop_after_chunks:
-                    return model
-                if stop_when is not None and stop_when(values):
-                    return model
+                yield Pending(state.chain_timesteps_before + model.num_timesteps,
+                              functools.partial(_chunk, model, envs, s, state, seed, index, k, chain_total, run_dir,
+                                                recorder))
             previous = PhaseResult(
                 phase, {k: v.clone() for k, v in model.policy.state_dict().items()},
                 model.policy.optimizer.state_dict(), _vecnorm_state(envs.normalizer),
@@ -599,7 +600,25 @@ def train_chain(
         finally:
             envs.train.close()
             envs.evaluation.close()
-    return model
+
+
+def _chunk(model: CurriculaPPO, envs: _PhaseEnvs, s: CurriculaSettings, state: ChainState, seed: int, index: int,
+           k: int, chain_total: int, run_dir: Path, recorder: Recorder) -> Chunk:
+    """Chunk ``k`` of phase ``index``: train, evaluate, and what the loop saves and logs."""
+    phase = s.phases[index]
+    steps = chunk_rollouts(s, phase)[k] * rollout_size(s)
+    dt = _train_chunk(model, envs.train, state, k, steps, stream_seed(seed, index, k, 1))
+    chain_steps, rows = _evaluate(model, envs, s, state, phase, index, steps, dt, stream_seed(seed, index, k, 2))
+    values = rows[-1][1]
+    last = k == len(chunk_rollouts(s, phase)) - 1
+    snapshot = dataclasses.replace(state)  # the counters as they are now, for the save
+    return Chunk(
+        mark=chain_steps, rows=rows,
+        save=lambda path: save_checkpoint(path, model, envs.normalizer, snapshot, s, seed),
+        progress=(chain_steps, chain_total, phase), show={"success": values["chain/success_rate"]},
+        # the phase is done: keep its final model
+        recorded=functools.partial(_keep_phase_model, run_dir=run_dir, phase=phase, recorder=recorder) if last else None,
+    )
 
 
 def _chain_start(s: CurriculaSettings, seed: int, resume_from: Path | None
@@ -680,12 +699,12 @@ def _train_chunk(model: CurriculaPPO, train_env: VecEnv, state: ChainState, k: i
     return dt
 
 
-def _evaluate_and_log(model: CurriculaPPO, envs: _PhaseEnvs, s: CurriculaSettings, state: ChainState,
-                      phase: Phase, index: int, steps: int, dt: float, eval_seed: int,
-                      recorder: Recorder) -> tuple[int, dict[str, float]]:
-    """Evaluate the model after a chunk (envs seeded ``eval_seed``) and log the chunk's rows:
-    each update at its own chain timestep, the last with the evaluation and the chain's
-    counters. Returns the chain timestep and the values logged there."""
+def _evaluate(model: CurriculaPPO, envs: _PhaseEnvs, s: CurriculaSettings, state: ChainState,
+              phase: Phase, index: int, steps: int, dt: float, eval_seed: int
+              ) -> tuple[int, list[tuple[int, dict[str, float]]]]:
+    """Evaluate the model after a chunk (envs seeded ``eval_seed``); returns the chain timestep
+    and the chunk's rows: each update at its own chain timestep, the last with the evaluation
+    and the chain's counters."""
     envs.evaluation.seed(eval_seed)
     t1 = time.perf_counter()
     ev = evaluate(model, envs.evaluation, s.eval_episodes, envs.normalizer)
@@ -695,8 +714,6 @@ def _evaluate_and_log(model: CurriculaPPO, envs: _PhaseEnvs, s: CurriculaSetting
     # the evaluation's, so its statistics join the evaluation's row.
     updates = [(state.chain_timesteps_before + n, {f"{phase}/{key}": v for key, v in u.items()})
                for n, u in model.update_log]
-    for update_step, update_values in updates[:-1]:
-        recorder.log(update_step, update_values)
     values = {f"{phase}/{key}": v for key, v in ev.items()}
     if updates:
         assert updates[-1][0] == chain_steps
@@ -713,11 +730,10 @@ def _evaluate_and_log(model: CurriculaPPO, envs: _PhaseEnvs, s: CurriculaSetting
         "chain/phase_index": float(index),
         "chain/success_rate": ev["success_rate"],
     })
-    recorder.log(chain_steps, values)
-    return chain_steps, values
+    return chain_steps, [*updates[:-1], (chain_steps, values)]
 
 
-def _keep_phase_model(checkpoint: Path, run_dir: Path, phase: Phase, recorder: Recorder) -> None:
+def _keep_phase_model(checkpoint: Path, *, run_dir: Path, phase: Phase, recorder: Recorder) -> None:
     """The phase's last checkpoint copied to ``phase_<phase>.ckpt`` (atomically) and recorded as
     its ``model``: the pruning of older checkpoints never removes it."""
     final = run_dir / f"phase_{phase}{checkpoint.suffix}"

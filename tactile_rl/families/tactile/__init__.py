@@ -33,4 +33,5 @@ FAMILY = Family(
     calibration=calibration_settings,
     check_task=check_task,
     costs=lazy("tactile_rl.families.tactile.costs:cost_parts"),
+    stop_unit="epochs",
 )

@@ -50,9 +50,10 @@ How baselines' 19 MPI workers map onto one process (there is no MPI here):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import gc
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -69,7 +70,7 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 from torch import nn
 
-from tactile_rl.families.base import Recorder, checkpoint_path
+from tactile_rl.families.base import Recorder
 from tactile_rl.families.checkpoint import (
     Checkpoint,
     CheckpointError,
@@ -79,6 +80,7 @@ from tactile_rl.families.checkpoint import (
     restore_global_rng,
     write_checkpoint,
 )
+from tactile_rl.families.loop import Chunk, Pending, Stop, run_chunks
 from tactile_rl.families.tactile.callbacks import CycleCallback
 from tactile_rl.families.tactile.her import EpisodeReplayBuffer
 from tactile_rl.families.tactile.normalizer import RunningNormalizer
@@ -477,6 +479,7 @@ def train(
     *,
     device: str = "cpu",
     stop_after_epochs: int | None = None,
+    stop_at: int | None = None,
 ) -> PaperDDPG:
     """Train DDPG + HER for ``settings.epochs`` epochs; returns the trained agent.
 
@@ -485,71 +488,86 @@ def train(
     ``workers × rollouts_per_worker`` times for training and as often again for testing.
     How gradients pool (``pool_worker_batches``), the replay layout (``replay``) and how the
     envs are stepped (``vec_env``) come from ``settings``.
-    After every epoch ``e`` (0-based) it logs at step ``e``: ``test/success_rate``,
-    ``test/mean_q``, ``train/success_rate``, ``train/critic_loss``, ``train/actor_loss``,
-    ``train/episodes`` and ``train/timesteps`` (cumulative), ``time/epoch_s`` (wall) and
-    ``time/epoch_cpu_s`` (CPU seconds of this process, all its threads); writes the
-    checkpoint file ``run_dir/checkpoint-<epochs done>.ckpt`` (a new file each epoch; the
-    runner keeps the two newest once the new one is recorded) and records it as artifact
-    ``checkpoint``.
+    Each epoch is a chunk of the shared loop (``families/loop.py``): after every epoch ``e``
+    (0-based) it logs at step ``e``: ``test/success_rate``, ``test/mean_q``,
+    ``train/success_rate``, ``train/critic_loss``, ``train/actor_loss``, ``train/episodes``
+    and ``train/timesteps`` (cumulative), ``time/epoch_s`` (wall) and ``time/epoch_cpu_s``
+    (CPU seconds of this process, all its threads), and the loop's ``time/checkpoint_s`` and
+    ``time/checkpoint_bytes``; writes the checkpoint file
+    ``run_dir/checkpoint-<epochs done>.ckpt`` (a new file each epoch; the runner keeps the
+    two newest once the new one is recorded) and records it as artifact ``checkpoint``.
     ``resume_from``: such a checkpoint; training continues after its last epoch and, with
     the same settings and seed, reproduces the uninterrupted run bit for bit.
-    ``stop_after_epochs``: return after that many epochs of this call (tests, scripts).
+    ``stop_at``: the run's stop point in epochs done (``Job.stop_at``): no epoch past it, then
+    :class:`~tactile_rl.families.base.StopPointReached`. ``stop_after_epochs``: return after
+    that many epochs of this call (tests, scripts).
     """
     s = settings
     n_envs = s.workers * s.rollouts_per_worker
-    T = s.max_episode_steps
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     train_env = _vec_env(env_fn, n_envs, s.vec_env)
     # Baselines' evaluator: the same number of envs per worker as its rollout worker.
     test_env = _vec_env(env_fn, n_envs, s.vec_env)
-    model = make_agent(train_env, s, seed, pool_worker_batches=s.pool_worker_batches, device=device)
-    start_epoch = 0
-    if resume_from is not None:
-        start_epoch = int(load_checkpoint(model, Path(resume_from))["epochs_done"])
-    end_epoch = s.epochs if stop_after_epochs is None else min(s.epochs, start_epoch + stop_after_epochs)
-    epoch_timesteps = s.cycles * n_envs * T
-    # The simulator, torch and SB3 leave ~3·10⁵ long-lived Python objects that every full
-    # garbage collection would walk; freezing them saves ~10 % of a paper-size gradient
-    # step (HER allocates thousands of small objects per batch). Undone when we return.
-    gc.collect()
-    gc.freeze()
     try:
-        for epoch in range(start_epoch, end_epoch):
-            t0, c0 = time.perf_counter(), time.process_time()
-            train_env.seed(_epoch_seed(seed, epoch, 0))
-            model._last_obs = None  # reset (with the seeds above) at the start of learn()
-            callback = CycleCallback(recorder, epoch * s.cycles, s.epochs * s.cycles)
-            model.learn(total_timesteps=epoch_timesteps, callback=callback,
-                        # None: SB3 then never dumps its own logs (we log per epoch).
-                        reset_num_timesteps=False, log_interval=None)  # type: ignore[arg-type]
-            test_env.seed(_epoch_seed(seed, epoch, 1))
-            test = evaluate(model, test_env, s.test_rollouts, T)
-            losses = np.array(model.cycle_losses).reshape(-1, 2)
-            model.cycle_losses.clear()
-            values = {
-                "test/success_rate": test["success_rate"],
-                "test/mean_q": test["mean_q"],
-                "train/success_rate": callback.success_rate,
-                "train/critic_loss": float(losses[:, 0].mean()) if len(losses) else float("nan"),
-                "train/actor_loss": float(losses[:, 1].mean()) if len(losses) else float("nan"),
-                "train/episodes": float(model.num_timesteps // T),
-                "train/timesteps": float(model.num_timesteps),
-                "time/epoch_s": time.perf_counter() - t0,
-                "time/epoch_cpu_s": time.process_time() - c0,
-            }
-            recorder.log(epoch, values)
-            # A new file per epoch, recorded; the runner then prunes the older ones: the
-            # recorded checkpoint and its metric mark always agree (a crash between save and
-            # record leaves the previous, recorded one in place).
-            path = save_checkpoint(model, checkpoint_path(run_dir, epoch + 1), epoch + 1,
-                                   {"settings": dataclasses.asdict(s), "seed": seed})
-            recorder.artifact("checkpoint", path)
-            recorder.progress((epoch + 1) * s.cycles, s.epochs * s.cycles, "cycle",
-                              test_success=test["success_rate"])
+        model = make_agent(train_env, s, seed, pool_worker_batches=s.pool_worker_batches, device=device)
+        start_epoch = 0
+        if resume_from is not None:
+            start_epoch = int(load_checkpoint(model, Path(resume_from))["epochs_done"])
+        # The simulator, torch and SB3 leave ~3·10⁵ long-lived Python objects that every full
+        # garbage collection would walk; freezing them saves ~10 % of a paper-size gradient
+        # step (HER allocates thousands of small objects per batch). Undone when we return.
+        gc.collect()
+        gc.freeze()
+        try:
+            run_chunks(_epochs(model, train_env, test_env, s, seed, start_epoch, recorder), recorder, run_dir,
+                       Stop(at=stop_at, after_chunks=stop_after_epochs))
+        finally:
+            gc.unfreeze()
     finally:
-        gc.unfreeze()
         train_env.close()
         test_env.close()
     return model
+
+
+def _epochs(model: PaperDDPG, train_env: VecEnv, test_env: VecEnv, s: TactileSettings, seed: int,
+            start_epoch: int, recorder: Recorder) -> Iterator[Pending]:
+    """The epochs from ``start_epoch`` on, as chunks of the shared loop (not trained until called)."""
+    for epoch in range(start_epoch, s.epochs):
+        yield Pending(epoch, functools.partial(_epoch, model, train_env, test_env, s, seed, epoch, recorder))
+
+
+def _epoch(model: PaperDDPG, train_env: VecEnv, test_env: VecEnv, s: TactileSettings, seed: int,
+           epoch: int, recorder: Recorder) -> Chunk:
+    """Train and test epoch ``epoch`` (0-based): ``cycles`` cycles (progress after each), then
+    the test rollouts."""
+    n_envs, T = s.workers * s.rollouts_per_worker, s.max_episode_steps
+    t0, c0 = time.perf_counter(), time.process_time()
+    train_env.seed(_epoch_seed(seed, epoch, 0))
+    model._last_obs = None  # reset (with the seeds above) at the start of learn()
+    callback = CycleCallback(recorder, epoch * s.cycles, s.epochs * s.cycles)
+    model.learn(total_timesteps=s.cycles * n_envs * T, callback=callback,
+                # None: SB3 then never dumps its own logs (we log per epoch).
+                reset_num_timesteps=False, log_interval=None)  # type: ignore[arg-type]
+    test_env.seed(_epoch_seed(seed, epoch, 1))
+    test = evaluate(model, test_env, s.test_rollouts, T)
+    losses = np.array(model.cycle_losses).reshape(-1, 2)
+    model.cycle_losses.clear()
+    values = {
+        "test/success_rate": test["success_rate"],
+        "test/mean_q": test["mean_q"],
+        "train/success_rate": callback.success_rate,
+        "train/critic_loss": float(losses[:, 0].mean()) if len(losses) else float("nan"),
+        "train/actor_loss": float(losses[:, 1].mean()) if len(losses) else float("nan"),
+        "train/episodes": float(model.num_timesteps // T),
+        "train/timesteps": float(model.num_timesteps),
+        "time/epoch_s": time.perf_counter() - t0,
+        "time/epoch_cpu_s": time.process_time() - c0,
+    }
+    extra = {"settings": dataclasses.asdict(s), "seed": seed}
+    return Chunk(
+        mark=epoch + 1, rows=[(epoch, values)],
+        save=lambda path: save_checkpoint(model, path, epoch + 1, extra),
+        progress=((epoch + 1) * s.cycles, s.epochs * s.cycles, "cycle"),
+        show={"test_success": test["success_rate"]},
+    )

@@ -26,6 +26,10 @@ One run is one experiment on one task and one seed:
     exactly as the paper's five trained weights (total / activations);
   - ``e11/probe_episodes`` and ``e11/probe_states`` (state–action pairs probed).
 
+Stop point: ``job.stop_at`` (``trl run/queue --stop-at N``, in epochs done) ends training
+after epoch N with its checkpoint written; the runner records the run as ``stopped``, and a
+later command without the stop point (or with a later one) continues it.
+
 Resume: ``job.resume_from`` (the last checkpoint artifact) continues training bit-identically
 after its last epoch (:func:`~.agent.train`); the runner has already dropped the metrics
 logged after that checkpoint. An E11 run that died probes again (same weights, same
@@ -66,7 +70,7 @@ def run(job: Job, recorder: Recorder) -> None:
                                env_version=settings.env_version,
                                max_episode_steps=settings.max_episode_steps,
                                e3_noise=settings.e3_noise)
-    train(env_fn, settings, job.seed, recorder, job.run_dir, resume_from=job.resume_from)
+    train(env_fn, settings, job.seed, recorder, job.run_dir, resume_from=job.resume_from, stop_at=job.stop_at)
 
 
 def probe_needed(job: Job, settings: TactileSettings, recorder: Recorder) -> dict[str, np.ndarray]:

@@ -41,7 +41,8 @@ def tiny(**changes: object) -> CurriculaSettings:
     return dataclasses.replace(base, **changes)
 
 
-TIME_KEYS = ("/train_s", "/train_cpu_s", "/fps", "/eval_s")
+TIME_KEYS = ("/train_s", "/train_cpu_s", "/fps", "/eval_s", "/checkpoint_s", "/checkpoint_bytes")
+"""Measurements of this machine (wall-clock, CPU, file sizes holding them), not of the learning."""
 
 
 def comparable(frame: pd.DataFrame) -> pd.DataFrame:

@@ -23,7 +23,7 @@ FAST = TactileSettings(epochs=2, workers=1, rollouts_per_worker=1, cycles=2, bat
 """The registry's tiny budget with 20-step episodes: every code path in about a second."""
 EPOCH_KEYS = {"test/success_rate", "test/mean_q", "train/success_rate", "train/critic_loss",
               "train/actor_loss", "train/episodes", "train/timesteps", "time/epoch_s",
-              "time/epoch_cpu_s"}
+              "time/epoch_cpu_s", "time/checkpoint_s", "time/checkpoint_bytes"}
 
 
 def _job(tmp: Path, experiment_id: str, settings: TactileSettings, seed: int = 0,
@@ -73,6 +73,11 @@ def test_a_run_records_test_success_per_epoch_and_a_checkpoint(
     assert kinds == ["checkpoint"] * 3
     checkpoint = recorder.artifacts[-1][1]
     assert checkpoint == tmp / "E1" / "checkpoint-00000003.ckpt" and checkpoint.is_file()
+    # the shared loop times each checkpoint and logs its size with the epoch's row
+    sizes = frame[frame["key"] == "time/checkpoint_bytes"]
+    assert sizes["step"].tolist() == [0, 1, 2]
+    assert sizes["value"].iloc[-1] == checkpoint.stat().st_size
+    assert (frame[frame["key"] == "time/checkpoint_s"]["value"] > 0).all()
     # each epoch wrote a new file; only the two newest stay once the newer one was recorded
     assert sorted(p.name for p in (tmp / "E1").iterdir() if p.name.startswith("checkpoint")) == [
         "checkpoint-00000002.ckpt", checkpoint.name]

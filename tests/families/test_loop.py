@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -22,7 +23,7 @@ class Work:
     def chunks(self) -> Iterator[Pending]:
         try:
             for at in range(self.start, self.end, 10):
-                yield Pending(at, lambda at=at: self._chunk(at))
+                yield Pending(at, functools.partial(self._chunk, at))
         finally:
             self.closed = True
 

@@ -572,39 +572,70 @@ def train_chain(
 
 def _chain_chunks(s: CurriculaSettings, seed: int, recorder: Recorder, run_dir: Path, resume_from: Path | None,
                   device: str, models: list[CurriculaPPO]) -> Iterator[Pending]:
-    """The chain's chunks from where ``resume_from`` left it, phase by phase; each phase's
-    model is appended to ``models`` once built. A phase's envs close when it ends or when the
-    loop closes this generator."""
+    """The chain's chunks from where ``resume_from`` left it, phase by phase. A phase opens
+    its envs and builds its model (appended to ``models``) only when its first chunk runs,
+    so a stop point at a phase boundary enters no next phase; its envs close when it ends or
+    when the loop closes this generator."""
     state, previous, payload = _chain_start(s, seed, resume_from)
     chain_total = sum(phase_timesteps(s, p) for p in s.phases)
     for index in range(state.phase_index, len(s.phases)):
-        phase = s.phases[index]
-        chunks = chunk_rollouts(s, phase)
+        chunks = chunk_rollouts(s, s.phases[index])
         if payload is None:  # a fresh phase; a mid-phase checkpoint carries this one's state
             state = dataclasses.replace(state, phase_index=index, chunks_done=0,
                                         phase_train_s=0.0, phase_train_cpu_s=0.0)
-        envs = _open_phase_envs(s, phase, previous)
+        phase = _Phase(s, index, seed, state, previous, payload, recorder, device, models)
+        payload = None
         try:
-            model = _phase_model(s, phase, index, envs, seed, state, previous, payload, recorder, device)
-            models.append(model)
-            payload = None
             for k in range(state.chunks_done, len(chunks)):
-                yield Pending(state.chain_timesteps_before + model.num_timesteps,
-                              functools.partial(_chunk, model, envs, s, state, seed, index, k, chain_total, run_dir,
-                                                recorder))
+                yield Pending(state.chain_timesteps_before + phase.timesteps(),
+                              functools.partial(_chunk, phase, k, chain_total, run_dir))
+            model, envs = phase.opened()
             previous = PhaseResult(
-                phase, {k: v.clone() for k, v in model.policy.state_dict().items()},
+                s.phases[index], {k: v.clone() for k, v in model.policy.state_dict().items()},
                 model.policy.optimizer.state_dict(), _vecnorm_state(envs.normalizer),
             )
             state = _next_phase(state, model.num_timesteps)
         finally:
-            envs.train.close()
-            envs.evaluation.close()
+            phase.close()
 
 
-def _chunk(model: CurriculaPPO, envs: _PhaseEnvs, s: CurriculaSettings, state: ChainState, seed: int, index: int,
-           k: int, chain_total: int, run_dir: Path, recorder: Recorder) -> Chunk:
-    """Chunk ``k`` of phase ``index``: train, evaluate, and what the loop saves and logs."""
+class _Phase:
+    """One phase of the chain, set up on first use: its envs and its model (new, entered from
+    the previous phase, or restored from a mid-phase checkpoint's ``payload``)."""
+
+    def __init__(self, s: CurriculaSettings, index: int, seed: int, state: ChainState,
+                 previous: PhaseResult | None, payload: dict[str, Any] | None, recorder: Recorder, device: str,
+                 models: list[CurriculaPPO]) -> None:
+        self.s, self.index, self.seed, self.state = s, index, seed, state
+        self.previous, self.payload, self.recorder, self.device, self.models = previous, payload, recorder, device, models
+        self.model: CurriculaPPO | None = None
+        self.envs: _PhaseEnvs | None = None
+
+    def timesteps(self) -> int:
+        """The phase's timesteps trained so far (a mid-phase checkpoint's, before set-up)."""
+        if self.model is not None:
+            return int(self.model.num_timesteps)
+        return int(self.payload["num_timesteps"]) if self.payload is not None else 0
+
+    def opened(self) -> tuple[CurriculaPPO, _PhaseEnvs]:
+        if self.model is None or self.envs is None:
+            phase = self.s.phases[self.index]
+            self.envs = _open_phase_envs(self.s, phase, self.previous)
+            self.model = _phase_model(self.s, phase, self.index, self.envs, self.seed, self.state, self.previous,
+                                      self.payload, self.recorder, self.device)
+            self.models.append(self.model)
+        return self.model, self.envs
+
+    def close(self) -> None:
+        if self.envs is not None:
+            self.envs.train.close()
+            self.envs.evaluation.close()
+
+
+def _chunk(phase_run: _Phase, k: int, chain_total: int, run_dir: Path) -> Chunk:
+    """Chunk ``k`` of the phase: train, evaluate, and what the loop saves and logs."""
+    model, envs = phase_run.opened()
+    s, state, seed, index, recorder = phase_run.s, phase_run.state, phase_run.seed, phase_run.index, phase_run.recorder
     phase = s.phases[index]
     steps = chunk_rollouts(s, phase)[k] * rollout_size(s)
     dt = _train_chunk(model, envs.train, state, k, steps, stream_seed(seed, index, k, 1))

@@ -5,6 +5,8 @@
 * :mod:`~tactile_rl.analysis.convergence` — convergence level and epoch, performance and
   sample-efficiency ratios, the tables of tactile-ddpg-her Tables 4–7.
 * :mod:`~tactile_rl.analysis.stats` — quartiles, interquartile mean, stratified bootstrap.
+* :mod:`~tactile_rl.analysis.progress` — curves of runs still training: settled smoothing,
+  first epoch reaching a level, seed-paired differences.
 """
 
 from tactile_rl.analysis.convergence import (
@@ -23,6 +25,12 @@ from tactile_rl.analysis.curves import (
     moving_average,
     segment_sums,
 )
+from tactile_rl.analysis.progress import (
+    first_reach,
+    median_of_pairs,
+    paired_differences,
+    settled_smooth,
+)
 from tactile_rl.analysis.stats import iqm, iqm_bootstrap_ci, quartiles
 
 __all__ = [
@@ -31,14 +39,18 @@ __all__ = [
     "convergence_level",
     "convergence_table",
     "cumulative",
+    "first_reach",
     "iqm",
     "iqm_bootstrap_ci",
     "mean_over_tasks",
     "median_iqr",
+    "median_of_pairs",
     "median_smooth",
     "moving_average",
+    "paired_differences",
     "performance_ratio",
     "quartiles",
     "sample_efficiency_ratio",
     "segment_sums",
+    "settled_smooth",
 ]

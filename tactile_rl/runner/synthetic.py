@@ -25,7 +25,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, ClassVar, Literal
 
 import numpy as np
 
@@ -59,6 +59,18 @@ class SyntheticSettings:
     """Seconds each step sleeps besides its work (stands in for a long step, costs no CPU)."""
     cpus: float = 1.0
     """CPUs a run reserves on a Ray node."""
+    wait_at_step: int = -1
+    """Before this step, wait until the file :attr:`wait_for` exists (−1: never). A test's
+    gate: the run is certainly running, its earlier steps logged, until the test creates the
+    file; where ``checkpoint_every`` divides the step, the checkpoint recorded just before the
+    wait (``checkpoint-<step>``) has flushed those steps to the store, and tells the test the
+    run is there. Once the file exists, and for an attempt resumed past the step, nothing waits."""
+    wait_for: str = ""
+    """The file :attr:`wait_at_step` waits for."""
+
+    HASH_NEUTRAL: ClassVar[dict[str, object]] = {"wait_at_step": -1, "wait_for": ""}
+    """Fields added after runs were stored, at the values that behave as before
+    (``specs.settings_hash``): stored runs keep their keys."""
 
     def __post_init__(self) -> None:
         """Each choice (a ``Literal``) by ``base.check_choices``, then the ranges, as for
@@ -71,6 +83,8 @@ class SyntheticSettings:
                 raise ValueError(f"{name} = {getattr(self, name)}: must be ≥ 0")
         if not self.cpus > 0:
             raise ValueError(f"cpus = {self.cpus}: must be > 0")
+        if self.wait_at_step >= 0 and not self.wait_for:
+            raise ValueError(f"wait_at_step = {self.wait_at_step}: needs wait_for, the file to wait for")
 
 
 # ------------------------------------------------------------------ run
@@ -94,6 +108,8 @@ def run(job: Job, recorder: Recorder) -> None:
             raise RuntimeError(f"synthetic failure at step {step}")
         if step == s.crash_at_step and job.resume_from is None:
             os._exit(17)  # a worker dying without any cleanup
+        if step == s.wait_at_step:
+            _wait_for(Path(s.wait_for))
         for _ in range(s.work):
             matrix = matrix @ matrix + rng.standard_normal((64, 64)) * 1e-3
         if s.step_s:
@@ -105,6 +121,12 @@ def run(job: Job, recorder: Recorder) -> None:
             path = job.run_dir / f"checkpoint-{step + 1}.json"
             path.write_text(json.dumps({"step": step + 1, "total": total}))
             recorder.artifact("checkpoint", path)
+
+
+def _wait_for(path: Path) -> None:
+    """Return once ``path`` exists. Ctrl-C and SIGTERM stop the wait as they stop a step."""
+    while not path.exists():
+        time.sleep(0.05)
 
 
 def _increment(kind: str, rng: np.random.Generator) -> float:
@@ -179,7 +201,8 @@ def cost_parts(task: str, s: SyntheticSettings) -> list[CostPart]:
     """One part: a step, whose cost class is its work (``steps`` only counts them); timed
     by two short runs of 5 and 10 steps (``families/costs.py``)."""
     def settings_for(n: int) -> SyntheticSettings:
-        return dataclasses.replace(s, steps=5 * n, checkpoint_every=0, fail_at_step=-1, crash_at_step=-1)
+        return dataclasses.replace(s, steps=5 * n, checkpoint_every=0, fail_at_step=-1, crash_at_step=-1,
+                                   wait_at_step=-1)
 
     job = {"experiment": "calibration", "family": "synthetic", "task": task, "seed": 0, "budget": "calibration"}
     measure = functools.partial(short_runs, run, job, settings_for, lambda x: float(x.steps), "step")
@@ -193,7 +216,8 @@ FAMILY = Family(
     summary_keys=(("value", "value"),),
     resources=lambda s: {"CPU": s.cpus},
     work=lambda s: float(s.steps),
-    calibration=lambda s, n: dataclasses.replace(s, steps=min(s.steps, 5 * n), fail_at_step=-1, crash_at_step=-1),
+    calibration=lambda s, n: dataclasses.replace(s, steps=min(s.steps, 5 * n), fail_at_step=-1, crash_at_step=-1,
+                                                wait_at_step=-1),
     costs=cost_parts,
     # check_task: none; synthetic's tasks take any settings (curricula's: a one-phase task)
 )

@@ -44,6 +44,18 @@ tasks = ["work"]
 """
 
 
+def _gated(registry: str, step: int, gate: Path) -> str:
+    """``registry`` with R's runs waiting before ``step`` (after their checkpoint at it) until
+    the file ``gate`` exists: a fault then lands while the runs run, however loaded the machine."""
+    return registry.replace('tasks = ["work"]\n', f'tasks = ["work"]\nsettings = {{ wait_at_step = {step}, '
+                            f'wait_for = {json.dumps(str(gate))} }}\n')
+
+
+def _at(store: Store, run_id: int, step: int) -> bool:
+    """Whether the run's last recorded checkpoint is the one at ``step`` (where it waits)."""
+    return (store.last_checkpoint_ref(run_id) or "").endswith(f"/checkpoint-{step}.json")
+
+
 @pytest.fixture(scope="module")
 def cluster() -> Iterator[Cluster]:
     """A head that runs no runs (0 CPUs) and two worker nodes of one CPU each."""
@@ -129,9 +141,13 @@ def test_runs_spread_over_nodes_and_sync_artifacts_to_the_storage_uri(
 
 def test_a_removed_node_requeues_its_run_which_resumes_from_its_checkpoint_elsewhere(
         cluster: Cluster, registry: Path, tmp_path: Path, pg_url: str) -> None:
-    # Reference: the same seeds, uninterrupted, inline.
+    gate, gate_step = tmp_path / "gate", 20
+    registry.write_text(_gated(REGISTRY, gate_step, gate))
+    # Reference: the same seeds and settings, uninterrupted (the gate open), inline.
+    gate.touch()
     ref_store, ref_ids = _queue(f"sqlite:///{tmp_path / 'ref.db'}", registry, 2)
     InlineExecutor().execute(WorkerConfig(db_url=ref_store.url, runs_root=str(tmp_path / "ref")), ref_ids, lambda e: None)
+    gate.unlink()
 
     store, ids = _queue(pg_url, registry, 2)
     shared = tmp_path / "shared"
@@ -139,12 +155,13 @@ def test_a_removed_node_requeues_its_run_which_resumes_from_its_checkpoint_elsew
     victim: dict[str, object] = {}
 
     def remove_a_node() -> None:
-        """Once both runs are past a checkpoint, remove the node of the first and wipe its scratch."""
-        deadline = time.monotonic() + 120
+        """Once both runs wait at the gate, remove the node of the first and wipe its scratch;
+        then open the gate."""
+        deadline = time.monotonic() + 300  # a bound on a broken run, not a wait anything relies on
         while time.monotonic() < deadline:
             time.sleep(0.1)
             runs = store.list_runs(ids)
-            if all(r.status == "running" for r in runs) and all(store.last_checkpoint_ref(i) for i in ids):
+            if all(r.status == "running" for r in runs) and all(_at(store, i, gate_step) for i in ids):
                 node_dir = _nodes_of(tmp_path, ids[0], store)
                 if len(node_dir) != 1:
                     continue
@@ -153,7 +170,9 @@ def test_a_removed_node_requeues_its_run_which_resumes_from_its_checkpoint_elsew
                 victim.update(checkpoint=store.last_checkpoint_ref(ids[0]), node=name)
                 cluster.remove_node(node)
                 shutil.rmtree(tmp_path / "scratch" / name)  # its disk is gone with it
+                gate.touch()
                 return
+        gate.touch()  # the runs never both waited there: let the executor end (the test fails)
 
     remover = threading.Thread(target=remove_a_node)
     remover.start()
@@ -175,7 +194,7 @@ def test_a_removed_node_requeues_its_run_which_resumes_from_its_checkpoint_elsew
     assert _nodes_of(tmp_path, ids[0], store) == {p.name for p in (tmp_path / "scratch").iterdir()} - {victim["node"]}
     step = json.loads(Path(str(victim["checkpoint"]).removeprefix("file://")).read_text())["step"]
     resumed = store.metrics_frame([ids[0]], keys=["resumed_from"])["value"].tolist()
-    assert resumed and resumed[0] >= step
+    assert step == gate_step and resumed == [float(step)]
 
 
 def _default_sigint() -> None:
@@ -183,7 +202,8 @@ def _default_sigint() -> None:
 
 
 def test_a_local_ray_instance_with_sqlite_runs_is_interrupted_by_ctrl_c_and_resumes(tmp_path: Path) -> None:
-    (tmp_path / "experiments.toml").write_text(REGISTRY.replace(f"steps = {STEPS}", "steps = 200"))
+    gate, gate_step = tmp_path / "gate", 100
+    (tmp_path / "experiments.toml").write_text(_gated(REGISTRY.replace(f"steps = {STEPS}", "steps = 200"), gate_step, gate))
     env = {**os.environ, "TRL_FAMILY_MODULES": "synthetic=tactile_rl.runner.synthetic",
            "TRL_EXPERIMENTS": str(tmp_path / "experiments.toml"), "TRL_DB": f"sqlite:///{tmp_path / 'results.db'}"}
     env.pop("RAY_ADDRESS", None)
@@ -192,7 +212,7 @@ def test_a_local_ray_instance_with_sqlite_runs_is_interrupted_by_ctrl_c_and_resu
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             start_new_session=True, preexec_fn=_default_sigint, text=True)
     store = None
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300  # a bound on a broken run, not a wait anything relies on
     while time.monotonic() < deadline:
         time.sleep(0.3)
         try:
@@ -200,15 +220,16 @@ def test_a_local_ray_instance_with_sqlite_runs_is_interrupted_by_ctrl_c_and_resu
             running = [r for r in store.list_runs() if r.status == "running"]
         except Exception:  # noqa: BLE001 — the CLI may still be creating the store
             continue
-        if len(running) == 2 and all(store.last_checkpoint_ref(r.id) for r in running):
-            break
+        if len(running) == 2 and all(_at(store, r.id, gate_step) for r in running):
+            break  # both wait at the gate: they stay there until the test opens it
     else:
         proc.kill()
-        pytest.fail("runs never started")
+        pytest.fail(f"the runs never reached the gate at step {gate_step}")
     os.killpg(proc.pid, signal.SIGINT)
     out, _ = proc.communicate(timeout=90)
     assert proc.returncode == 130, out
     assert [r.status for r in store.list_runs()] == ["interrupted", "interrupted"]
+    gate.touch()
     again = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
     assert again.returncode == 0, again.stdout + again.stderr
     for r in store.list_runs():

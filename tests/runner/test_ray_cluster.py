@@ -235,11 +235,18 @@ def test_a_killed_driver_leaves_its_runs_to_their_lease_and_status_names_that_dr
     store, (run,) = _wait_running(pg_url, 1, proc)
     proc.kill()
     proc.communicate(timeout=30)
-    time.sleep(2)  # Ray stops the job's tasks once its driver is gone
+    # Ray stops the job's tasks once its driver is gone, in its own time: wait for a whole
+    # heartbeat period (every 15 s) without a beat, which no live task lets pass.
+    deadline = time.monotonic() + 300  # a bound on a task that never stops, not a wait relied on
     last_beat = store.get_run(run.id).heartbeat_at
-    time.sleep(16)  # beyond one heartbeat (every 15 s): a live task would have beaten by now
-    now = store.get_run(run.id)
-    assert now.status == "running" and now.heartbeat_at == last_beat  # silent, waiting out its lease
+    while True:
+        time.sleep(16)  # beyond one heartbeat: a live task would have beaten by now
+        now = store.get_run(run.id)
+        assert now.status == "running", now  # silent or beating, the run is left to its lease
+        if now.heartbeat_at == last_beat:
+            break  # silent, waiting out its lease
+        assert time.monotonic() < deadline, "the run's task still beats long after its driver was killed"
+        last_beat = now.heartbeat_at
     # Silence set from now, before each command, so a slow start of the command (a loaded
     # machine) does not carry the run past its 60 s lease: 30 s is half the lease, so stale.
     _silent_for(store, run.id, 30)

@@ -185,6 +185,10 @@ UnfinishedOpt = Annotated[bool, typer.Option(
 TableFormatOpt = Annotated[str, typer.Option("--format", help="rich | markdown | csv | latex | json")]
 FigureFormatOpt = Annotated[str, typer.Option("--format", help="png | pdf | svg")]
 FiguresOutOpt = Annotated[Path, typer.Option("--out", help="Folder for the figure files.")]
+OnlyOpt = Annotated[str | None, typer.Option(
+    "--only", metavar="NAME",
+    help="Only this named analysis of a family (the tactile study's: headline), not the papers' own; "
+         "an unknown name is refused, naming the ones there are.")]
 
 
 def _seeds(seeds: int | None, seed: list[int] | None) -> list[int]:
@@ -680,19 +684,22 @@ def _export_tensorboard(state: AppState, store: Store, out: Path) -> None:
     state.console.print(f"{len(exported)} run(s); open them with: tensorboard --logdir {out}", markup=False, highlight=False)
 
 
-def _report(state: AppState, kind: str, formats: tuple[str, ...], fmt: str, family: str | None,
-            include_unfinished: bool, build: Callable[..., Sequence[T]], out: Path | None = None) -> Sequence[T]:
-    """Check the options (and that ``out`` can be written, where the report writes files), then
-    ``build`` the tables or figures from the store; none, after saying so, where nothing is to report."""
+def _report(state: AppState, kind: Literal["table", "figure"], formats: tuple[str, ...], fmt: str,
+            family: str | None, include_unfinished: bool, build: Callable[..., Sequence[T]],
+            out: Path | None = None, only: str | None = None) -> Sequence[T]:
+    """Check the options (``only`` against the families' named analyses; that ``out`` can be
+    written, where the report writes files), then ``build`` the tables or figures from the store;
+    none, after saying so, where nothing is to report."""
     _check_family(family)
     if fmt not in formats:
         raise UsageError(f"--format {fmt!r} is not a {kind} format; choose one of {', '.join(formats)}")
+    description = _check_only(only, kind, family)
     store = state.store(must_exist=True)
     if out is not None:
         _writable_folder(out)
     try:
         built = build(store, family=family, include_unfinished=include_unfinished,
-                      budgets=state.registry().budgets) if store else []
+                      budgets=state.registry().budgets, only=only) if store else []
     except OSError as exc:
         if out is None:
             raise
@@ -700,8 +707,29 @@ def _report(state: AppState, kind: str, formats: tuple[str, ...], fmt: str, fami
     if not built:
         what = "no runs with metrics" if include_unfinished else "no finished runs"
         hint = "" if include_unfinished else " (--include-unfinished reports runs still in progress)"
-        state.console.print(f"nothing to report: {what}{' of ' + family if family else ''} in {state.shown_db}{hint}.")
+        if only is not None:
+            state.console.print(f"nothing to report: {only} ({description}) found {what} to draw in "
+                                f"{state.shown_db}{hint}.", markup=False, highlight=False)
+        else:
+            state.console.print(f"nothing to report: {what}{' of ' + family if family else ''} in {state.shown_db}{hint}.")
     return built
+
+
+def _check_only(only: str | None, kind: Literal["table", "figure"], family: str | None) -> str:
+    """``--only NAME``: the description of the named analysis that draws ``kind``s (of ``family``),
+    or a one-line error naming the ones there are; empty where no name is given."""
+    if only is None:
+        return ""
+    from tactile_rl.report.build import find_analyses
+
+    found = find_analyses(kind, family)
+    if only not in found:
+        where = f" of {family}" if family else ""
+        if not found:
+            raise UsageError(f"--only {only!r}: no family{where} has a named analysis that draws {kind}s")
+        names = ", ".join(f"{name} ({', '.join(fam for fam, _ in pairs)})" for name, pairs in found.items())
+        raise UsageError(f"--only {only!r} is not a named analysis{where} that draws {kind}s; choose one of {names}")
+    return "; ".join(analysis.description for _, analysis in found[only])
 
 
 @report_app.command("tables")
@@ -710,16 +738,18 @@ def report_tables(
     family: FamilyOpt = None,
     fmt: TableFormatOpt = "rich",
     include_unfinished: UnfinishedOpt = False,
+    only: OnlyOpt = None,
 ) -> None:
-    """The papers' tables, our numbers beside theirs.
+    """The papers' tables, our numbers beside theirs, and the families' named analyses.
 
     Example: trl report tables --family contour --format markdown
+    (one analysis: trl report tables --only headline --include-unfinished)
     """
     from tactile_rl.report.build import build_tables
     from tactile_rl.report.render import TABLE_FORMATS, render_tables
 
     state: AppState = ctx.obj
-    tables = _report(state, "table", TABLE_FORMATS, fmt, family, include_unfinished, build_tables)
+    tables = _report(state, "table", TABLE_FORMATS, fmt, family, include_unfinished, build_tables, only=only)
     if tables:
         render_tables(tables, fmt, state.console)
 
@@ -731,17 +761,19 @@ def report_figures(
     family: FamilyOpt = None,
     fmt: FigureFormatOpt = "png",
     include_unfinished: UnfinishedOpt = False,
+    only: OnlyOpt = None,
 ) -> None:
-    """The papers' figures, redrawn from the store.
+    """The papers' figures, redrawn from the store, and the families' named analyses.
 
     Example: trl report figures --out figures --format pdf
+    (one analysis: trl report figures --only headline --include-unfinished)
     """
     from tactile_rl.report.build import build_figures
     from tactile_rl.report.figures import FIGURE_FORMATS
 
     state: AppState = ctx.obj
     build = functools.partial(build_figures, out_dir=out, fmt=fmt)
-    for path in _report(state, "figure", FIGURE_FORMATS, fmt, family, include_unfinished, build, out):
+    for path in _report(state, "figure", FIGURE_FORMATS, fmt, family, include_unfinished, build, out, only):
         state.console.print(f"wrote {path}")
 
 

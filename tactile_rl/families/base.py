@@ -307,6 +307,38 @@ class FiguresFn(Protocol):
     def __call__(self, data: ReportData, out_dir: Path, fmt: str, /) -> list[Path]: ...
 
 
+@dataclass(frozen=True)
+class Analysis:
+    """A named analysis of a family's runs, beside its tables and figures: a question of the
+    study that the paper's tables do not answer (the tactile ``headline``: E1 vs E2 on
+    BlockRotateXYZ, as far as the runs have got).
+
+    A family declares its analyses in ``families/<name>/analyses.py`` as ``ANALYSES: dict[str,
+    Analysis]`` (name → analysis; the name is what ``--only`` takes, a safe name) and names
+    that mapping lazily, ``Family(analyses=lazy("….analyses:ANALYSES"))``. ``trl report
+    tables`` and ``trl report figures`` draw every analysis with the family's own tables and
+    figures; ``--only NAME`` draws just that one. Each part receives the same
+    :class:`ReportData` as the family's ``tables`` / ``figures`` (done runs, and with
+    ``--include-unfinished`` the others as they stand), and like them covers one budget per
+    table or figure, each carrying ``data.provenance(...)``.
+    """
+
+    description: str
+    """One line: what it shows and which runs it reads (``trl report`` names it where it
+    finds nothing to draw)."""
+    tables: TablesFn | None = None
+    """``tables(data)``: its tables; None if it draws none."""
+    figures: FiguresFn | None = None
+    """``figures(data, out_dir, fmt)``: writes its figures, returns their paths; None if none."""
+    report_keys: tuple[str, ...] = ()
+    """Metric keys (or ``prefix*`` patterns) it reads, added to the family's
+    ``report_keys`` in the store's filter (declared beside the code that reads them)."""
+
+
+Analyses = Mapping[str, Analysis]
+"""A family's named analyses: name → :class:`Analysis`, in the order reports draw them."""
+
+
 @runtime_checkable
 class FamilyContract(Protocol):
     """What the runner, the registry and the reports need of a study.
@@ -314,6 +346,11 @@ class FamilyContract(Protocol):
     :class:`Family` is the ready-made implementation every built-in family uses; a
     plug-in may provide any object with these attributes. :func:`check_family` checks an
     object against it (types, the settings dataclass, task names, entry-point signatures).
+
+    Optional, read with ``getattr`` so an object without them still meets the contract:
+    ``analyses`` (:class:`Analysis` by name, or a :class:`Lazy` naming that mapping; read
+    through :func:`analyses_of`), and :class:`Family`'s run-planning hooks (``resources``,
+    ``work``, ``calibration``, ``check_task``, ``costs``).
     """
 
     @property
@@ -373,6 +410,9 @@ class Family:
     summary_keys: tuple[tuple[str, str], ...] = ()
     """``(label, metric key)`` pairs the run summary shows for a run finished earlier
     (``(("reward", "learning/cumulative_reward"),)``): the values its last progress showed."""
+    analyses: Analyses | Lazy | None = None
+    """Named analyses beside the tables and figures (:class:`Analysis`; ``trl report …
+    --only NAME``), named lazily in a package: ``lazy("….analyses:ANALYSES")``; None: none."""
     resources: Callable[[Any], Mapping[str, float]] | None = None
     """What one run needs, from its settings, in Ray's resource names (``{"CPU": 19}``);
     None: one CPU. The Ray executor reserves it, so that runs are packed onto nodes."""
@@ -470,7 +510,9 @@ def check_family(family: object, name: str | None = None, *, resolve_lazy: bool 
     Checks the attributes and their types, that ``settings_type`` is a frozen dataclass
     whose fields all have defaults (the registry starts from them), that ``name`` and
     every task are safe folder names, and that ``run`` / ``tables`` / ``figures`` accept
-    the contract's positional arguments. ``name``: the name it was registered under,
+    the contract's positional arguments; its optional ``analyses``, a mapping of safe names
+    to :class:`Analysis` whose parts accept the same arguments as the family's own (a lazy
+    mapping only with ``resolve_lazy``). ``name``: the name it was registered under,
     which must equal ``family.name``. ``resolve_lazy`` imports :class:`Lazy` targets to
     check their signatures too (slow: it loads the family's simulator).
     """
@@ -489,6 +531,7 @@ def check_family(family: object, name: str | None = None, *, resolve_lazy: bool 
     problems += _declaration_problems(family, resolve_lazy)
     for attr, n_args in _CALLABLES:
         problems += _callable_problems(attr, getattr(family, attr), n_args, resolve_lazy)
+    problems += _analyses_problems(getattr(family, "analyses", None), resolve_lazy)
     if problems:
         raise FamilyError(f"{label}: " + "; ".join(problems))
     return family
@@ -564,6 +607,53 @@ def _callable_problems(attr: str, fn: Any, n_args: int, resolve_lazy: bool) -> l
         params = ", ".join(signature.parameters)
         return [f"{attr}({params}) cannot be called with {n_args} positional argument(s)"]
     return []
+
+
+def _analyses_problems(analyses: object, resolve_lazy: bool) -> list[str]:
+    """What is wrong with a family's ``analyses``: None, a :class:`Lazy` (imported and checked
+    only with ``resolve_lazy``) or a mapping of safe names to analyses, each drawing tables,
+    figures or both through callables that take the contract's arguments."""
+    if analyses is None or (isinstance(analyses, Lazy) and not resolve_lazy):
+        return []
+    if isinstance(analyses, Lazy):
+        try:
+            analyses = analyses.resolve()
+        except (ImportError, AttributeError) as exc:
+            return [f"analyses = {analyses!r} cannot be loaded ({exc})"]
+    if not isinstance(analyses, Mapping):
+        return [f"analyses must be a mapping of name → Analysis, got {type(analyses).__name__}"]
+    problems: list[str] = []
+    for name, analysis in analyses.items():
+        label = f"analyses[{name!r}]"
+        if not isinstance(name, str) or not SAFE_NAME.fullmatch(name):
+            problems.append(f"analysis name {name!r} is not a safe name (letters, digits, _ - .)")
+            continue
+        if not all(hasattr(analysis, a) for a in ("tables", "figures")):
+            problems.append(f"{label} is a {type(analysis).__name__}, not an Analysis(description, tables, figures)")
+            continue
+        if analysis.tables is None and analysis.figures is None:
+            problems.append(f"{label} draws nothing: give it tables, figures or both")
+        for attr, n_args in (("tables", 1), ("figures", 3)):
+            problems += _callable_problems(f"{label}.{attr}", getattr(analysis, attr), n_args, resolve_lazy)
+        keys = getattr(analysis, "report_keys", ())
+        if not _is_keys(keys):
+            problems.append(f"{label}.report_keys must be a tuple of str, got {keys!r}")
+    return problems
+
+
+def analyses_of(family: object) -> dict[str, Analysis]:
+    """``family``'s named analyses (its optional ``analyses``, a :class:`Lazy` declaration
+    imported), name → :class:`Analysis` in declaration order; empty where it has none.
+    A declaration that is not a mapping is a :class:`FamilyError`."""
+    declared = getattr(family, "analyses", None)
+    if isinstance(declared, Lazy):
+        declared = declared.resolve()
+    if declared is None:
+        return {}
+    if not isinstance(declared, Mapping):
+        raise FamilyError(f"family {getattr(family, 'name', family)!r}: analyses must be a mapping of "
+                          f"name → Analysis, got {type(declared).__name__}")
+    return {str(name): analysis for name, analysis in declared.items()}
 
 
 def _is_keys(keys: object) -> bool:

@@ -1,24 +1,30 @@
 """Gathering: each family's finished runs (and, asked, its unfinished ones) from the store, handed to the family's
-``tables`` and ``figures``. Besides ``trl export``'s writers, the only report module that reads the store."""
+``tables`` and ``figures`` and its named analyses (``families/<name>/analyses.py``; ``--only NAME``). Besides
+``trl export``'s writers, the only report module that reads the store."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 from tactile_rl.families import get_family, known_families
 from tactile_rl.families.base import (
     DEFAULT_BUDGETS,
+    Analysis,
     FamilyContract,
     ReportData,
     ReportTable,
+    analyses_of,
     report_keys_of,
 )
 from tactile_rl.store import RunStatus, Store, display_url
 
 if TYPE_CHECKING:
     import pandas as pd
+
+ReportKind = Literal["table", "figure"]
+"""What a report draws: ``trl report tables`` or ``trl report figures``."""
 
 
 def report_data(store: Store, family: str, include_unfinished: bool = False,
@@ -30,13 +36,15 @@ def report_data(store: Store, family: str, include_unfinished: bool = False,
     their status stays in ``runs`` and :meth:`ReportData.provenance` names them.
     ``budgets``: the registry's budgets, in the order the reports list them. The store is
     named as it was opened (``store.url``, a relative SQLite path stays relative), its
-    password masked."""
+    password masked. The metrics are the keys the family's reports and its analyses declare
+    (:func:`read_keys`); ``runs`` also holds each run's ``package_version`` and
+    ``git_revision`` (the code that queued it; ``report.provenance.code_versions``)."""
     statuses = None if include_unfinished else [RunStatus.DONE]
     runs = store.runs_frame(family=family, statuses=statuses)
     if runs.empty:
         return None
     fam = get_family(family)
-    metrics = store.metrics_frame(runs["run_id"].tolist(), keys=report_keys_of(fam))
+    metrics = store.metrics_frame(runs["run_id"].tolist(), keys=read_keys(fam))
     if include_unfinished:  # a run that has logged nothing yet draws nothing and sets no settings
         logged = set(metrics["run_id"])
         runs = runs[(runs["status"] == RunStatus.DONE) | runs["run_id"].isin(logged)].reset_index(drop=True)
@@ -45,6 +53,8 @@ def report_data(store: Store, family: str, include_unfinished: bool = False,
         return None
     ids = runs["run_id"].tolist()
     metrics = metrics[metrics["run_id"].isin(ids)].reset_index(drop=True)
+    code = {r.id: (r.package_version, r.git_revision) for r in store.list_runs(ids)}
+    runs = runs.assign(package_version=[code[i][0] for i in ids], git_revision=[code[i][1] for i in ids])
     artifacts = store.artifacts_frame(ids)
     return ReportData(runs=runs, metrics=metrics, artifacts=artifacts, source=display_url(store.url),
                       budgets=tuple(budgets), superseded=superseded)
@@ -69,34 +79,80 @@ def newest_settings(runs: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     return runs[keep].reset_index(drop=True), runs[~keep].reset_index(drop=True)
 
 
+def read_keys(family: FamilyContract) -> tuple[str, ...] | None:
+    """The metric keys a report of ``family`` reads: its ``report_keys`` and those of its
+    analyses (:attr:`Analysis.report_keys`), in that order; None (every key) where the family
+    declares None."""
+    keys = report_keys_of(family)
+    if keys is None:
+        return None
+    extra = [k for analysis in analyses_of(family).values() for k in analysis.report_keys]
+    return tuple(dict.fromkeys([*keys, *extra]))
+
+
 def families_with_reports(family: str | None) -> list[str]:
     names = [family] if family else list(known_families())
-    return [n for n in names if get_family(n).tables is not None or get_family(n).figures is not None]
+    return [n for n in names if get_family(n).tables is not None or get_family(n).figures is not None
+            or getattr(get_family(n), "analyses", None) is not None]
+
+
+def find_analyses(kind: ReportKind, family: str | None = None) -> dict[str, list[tuple[str, Analysis]]]:
+    """The named analyses that draw ``kind`` (``"table"`` or ``"figure"``) of ``family`` (every
+    family where None): name → ``[(family, analysis)]`` (one name may serve several
+    families), in the order families are found and their analyses declared. Imports the
+    families' lazily named analyses; ``trl report … --only NAME`` checks NAME against it."""
+    attr = {"table": "tables", "figure": "figures"}[kind]
+    found: dict[str, list[tuple[str, Analysis]]] = {}
+    for name in families_with_reports(family):
+        for analysis_name, analysis in analyses_of(get_family(name)).items():
+            if getattr(analysis, attr) is not None:
+                found.setdefault(analysis_name, []).append((name, analysis))
+    return found
 
 
 def _families_data(store: Store, family: str | None, include_unfinished: bool,
-                   budgets: Sequence[str]) -> Iterator[tuple[FamilyContract, ReportData]]:
-    """Each family with a report (``family`` alone if given) and the runs it has to report."""
-    for name in families_with_reports(family):
+                   budgets: Sequence[str], only: str | None = None,
+                   kind: ReportKind = "table") -> Iterator[tuple[FamilyContract, ReportData]]:
+    """Each family with a report (``family`` alone if given; with ``only``, the families that
+    have that analysis of ``kind``) and the runs it has to report."""
+    names = families_with_reports(family) if only is None else [
+        name for name, _ in find_analyses(kind, family).get(only, [])]
+    for name in names:
         data = report_data(store, name, include_unfinished, budgets)
         if data is not None:
             yield get_family(name), data
 
 
+def _chosen(family: FamilyContract, only: str | None) -> list[Analysis]:
+    """The family's analyses a report draws: all of them, or the one named ``only``."""
+    return [a for name, a in analyses_of(family).items() if only is None or name == only]
+
+
 def build_tables(store: Store, family: str | None = None, include_unfinished: bool = False,
-                 budgets: Sequence[str] = DEFAULT_BUDGETS) -> list[ReportTable]:
+                 budgets: Sequence[str] = DEFAULT_BUDGETS, only: str | None = None) -> list[ReportTable]:
+    """Every family's tables, then its analyses' tables; ``only``: just the tables of the
+    analysis of that name (the caller has checked it against :func:`find_analyses`)."""
     tables: list[ReportTable] = []
-    for fam, data in _families_data(store, family, include_unfinished, budgets):
-        if fam.tables is not None:
+    for fam, data in _families_data(store, family, include_unfinished, budgets, only, "table"):
+        if only is None and fam.tables is not None:
             tables.extend(fam.tables(data))
+        for analysis in _chosen(fam, only):
+            if analysis.tables is not None:
+                tables.extend(analysis.tables(data))
     return tables
 
 
 def build_figures(store: Store, out_dir: Path, fmt: str, family: str | None = None,
-                  include_unfinished: bool = False, budgets: Sequence[str] = DEFAULT_BUDGETS) -> list[Path]:
+                  include_unfinished: bool = False, budgets: Sequence[str] = DEFAULT_BUDGETS,
+                  only: str | None = None) -> list[Path]:
+    """Every family's figures, then its analyses' figures, written to ``out_dir`` in ``fmt``;
+    ``only``: just the figures of the analysis of that name. Returns the paths written."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
-    for fam, data in _families_data(store, family, include_unfinished, budgets):
-        if fam.figures is not None:
+    for fam, data in _families_data(store, family, include_unfinished, budgets, only, "figure"):
+        if only is None and fam.figures is not None:
             paths.extend(fam.figures(data, out_dir, fmt))
+        for analysis in _chosen(fam, only):
+            if analysis.figures is not None:
+                paths.extend(analysis.figures(data, out_dir, fmt))
     return paths

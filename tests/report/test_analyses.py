@@ -126,11 +126,11 @@ def test_only_draws_one_analysis(probe: str, tmp_path: Path, capsys: pytest.Capt
 
 @pytest.mark.parametrize(("command", "message"), [
     (["report", "tables", "--only", "nope"],
-     "error: --only 'nope' is not a named analysis that draws tables; choose one of checksum (probe), "
-     "both (probe)"),
+     "error: --only 'nope' is not a named analysis that draws tables; choose one of headline (tactile), "
+     "checksum (probe), both (probe)"),
     (["report", "figures", "--only", "checksum", "--out", "never"],
-     "error: --only 'checksum' is not a named analysis that draws figures; choose one of steps (probe), "
-     "both (probe)"),
+     "error: --only 'checksum' is not a named analysis that draws figures; choose one of headline (tactile), "
+     "steps (probe), both (probe)"),
     (["report", "figures", "--family", "probe", "--only", "headline", "--out", "never"],
      "error: --only 'headline' is not a named analysis of probe that draws figures; choose one of "
      "steps (probe), both (probe)"),
@@ -158,9 +158,9 @@ def test_the_store_reads_the_keys_of_the_family_and_of_its_analyses() -> None:
 
 
 def test_find_analyses_lists_each_name_with_its_families(probe: str) -> None:
-    tables = find_analyses("table")
-    assert list(tables) == ["checksum", "both"]
-    assert [fam for fam, _ in tables["both"]] == ["probe"]
+    tables = find_analyses("table")  # the built-in families first, then the plug-ins
+    assert list(tables) == ["headline", "checksum", "both"]
+    assert [fam for fam, _ in tables["headline"]] == ["tactile"]
     assert list(find_analyses("figure", "probe")) == ["steps", "both"]
 
 

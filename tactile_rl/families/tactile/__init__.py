@@ -3,8 +3,8 @@
 Paper: ``shared/papers/tactile-ddpg-her.txt``. Environments (``envs``, ``conditions``,
 ``dense``, ``sensors``), the agent (``agent``, ``her``, ``normalizer``), the E11 tools
 (``activations``, ``probes``), the run entry point (``experiment``) and the report
-(``report`` for the tables, ``figures``; reference values in ``paper``). Import-light:
-torch, MuJoCo and SB3 load only when a run or a report is made.
+(``report`` for the tables, ``figures``, the named ``analyses``; reference values in
+``paper``). Import-light: torch, MuJoCo and SB3 load only when a run or a report is made.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ FAMILY = Family(
     tables=lazy("tactile_rl.families.tactile.report:tables"),
     figures=lazy("tactile_rl.families.tactile.figures:figures"),
     report_keys=lazy("tactile_rl.families.tactile.report:REPORT_KEYS"),
+    analyses=lazy("tactile_rl.families.tactile.analyses:ANALYSES"),  # trl report … --only headline
     tasks=TASKS + PEER_TASKS,  # the paper's four, then FetchPush (E1 only: the agent check)
     summary_keys=(("test_success", "test/success_rate"),),
     resources=run_resources,

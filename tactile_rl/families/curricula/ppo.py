@@ -78,7 +78,7 @@ from tactile_rl.families.checkpoint import (
 from tactile_rl.families.checkpoint import read_checkpoint as read_checkpoint_file
 from tactile_rl.families.curricula import policy as net
 from tactile_rl.families.curricula.sensors import DEVELOPED_MASKS
-from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings, Phase
+from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings, Phase, check_continues
 from tactile_rl.families.loop import Chunk, Pending, Stop, run_chunks
 
 # --- schedules ---------------------------------------------------------------------------
@@ -392,12 +392,13 @@ def _vecnorm_from_data(meta: dict[str, Any] | None, arrays: dict[str, np.ndarray
 
 
 def save_checkpoint(path: Path, model: PPO, venv: VecNormalize | None, state: ChainState,
-                    settings: CurriculaSettings, seed: int) -> Path:
+                    settings: CurriculaSettings, seed: int, continues: tuple[str, ...] = ()) -> Path:
     """Write one checkpoint file (``families/checkpoint.py``: no pickle inside; written
-    beside its name and renamed in, so a crash leaves the old or the new); returns its path."""
+    beside its name and renamed in, so a crash leaves the old or the new); returns its path.
+    ``continues``: the phases trained before this run's by the run it continues (needs)."""
     head = {"settings": dataclasses.asdict(settings), "seed": seed, "chain": dataclasses.asdict(state),
             "phase": settings.phases[state.phase_index], "num_timesteps": model.num_timesteps,
-            "n_updates": model._n_updates}
+            "n_updates": model._n_updates, "continues": list(continues)}
     return write_chain_checkpoint(path, head, _vecnorm_state(venv), model.policy.state_dict(),
                                   model.policy.optimizer.state_dict(), global_rng_state())
 
@@ -407,12 +408,15 @@ def write_chain_checkpoint(path: Path, head: dict[str, Any], vecnorm: dict[str, 
     """The curricula checkpoint layout, written once for :func:`save_checkpoint` and for the
     conversion of old checkpoints (``families/legacy.py``): ``head`` (settings as a dict, seed,
     chain state as a dict, phase, num_timesteps, n_updates), VecNormalize's running
-    statistics (``{"obs_rms", "ret_rms"}`` or None), the policy and optimiser state dicts."""
+    statistics (``{"obs_rms", "ret_rms"}`` or None), the policy and optimiser state dicts.
+    ``head["continues"]`` (optional): the phases of the chain this run continues, written only
+    where there are any, so a run that continues none writes what it wrote before."""
     rng_meta, rng_arrays, rng_tensors = rng
     vecnorm_meta, vecnorm_arrays = _vecnorm_to_data(vecnorm)
+    continues = {"continues": list(head["continues"])} if head.get("continues") else {}
     meta = {"family": "curricula", "settings": _jsonish(head["settings"]), "seed": int(head["seed"]),
             "chain": head["chain"], "phase": head["phase"], "num_timesteps": int(head["num_timesteps"]),
-            "n_updates": int(head["n_updates"]), "vecnorm": vecnorm_meta, **rng_meta}
+            "n_updates": int(head["n_updates"]), "vecnorm": vecnorm_meta, **continues, **rng_meta}
     tensors = {"policy": policy, "optimizer": optimizer, **rng_tensors}
     return write_checkpoint(path, meta, {**vecnorm_arrays, **rng_arrays}, tensors)
 
@@ -464,6 +468,63 @@ class PhaseResult:
     policy_state: dict[str, th.Tensor]
     optimizer_state: dict[str, Any] | None
     vecnorm: dict[str, Any] | None
+
+
+@dataclass(frozen=True)
+class Continuation:
+    """A run that continues the chain of the run it needs (the registry's ``needs``:
+    ``phase23-*`` after ``phase1-*``), from that run's final checkpoint
+    (:func:`read_continuation`). The run then trains its phases exactly as a run of the phases
+    ``before`` and its own would train them after ``before``: the same transfer into its first
+    phase, the same seeds (phase indices count ``before``), and the chain's counters going on
+    from the needed run's."""
+
+    path: Path
+    """The needed run's final checkpoint."""
+    before: tuple[str, ...]
+    """The phases trained before this run's, in the chain's order (those the needed run
+    continued, then its own)."""
+    state: ChainState
+    """The chain's counters at the start of this run's first phase (``phase_index`` 0): the
+    needed run's timesteps, training wall-clock and CPU seconds."""
+    previous: PhaseResult
+    """What this run's first phase inherits: the needed run's last phase."""
+    rng: Checkpoint
+    """The RNG states at the needed run's end, restored before the first phase (as a resume
+    at a phase boundary does)."""
+
+
+def read_continuation(path: Path, settings: CurriculaSettings, seed: int,
+                      needed: str = "the needed run") -> Continuation:
+    """The final checkpoint of the run ``needed`` as what a run of ``settings`` and ``seed``
+    continues from. ``ValueError`` in one line where it may not: another seed, settings that
+    differ from this chain's (:func:`.settings.check_continues`: the first differing field
+    named), phases that do not all come before this run's, or a checkpoint that does not end
+    the needed run's last phase; :class:`CheckpointError` for a damaged or foreign file."""
+    path = Path(path)
+    ckpt = read_checkpoint_file(path)
+    meta = dict(ckpt.meta)
+    if meta.get("family") != "curricula":
+        raise CheckpointError(f"{needed}'s checkpoint {path} is not a curricula checkpoint "
+                              f"(family {meta.get('family')!r})")
+    if int(meta["seed"]) != int(seed):
+        raise ValueError(f"{needed}'s checkpoint {path} belongs to seed {meta['seed']}, this run is seed {seed}")
+    continued = tuple(str(p) for p in meta.get("continues", []))
+    check_continues(meta["settings"], settings, before=continued, needed_name=f"{needed} ({path})")
+    phases = tuple(str(p) for p in meta["settings"]["phases"])
+    state = ChainState(**meta["chain"])
+    last = phases[-1]
+    chunks = len(chunk_rollouts(settings, last))  # type: ignore[arg-type]  # its sizes equal ours (checked)
+    if state.phase_index != len(phases) - 1 or state.chunks_done != chunks:
+        raise ValueError(
+            f"{needed}'s checkpoint {path} does not end its chain: it stands in phase {meta['phase']} after "
+            f"chunk {state.chunks_done} (the chain ends after chunk {chunks} of {last}); a run continues a "
+            f"needed run's final checkpoint"
+        )
+    previous = PhaseResult(last, ckpt.tensors["policy"], ckpt.tensors["optimizer"],
+                           _vecnorm_from_data(meta.get("vecnorm"), ckpt.arrays))
+    start = dataclasses.replace(_next_phase(state, int(meta["num_timesteps"])), phase_index=0)
+    return Continuation(path, continued + phases, start, previous, ckpt)
 
 
 def rollout_size(settings: CurriculaSettings) -> int:
@@ -545,8 +606,16 @@ def train_chain(
     stop_after_chunks: int | None = None,
     stop_when: Callable[[Mapping[str, float]], bool] | None = None,
     stop_at: int | None = None,
+    continue_from: Path | None = None,
+    needed: str = "the needed run",
 ) -> PPO | None:
     """Train every phase of ``settings.phases`` in order; returns the last phase's model.
+
+    ``continue_from``: the final checkpoint of the run this one continues (``Job.needs``,
+    named ``needed``; :func:`read_continuation` checks it): the first phase enters from that
+    run's last phase, the seeds count its phases, and the chain's timesteps and seconds go on
+    from its totals — as in one run of both runs' phases. Every attempt passes it, a resumed
+    one too.
 
     ``resume_from``: a checkpoint of this run (same settings and seed, else ``ValueError``);
     training continues after it — mid-phase or at the next phase — and reproduces the
@@ -563,27 +632,32 @@ def train_chain(
     (:func:`_keep_phase_model`).
     """
     run_dir = Path(run_dir)
+    continuation = None if continue_from is None else read_continuation(continue_from, settings, seed, needed)
     run_dir.mkdir(parents=True, exist_ok=True)
     models: list[CurriculaPPO] = []
-    run_chunks(_chain_chunks(settings, seed, recorder, run_dir, resume_from, device, models), recorder, run_dir,
-               Stop(at=stop_at, after_chunks=stop_after_chunks, when=stop_when))
+    run_chunks(_chain_chunks(settings, seed, recorder, run_dir, resume_from, device, models, continuation),
+               recorder, run_dir, Stop(at=stop_at, after_chunks=stop_after_chunks, when=stop_when))
     return models[-1] if models else None
 
 
 def _chain_chunks(s: CurriculaSettings, seed: int, recorder: Recorder, run_dir: Path, resume_from: Path | None,
-                  device: str, models: list[CurriculaPPO]) -> Iterator[Pending]:
-    """The chain's chunks from where ``resume_from`` left it, phase by phase. A phase opens
-    its envs and builds its model (appended to ``models``) only when its first chunk runs,
-    so a stop point at a phase boundary enters no next phase; its envs close when it ends or
-    when the loop closes this generator."""
-    state, previous, payload = _chain_start(s, seed, resume_from)
-    chain_total = sum(phase_timesteps(s, p) for p in s.phases)
+                  device: str, models: list[CurriculaPPO], continuation: Continuation | None = None
+                  ) -> Iterator[Pending]:
+    """The chain's chunks from where ``resume_from`` left it (or ``continuation``, the needed
+    run, for a fresh run that continues one), phase by phase. A phase opens its envs and
+    builds its model (appended to ``models``) only when its first chunk runs, so a stop point
+    at a phase boundary enters no next phase; its envs close when it ends or when the loop
+    closes this generator."""
+    state, previous, payload = _chain_start(s, seed, resume_from, continuation)
+    before = continuation.before if continuation is not None else ()
+    chain_total = sum(phase_timesteps(s, p) for p in s.phases) + (
+        continuation.state.chain_timesteps_before if continuation is not None else 0)
     for index in range(state.phase_index, len(s.phases)):
         chunks = chunk_rollouts(s, s.phases[index])
         if payload is None:  # a fresh phase; a mid-phase checkpoint carries this one's state
             state = dataclasses.replace(state, phase_index=index, chunks_done=0,
                                         phase_train_s=0.0, phase_train_cpu_s=0.0)
-        phase = _Phase(s, index, seed, state, previous, payload, recorder, device, models)
+        phase = _Phase(s, index, seed, state, previous, payload, recorder, device, models, before)
         payload = None
         try:
             for k in range(state.chunks_done, len(chunks)):
@@ -605,9 +679,15 @@ class _Phase:
 
     def __init__(self, s: CurriculaSettings, index: int, seed: int, state: ChainState,
                  previous: PhaseResult | None, payload: dict[str, Any] | None, recorder: Recorder, device: str,
-                 models: list[CurriculaPPO]) -> None:
+                 models: list[CurriculaPPO], before: tuple[str, ...] = ()) -> None:
         self.s, self.index, self.seed, self.state = s, index, seed, state
         self.previous, self.payload, self.recorder, self.device, self.models = previous, payload, recorder, device, models
+        self.before = before
+        """The phases a needed run trained before this run's (:class:`Continuation`)."""
+        self.chain_index = len(before) + index
+        """The phase's index in the whole chain (``before`` and this run's phases): what its
+        seeds and ``chain/phase_index`` count, so that a continued chain seeds its phases as
+        one run of all of them does (for a run that continues none, its index in ``phases``)."""
         self.model: CurriculaPPO | None = None
         self.envs: _PhaseEnvs | None = None
 
@@ -621,8 +701,8 @@ class _Phase:
         if self.model is None or self.envs is None:
             phase = self.s.phases[self.index]
             self.envs = _open_phase_envs(self.s, phase, self.previous)
-            self.model = _phase_model(self.s, phase, self.index, self.envs, self.seed, self.state, self.previous,
-                                      self.payload, self.recorder, self.device)
+            self.model = _phase_model(self.s, phase, self.chain_index, self.envs, self.seed, self.state,
+                                      self.previous, self.payload, self.recorder, self.device)
             self.models.append(self.model)
         return self.model, self.envs
 
@@ -635,8 +715,8 @@ class _Phase:
 def _chunk(phase_run: _Phase, k: int, chain_total: int, run_dir: Path) -> Chunk:
     """Chunk ``k`` of the phase: train, evaluate, and what the loop saves and logs."""
     model, envs = phase_run.opened()
-    s, state, seed, index, recorder = phase_run.s, phase_run.state, phase_run.seed, phase_run.index, phase_run.recorder
-    phase = s.phases[index]
+    s, state, seed, recorder = phase_run.s, phase_run.state, phase_run.seed, phase_run.recorder
+    phase, index, before = s.phases[phase_run.index], phase_run.chain_index, phase_run.before
     steps = chunk_rollouts(s, phase)[k] * rollout_size(s)
     dt = _train_chunk(model, envs.train, state, k, steps, stream_seed(seed, index, k, 1))
     chain_steps, rows = _evaluate(model, envs, s, state, phase, index, steps, dt, stream_seed(seed, index, k, 2))
@@ -645,24 +725,39 @@ def _chunk(phase_run: _Phase, k: int, chain_total: int, run_dir: Path) -> Chunk:
     snapshot = dataclasses.replace(state)  # the counters as they are now, for the save
     return Chunk(
         mark=chain_steps, rows=rows,
-        save=lambda path: save_checkpoint(path, model, envs.normalizer, snapshot, s, seed),
+        save=lambda path: save_checkpoint(path, model, envs.normalizer, snapshot, s, seed, before),
         progress=(chain_steps, chain_total, phase), show={"success": values["chain/success_rate"]},
         # the phase is done: keep its final model
         recorded=functools.partial(_keep_phase_model, run_dir=run_dir, phase=phase, recorder=recorder) if last else None,
     )
 
 
-def _chain_start(s: CurriculaSettings, seed: int, resume_from: Path | None
+def _chain_start(s: CurriculaSettings, seed: int, resume_from: Path | None,
+                 continuation: Continuation | None = None
                  ) -> tuple[ChainState, PhaseResult | None, dict[str, Any] | None]:
     """Where the chain starts: ``(state, previous, payload)``.
 
-    No checkpoint: the first phase, nothing inherited. A checkpoint that ends a phase: the
-    next phase, inheriting that phase's weights, optimiser and normaliser (``previous``),
-    the RNG restored. A mid-phase checkpoint: its state, and its ``payload`` for
-    :func:`_phase_model` to restore the model from."""
+    No checkpoint: the first phase, nothing inherited — or, continuing a needed run, the
+    first phase inheriting that run's last phase, the counters going on from its totals and
+    the RNG restored from its checkpoint: what a checkpoint that ends a phase gives. A
+    checkpoint that ends a phase: the next phase, inheriting that phase's weights, optimiser
+    and normaliser (``previous``), the RNG restored. A mid-phase checkpoint: its state, and
+    its ``payload`` for :func:`_phase_model` to restore the model from. A checkpoint of this
+    run must continue what ``continuation`` continues (``ValueError`` otherwise)."""
+    before = continuation.before if continuation is not None else ()
     if resume_from is None:
-        return ChainState(), None, None
+        if continuation is None:
+            return ChainState(), None, None
+        _restore_rng(continuation.rng)
+        return dataclasses.replace(continuation.state), continuation.previous, None
     payload = read_checkpoint(Path(resume_from), s, seed)
+    continued = tuple(payload.get("continues", []))
+    if continued != before:
+        raise ValueError(
+            f"checkpoint {resume_from} continues a chain after {list(continued) or 'no phases'}, this run "
+            f"after {list(before) or 'no phases'} (the runs it needs); run with the runs it was written with "
+            f"or start afresh (--force)"
+        )
     state = ChainState(**payload["chain"])
     phase = s.phases[state.phase_index]
     if state.chunks_done < len(chunk_rollouts(s, phase)):

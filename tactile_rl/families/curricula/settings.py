@@ -8,8 +8,9 @@ default is ours and its docstring says so (``docs/curricula.md``, "Open choices"
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import ClassVar, Literal, get_args
+from typing import Any, ClassVar, Literal, get_args
 
 from tactile_rl.families.base import check_choices
 
@@ -26,6 +27,10 @@ HeadReset = Literal["none", "value", "both"]
 """What a phase resets on entry: nothing, the value head, or both heads (and log σ := 0)."""
 DROPOUT_P = 0.15
 """Random curriculum: per-episode probability that a droppable sensor is off (paper)."""
+PHASE_TABLES = ("timesteps", "learning_rate", "ent_coef", "vf_coef", "n_epochs", "target_kl",
+                "lr_warmup", "normalize", "cnn_trainable", "head_reset")
+"""The settings that hold one value per phase (tables keyed by phase id): a phase's training
+reads only its own entry."""
 
 
 @dataclass(frozen=True)
@@ -171,8 +176,7 @@ class CurriculaSettings:
                 f"phases {list(s.phases)} are out of the chain's order; list them in the order "
                 f"{', '.join(PHASES)} (each phase at most once)"
             )
-        for table_name in ("timesteps", "learning_rate", "ent_coef", "vf_coef", "n_epochs", "target_kl",
-                           "lr_warmup", "normalize", "cnn_trainable", "head_reset"):
+        for table_name in PHASE_TABLES:
             table = getattr(s, table_name)
             bad = [k for k in table if k not in PHASES]
             if bad:
@@ -217,6 +221,99 @@ def check_task(task: str, s: CurriculaSettings) -> None:
             f"task {task!r} trains that phase alone, but phases = {list(s.phases)}; "
             f"set phases = [{task!r}] or use task 'chain' (phases: {', '.join(PHASES)})"
         )
+
+
+CONTINUATION_FREE: dict[str, str] = {
+    "phases": "each run lists the phases it trains; the two lists together must be in the chain's order",
+    "vec_env": "where the envs step (in the run's process or one process each), not what they return: "
+               "the same env function and seeds build them either way (ppo.make_vec_env), and an env "
+               "draws only from its own seeded generator",
+}
+"""The fields in which a run that continues another run's chain (the registry's ``needs``:
+``phase23-*`` after ``phase1-*``) may differ from the run it needs, and why that changes no
+learning. Besides these, the per-phase entries (:data:`PHASE_TABLES`) of phases the needed run
+did not train, and the entropy decay (``ent_decay_*``) where neither run's ``ent_decay_phase``
+is one of them: the needed run's training never reads them."""
+
+_ENT_DECAY = ("ent_decay_phase", "ent_decay_steps", "ent_decay_clock")
+
+
+def continuation_difference(needed: CurriculaSettings | Mapping[str, Any],
+                            settings: CurriculaSettings | Mapping[str, Any],
+                            before: Sequence[str] = ()) -> str | None:
+    """Where a run of ``settings`` may not continue the chain of a run of ``needed`` (both
+    settings objects or their JSON dicts, as a checkpoint stores them): the first difference as
+    ``"field = theirs there, ours here"`` (``"learning_rate.reach = …"`` for a per-phase entry),
+    or None where the needed run trained its phases exactly as a run of ``settings`` with its
+    phases in front would have. ``before``: phases the needed run itself continued from.
+
+    Every field must be equal but :data:`CONTINUATION_FREE`; per-phase tables are compared on
+    the needed run's phases, the entropy decay only where its phase is one of them. A field a
+    checkpoint written before it existed lacks reads as its ``HASH_NEUTRAL`` value."""
+    theirs, ours = _plain(needed), _plain(settings)
+    their_phases, our_phases = list(theirs.get("phases", [])), list(ours.get("phases", []))
+    chain = [*before, *their_phases, *our_phases]
+    order = [PHASES.index(p) if p in PHASES else -1 for p in chain]
+    if min(order, default=0) < 0 or any(b <= a for a, b in zip(order, order[1:], strict=False)):
+        return (f"phases = {[*before, *their_phases]} there, {our_phases} here: the phases a run continues "
+                f"must all come before its own, in the chain's order ({', '.join(PHASES)})")
+    neutral = CurriculaSettings.HASH_NEUTRAL
+    names = [f.name for f in dataclasses.fields(CurriculaSettings)]
+    absent = object()
+    decay_matters = any(side.get("ent_decay_phase") in their_phases for side in (theirs, ours))
+    for name in [*names, *sorted(set(theirs) - set(names))]:
+        if name in CONTINUATION_FREE or (name in _ENT_DECAY and not decay_matters):
+            continue
+        a, b = theirs.get(name, neutral.get(name, absent)), ours.get(name, neutral.get(name, absent))
+        if name in PHASE_TABLES and isinstance(a, dict) and isinstance(b, dict):
+            for p in their_phases:
+                if a.get(p) != b.get(p):
+                    return f"{name}.{p} = {a.get(p)!r} there, {b.get(p)!r} here"
+        elif a != b:
+            return f"{name} = {'(none)' if a is absent else repr(a)} there, {'(none)' if b is absent else repr(b)} here"
+    return None
+
+
+def check_continues(needed: CurriculaSettings | Mapping[str, Any], settings: CurriculaSettings | Mapping[str, Any],
+                    *, before: Sequence[str] = (), needed_name: str = "the needed run") -> None:
+    """Raise ``ValueError`` in one line naming the first difference where a run of
+    ``settings`` may not continue the chain of ``needed_name``, a run of ``needed``
+    (:func:`continuation_difference`)."""
+    difference = continuation_difference(needed, settings, before)
+    if difference is not None:
+        free = ", ".join(CONTINUATION_FREE)
+        raise ValueError(
+            f"{needed_name} did not train its phases as this chain would have: {difference}; a run continues "
+            f"only a chain trained with its own settings (they may differ in {free}, and in the per-phase "
+            f"values of phases the needed run does not train)"
+        )
+
+
+def check_needs(task: str, settings: CurriculaSettings, needed: Mapping[str, CurriculaSettings]) -> None:
+    """The registry's check of a run and the runs it needs (``needs``; the settings of each
+    needed experiment resolved for the same task and budget): a curricula run continues the
+    chain of at most one run, whose settings :func:`check_continues` accepts. Meant for a
+    ``Family.check_needs`` hook at registry load (not wired yet); the run checks the same
+    against the needed run's checkpoint (``ppo.read_continuation``)."""
+    if len(needed) > 1:
+        raise ValueError(f"a curricula run continues the chain of one run it needs, not {len(needed)} "
+                         f"({', '.join(needed)})")
+    for name, other in needed.items():
+        check_continues(other, settings, needed_name=name)
+
+
+def _plain(settings: CurriculaSettings | Mapping[str, Any]) -> dict[str, Any]:
+    """Settings as JSON values (tuples as lists), as a checkpoint's metadata holds them."""
+    raw = dataclasses.asdict(settings) if dataclasses.is_dataclass(settings) else dict(settings)
+
+    def plain(value: Any) -> Any:
+        if isinstance(value, dict):
+            return {k: plain(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [plain(v) for v in value]
+        return value
+
+    return {k: plain(v) for k, v in raw.items()}
 
 
 def run_resources(settings: CurriculaSettings) -> dict[str, float]:

@@ -315,17 +315,28 @@ T = TypeVar("T")
 
 def db_retry(fn: Callable[[], T], emit: EmitFn, who: str, timeout_s: float) -> T:
     """``fn()``, retried with backoff while it fails on the database connection (the server
-    restarting, a dropped connection: SQLAlchemy's ``OperationalError`` / ``InterfaceError``)
-    for up to ``timeout_s``; the first failure is said once. A store write is one
-    transaction, rolled back whole when its connection dies, so a retry stores it once."""
+    restarting, a dropped connection: SQLAlchemy's ``OperationalError`` / ``InterfaceError``,
+    or psycopg's own from the driver cursor a metric ``COPY`` runs on) for up to
+    ``timeout_s``; the first failure is said once.
+
+    A connection can die after the server committed the write but before its reply came
+    (the COMMIT is then neither known done nor known undone), so every store write that is
+    retried here is idempotent: a metric row already stored is left out (unique run, key and
+    step), an artifact recorded already word for word is not recorded again, a warning, a
+    claim and a finish whose COMMIT went through are recognised (``store/queue.py``). So the
+    retry stores each write once, whether the first attempt was rolled back or committed."""
     from sqlalchemy.exc import InterfaceError, OperationalError
 
+    retryable: tuple[type[BaseException], ...] = (OperationalError, InterfaceError)
+    psycopg = sys.modules.get("psycopg")  # loaded where the store is PostgreSQL; SQLite's come wrapped
+    if psycopg is not None:
+        retryable = (*retryable, psycopg.OperationalError, psycopg.InterfaceError)
     deadline = time.monotonic() + timeout_s
     wait, said = 0.25, False
     while True:
         try:
             return fn()
-        except (OperationalError, InterfaceError) as exc:
+        except retryable as exc:
             if time.monotonic() + wait > deadline:
                 raise
             if not said:

@@ -157,10 +157,13 @@ class Attempt(Base):
 
 
 class Metric(Base):
-    """One named scalar of a run at a step; ``wall_s`` is seconds since the run started."""
+    """One named scalar of a run at a step; ``wall_s`` is seconds since the run started.
+
+    (run, key, step) is unique (schema 5): a write repeated after its reply was lost adds no
+    row (``ON CONFLICT DO NOTHING`` / ``INSERT OR IGNORE``, ``store/queue.py``)."""
 
     __tablename__ = "metrics"
-    __table_args__ = (Index("ix_metrics_run_key_step", "run_id", "key", "step"),)
+    __table_args__ = (Index("ix_metrics_run_key_step", "run_id", "key", "step", unique=True),)
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
@@ -169,6 +172,23 @@ class Metric(Base):
     value: Mapped[float | None] = mapped_column(Float, nullable=True)
     """NaN is stored as NULL (SQLite has no NaN) and read back as NaN."""
     wall_s: Mapped[float] = mapped_column(Float)
+
+
+class MetricDuplicate(Base):
+    """A metric row that migration 5 found a second time (the same run, key and step as a row
+    with a lower id, which stays in ``metrics``): moved here, not deleted, so that the unique
+    key could be created; ``Store.open`` said how many. Its columns are the row's, as it was."""
+
+    __tablename__ = "metrics_duplicates"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=False)
+    """The row's id in ``metrics``."""
+    run_id: Mapped[int] = mapped_column(Integer)
+    step: Mapped[int] = mapped_column(Integer)
+    key: Mapped[str] = mapped_column(String(128))
+    value: Mapped[float | None] = mapped_column(Float, nullable=True)
+    wall_s: Mapped[float] = mapped_column(Float)
+    moved_at: Mapped[datetime] = mapped_column(DateTime)
 
 
 class Artifact(Base):

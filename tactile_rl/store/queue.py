@@ -49,6 +49,15 @@ METRICS_COPY = "COPY metrics (run_id, step, key, value, wall_s) FROM STDIN (FORM
 binary so that the server parses no text)."""
 METRICS_COPY_TYPES = ["int4", "int4", "varchar", "float8", "float8"]
 """The PostgreSQL types of those columns, as the ``metrics`` table declares them."""
+METRICS_STAGE = ("CREATE TEMPORARY TABLE IF NOT EXISTS trl_metrics_in "
+                 "(n int4, run_id int4, step int4, key varchar(128), value float8, wall_s float8) ON COMMIT DELETE ROWS")
+"""A batch some of whose rows are stored already goes through this session's temporary
+table (emptied at each commit) ..."""
+METRICS_STAGE_COPY = "COPY trl_metrics_in (n, run_id, step, key, value, wall_s) FROM STDIN (FORMAT BINARY)"
+METRICS_MERGE = ("INSERT INTO metrics (run_id, step, key, value, wall_s) "
+                 "SELECT run_id, step, key, value, wall_s FROM trl_metrics_in ORDER BY n "
+                 "ON CONFLICT (run_id, key, step) DO NOTHING")
+"""... into ``metrics`` in the batch's order, leaving out every row whose (run, key, step) is there."""
 
 
 def git_revision() -> str | None:
@@ -97,6 +106,11 @@ def next_claimable(run_ids: Sequence[int] | None) -> Select[int]:
 
 
 
+def _appended(warnings: str | None, line: str) -> str:
+    """The run's warnings with ``line`` after them."""
+    return f"{warnings}\n{line}" if warnings else line
+
+
 def lease_expired(heartbeat_at: datetime | None, own_lease_s: float | None, default_lease_s: float,
                   now: datetime) -> bool:
     """Whether a running run's worker has been silent past its lease: its own (``own_lease_s``,
@@ -111,6 +125,10 @@ class QueueMixin:
 
     engine: Engine
     has_schema: bool
+    _unconfirmed: dict[tuple[Any, ...], Any]
+    """Writes of this store object whose COMMIT may or may not have gone through (the
+    connection died before its reply): what the same write, repeated (``db_retry``), checks
+    first, so that it is made once. Keyed by the write and its arguments."""
 
     def _lock(self, conn: Connection | Session, key: int) -> None:
         """Hold PostgreSQL advisory lock ``key`` until the transaction ends (no-op on SQLite)."""
@@ -239,13 +257,23 @@ class QueueMixin:
         ``lease_s``: the worker's lease, kept with the attempt so that ``trl status`` can say
         when a silent worker's run will be requeued.
         """
+        # A claim of ``worker`` whose reply was lost (its connection died at COMMIT) may have
+        # gone through: then the run it took is the answer, not a second run.
+        unconfirmed = self._unconfirmed.pop(("claim", worker), None)
+        if unconfirmed is not None:
+            claimed = self._claimed_at(worker, unconfirmed)
+            if claimed is not None:
+                return claimed
         self.fail_blocked()
         while True:
+            now = utcnow()
+            claimed = None
+            self._unconfirmed[("claim", worker)] = now  # until the COMMIT is answered
             with Session(self.engine) as s, s.begin():
                 run_id = s.scalar(next_claimable(run_ids))
                 if run_id is None:
+                    self._unconfirmed.pop(("claim", worker), None)
                     return None
-                now = utcnow()
                 result = s.execute(
                     update(Run)
                     .where(Run.id == run_id, Run.status == RunStatus.QUEUED)
@@ -254,18 +282,32 @@ class QueueMixin:
                         started_at=now, heartbeat_at=now, finished_at=None, error=None,
                     )
                 )
-                if result.rowcount != 1:  # type: ignore[attr-defined]
-                    continue  # another worker claimed it between our select and update
-                number = 1 + (s.scalar(select(func.max(Attempt.number)).where(Attempt.run_id == run_id)) or 0)
-                attempt = Attempt(run_id=run_id, number=number, worker=worker, started_at=now,
-                                  lease_s=lease_s, status=AttemptStatus.RUNNING)
-                s.add(attempt)
-                s.flush()
-                s.execute(update(Run).where(Run.id == run_id).values(attempt_id=attempt.id))
-                run = s.get(Run, run_id)
-                assert run is not None
-                s.refresh(run)
-                return RunInfo.of(run)
+                if result.rowcount == 1:  # type: ignore[attr-defined]
+                    number = 1 + (s.scalar(select(func.max(Attempt.number)).where(Attempt.run_id == run_id)) or 0)
+                    attempt = Attempt(run_id=run_id, number=number, worker=worker, started_at=now,
+                                      lease_s=lease_s, status=AttemptStatus.RUNNING)
+                    s.add(attempt)
+                    s.flush()
+                    s.execute(update(Run).where(Run.id == run_id).values(attempt_id=attempt.id))
+                    run = s.get(Run, run_id)
+                    assert run is not None
+                    s.refresh(run)
+                    claimed = RunInfo.of(run)
+                # else another worker claimed it between our select and update: try the next
+            self._unconfirmed.pop(("claim", worker), None)  # committed, and the reply came
+            if claimed is not None:
+                return claimed
+
+    def _claimed_at(self, worker: str, started_at: datetime) -> RunInfo | None:
+        """The run ``worker``'s claim at ``started_at`` took, if that claim committed and its
+        attempt still holds the run (a claim's time is its attempt's ``started_at``)."""
+        with Session(self.engine) as s:
+            run = s.scalar(
+                select(Run).join(Attempt, Attempt.id == Run.attempt_id)
+                .where(Attempt.worker == worker, Attempt.started_at == started_at,
+                       Run.worker == worker, Run.status == RunStatus.RUNNING)
+            )
+            return RunInfo.of(run) if run is not None else None
 
     def _held(self, s: Session, lease: Lease) -> bool:
         """Whether ``lease`` still holds its run; locks the run row until the transaction ends
@@ -303,8 +345,16 @@ class QueueMixin:
                 .values(status=status, finished_at=now, heartbeat_at=now, error=error, attempt_id=None)
             )
             if not result.rowcount:  # type: ignore[attr-defined]
-                return False
-            s.execute(update(Attempt).where(Attempt.id == lease.attempt_id).values(ended_at=now, status=status.value))
+                # The same finish again, after its COMMIT went through and the reply was lost:
+                # the attempt says it ended so (only this attempt's finish writes that status
+                # on it; losing the run ends it ``lost`` or ``requeued``).
+                ended = s.scalar(select(Attempt.status).where(Attempt.id == lease.attempt_id,
+                                                              Attempt.worker == lease.worker,
+                                                              Attempt.ended_at.is_not(None)))
+                if ended != status.value:
+                    return False
+            else:
+                s.execute(update(Attempt).where(Attempt.id == lease.attempt_id).values(ended_at=now, status=status.value))
         if status == RunStatus.FAILED:
             self.fail_blocked()
         return True
@@ -510,38 +560,79 @@ class QueueMixin:
 
     # -------------------------------------------------------------------- writing
     def write_metrics(self, lease: Lease, rows: Sequence[tuple[int, str, float, float]]) -> None:
-        """Insert ``(step, key, value, wall_s)`` rows in one transaction (one executemany),
-        if ``lease`` still holds the run; else raise :class:`RunLost` and write nothing."""
+        """Insert ``(step, key, value, wall_s)`` rows in one transaction, if ``lease`` still
+        holds the run; else raise :class:`RunLost` and write nothing.
+
+        Exactly once: a row whose (run, key, step) is stored already is left out (the batch
+        written again after its COMMIT's reply was lost adds nothing). SQLite: one
+        ``INSERT OR IGNORE`` executemany. PostgreSQL: one binary ``COPY`` into ``metrics``,
+        which the unique key refuses whole when any row is there already; only then the batch
+        goes again through a temporary table and ``INSERT … ON CONFLICT DO NOTHING``, so the
+        usual batch keeps COPY's speed."""
         if not rows:
+            return
+        clean = [(step, key, None if value is None or math.isnan(value) else value, wall)
+                 for step, key, value, wall in rows]
+        if self.engine.dialect.name == "postgresql":
+            from psycopg.errors import UniqueViolation
+
+            try:
+                self._copy_metrics(lease, clean, METRICS_COPY, None)
+            except UniqueViolation:  # rolled back whole: some rows are stored already
+                self._copy_metrics(lease, clean, METRICS_STAGE_COPY, METRICS_MERGE)
             return
         with Session(self.engine) as s, s.begin():
             self._check_held(s, lease, f"{len(rows)} metric rows")
-            if self.engine.dialect.name == "postgresql":
-                # COPY streams the batch in one round trip: several times the rows/s of a
-                # multi-row INSERT, in the same transaction as the fence check above.
-                cursor = s.connection().connection.driver_connection.cursor()  # type: ignore[union-attr]
-                with cursor.copy(METRICS_COPY) as copy:
+            s.execute(insert(Metric).prefix_with("OR IGNORE"), [
+                {"run_id": lease.run_id, "step": step, "key": key, "value": value, "wall_s": wall}
+                for step, key, value, wall in clean
+            ])
+
+    def _copy_metrics(self, lease: Lease, rows: Sequence[tuple[int, str, float | None, float]], copy_sql: str,
+                      merge_sql: str | None) -> None:
+        """PostgreSQL: the fence check, then ``copy_sql`` streams the rows (one round trip,
+        binary: the server parses no text) and ``merge_sql``, if any, moves them from the
+        temporary table into ``metrics``; one transaction."""
+        with Session(self.engine) as s, s.begin():
+            self._check_held(s, lease, f"{len(rows)} metric rows")
+            cursor = s.connection().connection.driver_connection.cursor()  # type: ignore[union-attr]
+            if merge_sql is None:
+                with cursor.copy(copy_sql) as copy:
                     copy.set_types(METRICS_COPY_TYPES)
                     for step, key, value, wall in rows:
-                        copy.write_row((lease.run_id, step, key, None if value is None or math.isnan(value) else value, wall))
+                        copy.write_row((lease.run_id, step, key, value, wall))
                 return
-            payload = [
-                {"run_id": lease.run_id, "step": step, "key": key,
-                 "value": None if (value is None or math.isnan(value)) else value, "wall_s": wall}
-                for step, key, value, wall in rows
-            ]
-            s.execute(insert(Metric), payload)
+            cursor.execute(METRICS_STAGE)
+            with cursor.copy(copy_sql) as copy:
+                copy.set_types(["int4", *METRICS_COPY_TYPES])
+                for n, (step, key, value, wall) in enumerate(rows):
+                    copy.write_row((n, lease.run_id, step, key, value, wall))
+            cursor.execute(merge_sql)
 
     def add_artifact(self, lease: Lease, kind: str, path: str | Path, size: int | None = None,
                      sha256: str | None = None) -> None:
         """Record a file the attempt holding the run wrote (with its ``size`` and ``sha256``,
         which a resume checks); :class:`RunLost` if it lost the run. A checkpoint's
-        ``metric_mark`` is the run's highest metric id at this moment."""
+        ``metric_mark`` is the run's highest metric id at this moment.
+
+        Exactly once: where the run's newest artifact of ``kind`` is this one already (path,
+        size, sha256 and mark), nothing is added. A unique key on the path would be wrong: a
+        resume that fell back from a damaged checkpoint records the same path again, rewritten,
+        with a new digest and mark, and that record must count."""
         with Session(self.engine) as s, s.begin():
             self._check_held(s, lease, f"{kind} artifact")
             mark = None
             if kind == "checkpoint":
                 mark = s.scalar(select(func.max(Metric.id)).where(Metric.run_id == lease.run_id)) or 0
+            newest = s.execute(
+                select(Artifact.path, Artifact.size, Artifact.sha256, Artifact.metric_mark)
+                .where(Artifact.run_id == lease.run_id, Artifact.kind == kind)
+                .order_by(Artifact.id.desc()).limit(1)
+            ).first()
+            if newest is not None and tuple(newest) == (str(path), size, sha256, mark):
+                # Recorded already, word for word: this is the same record again (its first
+                # COMMIT went through, the reply was lost). A second row would say nothing more.
+                return
             s.add(Artifact(run_id=lease.run_id, kind=kind, path=str(path), created_at=utcnow(),
                            metric_mark=mark, size=size, sha256=sha256))
 
@@ -557,12 +648,23 @@ class QueueMixin:
             return True
 
     def add_warning(self, lease: Lease, text: str) -> None:
-        """Append a line to the run's warnings (``trl show``); :class:`RunLost` if it lost the run."""
+        """Append a line to the run's warnings (``trl show``); :class:`RunLost` if it lost the run.
+
+        Exactly once: while the same line's last append is unconfirmed (its connection died
+        before the COMMIT's reply came), the append is made only if the warnings are not
+        already what it would have made of them. (The same line from another attempt, later,
+        is appended: it happened again.)"""
+        pending = ("warning", lease, text)
         with Session(self.engine) as s, s.begin():
             self._check_held(s, lease, "warning")
             run = s.get(Run, lease.run_id)
             assert run is not None
-            run.warning = f"{run.warning}\n{text}" if run.warning else text
+            if pending in self._unconfirmed and run.warning == _appended(self._unconfirmed[pending], text):
+                self._unconfirmed.pop(pending)
+                return  # the unconfirmed append went through
+            self._unconfirmed[pending] = run.warning
+            run.warning = _appended(run.warning, text)
+        self._unconfirmed.pop(pending, None)  # committed, and the reply came
 
     def rewind_metrics(self, lease: Lease, checkpoint: str | Path | CheckpointRef | None) -> int:
         """Before a new attempt: drop the metrics recorded after ``checkpoint`` (all of them

@@ -14,13 +14,28 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from sqlalchemy import Connection, Engine, case, func, insert, inspect, select, text, update
+from sqlalchemy import (
+    Connection,
+    Engine,
+    and_,
+    case,
+    delete,
+    func,
+    insert,
+    inspect,
+    literal,
+    select,
+    text,
+    update,
+)
 
 from tactile_rl.store.models import (
     ENDED_STATUSES,
     Attempt,
     AttemptStatus,
     Base,
+    Metric,
+    MetricDuplicate,
     Run,
     RunStatus,
     SchemaVersion,
@@ -40,7 +55,9 @@ class Migration:
     version: int
     """The version a store has after this step."""
     what: str
-    apply: Callable[[Connection], None]
+    apply: Callable[[Connection], str | None]
+    """The step, in the migration's transaction; what it returns is a note for the user
+    (``ensure_schema``'s ``notes``: ``Store.open`` logs each as a warning)."""
 
 
 def lock(conn: Connection, engine: Engine) -> None:
@@ -56,7 +73,7 @@ def _add_columns(conn: Connection, table: str, columns: dict[str, str]) -> None:
             conn.execute(text(f"ALTER TABLE {table} ADD COLUMN {name} {sql_type}"))
 
 
-def _to_2(conn: Connection) -> None:
+def _to_2(conn: Connection) -> str | None:
     """``runs.attempt_id`` and the ``attempts`` table, with one attempt row per run that
     ever started (its last attempt; earlier ones were not recorded)."""
     _add_columns(conn, "runs", {"attempt_id": "INTEGER"})
@@ -70,9 +87,10 @@ def _to_2(conn: Connection) -> None:
     ))
     latest = select(func.max(Attempt.id)).where(Attempt.run_id == Run.id).scalar_subquery()
     conn.execute(update(Run).where(Run.status == RunStatus.RUNNING).values(attempt_id=latest))
+    return None
 
 
-def _to_3(conn: Connection) -> None:
+def _to_3(conn: Connection) -> str | None:
     """Verified checkpoints: ``artifacts.size`` and ``artifacts.sha256`` (what was written;
     rows from before stay NULL and are trusted as before), ``runs.warning`` (what a resume
     had to fall back on); and every table this version has that the store lacks
@@ -80,17 +98,54 @@ def _to_3(conn: Connection) -> None:
     _add_columns(conn, "artifacts", {"size": "BIGINT", "sha256": "VARCHAR(64)"})
     _add_columns(conn, "runs", {"warning": "TEXT"})
     Base.metadata.create_all(conn)  # checkfirst: only the missing tables
+    return None
 
 
-def _to_4(conn: Connection) -> None:
+def _to_4(conn: Connection) -> str | None:
     """Stop points: ``runs.stop_at`` (NULL in every run from before: they run to their end)."""
     _add_columns(conn, "runs", {"stop_at": "INTEGER"})
+    return None
+
+
+def _to_5(conn: Connection) -> str | None:
+    """Writes exactly once: (run, key, step) unique in ``metrics``, so that a metric batch
+    written again after its reply was lost adds nothing. A store written before may hold a
+    row twice (that very fault): of each (run, key, step) the first row (lowest id) stays, and
+    every later one is moved, as it was, to ``metrics_duplicates`` — never deleted — and
+    the note returned says how many (``Store.open`` reports it). The non-unique index of
+    the same columns is replaced by the unique one (same name)."""
+    MetricDuplicate.__table__.create(conn, checkfirst=True)  # type: ignore[attr-defined]
+    first = (
+        select(Metric.run_id, Metric.key, Metric.step, func.min(Metric.id).label("keep"))
+        .group_by(Metric.run_id, Metric.key, Metric.step)
+        .having(func.count() > 1)
+        .subquery()
+    )
+    later = (
+        select(Metric.id, Metric.run_id, Metric.step, Metric.key, Metric.value, Metric.wall_s, literal(utcnow()))
+        .join(first, and_(Metric.run_id == first.c.run_id, Metric.key == first.c.key,
+                          Metric.step == first.c.step, Metric.id > first.c.keep))
+    )
+    conn.execute(insert(MetricDuplicate).from_select(["id", "run_id", "step", "key", "value", "wall_s", "moved_at"],
+                                                     later))
+    moved = conn.scalar(select(func.count()).select_from(MetricDuplicate)) or 0  # a new table: these only
+    if moved:
+        conn.execute(delete(Metric).where(Metric.id.in_(select(MetricDuplicate.id))))
+    conn.execute(text("DROP INDEX IF EXISTS ix_metrics_run_key_step"))
+    for index in Metric.__table__.indexes:  # type: ignore[attr-defined]
+        index.create(conn, checkfirst=True)
+    if not moved:
+        return None
+    return (f"{moved} duplicate metric row(s) (the same run, key and step as an earlier row, e.g. a write "
+            "repeated after its reply was lost) moved to the table metrics_duplicates; the first of each "
+            "stays in metrics (see docs/cluster.md, Writes exactly once)")
 
 
 MIGRATIONS: tuple[Migration, ...] = (
     Migration(2, "attempts: one row per claim", _to_2),
     Migration(3, "artifact size and sha256, run warnings, run_needs and calibrations tables", _to_3),
     Migration(4, "run stop points (runs.stop_at)", _to_4),
+    Migration(5, "metrics unique per (run, key, step); earlier duplicates moved to metrics_duplicates", _to_5),
 )
 SCHEMA_VERSION = MIGRATIONS[-1].version
 
@@ -99,10 +154,11 @@ def _version(conn: Connection) -> int | None:
     return conn.scalar(select(func.max(SchemaVersion.version)))
 
 
-def ensure_schema(engine: Engine, name: str, create: bool) -> bool:
+def ensure_schema(engine: Engine, name: str, create: bool, notes: list[str] | None = None) -> bool:
     """Create the schema in a new store (``create``) or migrate an older one to
     :data:`SCHEMA_VERSION`; returns whether the store now has a schema. ``name``: how
-    errors name the store (its URL without password)."""
+    errors name the store (its URL without password); ``notes``: gets what the migrations
+    applied here have to tell (once each, by the process that applied them)."""
     with engine.connect() as conn:
         has_runs = engine.dialect.has_table(conn, "runs")
         has_version = engine.dialect.has_table(conn, "schema_version")
@@ -124,12 +180,15 @@ def ensure_schema(engine: Engine, name: str, create: bool) -> bool:
     for step in MIGRATIONS:
         if step.version <= version:
             continue
+        note = None
         with engine.begin() as conn:
             lock(conn, engine)
             if (_version(conn) or 0) >= step.version:
                 continue  # another process applied it while we waited for the lock
-            step.apply(conn)
+            note = step.apply(conn)
             conn.execute(insert(SchemaVersion).values(version=step.version, applied_at=utcnow()))
+        if note and notes is not None:  # committed: say it
+            notes.append(f"schema {step.version}: {note}")
     return True
 
 

@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 from sqlalchemy import Engine
@@ -30,6 +31,10 @@ from tactile_rl.store.urls import display_url, scrub
 # Store, and the helpers commands import from here (their homes: queue.py, models.py).
 __all__ = ["Store", "git_revision", "utcnow", "worker_name"]
 
+log = logging.getLogger("tactile_rl.store")
+"""Where ``Store.open`` says what a migration it applied has to tell (one line each, as a
+warning: without a handler configured, Python prints it on stderr as it is)."""
+
 
 class Store(QueueMixin, ReadsMixin):
     """A results database at a SQLAlchemy URL; ``Store.open`` validates it."""
@@ -39,6 +44,10 @@ class Store(QueueMixin, ReadsMixin):
         self.url = url
         self.has_schema = False
         """False for a store opened with ``create=False`` that holds no trl schema yet."""
+        self._unconfirmed: dict[tuple[Any, ...], Any] = {}
+        self.notices: list[str] = []
+        """What the migrations this open applied had to tell (each also logged as a warning):
+        e.g. how many duplicate metric rows schema 5 moved aside."""
 
     @classmethod
     def open(cls, url: str, *, create: bool = True) -> Store:
@@ -54,6 +63,8 @@ class Store(QueueMixin, ReadsMixin):
             reason = str(exc.orig) if getattr(exc, "orig", None) else str(exc)
             engine.dispose()
             raise StoreError(f"--db {display_url(url)}: cannot open the store ({scrub(reason.splitlines()[0], url)})") from None
+        for notice in store.notices:
+            log.warning("warning: --db %s: %s", display_url(url), notice)
         return store
 
     @classmethod
@@ -79,7 +90,7 @@ class Store(QueueMixin, ReadsMixin):
         """Create the schema in a new store (``create``) or migrate an older one
         (``schema.py``: one ordered list of migrations)."""
         try:
-            self.has_schema = ensure_schema(self.engine, display_url(self.url), create)
+            self.has_schema = ensure_schema(self.engine, display_url(self.url), create, self.notices)
         except SchemaError as exc:
             raise StoreError(str(exc)) from None
 

@@ -345,8 +345,8 @@ def test_a_schema_1_store_is_upgraded_in_place(db_url: str, synthetic: Path) -> 
     assert store.claim_next("new-worker").id == other  # and it works as a new store
     with store.engine.connect() as conn:
         # One migration after the other, each recorded: 1 → 2 (attempts) → 3 (digests, warnings)
-        # → 4 (stop points).
-        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [1, 2, 3, SCHEMA_VERSION]
+        # → 4 (stop points) → 5 (metrics unique per run, key and step).
+        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [1, 2, 3, 4, SCHEMA_VERSION]
     store.close()
 
 
@@ -369,7 +369,7 @@ def test_a_schema_2_store_gains_digests_and_trusts_its_old_checkpoints(db_url: s
     store.add_warning(run.lease, "fell back")
     assert store.get_run(run_id).warning == "fell back"
     with store.engine.connect() as conn:
-        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [2, 3, SCHEMA_VERSION]
+        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [2, 3, 4, SCHEMA_VERSION]
     store.close()
 
 
@@ -385,7 +385,7 @@ def test_a_schema_3_store_gains_stop_points_and_its_runs_go_to_their_end(db_url:
     assert store.enqueue(keys(synthetic, 1), stop_at=7).skipped_active == [run_id]
     assert store.get_run(run_id).stop_at == 7
     with store.engine.connect() as conn:
-        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [3, SCHEMA_VERSION]
+        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [3, 4, SCHEMA_VERSION]
     store.close()
 
 

@@ -13,6 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from tactile_rl.families.base import ReportTable
+from tactile_rl.report.compare import BASIS_COLUMN, NOT_YET_MEASURED, shows_of
 
 TABLE_FORMATS = ("rich", "markdown", "csv", "latex", "json")
 
@@ -38,20 +39,41 @@ def _cell(value: Any) -> str:
     return str(value)
 
 
+def shows_line(t: ReportTable) -> str:
+    """``What this shows: …`` (the table's generated line), or '' where it has none."""
+    shows = shows_of(t)
+    return f"What this shows: {shows}" if shows else ""
+
+
 def _rich_table(t: ReportTable) -> Table:
-    table = Table(title=t.title, caption=t.provenance + (f"\n{t.note}" if t.note else ""), caption_justify="left")
+    caption = "\n".join(part for part in (t.provenance, shows_line(t), t.note) if part)
+    table = Table(title=t.title, caption=caption, caption_justify="left")
     for col in t.frame.columns:
         table.add_column(str(col), justify="right" if pd.api.types.is_numeric_dtype(t.frame[col]) else "left")
-    for row in t.frame.itertuples(index=False):
-        table.add_row(*(_cell(v) for v in row))
+    for row in text_rows(t):
+        table.add_row(*row)
     return table
 
 
+def text_rows(t: ReportTable) -> list[list[str]]:
+    """The table's cells as the text every format prints: 3 significant digits, ``nan``;
+    in a row whose basis is ``not yet measured``, ``not run`` for its missing values."""
+    columns = list(t.frame.columns)
+    basis_at = columns.index(BASIS_COLUMN) if BASIS_COLUMN in columns else None
+    rows = []
+    for row in t.frame.itertuples(index=False):
+        pending = basis_at is not None and row[basis_at] == NOT_YET_MEASURED
+        rows.append(["not run" if pending and _missing(v) else _cell(v) for v in row])
+    return rows
+
+
+def _missing(value: Any) -> bool:
+    return value is None or (isinstance(value, float) and math.isnan(value))
+
+
 def _text_frame(t: ReportTable) -> pd.DataFrame:
-    """The table's cells as the text every format prints (3 significant digits, ``nan``)."""
-    frame = t.frame.astype(object).map(_cell)
-    frame.columns = [str(c) for c in t.frame.columns]
-    return frame
+    """The table's cells as the text every format prints (:func:`text_rows`)."""
+    return pd.DataFrame(text_rows(t), columns=[str(c) for c in t.frame.columns], dtype=object)
 
 
 def _comment_lines(text: str) -> str:
@@ -70,6 +92,8 @@ def to_markdown(tables: Sequence[ReportTable]) -> str:
         text = frame.to_markdown(index=False, tablefmt="pipe", disable_numparse=True, colalign=align)
         out.write(f"### {t.title}\n\n{text}\n")
         out.write(f"\n_{t.provenance}_\n")
+        if shows_line(t):
+            out.write(f"\n{shows_line(t)}\n")
         if t.note:
             out.write(f"\n{t.note}\n")
         out.write("\n")
@@ -82,7 +106,8 @@ def to_csv(tables: Sequence[ReportTable]) -> str:
     for i, t in enumerate(tables):
         if i:
             out.write("\n")
-        out.write(_comment_lines(t.title) + _comment_lines(t.provenance) + _comment_lines(t.note))
+        out.write(_comment_lines(t.title) + _comment_lines(t.provenance) + _comment_lines(shows_line(t))
+                  + _comment_lines(t.note))
         _text_frame(t).to_csv(out, index=False, lineterminator="\n")
     return out.getvalue()
 
@@ -103,7 +128,7 @@ def to_latex(tables: Sequence[ReportTable]) -> str:
     for t in tables:
         frame = _text_frame(t)
         styler = frame.style.hide(axis="index").format(escape="latex").format_index(escape="latex", axis=1)
-        caption = ". ".join(_latex(part) for part in (t.title, t.provenance, t.note) if part)
+        caption = ". ".join(_latex(part) for part in (t.title, t.provenance, shows_line(t), t.note) if part)
         out.write(styler.to_latex(
             caption=caption, position="ht", position_float="centering", hrules=True,
             column_format="l" * len(frame.columns),
@@ -119,7 +144,7 @@ def to_json(tables: Sequence[ReportTable]) -> str:
         columns = [str(c) for c in t.frame.columns]
         rows = [list(r) for r in frame.itertuples(index=False)]
         payload.append({
-            "title": t.title, "provenance": t.provenance, "note": t.note,
+            "title": t.title, "provenance": t.provenance, "shows": shows_of(t), "note": t.note,
             "columns": columns,
             "rows": rows,
             # the same rows keyed by column, so a field such as a row's `basis` is read by name

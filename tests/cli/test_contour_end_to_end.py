@@ -43,7 +43,7 @@ def test_contour_tiny_end_to_end(capsys: pytest.CaptureFixture[str], tmp_path: P
             for record in t["records"]:
                 compared = any(record[c] is not None for c in t["columns"]
                                if c.startswith("paper") and c != "paper_text")
-                assert (record["basis"] in ("calibrated", "emergent")) == compared
+                assert (record["basis"] in ("calibrated", "emergent", "reduced scale")) == compared
 
     assert main(["--db", db, "report", "tables", "--format", "markdown", "--family", "contour"]) == 0
     assert re.search(r"^\| learner +\|", capsys.readouterr().out, re.MULTILINE)  # columns are padded

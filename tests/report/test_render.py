@@ -9,6 +9,7 @@ import json
 import pandas as pd
 
 from tactile_rl.families.base import ReportTable
+from tactile_rl.report.compare import ComparedTable
 from tactile_rl.report.render import to_csv, to_json, to_latex, to_markdown
 
 TABLE = ReportTable(
@@ -57,3 +58,28 @@ def test_json_keeps_values_as_numbers_and_nan_as_null() -> None:
     (payload,) = json.loads(to_json([TABLE]))
     assert payload["note"] == TABLE.note and payload["columns"] == ["learner", "q_1", "n"]
     assert payload["rows"] == [["Q", 1234.5, 12345.0], ["C|LUP", None, 3.0]]
+
+
+SHOWN = ComparedTable(
+    title="Table 9 — basis and what it shows",
+    frame=pd.DataFrame({"learner": ["Q", "CLUP"], "paper": [180.0, 241.0],
+                        "basis": ["not yet measured", "reduced scale"], "median": [float("nan"), 7.0]}),
+    provenance="experiments CLUP · budget tiny · seeds 0 · store sqlite:///r.db",
+    note="a note",
+    shows="total reward: Q not run (paper 180), CLUP 7 (paper 241)",
+)
+
+
+def test_a_row_not_yet_measured_prints_not_run_and_every_format_carries_what_it_shows() -> None:
+    markdown = to_markdown([SHOWN])
+    assert "| Q         |     180 | not yet measured |  not run |" in markdown
+    assert "| CLUP      |     241 | reduced scale    |        7 |" in markdown
+    assert "\nWhat this shows: total reward: Q not run (paper 180), CLUP 7 (paper 241)\n\na note\n" in markdown
+    assert "# What this shows: total reward" in to_csv([SHOWN])
+    assert "What this shows: total reward" in to_latex([SHOWN])
+    (payload,) = json.loads(to_json([SHOWN]))
+    assert payload["shows"] == SHOWN.shows and payload["records"][0]["median"] is None
+    assert payload["records"][0]["basis"] == "not yet measured"
+    (plain,) = json.loads(to_json([TABLE]))
+    assert plain["shows"] == ""  # a plain ReportTable has nothing to show
+    assert "What this shows" not in to_markdown([TABLE])

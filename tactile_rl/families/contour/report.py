@@ -5,9 +5,14 @@ experiments from a :class:`ReportData` (metric keys as written by ``experiment.r
 the classifier table the ``classifier`` runs' accuracies.
 Across seeds every value is the median with the interquartile range; the paper ran one
 robot once per learner, so its column is a single number. Each budget in the data gets
-its own tables. Every row that compares ours with the paper says its ``basis``:
-``calibrated`` (the testbed was tuned so the value comes out, ``calibration.CALIBRATED``)
-or ``emergent``. The frame helpers here (``final_values``, ``per_seed``,
+its own tables. Every row that compares ours with the paper says its ``basis``
+(``report.compare``): ``calibrated`` (the testbed was tuned so the value comes out,
+``calibration.CALIBRATED``), ``reduced scale`` (a budget below ``paper``: fewer actions,
+trials and classifier samples than the paper's), ``emergent`` (neither), or ``not yet
+measured`` (a row of the paper's learners, Q or CLUP, that have not run: its cells print
+``not run``); the rows of Q-decay (not in the paper) are left out where it has not run, and
+the note says so. Each table's ``shows`` line is made from the same values as its rows.
+The frame helpers here (``final_values``, ``per_seed``,
 ``cumulative_curves``) are shared with the figures.
 """
 
@@ -21,6 +26,15 @@ from tactile_rl.analysis.stats import quartiles
 from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.families.contour import paper
 from tactile_rl.families.contour.calibration import CALIBRATION_SEEDS, basis
+from tactile_rl.report.compare import (
+    CALIBRATED,
+    NOT_YET_MEASURED,
+    ComparedTable,
+    PaperPart,
+    not_run_note,
+    number,
+    scale_basis,
+)
 
 STATES = paper.STATES
 ACTIONS_DEG = paper.ACTIONS_DEG
@@ -52,9 +66,25 @@ LEARNER_OF = {"Q": "q", "CLUP": "clup"}
 """Experiment → the paper's learner whose values it is compared with (Q-decay: none)."""
 BASIS_LEGEND = (
     "basis: calibrated = the testbed was tuned so that this value comes out "
-    "(calibration.CALIBRATED); emergent = not tuned on it. Calibration runs on seeds "
+    "(calibration.CALIBRATED); emergent = not tuned on it, at the paper's settings; reduced "
+    "scale = not tuned on it, at a budget below the paper's; not yet measured = the learner "
+    "has not run. Calibration runs on seeds "
     f"{', '.join(map(str, CALIBRATION_SEEDS))} only (docs/contour.md, Calibration)."
 )
+PAPER_PARTS: tuple[PaperPart, ...] = (
+    PaperPart("Table 1", "table", "sum of rewards for each quarter of learning", ("Q", "CLUP")),
+    PaperPart("Fig. 8", "table", "cumulative reward and where CLUP overtakes Q", ("Q", "CLUP")),
+    PaperPart("Classifier accuracy", "table", "the state classifier's accuracy, and after 84 days of drift",
+              (CLASSIFIER, "Q", "CLUP")),
+    PaperPart("Learned policy", "table", "the best action per state", ("Q", "CLUP")),
+    PaperPart("Fig. 7", "table", "expected reward and context arrivals per state-action", ("Q", "CLUP")),
+    PaperPart("Task performance", "table", "closures of the learned policy and of the straight line",
+              ("Q", "CLUP")),
+    PaperPart("Fig. 2", "figure", "CLUP's control function", ("CLUP",)),
+    PaperPart("Fig. 7", "figure", "expected reward and arrivals per state, as pies", ("Q", "CLUP")),
+    PaperPart("Fig. 8", "figure", "cumulative reward per action", ("Q", "CLUP")),
+)
+"""The paper's tables and figures this report draws (``trl report html`` names the missing)."""
 
 
 def _trial_rows() -> list[tuple[str, str, float, str]]:
@@ -122,17 +152,53 @@ def _seed_note(data: ReportData) -> str:
     )
 
 
-def _compared(exp: str, key: str) -> str:
+def _present(data: ReportData) -> set[str]:
+    """The experiments with runs in ``data``."""
+    return set(data.runs["experiment"])
+
+
+def _budget(data: ReportData) -> str:
+    """The budget of ``data`` (one per table: ``by_budget``)."""
+    budgets = list(dict.fromkeys(data.runs["budget"]))
+    return str(budgets[0]) if len(budgets) == 1 else ", ".join(map(str, budgets))
+
+
+def _basis(data: ReportData, key: str) -> str:
+    """The basis of a row comparing the metric ``key`` with the paper: calibrated where the
+    testbed was tuned on it, else by the budget's scale (``report.compare.scale_basis``)."""
+    return scale_basis(_budget(data), calibrated=basis(key) == CALIBRATED)
+
+
+def _compared(data: ReportData, exp: str, key: str) -> str:
     """The basis of a row of ``exp`` that compares ``key`` with the paper ('' when the
-    experiment has no paper value: Q-decay)."""
-    return basis(key) if exp in LEARNER_OF else ""
+    experiment has no paper value: Q-decay; ``not yet measured`` when it has not run)."""
+    if exp not in LEARNER_OF:
+        return ""
+    if exp not in _present(data):
+        return NOT_YET_MEASURED
+    return _basis(data, key)
+
+
+def _not_run(data: ReportData, experiments: tuple[str, ...] = EXPERIMENTS) -> str:
+    """The note's words on the learners of ``experiments`` that have not run: the paper's
+    keep their rows (``not run`` beside the paper's values), Q-decay's are left out."""
+    present = _present(data)
+    return (not_run_note([e for e in experiments if e in LEARNER_OF], present, "the paper's values beside 'not run'")
+            + not_run_note([e for e in experiments if e not in LEARNER_OF], present))
+
+
+def _ran(data: ReportData, experiments: tuple[str, ...]) -> list[str]:
+    """``experiments`` that have runs in ``data``, in that order."""
+    present = _present(data)
+    return [e for e in experiments if e in present]
 
 
 def table_rewards_per_quarter(data: ReportData) -> ReportTable:
     """Table 1: sum of rewards per quarter of learning, per learner (Q-decay beside them)."""
     final = final_values(data.joined(EXPERIMENTS))
     rows = []
-    for exp in EXPERIMENTS:
+    shown = [e for e in EXPERIMENTS if e in LEARNER_OF or e in _present(data)]
+    for exp in shown:
         learner = LEARNER_OF.get(exp)
         ref = paper.TABLE1_REWARDS_PER_QUARTER[learner] if learner else None
         for q in range(1, 5):
@@ -141,7 +207,7 @@ def table_rewards_per_quarter(data: ReportData) -> ReportTable:
                     "learner": exp,
                     "quarter": str(q),
                     "paper": float(ref[q - 1]) if ref else float("nan"),
-                    "basis": _compared(exp, f"quarter/{q}"),
+                    "basis": _compared(data, exp, f"quarter/{q}"),
                     **_iqr_columns(per_seed(final, exp, f"quarter/{q}")),
                 }
             )
@@ -150,20 +216,48 @@ def table_rewards_per_quarter(data: ReportData) -> ReportTable:
                 "learner": exp,
                 "quarter": "total",
                 "paper": float(sum(ref)) if ref else float("nan"),
-                "basis": _compared(exp, "learning/cumulative_reward"),
+                "basis": _compared(data, exp, "learning/cumulative_reward"),
                 **_iqr_columns(per_seed(final, exp, "learning/cumulative_reward")),
             }
         )
-    return ReportTable(
+    frame = pd.DataFrame(rows)
+    return ComparedTable(
         title="Table 1 — sum of rewards for each quarter of learning",
-        frame=pd.DataFrame(rows),
+        frame=frame,
         provenance=data.provenance(EXPERIMENTS),
         note="ours: median and interquartile range across seeds; paper: one run per learner "
         f"({paper.ACTIONS_TAKEN['q']} Q / {paper.ACTIONS_TAKEN['clup']} CLUP actions). "
         "Q-decay (not in the paper): Q-learning with ε decaying from 0.8 toward 0.1. "
         + BASIS_LEGEND
+        + _not_run(data)
         + _seed_note(data),
+        shows=_table1_shows(data, frame),
     )
+
+
+def _total(frame: pd.DataFrame, learner: str) -> float:
+    rows = frame[(frame["learner"] == learner) & (frame["quarter"] == "total")]
+    return float(rows["median"].iloc[0]) if len(rows) else float("nan")
+
+
+def _vs(ours: float, ref: float) -> str:
+    """``130 (paper 180)``; ``not run (paper 180)`` where ours is missing."""
+    text = "not run" if np.isnan(ours) else number(ours)
+    return f"{text} (paper {number(ref)})" if np.isfinite(ref) else text
+
+
+def _table1_shows(data: ReportData, frame: pd.DataFrame) -> str:
+    """Total reward per learner beside the paper's, and whether CLUP ends above Q as in the paper."""
+    ref = {e: float(sum(paper.TABLE1_REWARDS_PER_QUARTER[LEARNER_OF[e]])) for e in LEARNER_OF}
+    parts = [f"{e} {_vs(_total(frame, e), ref.get(e, float('nan')))}" for e in dict.fromkeys(frame["learner"])]
+    line = "total reward over learning (median across seeds): " + ", ".join(parts)
+    q, clup = _total(frame, "Q"), _total(frame, "CLUP")
+    if np.isfinite(q) and np.isfinite(clup):
+        paper_order = ref["CLUP"] > ref["Q"]
+        ours_order = "above" if clup > q else "equal to" if clup == q else "below"
+        agree = (clup > q) == paper_order and clup != q
+        line += f"; CLUP {ours_order} Q, {'as in' if agree else 'unlike'} the paper"
+    return line
 
 
 def table_classifier(data: ReportData) -> ReportTable:
@@ -185,49 +279,61 @@ def table_classifier(data: ReportData) -> ReportTable:
         {
             "measure": "training accuracy",
             "paper": acc["train"],
-            "basis": basis("classifier/train_accuracy"),
+            "basis": _basis(data, "classifier/train_accuracy"),
             **_iqr_columns(seeds_of("classifier/train_accuracy")),
         },
         {
             "measure": "validation accuracy",
             "paper": acc["validation"],
-            "basis": basis("classifier/val_accuracy"),
+            "basis": _basis(data, "classifier/val_accuracy"),
             **_iqr_columns(seeds_of("classifier/val_accuracy")),
         },
         {
             "measure": "day-84 samples (held out)",
             "paper": (acc["drift_q"] + acc["drift_clup"]) / 2,
-            "basis": basis("classifier/drift_accuracy"),
+            "basis": _basis(data, "classifier/drift_accuracy"),
             **_iqr_columns(seeds_of("classifier/drift_accuracy")),
         },
         {
             "measure": "during Q-learning (day 84)",
             "paper": acc["drift_q"],
-            "basis": basis("classifier/learning_accuracy"),
+            "basis": _compared(data, "Q", "classifier/learning_accuracy"),
             **_iqr_columns(per_seed(final, "Q", "classifier/learning_accuracy")),
         },
         {
             "measure": "during CLUP learning (day 84)",
             "paper": acc["drift_clup"],
-            "basis": basis("classifier/learning_accuracy"),
+            "basis": _compared(data, "CLUP", "classifier/learning_accuracy"),
             **_iqr_columns(per_seed(final, "CLUP", "classifier/learning_accuracy")),
         },
     ]
-    return ReportTable(
+    frame = pd.DataFrame(rows).set_index("measure", drop=False)
+    val, drift = frame.loc["validation accuracy"], frame.loc["day-84 samples (held out)"]
+    shows = (f"validation accuracy {_vs(val['median'], val['paper'])}, on day-84 samples "
+             f"{_vs(drift['median'], drift['paper'])}: 84 days of drift cost {_drop(val['median'], drift['median'])} "
+             f"(paper {number(val['paper'] - drift['paper'], 2)})")
+    return ComparedTable(
         title="Classifier accuracy (train / validation / after 84 days of drift)",
-        frame=pd.DataFrame(rows),
+        frame=frame.reset_index(drop=True),
         provenance=data.provenance((CLASSIFIER, *PAPER_EXPERIMENTS)),
         note="paper §3.1 and §4.2; the day-84 held-out paper value is the mean of its two "
         "during-learning accuracies (the paper measured drift only during learning). "
         + BASIS_LEGEND
+        + _not_run(data, PAPER_EXPERIMENTS)
         + _seed_note(data),
+        shows=shows,
     )
+
+
+def _drop(before: float, after: float) -> str:
+    """``0.12`` accuracy lost from ``before`` to ``after`` (``nan`` where either is missing)."""
+    return number(before - after, 2) if np.isfinite(before) and np.isfinite(after) else "nan"
 
 
 def _policy_votes(final: pd.DataFrame, exp: str, state: str) -> tuple[float, str, float]:
     values = per_seed(final, exp, f"policy/{state}")
     if values.size == 0:
-        return float("nan"), "", 0.0
+        return float("nan"), "", float("nan")
     angles, counts = np.unique(values.astype(int), return_counts=True)
     order = np.argsort(-counts, kind="stable")
     spread = ", ".join(f"{angles[i]}°×{counts[i]}" for i in order)
@@ -241,26 +347,36 @@ def table_policy(data: ReportData) -> ReportTable:
     for exp in PAPER_EXPERIMENTS:
         for state in STATES:
             ref = paper.POLICY[LEARNER_OF[exp]][state]
+            if ref is None and exp not in _present(data):
+                continue  # nothing of ours, nothing of the paper's
             mode, spread, share = _policy_votes(final, exp, state)
             rows.append(
                 {
                     "learner": exp,
                     "state": state,
                     "paper_deg": float(ref) if ref is not None else float("nan"),
-                    "basis": basis(f"policy/{state}") if ref is not None else "",
+                    "basis": _compared(data, exp, f"policy/{state}") if ref is not None else "",
                     "ours_deg": mode,
                     "agreement": share,
                     "per_seed": spread,
                 }
             )
-    return ReportTable(
+    frame = pd.DataFrame(rows)
+    stated = frame[frame["paper_deg"].notna() & frame["ours_deg"].notna()]
+    same = stated[stated["paper_deg"] == stated["ours_deg"]]
+    shows = (f"our most common best action is the paper's in {len(same)} of the {len(stated)} states "
+             "the paper states" + (f" ({', '.join(f'{r.learner} {r.state}' for r in same.itertuples())})"
+                                   if len(same) else "")) if len(stated) else ""
+    return ComparedTable(
         title="Learned policy — best action per state",
-        frame=pd.DataFrame(rows),
+        frame=frame,
         provenance=data.provenance(PAPER_EXPERIMENTS),
         note="ours: the most common best action across seeds (agreement: its share of seeds). "
         "paper §3.2; 'center' not stated; §4.4.1 contradicts §3.2 for CLUP 'low' (180°). "
         + BASIS_LEGEND
+        + _not_run(data, PAPER_EXPERIMENTS)
         + _seed_note(data),
+        shows=shows,
     )
 
 
@@ -278,6 +394,8 @@ def table_expected_reward(data: ReportData) -> ReportTable:
                     if exp == "CLUP" and state == "low"
                     else None
                 )
+                if ref is None and exp not in _present(data):
+                    continue  # nothing of ours, nothing of the paper's
                 rows.append(
                     {
                         "learner": exp,
@@ -288,17 +406,24 @@ def table_expected_reward(data: ReportData) -> ReportTable:
                         "er_q75": er[2],
                         "arrivals": n[1],
                         "paper_arrivals": float(ref) if ref is not None else float("nan"),
-                        "basis": basis(f"count/{state}/{angle}") if ref is not None else "",
+                        "basis": _compared(data, exp, f"count/{state}/{angle}") if ref is not None else "",
                     }
                 )
-    return ReportTable(
+    frame = pd.DataFrame(rows)
+    stated = frame[frame["paper_arrivals"].notna()]
+    shows = (f"CLUP's arrivals in the low state (the paper's after {paper.ACTIONS_TAKEN['clup']} actions): "
+             + ", ".join(f"{r.action_deg}° {_vs(r.arrivals, r.paper_arrivals)}" for r in stated.itertuples())
+             ) if len(stated) else ""
+    return ComparedTable(
         title="Fig. 7 — expected reward and context arrivals per state-action",
-        frame=pd.DataFrame(rows),
+        frame=frame,
         provenance=data.provenance(PAPER_EXPERIMENTS),
         note="median (IQR) across seeds after the last learning action. The paper states only "
         "CLUP's low-state counts for 225° (130) and 270° (47) in its text (§4.3). "
         + BASIS_LEGEND
+        + _not_run(data, PAPER_EXPERIMENTS)
         + _seed_note(data),
+        shows=shows,
     )
 
 
@@ -307,16 +432,17 @@ def _basis_trial(trial: str) -> str:
 
 
 def _trial_row(
-    final: pd.DataFrame, trial: str, metric: str, ref: float, ref_text: str
+    data: ReportData, final: pd.DataFrame, trial: str, metric: str, ref: float, ref_text: str
 ) -> dict[str, object]:
     row: dict[str, object] = {
         "trial": trial,
         "measure": metric,
         "paper": ref,
         "paper_text": ref_text,
-        "basis": basis(f"trial/{_basis_trial(trial)}/{metric}") if np.isfinite(ref) else "",
+        "basis": _basis(data, f"trial/{_basis_trial(trial)}/{metric}") if np.isfinite(ref) else "",
     }
-    for exp in ("CLUP", "Q"):
+    ran = _ran(data, ("CLUP", "Q"))
+    for exp in ran:
         if trial == "weighted_bag (both)":
             even = per_seed(final, exp, "trial/weighted_bag_even/closures")
             end = per_seed(final, exp, "trial/weighted_bag_end/closures")
@@ -329,7 +455,7 @@ def _trial_row(
             counts = per_seed(final, exp, f"trial/{trial}/trials")
         q25, med, q75 = quartiles(values)
         row[f"{exp}_median"], row[f"{exp}_q25"], row[f"{exp}_q75"] = med, q25, q75
-        if exp == "CLUP":
+        if exp == ran[0]:
             row["trials"] = float(np.nanmedian(counts)) if counts.size else float("nan")
     return row
 
@@ -337,22 +463,23 @@ def _trial_row(
 def table_trials(data: ReportData) -> ReportTable:
     """Task performance of the learned policy with tactile feedback only, and the baseline."""
     final = final_values(data.joined(EXPERIMENTS))
-    rows = [_trial_row(final, *spec) for spec in _trial_rows()]
+    rows = [_trial_row(data, final, *spec) for spec in _trial_rows()]
     closed, n = paper.TRIALS["weighted_bag"]
     rows.append(
         _trial_row(
-            final, "weighted_bag (both)", "closures", float(closed), f"{closed} of {n} (§4.4.1)"
+            data, final, "weighted_bag (both)", "closures", float(closed), f"{closed} of {n} (§4.4.1)"
         )
     )
     # like with like (not in the paper): the policy on the industrial bag, the baseline on
     # the test bag
     nan = float("nan")
-    rows.append(_trial_row(final, "industrial_bag", "closures", nan, "not tested (ours)"))
-    rows.append(_trial_row(final, "baseline_test_bag", "closures", nan, "not tested (ours)"))
+    rows.append(_trial_row(data, final, "industrial_bag", "closures", nan, "not tested (ours)"))
+    rows.append(_trial_row(data, final, "baseline_test_bag", "closures", nan, "not tested (ours)"))
     rows.append(
-        _trial_row(final, "baseline_test_bag", "aligned_closures", nan, "not tested (ours)")
+        _trial_row(data, final, "baseline_test_bag", "aligned_closures", nan, "not tested (ours)")
     )
-    return ReportTable(
+    frame = pd.DataFrame(rows)
+    return ComparedTable(
         title="Task performance of the learned policy (tactile feedback only) and the straight-line baseline",
         frame=pd.DataFrame(rows),
         provenance=data.provenance(PAPER_EXPERIMENTS),
@@ -361,8 +488,28 @@ def table_trials(data: ReportData) -> ReportTable:
         "baseline_<bag>: the straight line (3 trajectories × 3 zipper angles × repeats), the "
         "same trials in the CLUP and Q columns. "
         + BASIS_LEGEND
+        + not_run_note(PAPER_EXPERIMENTS, _present(data), "no columns")
         + _seed_note(data),
+        shows=_trials_shows(frame),
     )
+
+
+def _trials_shows(frame: pd.DataFrame) -> str:
+    """The test bag's closures by the learned policies and the straight line's on the
+    industrial bag, each beside the paper's."""
+    def at(trial: str, measure: str = "closures") -> pd.Series | None:
+        rows = frame[(frame["trial"] == trial) & (frame["measure"] == measure)]
+        return rows.iloc[0] if len(rows) else None
+
+    parts = []
+    test, line = at("test_bag"), at("baseline_industrial_bag")
+    for row, what in ((test, "on the test bag the learned policy closes"),
+                      (line, "on the industrial bag the straight line closes")):
+        if row is None:
+            continue
+        ours = ", ".join(f"{e} {number(row[f'{e}_median'])}" for e in ("CLUP", "Q") if f"{e}_median" in row)
+        parts.append(f"{what} {ours} of {number(row['trials'])} (median; paper {row['paper_text'].split(' (')[0]})")
+    return "; ".join(parts)
 
 
 def table_like_with_like(data: ReportData) -> ReportTable:
@@ -371,12 +518,13 @@ def table_like_with_like(data: ReportData) -> ReportTable:
     rows = []
     policy_ref = paper.TRIALS["test_bag"]
     baseline_ref = paper.TRIALS["baseline"]
+    ran = _ran(data, PAPER_EXPERIMENTS)
     for bag in ("industrial_bag", "test_bag"):
         row: dict[str, object] = {"bag": bag}
-        for exp in PAPER_EXPERIMENTS:
+        for exp in ran:
             row[f"{exp}_policy"] = quartiles(per_seed(final, exp, f"trial/{bag}/closure_rate"))[1]
-        row["baseline"] = quartiles(
-            per_seed(final, "CLUP", f"trial/baseline_{bag}/closure_rate")
+        row["baseline"] = quartiles(  # the same straight-line trials in every learner's runs
+            per_seed(final, ran[0] if ran else "CLUP", f"trial/baseline_{bag}/closure_rate")
         )[1]
         row["paper_policy"] = (
             policy_ref[0] / policy_ref[1] if bag == "test_bag" else float("nan")
@@ -385,26 +533,46 @@ def table_like_with_like(data: ReportData) -> ReportTable:
             baseline_ref[0] / baseline_ref[1] if bag == "industrial_bag" else float("nan")
         )
         # each bag has one paper value: the policy's on the test bag, the line's on the other
-        row["basis"] = basis(
-            "trial/test_bag/closures" if bag == "test_bag" else "trial/baseline_industrial_bag/closures"
+        row["basis"] = _basis(
+            data, "trial/test_bag/closures" if bag == "test_bag" else "trial/baseline_industrial_bag/closures"
         )
         rows.append(row)
-    return ReportTable(
+    frame = pd.DataFrame(rows)
+    return ComparedTable(
         title="Like with like — closure rate of the learned policy and of the straight line on both bags",
         frame=pd.DataFrame(rows),
         provenance=data.provenance(PAPER_EXPERIMENTS),
         note="median across seeds of each run's closure rate; the paper tested the policy only "
         "on the test bag and the straight line only on the industrial bag (nan: not tested). "
         + BASIS_LEGEND
+        + not_run_note(PAPER_EXPERIMENTS, _present(data), "no column")
         + _seed_note(data),
+        shows=_like_shows(frame, ran),
     )
+
+
+def _like_shows(frame: pd.DataFrame, ran: list[str]) -> str:
+    """Per bag, whether each learned policy closes more often than the straight line."""
+    parts = []
+    for row in frame.itertuples(index=False):
+        line = float(row.baseline)
+        for exp in ran:
+            policy = float(getattr(row, f"{exp}_policy"))
+            if not (np.isfinite(policy) and np.isfinite(line)):
+                continue
+            verdict = "above" if policy > line else "level with" if policy == line else "below"
+            parts.append(f"{row.bag}: {exp} {number(policy)} {verdict} the line's {number(line)}")
+    return "closure rate, learned policy against the straight line — " + "; ".join(parts) if parts else ""
 
 
 def table_cumulative(data: ReportData) -> ReportTable:
     """Fig. 8 in numbers: final cumulative reward and where CLUP overtakes Q for good."""
     curves = cumulative_curves(data)
+    present = _present(data)
     rows = []
     for exp in EXPERIMENTS:
+        if exp not in LEARNER_OF and exp not in present:
+            continue  # Q-decay, not run: nothing of ours, nothing of the paper's
         curve = curves.get(exp)
         final = (
             float(curve["median"].iloc[-1]) if curve is not None and len(curve) else float("nan")
@@ -414,29 +582,50 @@ def table_cumulative(data: ReportData) -> ReportTable:
             {
                 "measure": f"{exp} cumulative reward at the last action",
                 "paper": float(paper.CUMULATIVE_REWARD_FINAL[learner]) if learner else float("nan"),
-                "basis": _compared(exp, "cumulative_reward"),
+                "basis": _compared(data, exp, "cumulative_reward"),
                 "ours": final,
             }
         )
     for other in ("Q", "Q-decay"):
         learner = LEARNER_OF.get(other)
+        if learner is None and not {other, "CLUP"} <= present:
+            continue  # no paper value, and one of the two curves not run
+        both = {other, "CLUP"} <= present
         rows.append(
             {
                 "measure": f"action after which CLUP's median stays ahead of {other}'s",
                 "paper": float(paper.CROSSOVER_ACTIONS) if learner else float("nan"),
-                "basis": _compared(other, "cumulative_reward"),
+                "basis": (_compared(data, other, "cumulative_reward") if both else NOT_YET_MEASURED)
+                if learner else "",
                 "ours": crossover(curves, other),
             }
         )
-    return ReportTable(
+    frame = pd.DataFrame(rows)
+    return ComparedTable(
         title="Fig. 8 — cumulative reward (medians across seeds)",
-        frame=pd.DataFrame(rows),
+        frame=frame,
         provenance=data.provenance(EXPERIMENTS),
         note="paper: sum of Table 1; crossover 'approximately 300 actions' (§3.3); nan: "
         "CLUP does not stay ahead to the end. "
         + BASIS_LEGEND
+        + _not_run(data)
         + _seed_note(data),
+        shows=_cumulative_shows(frame, curves),
     )
+
+
+def _cumulative_shows(frame: pd.DataFrame, curves: dict[str, pd.DataFrame]) -> str:
+    """Where CLUP's median overtakes Q's for good, beside the paper's ≈ 300 actions, and
+    after how many of our actions."""
+    if not {"Q", "CLUP"} <= set(curves):
+        lacking = " and ".join(e for e in ("Q", "CLUP") if e not in curves)
+        return f"no crossover to set beside the paper's ≈ {paper.CROSSOVER_ACTIONS} actions: {lacking} not run"
+    at = crossover(curves, "Q")
+    actions = int(curves["CLUP"]["action"].max())
+    paper_at = f"paper: from ≈ {paper.CROSSOVER_ACTIONS} of {paper.ACTIONS_TAKEN['clup']}"
+    if np.isnan(at):
+        return f"CLUP's median does not stay ahead of Q's to the end of our {actions} actions ({paper_at})"
+    return f"CLUP's median stays ahead of Q's from action {int(at)} of our {actions} ({paper_at})"
 
 
 def cumulative_curves(data: ReportData) -> dict[str, pd.DataFrame]:

@@ -87,7 +87,8 @@ def test_table1_medians_and_paper_values(data: ReportData) -> None:
     frame = report.table_rewards_per_quarter(data).frame
     decay = frame[frame["learner"] == "Q-decay"]
     assert len(decay) == 5 and decay["paper"].isna().all() and (decay["basis"] == "").all()
-    assert (frame[frame["learner"] != "Q-decay"]["basis"] == "emergent").all()
+    # the tiny budget is below the paper's settings: not tuned on, but not the paper's scale
+    assert (frame[frame["learner"] != "Q-decay"]["basis"] == "reduced scale").all()
     for exp, learner in (("Q", "q"), ("CLUP", "clup")):
         rows = frame[frame["learner"] == exp]
         assert rows["paper"].tolist()[:4] == list(map(float, paper.TABLE1_REWARDS_PER_QUARTER[learner]))
@@ -208,7 +209,9 @@ def test_every_paper_comparison_says_its_basis(data: ReportData) -> None:
         assert "calibrated" in t.note and "emergent" in t.note
         for _, row in t.frame.iterrows():
             compared = any(pd.notna(row[c]) for c in paper_cols)
-            assert (row["basis"] in ("calibrated", "emergent")) == compared, (t.title, dict(row))
+            assert (row["basis"] in ("calibrated", "emergent", "reduced scale")) == compared, (t.title, dict(row))
+        # the tiny budget: every comparison not tuned on is at a reduced scale
+        assert "emergent" not in set(t.frame["basis"]), t.title
 
 
 def test_calibration_seeds_are_not_reported_seeds(data: ReportData) -> None:
@@ -284,3 +287,51 @@ def test_budgets_are_reported_apart(data: ReportData) -> None:
     tables = report.tables(split)
     assert len(tables) == 14
     assert {t.provenance.split(" · ")[1] for t in tables} == {"budget tiny", "budget small"}
+
+
+def test_at_the_paper_budget_comparisons_are_emergent_or_calibrated(data: ReportData) -> None:
+    runs = data.runs.assign(budget="paper")
+    tables = report.tables(ReportData(runs, data.metrics, data.artifacts, data.source))
+    bases = {b for t in tables for b in t.frame["basis"]}
+    assert bases == {"emergent", "calibrated", ""}
+
+
+def test_a_learner_that_never_ran_gets_no_row_of_nan(data: ReportData) -> None:
+    """Without Q-decay runs its rows are left out, the note says so; without Q runs the paper's
+    Q rows stay, ``not yet measured``, printed ``not run``, and Q's columns go."""
+    from tactile_rl.report.render import to_markdown
+
+    no_decay = data.runs[data.runs["experiment"] != "Q-decay"]
+    tables = report.tables(ReportData(no_decay, data.metrics, data.artifacts, data.source))
+    table1 = tables[0]
+    assert "Q-decay" not in set(table1.frame["learner"])
+    assert "Not run: Q-decay (not shown)." in table1.note
+    fig8 = next(t for t in tables if t.title.startswith("Fig. 8"))
+    assert not fig8.frame["measure"].str.contains("Q-decay").any()
+    assert "nan" not in to_markdown([table1, fig8]).split("_experiments")[0]
+
+    no_q = data.runs[data.runs["experiment"] != "Q"]
+    tables = report.tables(ReportData(no_q, data.metrics, data.artifacts, data.source))
+    table1 = tables[0]
+    q_rows = table1.frame[table1.frame["learner"] == "Q"]
+    assert len(q_rows) == 5 and (q_rows["basis"] == "not yet measured").all() and q_rows["paper"].notna().all()
+    text = to_markdown([table1])
+    assert "|      61 | not yet measured |  not run | not run | not run |       0 |" in text
+    assert "Not run: Q (the paper's values beside 'not run')." in table1.note
+    trials = next(t for t in tables if t.title.startswith("Task performance"))
+    assert "CLUP_median" in trials.frame and "Q_median" not in trials.frame
+    assert trials.frame["trials"].notna().any()
+    like = next(t for t in tables if t.title.startswith("Like with like"))
+    assert "Q_policy" not in like.frame and like.frame["baseline"].notna().all()
+    policy = next(t for t in tables if t.title.startswith("Learned policy"))
+    assert set(policy.frame[policy.frame["learner"] == "Q"]["state"]) == {"high", "low"}  # the stated ones
+
+
+def test_every_table_says_what_it_shows(data: ReportData) -> None:
+    from tactile_rl.report.compare import shows_of
+
+    for t in report.tables(data):
+        assert shows_of(t), t.title
+    table1 = report.table_rewards_per_quarter(data)
+    q = table1.frame[(table1.frame["learner"] == "Q") & (table1.frame["quarter"] == "total")]["median"].iloc[0]
+    assert f"Q {q:g} (paper 180)" in shows_of(table1) and "CLUP" in shows_of(table1)

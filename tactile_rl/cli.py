@@ -108,6 +108,22 @@ checkpoint_app = typer.Typer(help="Checkpoints of stored runs.\n\nExample: trl c
 app.add_typer(checkpoint_app, name="checkpoint")
 
 
+LOG_WIDTH = 10_000
+"""The console width where output is not a terminal (a log, a pipe): wider than any table
+trl prints, so a table prints at its full width (:func:`make_console`)."""
+
+
+def make_console() -> Console:
+    """Where the commands print: a terminal's own width, where rich wraps lines and fits
+    tables; elsewhere (a log, a pipe) nothing is cut: lines print whole, however long (rich's
+    ``soft_wrap``: no line breaks added), and tables at their full width (:data:`LOG_WIDTH`),
+    so a log can be read by a program and holds every column of every table."""
+    console = Console()
+    if console.is_terminal:
+        return console
+    return Console(width=LOG_WIDTH, soft_wrap=True)
+
+
 @app.callback()
 def _root(
     ctx: typer.Context,
@@ -117,9 +133,7 @@ def _root(
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks.")] = False,
 ) -> None:
     """Example: trl --db sqlite:///my.db status"""
-    console = Console()
-    if not console.is_terminal:  # logs and pipes: wide enough that rows do not wrap
-        console = Console(width=160)
+    console = make_console()
     ctx.obj = AppState(db=db, experiments=experiments, runs_dir=runs_dir, debug=debug, console=console)
     if ctx.meta.get("trl.registry_help"):
         _registry_in_help(ctx.command, ctx.obj)

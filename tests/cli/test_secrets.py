@@ -318,10 +318,14 @@ def test_a_checkpoint_of_another_run_or_other_settings_is_refused_naming_no_secr
             conn.execute("UPDATE runs SET status = 'interrupted' WHERE id = %s", (victim,))
     assert trl("run", "scratch", "--budget", "tiny", "--seeds", "2") == 1
     assert trl("run", "scratch-g98", "--budget", "tiny", "--seed", "0") == 1
+    # Each refusal is one whole line (printed unwrapped where output is not a terminal,
+    # whatever the length of the checkpoint's path in it).
     assert trl("show", str(ids["scratch/1"])) == 0
-    assert "belongs to seed 0, this run is seed 1" in printed[-1]
+    assert re.search(r"^error: ValueError: checkpoint \S+ belongs to seed 0, this run is seed 1$",
+                     printed[-1], re.MULTILINE), printed[-1]
     assert trl("show", str(ids["scratch-g98/0"])) == 0
-    assert "was written with gamma = 0.99, this run has 0.98" in printed[-1]
+    assert re.search(r"^error: ValueError: checkpoint \S+ was written with gamma = 0\.99, this run has 0\.98; "
+                     r"run with the checkpoint's settings or start afresh \(--force\)$", printed[-1], re.MULTILINE), printed[-1]
     assert trl("status") == 0
     for text in printed:
         assert not contains(text, SENTINEL), text

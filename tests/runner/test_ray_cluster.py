@@ -98,18 +98,28 @@ class RayCluster:
         return next(pid for pid, name in _group(self.worker) if name == "raylet")
 
 
-def _ray_start(args: list[str], env: dict[str, str]) -> int:
+STARTUP_TIMEOUT = "timed out during startup"
+"""What ``ray start`` says when its node did not register with the GCS within the 30 s Ray
+allows (``ray/_private/node.py``, not configurable): on a loaded machine, a start to try again."""
+
+
+def _ray_start(args: list[str], env: dict[str, str], tries: int = 3) -> int:
+    """``ray start ARGS`` in its own process group; returns the group. A start that timed out
+    (:data:`STARTUP_TIMEOUT`) is stopped and tried again, ``tries`` times in all."""
     ports = ["--dashboard-agent-listen-port", "--dashboard-agent-grpc-port", "--metrics-export-port",
              "--runtime-env-agent-port"]  # fixed by default: this node's own, beside other tests' Ray
-    cmd = [str(RAY), "start", *args, "--num-cpus", "1", "--disable-usage-stats",
-           *[x for port in ports for x in (port, str(_free_port()))]]
-    proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    out, _ = proc.communicate(timeout=180)
-    if proc.returncode != 0:
+    for attempt in range(1, tries + 1):
+        cmd = [str(RAY), "start", *args, "--num-cpus", "1", "--disable-usage-stats",
+               *[x for port in ports for x in (port, str(_free_port()))]]
+        proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
+        out, _ = proc.communicate(timeout=180)
+        if proc.returncode == 0:
+            return proc.pid
         _stop_group(proc.pid)
-        raise RuntimeError(f"{' '.join(cmd)} failed:\n{out}")
-    return proc.pid
+        if STARTUP_TIMEOUT not in out or attempt == tries:
+            raise RuntimeError(f"{' '.join(cmd)} failed (try {attempt} of {tries}):\n{out}")
+    raise AssertionError("unreachable")
 
 
 @pytest.fixture(scope="module")

@@ -219,6 +219,30 @@ def load_caption(evals: dict[str, pd.DataFrame], drawn: Sequence[str], wall: boo
     return [f"training CPU ÷ wall-clock per run and phase {lo:.2f}–{hi:.2f}: {verdict}."]
 
 
+def missing_caption(spec: FigureSpec, drawn: Sequence[str]) -> list[str]:
+    """A caption line naming the experiments of ``spec`` that have no curve in it (never
+    run, or no evaluation of its phases): without them the figure is not the paper's
+    comparison, and says so (Fig. 6 without a run from scratch: the chains' Phase 3 alone)."""
+    missing = [e for e in spec.experiments if e not in drawn]
+    if not missing:
+        return []
+    if paper.SCRATCH in missing:
+        return [f"No run from scratch in this store (experiment {paper.SCRATCH}): this is the chains' Phase 3 "
+                "alone, without the from-scratch run the paper sets beside it."
+                + (f" Not drawn either: {', '.join(e for e in missing if e != paper.SCRATCH)}."
+                   if len(missing) > 1 else "")]
+    return [f"Not drawn (no evaluations of these phases): {', '.join(missing)}."]
+
+
+def title_of(spec: FigureSpec, drawn: Sequence[str]) -> str:
+    """The figure's title: ``spec.title``, or for Fig. 6 without a run from scratch what it
+    then shows."""
+    if paper.SCRATCH in spec.experiments and paper.SCRATCH not in drawn:
+        return ("Fig. 6 — the chains' Phase 3 (Pick-and-Place) against cumulative timesteps; "
+                "no run from scratch to set beside it")
+    return spec.title
+
+
 def draw(part: ReportData, spec: FigureSpec) -> Drawn | None:
     """Draw ``spec`` from ``part`` (one budget); None when no panel has a curve."""
     plt = pyplot()
@@ -257,12 +281,12 @@ def draw(part: ReportData, spec: FigureSpec) -> Drawn | None:
     if handles:
         axes[0][0].legend(fontsize=7, loc="best")
     wall = any(p.x in ("train_s", "chain_train_s") for row in spec.panels for p in row)
-    caption = goal_captions(evals, drawn) + load_caption(evals, drawn, wall)
+    caption = missing_caption(spec, drawn) + goal_captions(evals, drawn) + load_caption(evals, drawn, wall)
     ids = set()
     for f in evals.values():
         ids |= set(f[f["experiment"].isin(drawn)]["run_id"])
     drawn_runs = ReportData(part.runs[part.runs["run_id"].isin(ids)], part.metrics, part.artifacts, part.source)
-    figure_texts(fig, spec.title, spec.claim, caption)
+    figure_texts(fig, title_of(spec, drawn), spec.claim, caption)
     return Drawn(fig, drawn_runs.provenance(), caption)
 
 

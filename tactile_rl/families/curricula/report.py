@@ -12,6 +12,14 @@ chunks are deterministic), so per evaluation we take the median and IQR across s
 the value (:func:`~tactile_rl.analysis.curves.median_iqr`) and the median across seeds of
 the wall-clock (training seconds: collection plus updates, evaluations excluded). The
 paper smooths its curves; we plot the evaluations as measured.
+
+The paper states its results in words, not numbers (``paper.py``), so the tables set ours
+beside its statements (in the notes) and its developed / all time ratios. Every row says its
+``basis`` (``report.compare``): ``reduced scale`` below the paper's budget or where a run of
+the row is not done (read as it stands), ``emergent`` otherwise; a ratio row the paper states
+nothing for has none. Rows are only the experiments and phases that ran; the first line of a
+note names the study's experiments that have not. Each table's ``shows`` line is made from its
+rows.
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ from tactile_rl.analysis.stats import quartiles
 from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.families.curricula import paper
 from tactile_rl.families.curricula.settings import PHASES
+from tactile_rl.report.compare import ComparedTable, PaperPart, not_run_note, number, scale_basis
 
 CHAIN = paper.CURRICULA
 EXPERIMENTS = (*paper.CURRICULA, paper.SCRATCH)
@@ -54,6 +63,23 @@ STUDIES = (
     Study("", EXPERIMENTS, "developed", "all", (1, 2, 3, 4, 5, 6)),
     Study("phase 1 at 96 envs", PHASE1, PHASE1_PREFIX + "developed", PHASE1_PREFIX + "all", (1,), "96envs_"),
 )
+
+
+PAPER_PARTS: tuple[PaperPart, ...] = (
+    PaperPart("Fig. 1", "figure", "Phase 1A and 1B success against time", CHAIN),
+    PaperPart("Fig. 2", "figure", "Phase 2 (Grasp) success and reward", CHAIN),
+    PaperPart("Fig. 3", "figure", "Phase 3 (Pick-and-Place) success and reward", CHAIN),
+    PaperPart("Fig. 4", "figure", "Phase 3 against the chain's cumulative training time", CHAIN),
+    PaperPart("Fig. 5", "figure", "Phase 3 reward with the training time matched", CHAIN),
+    PaperPart("Fig. 6", "figure", "Pick-and-Place from scratch beside the chains' Phase 3", (*CHAIN, paper.SCRATCH),
+              needs_all=True),
+    PaperPart("Curricula — final success", "table", "final success per curriculum and phase (the paper: in words)",
+              EXPERIMENTS),
+    PaperPart("Curricula — training-time ratio", "table", "developed / all training time per phase",
+              ("developed", "all"), needs_all=True),
+)
+"""The paper's figures (its Results state no table; the two tables here hold what its text
+states) this report draws (``trl report html`` names the missing)."""
 
 
 def curriculum_of(experiment: str) -> str:
@@ -232,6 +258,8 @@ def _study_tables(data: ReportData, study: Study) -> list[ReportTable]:
         rows = phase_rows(part, experiments=study.experiments)
         if rows.empty:
             continue
+        done = _done(part)
+        rows["basis"] = [scale_basis(budget, done[e]) for e in rows["experiment"]]
         experiments = list(dict.fromkeys(rows["experiment"]))
         prov = part.provenance(experiments)
         level = f"{SUCCESS_LEVEL:g}"
@@ -242,14 +270,18 @@ def _study_tables(data: ReportData, study: Study) -> list[ReportTable]:
             "reward: mean episode reward there; "
             f"*_to_{level}: first evaluation with success ≥ {level}, median over seeds (nan: half "
             "or more never got there); train_s: training wall-clock (collection + updates) of the "
-            "phase, train_cpu_s its CPU time.",
+            "phase, train_cpu_s its CPU time. " + BASIS_NOTE
+            + not_run_note(study.experiments, experiments, "no rows"),
             *paper_notes(list(dict.fromkeys(rows["phase"])), experiments),
         ])
-        out.append(ReportTable(f"Curricula — final success per curriculum and phase ({label}{budget})",
-                               rows, prov, note=note))
+        out.append(ComparedTable(f"Curricula — final success per curriculum and phase ({label}{budget})",
+                                 rows, prov, note=note, shows=_success_shows(rows)))
         ratios = ratio_rows(rows, study=study)
         if not ratios.empty:
-            out.append(ReportTable(
+            pair_done = done.get(study.developed, False) and done.get(study.all, False)
+            ratios["basis"] = [scale_basis(budget, pair_done) if paper.WALL_CLOCK_RATIO_DEVELOPED_ALL[p][1] else ""
+                               for p in ratios["phase"]]
+            out.append(ComparedTable(
                 f"Curricula — training-time ratio developed / all per phase ({label}{budget})", ratios,
                 part.provenance([study.developed, study.all]),
                 note="seeds: developed's, all's; cpu_ratio_phase (the headline): the phase's "
@@ -259,5 +291,35 @@ def _study_tables(data: ReportData, study: Study) -> list[ReportTable]:
                      f"runs that ran under the same conditions); cpu_ratio_to_{level}: the same for the CPU "
                      f"time to reach success {level}, like for like; ratio_*: the same two ratios "
                      "of training wall-clock; paper_ratio: the paper's developed / all time per "
-                     "phase (Results, Figures 1–2: a wall-clock ratio on its cluster)."))
+                     "phase (Results, Figures 1–2: a wall-clock ratio on its cluster). " + BASIS_NOTE,
+                shows=_ratio_shows(ratios)))
     return out
+
+
+BASIS_NOTE = ("basis: reduced scale = below the paper's budget, or a run not done (as it stands); "
+              "emergent = the paper's settings, runs done.")
+
+
+def _done(part: ReportData) -> dict[str, bool]:
+    """Experiment → whether every run of it in ``part`` is done (not one still in progress)."""
+    status = part.runs["status"] if "status" in part.runs else pd.Series("done", index=part.runs.index)
+    return {str(e): bool((status[part.runs["experiment"] == e] == "done").all())
+            for e in part.runs["experiment"].unique()}
+
+
+def _success_shows(rows: pd.DataFrame) -> str:
+    """Per phase, each curriculum's final success (median over seeds)."""
+    parts = []
+    for phase in PHASES:
+        sel = rows[rows["phase"] == phase]
+        if len(sel):
+            values = ", ".join(f"{r.experiment} {number(r.success, 2)}" for r in sel.itertuples(index=False))
+            parts.append(f"{paper.PHASE_TITLES[phase]} {values}")
+    return "final success (median over seeds): " + "; ".join(parts) if parts else ""
+
+
+def _ratio_shows(ratios: pd.DataFrame) -> str:
+    """Developed / all training CPU per phase beside the paper's wall-clock ratio."""
+    parts = [f"{paper.PHASE_TITLES[r.phase]} {number(r.cpu_ratio_phase, 2)} (paper {r.paper_ratio})"
+             for r in ratios.itertuples(index=False)]
+    return "developed / all training CPU time: " + ", ".join(parts)

@@ -14,6 +14,12 @@ E1 (:func:`~tactile_rl.analysis.convergence.convergence_table`; the "Mean" rows 
 :func:`~tactile_rl.analysis.convergence.mean_over_tasks`, over the tasks present).
 Epochs are counted from 1 (the epoch logged at step ``e`` is epoch ``e + 1``: epochs
 trained), so a ratio never divides by a zeroth epoch.
+
+Every row says its ``basis`` (``report.compare``): ``reduced scale`` below the paper's budget,
+for a curve shorter than the paper's epochs of its task, and for a Mean over fewer than the
+four tasks; ``emergent`` otherwise. Rows are only the experiments and tasks that ran; the note
+names the table's experiments and the tasks that have not (no row of nan). Each table's
+``shows`` line sets the ratios against E1 beside the paper's.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from tactile_rl.analysis.convergence import (
 from tactile_rl.analysis.curves import SMOOTHING_ALIGNS, SmoothingAlign, median_iqr
 from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.families.tactile import paper
+from tactile_rl.report.compare import ComparedTable, PaperPart, not_run_note, number, scale_basis
 
 TASKS = paper.TASKS
 REFERENCE = "E1"
@@ -50,6 +57,19 @@ GROUPS: tuple[tuple[str, tuple[str, ...], str, str, str], ...] = (
     ("Fig. 4", paper.FIGURE4_EXPERIMENTS, "Table 4", "Table 5", "fig4"),
     ("Fig. 6", paper.FIGURE6_EXPERIMENTS, "Table 6", "Table 7", "fig6"),
 )
+PAPER_PARTS: tuple[PaperPart, ...] = (
+    PaperPart("Table 4", "table", "success-rate convergence level and performance ratio, E1–E7",
+              paper.FIGURE4_EXPERIMENTS),
+    PaperPart("Table 5", "table", "convergence epoch and sample-efficiency ratio, E1–E7", paper.FIGURE4_EXPERIMENTS),
+    PaperPart("Table 6", "table", "convergence level and performance ratio, E1 and E8–E10", paper.FIGURE6_EXPERIMENTS),
+    PaperPart("Table 7", "table", "convergence epoch and sample-efficiency ratio, E1 and E8–E10",
+              paper.FIGURE6_EXPERIMENTS),
+    PaperPart("Table 8", "table", "E11: sensor activations and |ΔQ| of the trained E4 agents", ("E11",)),
+    PaperPart("Fig. 4", "figure", "test success per epoch, E1–E7", paper.FIGURE4_EXPERIMENTS),
+    PaperPart("Fig. 5", "figure", "mean test Q per epoch, E1–E7", paper.FIGURE4_EXPERIMENTS),
+    PaperPart("Fig. 6", "figure", "test success per epoch, E1 and E8–E10", paper.FIGURE6_EXPERIMENTS),
+)
+"""The paper's tables and figures this report draws (``trl report html`` names the missing)."""
 SMOOTHING_WINDOW = 5
 """Figures 4–6: "the median smoothing window of plotted curves is equal to five epochs"."""
 ALIGN_WORDS: dict[str, str] = {"centred": "centred window: the epoch ± 2",
@@ -173,38 +193,90 @@ class _ConvergenceMeasure:
     note: str
 
 
+def _budget(data: ReportData) -> str:
+    """The budget of ``data`` (one per table: ``by_budget``)."""
+    return ", ".join(map(str, dict.fromkeys(data.runs["budget"])))
+
+
 def _convergence_table(
     data: ReportData, experiments: Sequence[str], title: str, m: _ConvergenceMeasure
 ) -> ReportTable:
     align = smoothing_align()
     rows = convergence_rows(data, experiments, align)
+    budget = _budget(data)
     out: list[dict[str, object]] = []
+    reduced: dict[str, bool] = {}  # experiment → some task's curve short of the paper's epochs
     for r in rows.itertuples(index=False):
         row = r._asdict()
+        whole = r.epochs >= paper.EPOCHS[r.task]
+        reduced[r.experiment] = reduced.get(r.experiment, False) or not whole
         out.append({
             "task": r.task, "experiment": r.experiment, "legend": paper.LEGEND[r.experiment],
             "seeds": r.seeds, "epochs": r.epochs,
             m.value: row[m.value], f"paper_{m.value}": float(m.paper_values[r.task][r.experiment]),
             m.ratio: row[m.ratio], f"paper_{m.ratio}": m.paper_ratios[r.task][r.experiment],
+            "basis": scale_basis(budget, whole),
         })
     for mean in _mean_rows(rows, experiments, m.ratio):
         exp = str(mean["experiment"])
+        whole = mean["tasks"] == len(TASKS) and not reduced.get(exp, False)
         out.append({"task": f"Mean ({mean['tasks']} of 4 tasks)", "experiment": exp,
                     "legend": paper.LEGEND[exp], m.ratio: mean["ours"],
-                    f"paper_{m.ratio}": m.paper_mean_ratios[exp]})
+                    f"paper_{m.ratio}": m.paper_mean_ratios[exp], "basis": scale_basis(budget, whole)})
     columns = ["task", "experiment", "legend", "seeds", "epochs", m.value, f"paper_{m.value}",
-               m.ratio, f"paper_{m.ratio}"]
+               m.ratio, f"paper_{m.ratio}", "basis"]
     flat = [f"{r.experiment}/{r.task}" for r in rows.itertuples(index=False) if not r.learned]
     note = m.note.format(align=ALIGN_WORDS[align])
     if flat:
         note += (f" No learning (test success never left 0; nan, not a level or a ratio): "
                  f"{', '.join(flat)}.")
-    return ReportTable(
+    note += _not_run(rows, experiments) + BASIS_NOTE
+    frame = pd.DataFrame(out, columns=columns)
+    return ComparedTable(
         title=f"{title} — {m.heading}",
-        frame=pd.DataFrame(out, columns=columns),
+        frame=frame,
         provenance=data.provenance(experiments),
         note=note,
+        shows=_ratio_shows(frame, m),
     )
+
+
+BASIS_NOTE = (" basis: reduced scale = below the paper's budget, a curve shorter than the paper's "
+              "epochs of its task, or a Mean over fewer than its four tasks; emergent = at the "
+              "paper's scale.")
+
+
+def _not_run(rows: pd.DataFrame, experiments: Sequence[str]) -> str:
+    """The note's words on what the table's experiments and tasks lack: the experiments with
+    no run on any task, and the paper's tasks none of them ran (no rows of nan for either)."""
+    note = not_run_note(list(experiments), rows["experiment"], "no rows")
+    missing_tasks = [t for t in TASKS if t not in set(rows["task"])]
+    if missing_tasks and len(rows):
+        note += f" Tasks not run: {', '.join(missing_tasks)} (no rows)."
+    return note
+
+
+def _ratio_shows(frame: pd.DataFrame, m: _ConvergenceMeasure) -> str:
+    """Each experiment's ratio against E1 beside the paper's: the Mean row's over the tasks
+    present (its task where only one ran); and how many of ours lie on the paper's side of 1."""
+    means = frame[frame["task"].astype(str).str.startswith("Mean")]
+    means = means[means["experiment"] != REFERENCE]
+    if means.empty:
+        return ""
+    parts, same_side, compared = [], 0, 0
+    for r in means.itertuples(index=False):
+        ours, theirs = float(getattr(r, m.ratio)), float(getattr(r, f"paper_{m.ratio}"))
+        parts.append(f"{r.experiment} {number(ours)} (paper {number(theirs)})")
+        if np.isfinite(ours) and np.isfinite(theirs):
+            compared += 1
+            same_side += (ours >= 1) == (theirs >= 1)
+    what = "performance ratio" if m.ratio == "performance_ratio" else "sample-efficiency ratio"
+    line = f"{what} against E1, mean over the tasks present: " + ", ".join(parts)
+    if compared:
+        line += f"; {same_side} of {compared} on the paper's side of 1"
+    else:
+        line += "; no ratio to compare (nan: no learning, or no E1 run of the task)"
+    return line
 
 
 LEVELS = _ConvergenceMeasure(
@@ -291,7 +363,11 @@ def e11_frame(data: ReportData) -> tuple[pd.DataFrame, int]:
 def table_e11(data: ReportData) -> ReportTable:
     """Table 8: E11 activations and Q differences of the trained E4 agents."""
     frame, per_task = e11_frame(data)
-    return ReportTable(
+    paper_columns = [c for c in frame.columns if str(c).startswith("paper_")]
+    legible = frame[paper_columns].notna().any(axis=1)
+    full = per_task >= PAPER_PROBE_EPISODES and all(f"activations_{t}" in frame for t in TASKS)
+    frame["basis"] = np.where(legible, scale_basis(_budget(data), full), "")
+    return ComparedTable(
         title="Table 8 — E11: sensor activations and mean |ΔQ| when an active sensor is set to 0",
         frame=frame,
         provenance=data.provenance([PROBE]),
@@ -301,8 +377,32 @@ def table_e11(data: ReportData) -> ReportTable:
         "sensor had fewer than 25 activations per 100 episodes of a task (50 per 400 over "
         "the tasks in 'all'), thresholds scaled to our episodes. Our 'all' covers the tasks "
         "present, the paper's all four; paper columns: nan for the 16 rows our copy does not "
-        "print legibly (paper.TABLE8).",
+        "print legibly (paper.TABLE8). basis: reduced scale = below the paper's budget, fewer "
+        f"than its {PAPER_PROBE_EPISODES} probe episodes per task or fewer than its four tasks; "
+        "emergent = at the paper's scale; empty where the paper's row is illegible.",
+        shows=_e11_shows(frame),
     )
+
+
+PAPER_PROBE_EPISODES = 100
+"""Table 8: the paper's probe episodes per task."""
+
+
+def _e11_shows(frame: pd.DataFrame) -> str:
+    """The sensors most often active and with the largest mean |ΔQ| over the tasks present,
+    ours and the paper's (over its four tasks)."""
+    from tactile_rl.families.tactile.activations import ALL
+
+    def top(column: str) -> str:
+        values = frame.set_index("sensor")[column].dropna()
+        return str(values.idxmax()) if len(values) and values.max() > 0 else "none"
+
+    parts = []
+    for name, what in (("activations", "most often active"), ("q_difference", "largest mean |ΔQ|")):
+        column = f"{name}_{ALL}"
+        if column in frame:
+            parts.append(f"{what}: {top(column)} (paper {top('paper_' + column)})")
+    return "; ".join(parts)
 
 
 def tables(data: ReportData) -> list[ReportTable]:

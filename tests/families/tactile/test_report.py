@@ -16,6 +16,7 @@ from tactile_rl.analysis.curves import median_iqr
 from tactile_rl.families.base import Job, MemoryRecorder, ReportData
 from tactile_rl.families.tactile import FAMILY, figures, paper, report, sensors
 from tactile_rl.families.tactile.settings import ConditionId, TactileSettings
+from tactile_rl.report.compare import shows_of
 from tests.families.report_keys import assert_tables_read_only_declared_keys, declared_only
 
 FAST = TactileSettings(epochs=4, workers=1, rollouts_per_worker=1, cycles=2, batches_per_cycle=2,
@@ -79,6 +80,14 @@ def test_tables_of_tiny_runs_carry_ours_the_papers_and_provenance(data: ReportDa
     assert levels.loc[("Egg", "E2"), "paper_performance_ratio"] == 1.01
     assert levels.loc[("Mean (1 of 4 tasks)", "E2"), "paper_performance_ratio"] == 1.16
     assert levels.loc[("Egg", "E1"), "seeds"] == 2 and levels.loc[("Egg", "E1"), "epochs"] == 4
+    assert set(levels["basis"]) == {"reduced scale"}  # 4 of the paper's 1,000 epochs, at the tiny budget
+    # rows only of what ran; the note names the rest
+    assert set(levels.index.get_level_values("experiment")) == {"E1", "E2"}
+    assert "Not run: E3, E4, E5, E6, E7 (no rows)." in tables["Table 4"].note
+    assert "Tasks not run: BlockRotateXYZ, PenRotate, Block (no rows)." in tables["Table 4"].note
+    assert shows_of(tables["Table 4"]).startswith("performance ratio against E1, mean over the tasks present: E2 ")
+    assert "(paper 1.16)" in shows_of(tables["Table 4"])
+    assert shows_of(tables["Table 8"]).startswith("most often active: ")
 
     # ours: the analysis functions on the median across the two seeds
     joined = data.metrics.merge(data.runs[["run_id", "experiment", "seed"]], on="run_id")
@@ -112,7 +121,10 @@ def test_table_8_pools_the_probe_and_applies_the_nan_rule(data: ReportData) -> N
     assert list(frame.index) == list(sensors.sensor_map().paper_names)
     assert list(frame.columns) == [
         "activations_all", "paper_activations_all", "activations_Egg", "paper_activations_Egg",
-        "q_difference_all", "paper_q_difference_all", "q_difference_Egg", "paper_q_difference_Egg"]
+        "q_difference_all", "paper_q_difference_all", "q_difference_Egg", "paper_q_difference_Egg", "basis"]
+    # tiny: 2 probe episodes of one task, not the paper's 100 of four; no basis for an illegible row
+    assert set(frame["basis"]) == {"reduced scale", ""}
+    assert (frame["basis"] == "").sum() == frame[[c for c in frame if c.startswith("paper_")]].isna().all(axis=1).sum()
     # the paper's values beside ours (Table 8; nan for the rows our copy does not print legibly)
     assert frame.loc["TH DP Tip", ["paper_activations_all", "paper_activations_Egg"]].tolist() == [2787, 575]
     assert frame.loc["TH DP Tip", "paper_q_difference_Egg"] == 0.08

@@ -199,6 +199,7 @@ UnfinishedOpt = Annotated[bool, typer.Option(
 TableFormatOpt = Annotated[str, typer.Option("--format", help="rich | markdown | csv | latex | json")]
 FigureFormatOpt = Annotated[str, typer.Option("--format", help="png | pdf | svg")]
 FiguresOutOpt = Annotated[Path, typer.Option("--out", help="Folder for the figure files.")]
+SiteOutOpt = Annotated[Path, typer.Option("--out", help="Folder for the pages: index.html and a folder per study.")]
 OnlyOpt = Annotated[str | None, typer.Option(
     "--only", metavar="NAME",
     help="Only this named analysis of a family (the tactile study's: headline), not the papers' own; "
@@ -789,6 +790,41 @@ def report_figures(
     build = functools.partial(build_figures, out_dir=out, fmt=fmt)
     for path in _report(state, "figure", FIGURE_FORMATS, fmt, family, include_unfinished, build, out, only):
         state.console.print(f"wrote {path}")
+
+
+@report_app.command("html")
+def report_html(
+    ctx: typer.Context,
+    out: SiteOutOpt = Path("site"),
+    family: FamilyOpt = None,
+    include_unfinished: UnfinishedOpt = False,
+) -> None:
+    """A static page per study and an index: the paper's tables with ours beside them, each
+    value tagged with its basis, every figure with its caption and provenance, what is missing.
+    The pages load nothing from the network: open OUT/index.html from the disk.
+
+    Example: trl report html --out site
+    """
+    import time
+
+    from tactile_rl.report.html import build_site
+
+    state: AppState = ctx.obj
+    _check_family(family)
+    store = state.store(must_exist=True)
+    if store is None:
+        state.console.print(f"nothing to report: no store at {state.shown_db}.", markup=False, highlight=False)
+        return
+    _writable_folder(out)
+    started = time.monotonic()
+    try:
+        site = build_site(store, out, state.registry(), include_unfinished, family)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot write the pages ({exc.strerror or exc})") from None
+    for study in site.studies:
+        state.console.print(f"wrote {site.pages[study.family]} ({study.status})", markup=False, highlight=False)
+    state.console.print(f"wrote {site.index} in {time.monotonic() - started:.1f} s; open it in a browser: "
+                        f"{site.index.resolve().as_uri()}", markup=False, highlight=False)
 
 
 def _writable_folder(out: Path) -> None:

@@ -128,17 +128,38 @@ def _chosen(family: FamilyContract, only: str | None) -> list[Analysis]:
     return [a for name, a in analyses_of(family).items() if only is None or name == only]
 
 
+def family_tables(family: FamilyContract, data: ReportData, only: str | None = None) -> list[ReportTable]:
+    """The family's tables of ``data``, then its analyses' tables; ``only``: just the tables
+    of the analysis of that name."""
+    tables: list[ReportTable] = []
+    if only is None and family.tables is not None:
+        tables.extend(family.tables(data))
+    for analysis in _chosen(family, only):
+        if analysis.tables is not None:
+            tables.extend(analysis.tables(data))
+    return tables
+
+
+def family_figures(family: FamilyContract, data: ReportData, out_dir: Path, fmt: str,
+                   only: str | None = None) -> list[Path]:
+    """The family's figures of ``data``, then its analyses' figures, written to ``out_dir``
+    in ``fmt``; ``only``: just the figures of the analysis of that name. Returns the paths."""
+    paths: list[Path] = []
+    if only is None and family.figures is not None:
+        paths.extend(family.figures(data, out_dir, fmt))
+    for analysis in _chosen(family, only):
+        if analysis.figures is not None:
+            paths.extend(analysis.figures(data, out_dir, fmt))
+    return paths
+
+
 def build_tables(store: Store, family: str | None = None, include_unfinished: bool = False,
                  budgets: Sequence[str] = DEFAULT_BUDGETS, only: str | None = None) -> list[ReportTable]:
     """Every family's tables, then its analyses' tables; ``only``: just the tables of the
     analysis of that name (the caller has checked it against :func:`find_analyses`)."""
     tables: list[ReportTable] = []
     for fam, data in _families_data(store, family, include_unfinished, budgets, only, "table"):
-        if only is None and fam.tables is not None:
-            tables.extend(fam.tables(data))
-        for analysis in _chosen(fam, only):
-            if analysis.tables is not None:
-                tables.extend(analysis.tables(data))
+        tables.extend(family_tables(fam, data, only))
     return tables
 
 
@@ -150,9 +171,5 @@ def build_figures(store: Store, out_dir: Path, fmt: str, family: str | None = No
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
     for fam, data in _families_data(store, family, include_unfinished, budgets, only, "figure"):
-        if only is None and fam.figures is not None:
-            paths.extend(fam.figures(data, out_dir, fmt))
-        for analysis in _chosen(fam, only):
-            if analysis.figures is not None:
-                paths.extend(analysis.figures(data, out_dir, fmt))
+        paths.extend(family_figures(fam, data, out_dir, fmt, only))
     return paths

@@ -18,6 +18,13 @@
   checkpoint, which the run storage makes reachable from any node.
 - Ctrl-C (or SIGTERM) cancels the tasks: Ray raises KeyboardInterrupt inside them, the
   worker marks its run interrupted, exactly as in the local pool.
+- No secret in what Ray holds: tasks get the store URL without its password
+  (``store.engine.without_password``); each node's worker connects with libpq's own password
+  sources on that node (``~/.pgpass``, ``PGPASSFILE``, ``PGPASSWORD``), which the driver checks
+  on every node before anything is queued (:func:`check_nodes_reach_store`). The driver's
+  command line, which Ray records as the job's entrypoint, is recorded with the store's
+  secrets masked. A local instance (no address) is this machine: its workers are given the
+  password in their environment (``PGPASSWORD``), never in an argument.
 """
 
 from __future__ import annotations
@@ -37,7 +44,9 @@ from typing import Any
 from tactile_rl.runner.events import EmitFn, Event, WorkerLog
 from tactile_rl.runner.executor import Executor, requeue_dead_worker
 from tactile_rl.runner.worker import WorkerConfig, work_loop
-from tactile_rl.store import RunStatus, Store, worker_name
+from tactile_rl.store import RunStatus, Store, StoreError, display_url, worker_name
+from tactile_rl.store.engine import without_password
+from tactile_rl.store.urls import scrub
 
 RESCAN_S = 5.0
 """How often ``trl worker --executor ray`` looks for runs queued after it started."""
@@ -53,6 +62,14 @@ DRAIN_TIMEOUT_S = 30.0
 
 AUTH_HELP = ("run trl with RAY_AUTH_MODE=token and the head's token: RAY_AUTH_TOKEN_PATH=<a copy of the "
              "head's ~/.ray/auth_token> or RAY_AUTH_TOKEN=<its contents> (see docs/cluster.md, step 4)")
+
+STORE_PROBE_TIMEOUT_S = 120.0
+"""How long the driver waits for every node to say whether it can open the store; a node
+that has not answered by then is left to its runs to report."""
+
+STORE_HELP = ("give every node the store's password through libpq on that node: a ~/.pgpass line "
+              "(host:port:database:user:password, mode 0600) for the user running `ray start`, or "
+              "PGPASSFILE=<such a file> in its environment (see docs/cluster.md, step 1)")
 
 FORWARDED_ENV = ("TRL_FAMILY_MODULES", "TRL_SCRATCH", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
                  "OPENBLAS_NUM_THREADS")
@@ -284,6 +301,10 @@ class RayExecutor(Executor):
         """The cluster as ``connect`` found it."""
         self._started_here = False
         self._unroute: Callable[[], None] | None = None
+        self._set_env: list[str] = []
+        """Environment variables :meth:`connect` set for a local instance (undone by :meth:`close`)."""
+        self._probed: set[str] = set()
+        """Store URLs every node was found to reach (:func:`check_nodes_reach_store`)."""
 
     # ------------------------------------------------------------- connecting
     def connect(self, db_url: str) -> None:
@@ -300,9 +321,11 @@ class RayExecutor(Executor):
             if self.address is not None:
                 probe_cluster(self.address)
             where = self.address or "a local instance"
+            if self.address is None:
+                self._give_local_workers_the_password(db_url)
             said = _Said()
             try:
-                with _quiet_stderr() as said:
+                with _quiet_stderr() as said, _entrypoint_without_secrets(db_url):
                     # "local": always a new instance, never a cluster some other program left running.
                     ray.init(address=self.address or "local", **kwargs)
             except Exception as exc:
@@ -316,6 +339,25 @@ class RayExecutor(Executor):
             self._unroute = _route_ray_messages()
         self.info = cluster_info(ray)
         check_store_for_cluster(db_url, self.info)
+        if db_url not in self._probed:
+            check_nodes_reach_store(ray, db_url)
+            self._probed.add(db_url)
+
+    def _give_local_workers_the_password(self, db_url: str) -> None:
+        """A local instance's workers are processes of this machine started by it: they
+        inherit ``PGPASSWORD`` (libpq's) from this process, so that the password of a
+        PostgreSQL ``db_url`` travels in no task argument here either. Undone by :meth:`close`."""
+        from sqlalchemy.engine import make_url
+        from sqlalchemy.exc import ArgumentError
+
+        try:
+            password = make_url(db_url).password
+        except ArgumentError:
+            return
+        if password is None or "PGPASSWORD" in os.environ or make_url(db_url).get_backend_name() != "postgresql":
+            return
+        os.environ["PGPASSWORD"] = str(password)
+        self._set_env.append("PGPASSWORD")
 
     def close(self) -> None:
         if self._started_here:
@@ -324,6 +366,9 @@ class RayExecutor(Executor):
         if self._unroute is not None:
             self._unroute()
             self._unroute = None
+        for name in self._set_env:
+            os.environ.pop(name, None)
+        self._set_env.clear()
 
     # -------------------------------------------------------------- executing
     def execute(self, config: WorkerConfig, run_ids: Sequence[int] | None, emit: EmitFn) -> None:
@@ -392,6 +437,8 @@ class _Dispatch:
     def __init__(self, ray: Any, store: Store, config: WorkerConfig, run_ids: Sequence[int] | None,
                  emit: EmitFn, info: ClusterInfo) -> None:
         self.ray, self.store, self.config, self.run_ids, self.emit, self.info = ray, store, config, run_ids, emit, info
+        self.task_config = replace(config, db_url=without_password(config.db_url))
+        """What each task is given: the store URL without its password (each node has its own)."""
         self.events = _events_actor(ray)
         self.remote_run = ray.remote(max_retries=0)(_run_task)
         self.inflight: dict[Any, tuple[int, str]] = {}
@@ -418,7 +465,7 @@ class _Dispatch:
             self.emit(WorkerLog(f"run {run.id}: needs {options['num_cpus']:g} CPUs but the largest node has "
                                 f"{self.info.max_node_cpus:g}; Ray holds it until such a node joins"))
         worker = ray_worker_name(self.driver, run.id)
-        ref = self.remote_run.options(**options, name=f"trl-{run.label}").remote(self.config, run.id, worker,
+        ref = self.remote_run.options(**options, name=f"trl-{run.label}").remote(self.task_config, run.id, worker,
                                                                                self.events)
         self.inflight[ref] = (run.id, worker)
 
@@ -464,11 +511,14 @@ class _Dispatch:
             run_id, worker = self.inflight.pop(ref)
             finished.add(run_id)
             try:
-                self.ray.get(ref)
+                said = self.ray.get(ref)
             except self.ray.exceptions.RayError as exc:  # the task's worker or node died
                 self.tries[run_id] = self.tries.get(run_id, 0) + 1
                 reason = f"Ray task of worker {worker} died ({type(exc).__name__})"
                 requeue_dead_worker(self.store, worker, reason, self.config.max_attempts, self.emit)
+                continue
+            if isinstance(said, str) and said.startswith(NO_STORE):  # its node cannot open the store
+                self.emit(WorkerLog(f"run {run_id}: {said.removeprefix(NO_STORE)}; the run stays queued"))
         return finished
 
 
@@ -546,7 +596,89 @@ def _run_task(config: WorkerConfig, run_id: int, worker: str, events: Any) -> st
         events.put.remote(event)  # fire and forget: ordered per caller, no round trip
 
     try:
-        ran = work_loop(config, emit, [run_id], worker=worker, store=_worker_store(config.db_url))
+        store = _worker_store(config.db_url)
+    except StoreError as exc:  # this node has no password for it (or cannot reach it)
+        return f"{NO_STORE}the Ray node {ray.util.get_node_ip_address()} cannot open the store: {exc}; {STORE_HELP}"
+    try:
+        ran = work_loop(config, emit, [run_id], worker=worker, store=store)
     except KeyboardInterrupt:
         return "interrupted"
     return "ran" if ran else "skipped"
+
+
+NO_STORE = "no store: "
+"""How a task's result starts when its node could not open the store."""
+
+
+def _probe_store(url: str) -> str | None:
+    """On one node: None where it can connect to the store at ``url`` (given without its
+    password: libpq finds it on the node), else the one-line reason."""
+    from tactile_rl.store.engine import create_store_engine
+
+    try:
+        engine = create_store_engine(url)
+        try:
+            with engine.connect():
+                pass
+        finally:
+            engine.dispose()
+    except StoreError as exc:
+        return str(exc)
+    except Exception as exc:  # noqa: BLE001 — any reason is said, in one line
+        reason = str(getattr(exc, "orig", None) or exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        return f"--db {display_url(url)}: cannot open the store ({scrub(reason, url)})"
+    return None
+
+
+def check_nodes_reach_store(ray: Any, db_url: str) -> None:
+    """Before anything is queued: every alive node that runs runs (CPUs > 0) opens a connection
+    to the store as its tasks will — with the URL without its password — and a node that
+    cannot is a one-line :class:`RayUnavailable` naming it and why. A SQLite store (one
+    machine's file) is not probed. A node that does not answer within
+    :data:`STORE_PROBE_TIMEOUT_S` (busy, or gone) is left to its runs."""
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError
+
+    try:
+        if make_url(db_url).get_backend_name() == "sqlite":
+            return
+    except ArgumentError:
+        return
+    url = without_password(db_url)
+    nodes = [n for n in ray.nodes() if n.get("Alive") and float(n.get("Resources", {}).get("CPU", 0)) > 0]
+    probe = ray.remote(num_cpus=0, max_retries=0)(_probe_store)
+    refs = {probe.options(scheduling_strategy=NodeAffinitySchedulingStrategy(node_id=n["NodeID"], soft=False),
+                          name="trl-store-probe").remote(url): n for n in nodes}
+    ready, _ = ray.wait(list(refs), num_returns=len(refs), timeout=STORE_PROBE_TIMEOUT_S)
+    for ref in ready:
+        try:
+            said = ray.get(ref)
+        except ray.exceptions.RayError:
+            continue  # the node went while answering: its runs say what became of them
+        if said:
+            where = refs[ref].get("NodeManagerAddress", "?")
+            raise RayUnavailable(f"the Ray node {where} cannot open the store: {said}; {STORE_HELP}")
+
+
+@contextlib.contextmanager
+def _entrypoint_without_secrets(db_url: str) -> Iterator[None]:
+    """While ``ray.init`` registers the job: the entrypoint Ray records for it (this process's
+    command line, kept in the cluster's job table and shown by ``ray list jobs`` and the
+    dashboard) with ``db_url``'s secrets masked — a ``--db`` given on the command line holds them."""
+    try:
+        import ray._private.utils as ray_utils
+
+        original = ray_utils.get_entrypoint_name
+    except (ImportError, AttributeError):  # another Ray release
+        yield
+        return
+
+    def masked() -> str:
+        return scrub(original(), db_url)
+
+    ray_utils.get_entrypoint_name = masked
+    try:
+        yield
+    finally:
+        ray_utils.get_entrypoint_name = original

@@ -35,6 +35,33 @@ def sqlite_file(url: str | URL) -> Path | None:
     return Path(parsed.database).expanduser()
 
 
+SECRET_QUERY_KEYS = ("password", "sslpassword")
+"""libpq connection parameters that hold a secret, as a URL's query may carry them."""
+
+
+def without_password(url: str) -> str:
+    """``url`` with no password: none in its user part, no ``password`` / ``sslpassword`` in
+    its query. Whoever connects with it takes the password from libpq's own mechanisms on its
+    machine — ``PGPASSFILE`` or ``~/.pgpass`` (or ``PGPASSWORD``) — as every node of a Ray
+    cluster does (docs/cluster.md, step 1). A URL without a password, or one that is not a
+    URL, comes back unchanged.
+
+    Example::
+
+        without_password("postgresql+psycopg://trl:s3cret@db:5432/trl")  # 'postgresql+psycopg://trl@db:5432/trl'
+    """
+    try:
+        parsed = make_url(url)
+    except ArgumentError:
+        return url
+    secret = [k for k in parsed.query if k.lower() in SECRET_QUERY_KEYS]
+    if parsed.password is None and not secret:
+        return url
+    bare = URL.create(parsed.drivername, username=parsed.username, host=parsed.host, port=parsed.port,
+                      database=parsed.database, query=parsed.query)
+    return bare.difference_update_query(secret).render_as_string(hide_password=False)
+
+
 def create_store_engine(url: str) -> Engine:
     """The engine of the database at ``url``, once the URL is known to be usable: a SQLite
     file's folder exists and is writable, a server database's driver is installed.

@@ -276,7 +276,9 @@ def _class_costs(runs: list[_RunCost], parts_of: dict[int, list[CostPart]], stor
                  log: Callable[[str], None], recalibrate: bool, cached_only: bool
                  ) -> dict[tuple[str, str, str], ClassCost]:
     """Every cost class the parts need, numbered in order of first use: cached, else measured
-    now (once) and stored; with ``cached_only`` a class not cached is left out."""
+    now (once) and stored; with ``cached_only`` a class not cached is left out. ``log`` gets one
+    ``calibrating …`` line per family and part before its first measurement, saying how many
+    cost classes of it are measured (the classes themselves are in the plan's table)."""
     from tactile_rl import __version__
     from tactile_rl.store.calibrations import add_calibration, find_calibrations
     from tactile_rl.store.store import git_revision
@@ -284,6 +286,12 @@ def _class_costs(runs: list[_RunCost], parts_of: dict[int, list[CostPart]], stor
     revision = git_revision()
     cached = {} if store is None or recalibrate else find_calibrations(store, machine, __version__)
     classes: dict[tuple[str, str, str], ClassCost] = {}
+    to_measure: dict[tuple[str, str], set[str]] = {}
+    for i, parts in parts_of.items():
+        for part in parts:
+            if (runs[i].key.family, part.name, part.class_json) not in cached and not cached_only:
+                to_measure.setdefault((runs[i].key.family, part.name), set()).add(part.class_json)
+    announced: set[tuple[str, str]] = set()
     for i, parts in parts_of.items():
         family = runs[i].key.family
         for part in parts:
@@ -294,7 +302,11 @@ def _class_costs(runs: list[_RunCost], parts_of: dict[int, list[CostPart]], stor
             if info is None and cached_only:
                 continue
             if info is None:
-                log(f"calibrating {family} {part.name} ({compact(part.class_json)}) on this machine …")
+                if (family, part.name) not in announced:
+                    announced.add((family, part.name))
+                    n = len(to_measure[(family, part.name)])
+                    log(f"calibrating {family} {part.name} on this machine: "
+                        + (f"{n} cost classes …" if n > 1 else f"{compact(part.class_json)} …"))
                 load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
                 m: Measurement = part.measure()
                 if store is not None:
@@ -461,8 +473,9 @@ def local_estimate(keys: Sequence[RunKey], store: Store, workers: int, *, force:
 
 
 def compact(cost_class: str) -> str:
-    """``{"hand":"92 sensors","task":"Egg"}`` → ``hand=92 sensors, task=Egg``."""
-    return ", ".join(f"{k}={v}" for k, v in json.loads(cost_class).items())
+    """``{"hand":"92 sensors","task":"Egg","batch_size":null}`` → ``hand=92 sensors, task=Egg``:
+    a setting whose value is None (the default, not set) is left out of the name."""
+    return ", ".join(f"{k}={v}" for k, v in json.loads(cost_class).items() if v is not None)
 
 
 def wall_text(plan: Plan) -> str:
@@ -497,7 +510,21 @@ def source_text(c: ClassCost, revision: str | None = None) -> str:
 
 
 def _num(x: float) -> str:
-    return f"{x:,.0f}" if x >= 100 else f"{x:.3g}"
+    return number_text(x)
+
+
+def number_text(x: float) -> str:
+    """A number as ``trl plan`` prints it, never in exponent notation: from 100 up whole, with
+    thousands separators (``1,750``), below it 3 significant digits (``12.3``, ``0.000118``)."""
+    if not math.isfinite(x):
+        return str(x)
+    if abs(x) >= 100:
+        return f"{x:,.0f}"
+    if x == 0:
+        return "0"
+    decimals = max(0, 2 - math.floor(math.log10(abs(x))))
+    text = f"{x:.{decimals}f}"
+    return text.rstrip("0").rstrip(".") if "." in text else text
 
 
 def _hours_text(hours: float) -> str:

@@ -115,21 +115,21 @@ def outcome_line(outcome: Outcome, store: Store, given_runs: bool) -> Line | Non
 def plan_tables(plan: Plan, title: str, revision: str | None) -> list[Table]:
     """The plan's rows, then (where it used any) its calibrations; ``revision``: the code's
     git revision now, to say which cached calibrations measured older code."""
-    from tactile_rl.runner.plan import compact, source_text
+    from tactile_rl.runner.plan import compact, number_text, source_text
 
     table = _table(title, ("experiment", "task", "runs", "CPUs/run", "CPU-h/run", "CPU-h", "h/run", "basis"), "fold")
     for r in plan.rows:
-        hours = f"{r.wall_hours_per_run:.3g}" if r.fits else \
-            f"[yellow]needs {r.cpus_per_run:g} CPUs, a node has {plan.cpus_per_node}[/] ({r.wall_hours_per_run:.3g} h on {r.cpus_per_run:g})"
-        table.add_row(r.experiment, r.task, str(r.runs), f"{r.cpus_per_run:g}", f"{r.cpu_hours_per_run:.3g}",
-                      f"{r.cpu_hours:.3g}", hours, r.basis)
+        hours = number_text(r.wall_hours_per_run) if r.fits else \
+            f"[yellow]needs {r.cpus_per_run:g} CPUs, a node has {plan.cpus_per_node}[/] ({number_text(r.wall_hours_per_run)} h on {r.cpus_per_run:g})"
+        table.add_row(r.experiment, r.task, str(r.runs), f"{r.cpus_per_run:g}", number_text(r.cpu_hours_per_run),
+                      number_text(r.cpu_hours), hours, r.basis)
     if not plan.calibrations:
         return [table]
     columns = ("#", "family", "part", "cost class", "CPU-s/item", "CPU-h in plan", "source")
     cal = _table(f"Calibrations: CPU-seconds per item on {plan.machine}", columns, "fold")
     for c in plan.calibrations:
         cal.add_row(str(c.index), c.family, c.part, compact(c.cost_class), f"{c.cpu_s_per_item:.4g}",
-                    f"{c.cpu_hours:.3g}", source_text(c, revision))
+                    number_text(c.cpu_hours), source_text(c, revision))
     return [table, cal]
 
 

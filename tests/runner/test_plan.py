@@ -155,7 +155,8 @@ def test_a_family_without_costs_is_timed_by_short_runs_per_experiment_and_task(
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setenv("TRL_FAMILY_MODULES", "synthetic=costless_synthetic")
     plan, err = plan_json(capsys, "S1", "S2", "--seeds", "2", "--budget", "paper")
-    assert err.count("calibrating synthetic run unit") == 2  # one class per experiment and task
+    # one class per experiment and task, announced in one line
+    assert err.count("calibrating synthetic run unit") == 1 and "run unit on this machine: 2 cost classes …" in err
     assert [c["cost_class"]["experiment"] for c in plan["calibrations"]] == ["S1", "S2"]
     assert all(c["detail"].startswith(("short runs of 5 and 10 run unit(s)", "a short run of 10 run unit(s)"))
                for c in plan["calibrations"])
@@ -163,3 +164,11 @@ def test_a_family_without_costs_is_timed_by_short_runs_per_experiment_and_task(
     assert plan["rows"][0]["cpu_hours_per_run"] == pytest.approx(60 * plan["calibrations"][0]["cpu_s_per_item"] / 3600)
     again, err = plan_json(capsys, "S1", "S2", "--seeds", "2", "--budget", "paper")
     assert "calibrating" not in err and {c["source"] for c in again["calibrations"]} == {"cached"}
+
+
+def test_numbers_print_without_exponents_and_class_names_without_unset_settings() -> None:
+    from tactile_rl.runner.plan import compact, number_text
+
+    assert [number_text(x) for x in (1750.0, 123456.7, 12.345, 0.000118, 0.0)] == [
+        "1,750", "123,457", "12.3", "0.000118", "0"]
+    assert compact('{"batch_size": null, "hidden": 512, "task": "Egg"}') == "hidden=512, task=Egg"

@@ -102,7 +102,7 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-report_app = typer.Typer(help="Tables and figures of the papers, ours beside theirs.\n\nExample: trl report tables --format markdown", no_args_is_help=True)
+report_app = typer.Typer(help="Tables and figures of the papers, ours beside theirs, and a page per study (html).\n\nExample: trl report tables --format markdown", no_args_is_help=True)
 app.add_typer(report_app, name="report")
 checkpoint_app = typer.Typer(help="Checkpoints of stored runs.\n\nExample: trl checkpoint convert 3", no_args_is_help=True)
 app.add_typer(checkpoint_app, name="checkpoint")

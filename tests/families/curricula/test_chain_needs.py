@@ -42,6 +42,9 @@ REGISTRY = load_registry(PACKAGED_REGISTRY)
 SEED = 3
 TWO_CHUNKS: dict[str, Any] = {"n_steps": 16, "batch_size": 16, "evals_per_phase": 2}
 """The tiny budget with two chunks per phase: every phase reseeds and checkpoints mid-phase."""
+SHORT_PHASE1: dict[str, Any] = {**TWO_CHUNKS, "timesteps": {"reach": 16, "reach_hold": 16, "grasp": 32, "pick_place": 32}}
+"""Two chunks in Grasp and Pick-and-Place, one 16-step rollout each in Reach and Reach-Hold (which
+run twice in the test: in the whole chain and in phase 1)."""
 
 
 def resolved(exp: str, budget: str = "tiny", **changes: Any) -> CurriculaSettings:
@@ -218,17 +221,17 @@ def test_grasp_enters_from_the_needed_reach_hold_model_by_table_4(tmp_path: Path
 
 
 def test_phase1_then_phase23_trains_what_one_run_of_the_whole_chain_trains(tmp_path: Path) -> None:
-    whole_settings = resolved("developed", **TWO_CHUNKS)
-    needed_settings = resolved("phase1-developed", **TWO_CHUNKS)
-    ours = resolved("phase23-developed", **TWO_CHUNKS)
+    whole_settings = resolved("developed", **SHORT_PHASE1)
+    needed_settings = resolved("phase1-developed", **SHORT_PHASE1)
+    ours = resolved("phase23-developed", **SHORT_PHASE1)
     whole = run_job("developed", whole_settings, tmp_path / "whole")
     phase1 = run_job("phase1-developed", needed_settings, tmp_path / "phase1")
     needs: dict[str, Path | None] = {"phase1-developed": last_checkpoint(phase1)}
     # phase23 in three attempts, as the runner would resume it: stopped inside Grasp (after its
-    # first chunk, at 64 + 16), at the Grasp → Pick-and-Place boundary (96), then to its end
+    # first chunk, at 32 + 16), at the Grasp → Pick-and-Place boundary (64), then to its end
     frames: list[pd.DataFrame] = []
     resume: Path | None = None
-    for stop_at in (80, 96, None):
+    for stop_at in (48, 64, None):
         rec = MemoryRecorder()
         run_dir = tmp_path / "phase23"
         job = Job(experiment="phase23-developed", family="curricula", task="chain", seed=SEED, budget="tiny",
@@ -253,7 +256,7 @@ def test_phase1_then_phase23_trains_what_one_run_of_the_whole_chain_trains(tmp_p
     assert {"grasp/entered", "grasp/success_rate", "pick_place/policy_loss", "pick_place/terms/grasp"} <= set(
         phase23["key"])
     steps = phase23.query("key == 'chain/timesteps'")["value"].tolist()
-    assert steps == [80.0, 96.0, 112.0, 128.0]  # going on from phase1's 64
+    assert steps == [48.0, 64.0, 80.0, 96.0]  # going on from phase1's 32
     assert phase23.query("key == 'chain/phase_index'")["value"].tolist() == [2.0, 2.0, 3.0, 3.0]
 
     # the final weights, VecNormalize statistics and counters are the whole chain's
@@ -265,7 +268,7 @@ def test_phase1_then_phase23_trains_what_one_run_of_the_whole_chain_trains(tmp_p
     assert a.arrays.keys() == b.arrays.keys() and any(k.startswith("vecnorm/") for k in a.arrays)
     assert all((a.arrays[k] == b.arrays[k]).all() for k in a.arrays)
     assert a.meta["num_timesteps"] == b.meta["num_timesteps"]
-    assert a.meta["chain"]["chain_timesteps_before"] == b.meta["chain"]["chain_timesteps_before"] == 96
+    assert a.meta["chain"]["chain_timesteps_before"] == b.meta["chain"]["chain_timesteps_before"] == 64
     assert b.meta["continues"] == ["reach", "reach_hold"] and "continues" not in a.meta
     # the phases' final models are kept in the run that trained them
     assert sorted(p.name for p in (tmp_path / "phase23").glob("phase_*.ckpt")) == [
@@ -274,7 +277,8 @@ def test_phase1_then_phase23_trains_what_one_run_of_the_whole_chain_trains(tmp_p
 
 def test_the_chains_time_axes_count_the_needed_runs_training(tmp_path: Path) -> None:
     """Figure 4's offset: chain/train_s and chain/train_cpu_s of a continuing run start from
-    the needed run's totals, as one run of the whole chain adds its phases' seconds."""
+    the needed run's totals, as one run of the whole chain adds its phases' seconds. (And the
+    registry's random runs, as they are at tiny, equal the whole random chain.)"""
     # random: its phase-1 run lacks the chain's Table 4 values for Grasp and Pick-and-Place,
     # which its training never reads, so the registry's own settings continue it
     phase1 = run_job("phase1-random", resolved("phase1-random"), tmp_path / "phase1")
@@ -294,6 +298,9 @@ def test_the_chains_time_axes_count_the_needed_runs_training(tmp_path: Path) -> 
     assert first["chain/train_s"] > 0 and first["chain/train_cpu_s"] > 0
     assert values("chain/timesteps") == [first["chain/timesteps"] + 32, first["chain/timesteps"] + 64] == [96, 128]
     assert phase23.last_progress is not None and phase23.last_progress[:2] == (128, 128)  # the whole chain's
+    whole = run_job("random", resolved("random"), tmp_path / "whole")
+    split = pd.concat([phase1.frame(), rows], ignore_index=True)
+    pd.testing.assert_frame_equal(comparable(whole.frame()), comparable(split))
 
 
 def test_a_continuing_runs_checkpoint_resumes_only_with_the_same_needs(tmp_path: Path) -> None:

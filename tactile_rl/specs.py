@@ -369,15 +369,21 @@ def _experiment_spec(i: int, raw: Any, experiments: Mapping[str, ExperimentSpec]
 
 def _check_every_settings(registry: Registry, where: str) -> None:
     """Build every (experiment, task, budget)'s settings once, and check them against the task
-    (``Family.check_task``), so that a bad combination fails at load, not at run."""
+    (``Family.check_task``) and against the settings of the runs they need
+    (``Family.check_needs``), so that a bad combination fails at load, not at run."""
     for exp in registry.experiments.values():
         check_task = getattr(get_family(exp.family), "check_task", None)
+        check_needs = getattr(get_family(exp.family), "check_needs", None)
         for budget in registry.budgets:
             for task in exp.tasks:
                 try:
                     settings = registry.resolve_settings(exp, task, budget)
                     if check_task is not None:  # settings that cannot serve this task (curricula's phases)
                         check_task(task, settings)
+                    if check_needs is not None and exp.needs:  # a run the needed runs cannot serve
+                        needed = {name: registry.resolve_settings(registry.experiments[name], task, budget)
+                                  for name in exp.needs}
+                        check_needs(task, settings, needed)
                 except (TypeError, ValueError) as exc:
                     # The settings dataclass's own checks (__post_init__) speak for themselves.
                     raise SpecError(f"{where}: experiment {exp.id!r}, budget {budget}, task {task}: {exc}") from None

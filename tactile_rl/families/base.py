@@ -429,6 +429,11 @@ class Family:
     settings cannot serve ``task`` (curricula: a one-phase task whose ``phases`` differ).
     The registry calls it for every experiment, task and budget when it loads, so the
     mismatch is a one-line error then, not a failed run."""
+    check_needs: Callable[[str, Any, Mapping[str, Any]], None] | None = None
+    """``check_needs(task, settings, needed)``: raise ``ValueError`` naming the fault when the
+    runs a run needs (``needed``: experiment id → its settings, resolved for the same task and
+    budget) cannot serve it (curricula: a chain that continues a phase-1 run trained
+    otherwise). The registry calls it at load for every experiment with ``needs``."""
     stop_unit: str | None = None
     """What ``--stop-at N`` counts for this family's runs (``"epochs"``, ``"timesteps"``), which
     its training loop honours through ``Job.stop_at``; None: its runs have no stop points and

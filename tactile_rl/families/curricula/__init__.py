@@ -10,6 +10,7 @@ from tactile_rl.families.curricula.settings import (
     PHASES,
     CurriculaSettings,
     calibration_settings,
+    check_needs,
     check_task,
     run_resources,
     run_work,
@@ -30,6 +31,7 @@ FAMILY = Family(
     work=run_work,
     calibration=calibration_settings,
     check_task=check_task,
+    check_needs=check_needs,
     costs=lazy("tactile_rl.families.curricula.costs:cost_parts"),
     stop_unit="timesteps",
 )

@@ -292,8 +292,8 @@ def check_continues(needed: CurriculaSettings | Mapping[str, Any], settings: Cur
 def check_needs(task: str, settings: CurriculaSettings, needed: Mapping[str, CurriculaSettings]) -> None:
     """The registry's check of a run and the runs it needs (``needs``; the settings of each
     needed experiment resolved for the same task and budget): a curricula run continues the
-    chain of at most one run, whose settings :func:`check_continues` accepts. Meant for a
-    ``Family.check_needs`` hook at registry load (not wired yet); the run checks the same
+    chain of at most one run, whose settings :func:`check_continues` accepts. The registry
+    calls it at load (``Family.check_needs``); the run checks the same
     against the needed run's checkpoint (``ppo.read_continuation``)."""
     if len(needed) > 1:
         raise ValueError(f"a curricula run continues the chain of one run it needs, not {len(needed)} "

@@ -312,3 +312,18 @@ def test_a_continuing_runs_checkpoint_resumes_only_with_the_same_needs(tmp_path:
     with pytest.raises(ValueError, match=r"continues a chain after \['reach', 'reach_hold'\], this run after "
                                          r"no phases"):
         train_chain(s, SEED, MemoryRecorder(), tmp_path / "run", resume_from=own)
+
+
+def test_a_phase23_whose_phase1_trained_otherwise_is_refused_when_the_registry_loads(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from tactile_rl.cli import main
+
+    shipped = PACKAGED_REGISTRY.read_text(encoding="utf-8")
+    old = 'settings = { curriculum = "developed", phases = ["reach", "reach_hold"], vec_env = "dummy" }'
+    assert shipped.count(old) == 1  # phase1-developed's line
+    bad = tmp_path / "experiments.toml"
+    bad.write_text(shipped.replace(old, old[:-2] + ', hold_penalty = "velocity" }'), encoding="utf-8")
+    assert main(["--experiments", str(bad), "list"]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "experiment 'phase23-developed'" in line
+    assert "phase1-developed did not train its phases as this chain would have: hold_penalty = 'velocity'" in line

@@ -2,7 +2,7 @@
 
 ``figures(data, out_dir, fmt)`` draws them per budget from the same runs as the tables
 (``report.py``, whose frame helpers it uses); plot functions take data and an ``Axes``;
-only :func:`figures` writes files (``report.figures.save_figure``: provenance stamp,
+only :func:`figures` writes files (``families.figures.save_figure``: provenance stamp,
 Agg backend). Fig. 6 is drawn from the testbed itself, not from the store.
 """
 
@@ -30,7 +30,7 @@ from tactile_rl.families.contour.report import (
     per_seed,
 )
 from tactile_rl.families.contour.settings import ContourSettings
-from tactile_rl.report.figures import pyplot, save_figure
+from tactile_rl.families.figures import pyplot, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

@@ -5,7 +5,7 @@ read (``report.py``: :func:`~.report.evaluations`, :func:`~.report.curve`,
 :data:`~.report.STUDIES`). Every time axis is drawn in training CPU time and in
 wall-clock; a title says what the plot shows and the paper's claim is on its own line,
 marked ``paper:``. Plot functions take data and an ``Axes``; only :func:`figures` writes
-files (``report.figures.save_figure``: provenance stamp, Agg backend).
+files (``families.figures.save_figure``: provenance stamp, Agg backend).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from tactile_rl.families.curricula.report import (
     curve,
     evaluations,
 )
-from tactile_rl.report.figures import pyplot, save_figure
+from tactile_rl.families.figures import pyplot, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

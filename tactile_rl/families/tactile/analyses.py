@@ -40,11 +40,11 @@ from tactile_rl.families.base import (
     _compact_ranges,
     resolve_settings,
 )
+from tactile_rl.families.figures import pyplot, save_figure
 from tactile_rl.families.tactile import paper
 from tactile_rl.families.tactile.figures import COLORS
 from tactile_rl.families.tactile.report import ALIGN_WORDS, SMOOTHING_WINDOW, smoothing_align
 from tactile_rl.families.tactile.settings import TactileSettings
-from tactile_rl.report.figures import pyplot, save_figure
 from tactile_rl.report.provenance import code_versions
 
 if TYPE_CHECKING:

@@ -3,7 +3,7 @@
 ``figures(data, out_dir, fmt)`` draws them per budget from the same runs and frames as the
 tables (``report.py``: :func:`~.report.learning_curves`, :func:`~.report.convergence_rows`,
 the smoothing window); plot functions take data and an ``Axes``; only :func:`figures`
-writes files (``report.figures.save_figure``: provenance stamp, Agg backend).
+writes files (``families.figures.save_figure``: provenance stamp, Agg backend).
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import pandas as pd
 
 from tactile_rl.analysis.curves import SmoothingAlign, median_smooth
 from tactile_rl.families.base import ReportData
+from tactile_rl.families.figures import pyplot, save_figure
 from tactile_rl.families.tactile import paper
 from tactile_rl.families.tactile.report import (
     ALIGN_WORDS,
@@ -28,7 +29,6 @@ from tactile_rl.families.tactile.report import (
     learning_curves,
     smoothing_align,
 )
-from tactile_rl.report.figures import pyplot, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

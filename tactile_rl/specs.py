@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from tactile_rl.errors import SpecError
 from tactile_rl.families import get_family, known_families
 from tactile_rl.families.base import DEFAULT_BUDGETS, SAFE_NAME
 
@@ -28,10 +29,6 @@ _FAMILY_KEYS = {"title", "paper", "budgets"}
 _TOP_KEYS = {"schema", "budgets", "families", "experiments"}
 RESERVED_IDS = {"_cache"}
 """Names the runs folder uses itself (``<runs>/_cache`` is shared between runs)."""
-
-
-class SpecError(ValueError):
-    """The registry is malformed or a request names something it does not hold."""
 
 
 @dataclass(frozen=True)

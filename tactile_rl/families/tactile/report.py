@@ -91,7 +91,7 @@ def smoothing_align() -> SmoothingAlign:
     kept out of the runs' settings (and their identity). Anything else is refused, naming
     the choices (``trl`` exits 2 with that line).
     """
-    from tactile_rl.specs import SpecError
+    from tactile_rl.errors import SpecError
 
     value = os.environ.get(SMOOTHING_ENV, "centred")
     if value == "centred":

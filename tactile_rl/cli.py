@@ -175,6 +175,11 @@ StopAtOpt = Annotated[int | None, typer.Option(
     "--stop-at", help="Stop each run at this point, resumable, in its family's unit (tactile: epochs done; "
                       "curricula: chain timesteps); the same runs continue later with a later --stop-at, "
                       "or without one to their end.", show_default=False)]
+CheckpointMinutesOpt = Annotated[float, typer.Option(
+    "--checkpoint-minutes", help="Write each run's checkpoint at most every M minutes of wall-clock (and at phase ends, "
+                                 "stop points and the end) instead of after every epoch or chunk: for runs whose "
+                                 "checkpoints grow to gigabytes (a crash then costs up to M minutes). 0: every epoch.",
+    min=0.0)]
 WorkersOpt = Annotated[int, typer.Option("--workers", help="Worker processes on this machine (local executor), or the CPUs of a local Ray instance.")]
 
 
@@ -309,6 +314,7 @@ def run_cmd(
     ray_address: RayAddressOpt = None,
     yes: Annotated[bool, typer.Option("--yes", "-y", help="Start a long local run without asking (its estimate is still printed).")] = False,
     stop_at: StopAtOpt = None,
+    checkpoint_minutes: CheckpointMinutesOpt = 0.0,
 ) -> None:
     """Queue the runs of experiments and execute them on a local worker pool or on Ray.
 
@@ -328,7 +334,7 @@ def run_cmd(
         store, result, keys = _queue(state, ids, _seeds(seeds, seed), budget, task, force, confirm, stop_at)
         if result.skipped_done:
             state.console.print(f"{len(result.skipped_done)} run(s) already done, skipped (use --force to redo).")
-        code = _execute(state, store, result.all_ids, engine)
+        code = _execute(state, store, result.all_ids, engine, checkpoint_minutes)
     raise typer.Exit(code)
 
 
@@ -394,6 +400,7 @@ def worker_cmd(
     executor: ExecutorOpt = ExecutorName.local,
     ray_address: RayAddressOpt = None,
     pidfile: PidfileOpt = None,
+    checkpoint_minutes: CheckpointMinutesOpt = 0.0,
 ) -> None:
     """Claim and run queued runs until none are left.
 
@@ -408,7 +415,7 @@ def worker_cmd(
     with holding(pidfile), _make_executor(state, executor, ray_address, workers) as engine:
         store = state.store()
         _check_runs_dir(state)
-        code = _execute(state, store, None, engine)
+        code = _execute(state, store, None, engine, checkpoint_minutes)
     raise typer.Exit(code)
 
 
@@ -428,15 +435,17 @@ def _make_executor(state: AppState, executor: ExecutorName, ray_address: str | N
     return engine
 
 
-def _execute(state: AppState, store: Store, run_ids: list[int] | None, engine: Executor) -> int:
+def _execute(state: AppState, store: Store, run_ids: list[int] | None, engine: Executor,
+             checkpoint_minutes: float = 0.0) -> int:
     """Run the queued runs among ``run_ids`` (all queued runs if None), then print a summary;
-    returns the exit code :func:`~tactile_rl.runner.orchestrate.execute_runs` decided."""
+    returns the exit code :func:`~tactile_rl.runner.orchestrate.execute_runs` decided.
+    ``checkpoint_minutes``: the runs' checkpoint cadence (``--checkpoint-minutes``)."""
     from tactile_rl.runner.orchestrate import execute_runs, summary_rows
     from tactile_rl.runner.progress import ProgressDisplay
     from tactile_rl.runner.views import held_lines, outcome_line, summary_table
     from tactile_rl.runner.worker import WorkerConfig
 
-    config = WorkerConfig(db_url=store.url, runs_root=state.runs_root())
+    config = WorkerConfig(db_url=store.url, runs_root=state.runs_root(), checkpoint_every_s=checkpoint_minutes * 60)
     outcome = execute_runs(
         store, run_ids, engine,
         lambda total: ProgressDisplay(state.console, total_runs=total, live=state.console.is_terminal),

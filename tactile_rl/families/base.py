@@ -64,6 +64,9 @@ class Job:
     """The run's stop point (``trl run/queue --stop-at N``), in the family's
     ``Family.stop_unit``: train no further than N (epochs done, chain timesteps), save, and
     raise :class:`StopPointReached`; the run stays resumable. None: to the end."""
+    checkpoint_every_s: float = 0.0
+    """Wall-clock seconds between the run's checkpoints at least (``--checkpoint-minutes``;
+    ``families/loop.py`` ``Checkpoints``); 0: after every epoch or chunk."""
 
 
 class StopPointReached(Exception):

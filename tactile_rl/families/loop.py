@@ -14,14 +14,22 @@ called, returning a :class:`Chunk` (its metric rows, how to save its state, its 
    and :class:`~tactile_rl.families.base.StopPointReached` tells the runner the run stopped
    there, resumable;
 2. the chunk runs;
-3. its checkpoint is written to a new file (:func:`~tactile_rl.families.base.checkpoint_path`
-   at the chunk's ``mark``), timed, and the time goes into the chunk's last row as
-   ``time/checkpoint_s`` (wall) with the file's size as ``time/checkpoint_bytes``;
-4. the rows are logged and then the checkpoint is recorded, so the recorded checkpoint and
+3. its rows are logged;
+4. when a checkpoint is due, it is written to a new file
+   (:func:`~tactile_rl.families.base.checkpoint_path` at the chunk's ``mark``), timed, its
+   time and size logged at the chunk's last step (``time/checkpoint_s``, wall seconds of
+   the write; ``time/checkpoint_bytes``), and then recorded, so the recorded checkpoint and
    its metric mark always agree: a crash before the record leaves the previous checkpoint,
-   whose mark excludes these rows;
+   whose mark excludes these rows, and a resume rewinds them;
 5. ``Chunk.recorded`` (curricula keeps each phase's final model), progress, and the
    test-only stops (``after_chunks``, ``when``), which return instead of raising.
+
+A checkpoint is due after every chunk by default. With ``Checkpoints(every_s=S)`` (the
+worker's ``--checkpoint-minutes``) it is due once S seconds of wall-clock have passed since
+the last one, and always at a chunk with a ``recorded`` hook (a phase's end), at the stop
+point, at an early return and after the last chunk: a replay buffer that grows to gigabytes
+is then written every S seconds instead of every epoch, and a crash costs at most the
+chunks since. What is learned does not change (saving reads the state, it draws nothing).
 """
 
 from __future__ import annotations
@@ -82,6 +90,15 @@ class Stop:
         return self.at is not None and start >= self.at
 
 
+@dataclass(frozen=True)
+class Checkpoints:
+    """How often the loop writes a checkpoint."""
+
+    every_s: float = 0.0
+    """Wall-clock seconds between checkpoints at least (``--checkpoint-minutes`` × 60); 0: after
+    every chunk. Phase ends, stop points, early returns and the last chunk are always saved."""
+
+
 @dataclass
 class Outcome:
     """What :func:`run_chunks` did."""
@@ -92,26 +109,42 @@ class Outcome:
     """Where the run stands after the last of them (None: none ran)."""
 
 
-def run_chunks(chunks: Iterator[Pending], recorder: Recorder, run_dir: Path, stop: Stop | None = None) -> Outcome:
+def run_chunks(chunks: Iterator[Pending], recorder: Recorder, run_dir: Path, stop: Stop | None = None,
+               checkpoints: Checkpoints | None = None) -> Outcome:
     """Run ``chunks`` through the protocol of the module docstring; returns what ran, or raises
     :class:`StopPointReached` at ``stop.at``."""
     stop = stop or Stop()
+    every_s = (checkpoints or Checkpoints()).every_s
     outcome = Outcome()
+    unsaved: Chunk | None = None  # the last chunk, when its checkpoint was not due
+    last_save = time.perf_counter()
     try:
         for pending in chunks:
             if stop.reached(pending.start):
+                if unsaved is not None:
+                    _save(unsaved, recorder, Path(run_dir))
                 raise StopPointReached(pending.start)
             chunk = pending.run()
-            _record(chunk, recorder, Path(run_dir))
+            for step, values in chunk.rows:
+                recorder.log(step, values)
             outcome.chunks += 1
             outcome.mark = chunk.mark
             last = chunk.rows[-1][1] if chunk.rows else {}
-            if stop.after_chunks is not None and outcome.chunks >= stop.after_chunks:
+            ends = ((stop.after_chunks is not None and outcome.chunks >= stop.after_chunks)
+                    or (stop.when is not None and stop.when(last)) or stop.reached(chunk.mark))
+            due = every_s <= 0 or chunk.recorded is not None or ends or time.perf_counter() - last_save >= every_s
+            unsaved = chunk
+            if due:
+                _save(chunk, recorder, Path(run_dir))
+                unsaved, last_save = None, time.perf_counter()
+            step, total, label = chunk.progress
+            recorder.progress(step, total, label, **chunk.show)
+            if ends:
+                if stop.reached(chunk.mark) and not (stop.after_chunks is not None and outcome.chunks >= stop.after_chunks):
+                    raise StopPointReached(chunk.mark)
                 return outcome
-            if stop.when is not None and stop.when(last):
-                return outcome
-            if stop.reached(chunk.mark):
-                raise StopPointReached(chunk.mark)
+        if unsaved is not None:  # the last chunk: the run's final checkpoint
+            _save(unsaved, recorder, Path(run_dir))
     finally:
         close = getattr(chunks, "close", None)
         if close is not None:
@@ -119,21 +152,16 @@ def run_chunks(chunks: Iterator[Pending], recorder: Recorder, run_dir: Path, sto
     return outcome
 
 
-def _record(chunk: Chunk, recorder: Recorder, run_dir: Path) -> None:
-    """Steps 3–5 of the protocol for one chunk."""
+def _save(chunk: Chunk, recorder: Recorder, run_dir: Path) -> None:
+    """Step 4 of the protocol (and the phase-end hook) for one chunk whose rows are logged."""
     t0 = time.perf_counter()
     path = chunk.save(checkpoint_path(run_dir, chunk.mark))
     saved = {"time/checkpoint_s": time.perf_counter() - t0, "time/checkpoint_bytes": float(path.stat().st_size)}
-    rows = list(chunk.rows) or [(chunk.mark, {})]
-    *head, (last_step, last_values) = rows
-    for step, values in head:
-        recorder.log(step, values)
-    recorder.log(last_step, {**last_values, **saved})
+    last_step = chunk.rows[-1][0] if chunk.rows else chunk.mark
+    recorder.log(last_step, saved)
     recorder.artifact("checkpoint", path)
     if chunk.recorded is not None:
         chunk.recorded(path)
-    step, total, label = chunk.progress
-    recorder.progress(step, total, label, **chunk.show)
 
 
-__all__ = ["Chunk", "Outcome", "Pending", "Rows", "Stop", "run_chunks"]
+__all__ = ["Checkpoints", "Chunk", "Outcome", "Pending", "Rows", "Stop", "run_chunks"]

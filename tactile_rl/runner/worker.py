@@ -59,6 +59,10 @@ class WorkerConfig:
     """How long an artifact upload that run storage refuses is retried (with backoff) before
     the run fails; the run resumes from its last recorded checkpoint when repeated."""
     keep_checkpoints: int = KEEP_CHECKPOINTS
+    checkpoint_every_s: float = 0.0
+    """Wall-clock seconds between a run's checkpoints at least (``--checkpoint-minutes``; the
+    family's loop also saves at phase ends, stop points and the end); 0: after every epoch or
+    chunk. Not part of the run: it changes what a crash costs, not what is learned."""
     db_retry_s: float = 60.0
     """How long a store call that fails on the connection (a database restart, a network
     blip) is retried with backoff before the worker gives up."""
@@ -238,7 +242,7 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
         experiment=run.experiment, family=run.family, task=run.task, seed=run.seed,
         budget=run.budget, settings=settings_from_json(run.family, run.settings),
         run_dir=run_dir, cache_dir=cache_dir, resume_from=resume, run_id=run.id, needs=needs,
-        stop_at=run.stop_at,
+        stop_at=run.stop_at, checkpoint_every_s=config.checkpoint_every_s,
     )
     recorder = StoreRecorder(store, run, config, emit, storage, lost)
     emit(RunStarted(run.id, run.label))

@@ -78,3 +78,19 @@ def test_stop_at_is_refused_in_one_line_where_it_cannot_be_meant(
     assert main(["--db", db, "queue", *TINY, "--stop-at", "0"]) == 2
     assert "--stop-at must be at least 1, got 0" in capsys.readouterr().err
     assert not (tmp_path / "results.db").exists()  # nothing was stored
+
+
+def test_checkpoint_minutes_writes_fewer_checkpoints_and_the_run_learns_the_same(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    db = f"sqlite:///{tmp_path / 'rare.db'}"
+    # 1,000 minutes: no checkpoint is due by time in a tiny run, only the final one is written
+    assert main(["--db", db, "run", *TINY, "--checkpoint-minutes", "1000"]) == 0
+    store = Store.open(db)
+    (ref,) = store.checkpoints(1)
+    assert ref.path.endswith("checkpoint-00000002.ckpt")
+    store.close()
+    straight = f"sqlite:///{tmp_path / 'straight.db'}"
+    assert main(["--db", straight, "run", *TINY]) == 0
+    pd.testing.assert_frame_equal(_metrics(db, 1), _metrics(straight, 1))
+    assert main(["--db", db, "run", *TINY, "--checkpoint-minutes", "-1"]) == 2

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Iterator
 from pathlib import Path
@@ -9,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from tactile_rl.families.base import MemoryRecorder, StopPointReached
-from tactile_rl.families.loop import Chunk, Pending, Stop, run_chunks
+from tactile_rl.families.loop import Checkpoints, Chunk, Pending, Stop, run_chunks
 
 
 class Work:
@@ -75,3 +76,29 @@ def test_the_test_stops_return_instead_of_raising(tmp_path: Path) -> None:
     work = Work()
     outcome = run_chunks(work.chunks(), MemoryRecorder(), tmp_path, Stop(when=lambda v: v.get("v", 0) >= 20))  # same folder: new files
     assert outcome.mark == 30 and work.trained == [0, 10, 20]
+
+
+def test_a_checkpoint_cadence_saves_the_last_chunk_the_stop_point_and_phase_ends_only(tmp_path: Path) -> None:
+    rarely = Checkpoints(every_s=1e9)  # never due by time: what is always saved is left
+    rec = MemoryRecorder()
+    run_chunks(Work(end=50).chunks(), rec, tmp_path, checkpoints=rarely)
+    assert [p.name for _, p in rec.artifacts] == ["checkpoint-00000050.ckpt"]  # the run's final one
+    # every chunk's rows are logged all the same; the checkpoint's time and size once
+    frame = rec.frame()
+    assert frame[frame["key"] == "v"]["step"].tolist() == [10, 20, 30, 40, 50]
+    assert frame[frame["key"] == "time/checkpoint_bytes"]["step"].tolist() == [50]
+
+    rec = MemoryRecorder()
+    with pytest.raises(StopPointReached):
+        run_chunks(Work(end=50).chunks(), rec, tmp_path, Stop(at=25), rarely)
+    assert [p.name for _, p in rec.artifacts] == ["checkpoint-00000030.ckpt"]
+
+    class PhaseEnds(Work):
+        def _chunk(self, at: int) -> Chunk:
+            chunk = super()._chunk(at)
+            kept: list[Path] = []
+            return dataclasses.replace(chunk, recorded=kept.append) if at == 10 else chunk
+
+    rec = MemoryRecorder()
+    run_chunks(PhaseEnds(end=40).chunks(), rec, tmp_path, checkpoints=rarely)
+    assert [p.name for _, p in rec.artifacts] == ["checkpoint-00000020.ckpt", "checkpoint-00000040.ckpt"]

@@ -27,7 +27,8 @@ def run(job: Job, recorder: Recorder) -> None:
     check_task(job.task, settings)  # the registry checked it at load; a run queued by another registry too
     needed = needed_chain(job)
     train_chain(settings, job.seed, recorder, job.run_dir, resume_from=job.resume_from, stop_at=job.stop_at,
-                continue_from=needed[1] if needed else None, needed=needed[0] if needed else "the needed run")
+                continue_from=needed[1] if needed else None, needed=needed[0] if needed else "the needed run",
+                checkpoint_every_s=job.checkpoint_every_s)
 
 
 def needed_chain(job: Job) -> tuple[str, Path] | None:

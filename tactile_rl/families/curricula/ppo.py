@@ -79,7 +79,7 @@ from tactile_rl.families.checkpoint import read_checkpoint as read_checkpoint_fi
 from tactile_rl.families.curricula import policy as net
 from tactile_rl.families.curricula.sensors import DEVELOPED_MASKS
 from tactile_rl.families.curricula.settings import PHASES, CurriculaSettings, Phase, check_continues
-from tactile_rl.families.loop import Chunk, Pending, Stop, run_chunks
+from tactile_rl.families.loop import Checkpoints, Chunk, Pending, Stop, run_chunks
 
 # --- schedules ---------------------------------------------------------------------------
 
@@ -608,6 +608,7 @@ def train_chain(
     stop_at: int | None = None,
     continue_from: Path | None = None,
     needed: str = "the needed run",
+    checkpoint_every_s: float = 0.0,
 ) -> PPO | None:
     """Train every phase of ``settings.phases`` in order; returns the last phase's model.
 
@@ -624,6 +625,8 @@ def train_chain(
     :class:`~tactile_rl.families.base.StopPointReached`. ``stop_after_chunks``: return after
     that many chunks of this call (tests); the model is then None if none ran. ``stop_when``:
     called with each evaluation's logged values; True ends training there (scripts).
+    ``checkpoint_every_s``: a checkpoint once that many wall-clock seconds have passed since the
+    last, and at every phase's end, instead of after every chunk (``families/loop.py``).
 
     Each phase: its environments (:func:`_open_phase_envs`), its model, new or restored
     (:func:`_phase_model`), then chunk by chunk through the shared loop
@@ -636,7 +639,8 @@ def train_chain(
     run_dir.mkdir(parents=True, exist_ok=True)
     models: list[CurriculaPPO] = []
     run_chunks(_chain_chunks(settings, seed, recorder, run_dir, resume_from, device, models, continuation),
-               recorder, run_dir, Stop(at=stop_at, after_chunks=stop_after_chunks, when=stop_when))
+               recorder, run_dir, Stop(at=stop_at, after_chunks=stop_after_chunks, when=stop_when),
+               Checkpoints(checkpoint_every_s))
     return models[-1] if models else None
 
 

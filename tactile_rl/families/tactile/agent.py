@@ -80,7 +80,7 @@ from tactile_rl.families.checkpoint import (
     restore_global_rng,
     write_checkpoint,
 )
-from tactile_rl.families.loop import Chunk, Pending, Stop, run_chunks
+from tactile_rl.families.loop import Checkpoints, Chunk, Pending, Stop, run_chunks
 from tactile_rl.families.tactile.callbacks import CycleCallback
 from tactile_rl.families.tactile.her import EpisodeReplayBuffer
 from tactile_rl.families.tactile.normalizer import RunningNormalizer
@@ -480,6 +480,7 @@ def train(
     device: str = "cpu",
     stop_after_epochs: int | None = None,
     stop_at: int | None = None,
+    checkpoint_every_s: float = 0.0,
 ) -> PaperDDPG:
     """Train DDPG + HER for ``settings.epochs`` epochs; returns the trained agent.
 
@@ -500,7 +501,9 @@ def train(
     the same settings and seed, reproduces the uninterrupted run bit for bit.
     ``stop_at``: the run's stop point in epochs done (``Job.stop_at``): no epoch past it, then
     :class:`~tactile_rl.families.base.StopPointReached`. ``stop_after_epochs``: return after
-    that many epochs of this call (tests, scripts).
+    that many epochs of this call (tests, scripts). ``checkpoint_every_s``: write a checkpoint
+    only once that many wall-clock seconds have passed since the last (and at the end or a
+    stop), not after every epoch (``families/loop.py`` ``Checkpoints``).
     """
     s = settings
     n_envs = s.workers * s.rollouts_per_worker
@@ -521,7 +524,7 @@ def train(
         gc.freeze()
         try:
             run_chunks(_epochs(model, train_env, test_env, s, seed, start_epoch, recorder), recorder, run_dir,
-                       Stop(at=stop_at, after_chunks=stop_after_epochs))
+                       Stop(at=stop_at, after_chunks=stop_after_epochs), Checkpoints(checkpoint_every_s))
         finally:
             gc.unfreeze()
     finally:

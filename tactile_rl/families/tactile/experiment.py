@@ -70,7 +70,8 @@ def run(job: Job, recorder: Recorder) -> None:
                                env_version=settings.env_version,
                                max_episode_steps=settings.max_episode_steps,
                                e3_noise=settings.e3_noise)
-    train(env_fn, settings, job.seed, recorder, job.run_dir, resume_from=job.resume_from, stop_at=job.stop_at)
+    train(env_fn, settings, job.seed, recorder, job.run_dir, resume_from=job.resume_from, stop_at=job.stop_at,
+          checkpoint_every_s=job.checkpoint_every_s)
 
 
 def probe_needed(job: Job, settings: TactileSettings, recorder: Recorder) -> dict[str, np.ndarray]:

@@ -21,6 +21,7 @@ from typing import Any
 from tactile_rl.errors import SpecError
 from tactile_rl.families import get_family, known_families
 from tactile_rl.families.base import DEFAULT_BUDGETS, SAFE_NAME
+from tactile_rl.families.ranges import field_ranges
 
 PACKAGED_REGISTRY = Path(__file__).with_name("experiments.toml")
 
@@ -225,7 +226,9 @@ def hash_neutral(family: str) -> Mapping[str, Any]:
 
 
 def settings_from_json(family: str, settings: Mapping[str, Any]) -> Any:
-    """Rebuild a family's settings dataclass from the JSON stored with a run."""
+    """Rebuild a family's settings dataclass from the JSON stored with a run: checked as the
+    registry checks it (its ``__post_init__``: choices, each number's declared range, the rules
+    across fields), a ``ValueError`` naming the first fault."""
     settings_type = get_family(family).settings_type
     return settings_type(**{k: _freeze(v) for k, v in settings.items()})
 
@@ -487,6 +490,7 @@ def _check_settings(settings: Mapping[str, Any], family: str, where: str, ctx: s
     settings_type = get_family(family).settings_type
     hints = typing.get_type_hints(settings_type)
     fields = {f.name for f in dataclasses.fields(settings_type)}
+    ranges = field_ranges(settings_type)
     defaults = settings_type()
     for key, value in settings.items():
         if key not in fields:
@@ -506,6 +510,10 @@ def _check_settings(settings: Mapping[str, Any], family: str, where: str, ctx: s
             raise SpecError(
                 f"{where}: {ctx}.{key}: expected {_type_name(hints[key])}, got {type(value).__name__} {value!r}"
             )
+        valid = ranges.get(key)
+        problem = valid.problem(key, value) if valid is not None else None
+        if problem:  # the range declared beside the field (families/ranges.py)
+            raise SpecError(f"{where}: {ctx}: {problem}")
 
 
 def _matches(value: Any, hint: Any) -> bool:

@@ -25,12 +25,13 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, ClassVar, Literal
+from typing import TYPE_CHECKING, Annotated, ClassVar, Literal
 
 import numpy as np
 
 from tactile_rl.families.base import Family, Job, Recorder, ReportData, ReportTable, check_choices
 from tactile_rl.families.costs import CostPart, short_runs
+from tactile_rl.families.ranges import Range, check_ranges
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -42,24 +43,24 @@ if TYPE_CHECKING:
 class SyntheticSettings:
     """What the registry may set (``[families.synthetic]``); the defaults are the "paper's"."""
 
-    steps: int = 20
+    steps: Annotated[int, Range(ge=1)] = 20
     """Steps of the run."""
     increment: Literal["normal", "uniform"] = "normal"
     """Each step's increment of ``value``: standard normal, or uniform on [−√3, √3]; both
     have a standard deviation of 1 (:data:`PAPER_STEP_SD`)."""
-    work: int = 0
+    work: Annotated[int, Range(ge=0)] = 0
     """Matrix products (64 × 64) per step: the CPU cost of a step."""
-    checkpoint_every: int = 5
+    checkpoint_every: Annotated[int, Range(ge=0)] = 5
     """Steps between checkpoints (0: none)."""
-    fail_at_step: int = -1
+    fail_at_step: Annotated[int, Range(ge=-1)] = -1
     """Raise an error at this step (−1: never)."""
-    crash_at_step: int = -1
+    crash_at_step: Annotated[int, Range(ge=-1)] = -1
     """Kill the worker process at this step on the first attempt (−1: never)."""
-    step_s: float = 0.0
+    step_s: Annotated[float, Range(ge=0)] = 0.0
     """Seconds each step sleeps besides its work (stands in for a long step, costs no CPU)."""
-    cpus: float = 1.0
+    cpus: Annotated[float, Range(gt=0)] = 1.0
     """CPUs a run reserves on a Ray node."""
-    wait_at_step: int = -1
+    wait_at_step: Annotated[int, Range(ge=-1)] = -1
     """Before this step, wait until the file :attr:`wait_for` exists (−1: never). A test's
     gate: the run is certainly running, its earlier steps logged, until the test creates the
     file; where ``checkpoint_every`` divides the step, the checkpoint recorded just before the
@@ -73,16 +74,12 @@ class SyntheticSettings:
     (``specs.settings_hash``): stored runs keep their keys."""
 
     def __post_init__(self) -> None:
-        """Each choice (a ``Literal``) by ``base.check_choices``, then the ranges, as for
-        every family: a settings object built from a stored run's JSON is checked too."""
+        """Each choice (a ``Literal``) by ``base.check_choices``, each number against the
+        :class:`~tactile_rl.families.ranges.Range` its annotation declares by ``check_ranges``,
+        then the rules across fields, as for every family: a settings object built from a stored
+        run's JSON is checked too."""
         check_choices(self)
-        if self.steps < 1:
-            raise ValueError(f"steps = {self.steps}: must be at least 1")
-        for name in ("work", "checkpoint_every", "step_s"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} = {getattr(self, name)}: must be ≥ 0")
-        if not self.cpus > 0:
-            raise ValueError(f"cpus = {self.cpus}: must be > 0")
+        check_ranges(self)
         if self.wait_at_step >= 0 and not self.wait_for:
             raise ValueError(f"wait_at_step = {self.wait_at_step}: needs wait_for, the file to wait for")
 

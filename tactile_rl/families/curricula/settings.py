@@ -10,9 +10,10 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Literal, get_args
+from typing import Annotated, Any, ClassVar, Literal, get_args
 
 from tactile_rl.families.base import check_choices
+from tactile_rl.families.ranges import Range, check_ranges
 
 Phase = Literal["reach", "reach_hold", "grasp", "pick_place"]
 PHASES: tuple[Phase, ...] = get_args(Phase)
@@ -39,70 +40,70 @@ class CurriculaSettings:
     """Sensor curriculum: ``all``, ``random``, ``developed`` (scratch is ``all`` on ``phases = [pick_place]``)."""
     phases: tuple[Phase, ...] = PHASES
     """Phases trained in order, each fine-tuning from the previous one (a subsequence of the chain)."""
-    n_envs: int = 96
+    n_envs: Annotated[int, Range(gt=0)] = 96
     """Parallel training environments (paper: 96 SubprocVecEnv workers)."""
     vec_env: Literal["subproc", "dummy"] = "subproc"
     """``subproc``: one process per env (paper); ``dummy``: all envs in the run's process."""
-    n_eval_envs: int = 30
+    n_eval_envs: Annotated[int, Range(gt=0)] = 30
     """Evaluation environments (paper: 30)."""
-    eval_episodes: int = 30
+    eval_episodes: Annotated[int, Range(gt=0)] = 30
     """Deterministic evaluation episodes per evaluation (not in the paper: one per eval env)."""
-    evals_per_phase: int = 25
+    evals_per_phase: Annotated[int, Range(gt=0)] = 25
     """Evaluations per phase, evenly spaced; each is followed by a checkpoint (not in the paper)."""
-    n_steps: int = 512
+    n_steps: Annotated[int, Range(gt=0)] = 512
     """PPO rollout length per environment."""
-    batch_size: int = 256
+    batch_size: Annotated[int, Range(gt=1, why="SB3 normalises advantages per minibatch")] = 256
     """PPO minibatch size."""
-    gamma: float = 0.99
+    gamma: Annotated[float, Range(ge=0, le=1)] = 0.99
     """Discount."""
-    gae_lambda: float = 0.95
+    gae_lambda: Annotated[float, Range(ge=0, le=1)] = 0.95
     """GAE λ."""
-    clip_range: float = 0.2
+    clip_range: Annotated[float, Range(gt=0)] = 0.2
     """PPO clip ε."""
-    max_grad_norm: float = 0.5
+    max_grad_norm: Annotated[float, Range(gt=0)] = 0.5
     """Gradient-norm clip."""
-    dropout_p: float = DROPOUT_P
+    dropout_p: Annotated[float, Range(ge=0, le=1)] = DROPOUT_P
     """Random curriculum: per-episode probability that a sensor is off."""
-    vector_features: int = 64
+    vector_features: Annotated[int, Range(ge=1)] = 64
     """Vector branch width: Linear(27 → 64) + ReLU (random mode: 33 → 64, status flags included)."""
-    image_features: int = 32
+    image_features: Annotated[int, Range(ge=1)] = 32
     """NatureCNN output features on the 64 × 64 × 4 RGB-D image."""
-    head_width: int = 256
+    head_width: Annotated[int, Range(ge=1)] = 256
     """Width of each of the two tanh layers of the policy and the value head."""
-    timesteps: dict[Phase, int] = field(
+    timesteps: Annotated[dict[Phase, int], Range(ge=0)] = field(
         default_factory=lambda: {
             "reach": 500_000, "reach_hold": 1_000_000, "grasp": 5_000_000, "pick_place": 10_000_000
         }
     )
     """Training timesteps per phase (Table 4, 'Default timesteps'); rounded up to whole rollouts."""
-    learning_rate: dict[Phase, float] = field(
+    learning_rate: Annotated[dict[Phase, float], Range(gt=0)] = field(
         default_factory=lambda: {"reach": 3e-4, "reach_hold": 1e-4, "grasp": 5e-5, "pick_place": 1e-4}
     )
     """Initial learning rate η0 per phase."""
-    lr_warmup: dict[Phase, float] = field(
+    lr_warmup: Annotated[dict[Phase, float], Range(ge=0, le=1)] = field(
         default_factory=lambda: {"reach": 0.0, "reach_hold": 0.0, "grasp": 0.1, "pick_place": 0.1}
     )
     """Fraction of the phase over which the learning rate rises linearly from η0/20 to η0 (Table 4)."""
-    ent_coef: dict[Phase, float] = field(
+    ent_coef: Annotated[dict[Phase, float], Range(ge=0)] = field(
         default_factory=lambda: {"reach": 0.0, "reach_hold": 0.0, "grasp": 0.005, "pick_place": 0.03}
     )
     """Entropy coefficient per phase (random: grasp 0.015, pick-and-place 0.02)."""
     ent_decay_phase: Phase | None = "pick_place"
     """The phase whose entropy coefficient decays linearly to 0 over ``ent_decay_steps`` (Table 4)."""
-    ent_decay_steps: tuple[int, int] = (7_500_000, 12_500_000)
+    ent_decay_steps: Annotated[tuple[int, int], Range(ge=0)] = (7_500_000, 12_500_000)
     """Start and end (timesteps) of the entropy decay (Table 4: 7.5M → 12.5M)."""
     ent_decay_clock: Literal["phase", "chain"] = "phase"
     """Whether ``ent_decay_steps`` count the phase's own timesteps or the chain's cumulative ones
     (the paper does not say; default: the phase's, SB3's counter in a fresh phase model)."""
-    vf_coef: dict[Phase, float] = field(
+    vf_coef: Annotated[dict[Phase, float], Range(ge=0)] = field(
         default_factory=lambda: {"reach": 1.0, "reach_hold": 0.5, "grasp": 0.5, "pick_place": 0.5}
     )
     """Value-loss coefficient per phase."""
-    n_epochs: dict[Phase, int] = field(
+    n_epochs: Annotated[dict[Phase, int], Range(ge=1)] = field(
         default_factory=lambda: {"reach": 5, "reach_hold": 5, "grasp": 3, "pick_place": 5}
     )
     """PPO epochs per update, per phase."""
-    target_kl: dict[Phase, float] = field(
+    target_kl: Annotated[dict[Phase, float], Range(gt=0, why="SB3 stops an update's epochs once approx_kl > 1.5 × target_kl: 0 would stop every update after its first minibatch, a negative value before it")] = field(
         default_factory=lambda: {"reach": 0.05, "reach_hold": 0.15, "grasp": 0.15, "pick_place": 0.15}
     )
     """Target KL per phase (random pick-and-place: 0.05); SB3 stops an update's epochs at 1.5 × this."""
@@ -117,7 +118,7 @@ class CurriculaSettings:
     normalize_keys: tuple[Literal["vector", "image"], ...] = ("vector",)
     """Observation keys VecNormalize touches (not in the paper). Normalising maps a dropped
     sensor's zeros to −mean/std, no longer zero; the image is scaled to [0, 1] by the CNN instead."""
-    normalize_clip: float = 10.0
+    normalize_clip: Annotated[float, Range(gt=0)] = 10.0
     """VecNormalize clip for observations and rewards (Table 4: 10)."""
     cnn_trainable: dict[Phase, bool] = field(
         default_factory=lambda: {"reach": False, "reach_hold": False, "grasp": True, "pick_place": True}
@@ -144,7 +145,7 @@ class CurriculaSettings:
     carry_optimizer: bool = False
     """Whether Adam's moments carry across phases (not in the paper; default: a fresh
     optimiser per phase, as a new SB3 model per phase has)."""
-    solver_iterations: int = 50
+    solver_iterations: Annotated[int, Range(gt=0)] = 50
     """PyBullet's constraint-solver iterations per 1/240 s physics step (not in the paper,
     which gives 240 Hz and 10 sub-steps). Default 50, PyBullet's own and every measured run's.
     Fewer step the world faster and change every trajectory; what 20 and 10 buy, and what
@@ -158,12 +159,15 @@ class CurriculaSettings:
 
     def __post_init__(self) -> None:
         """Raise ``ValueError`` naming the fault: phases out of the chain's order, an unknown
-        phase, a trained phase with timesteps ≤ 0, a non-positive size, a ``target_kl`` ≤ 0, or a
-        rollout (``n_steps × n_envs``) that ``batch_size`` does not divide (SB3 would warn and
-        train on a truncated last minibatch every epoch). Each choice (a ``Literal``) is checked
-        by the registry when it loads (``specs._check_settings``) and here first
-        (``base.check_choices``), as for every family."""
+        phase, a trained phase with timesteps 0, a rollout (``n_steps × n_envs``) that
+        ``batch_size`` does not divide (SB3 would warn and train on a truncated last minibatch
+        every epoch), an entropy decay that ends before it starts. Each choice (a ``Literal``) and
+        each number's range (the ``Range`` in its annotation: a non-positive size, a
+        ``target_kl`` ≤ 0, NaN …) are checked by the registry when it loads
+        (``specs._check_settings``) and here first (``base.check_choices``, ``check_ranges``), as
+        for every family."""
         check_choices(self)
+        check_ranges(self)
         s = self
         if not s.phases:
             raise ValueError("phases is empty; name at least one of " + ", ".join(PHASES))
@@ -187,19 +191,6 @@ class CurriculaSettings:
         for p in s.phases:
             if s.timesteps[p] <= 0:
                 raise ValueError(f"timesteps.{p} = {s.timesteps[p]}: a trained phase needs timesteps > 0")
-        for name in ("n_envs", "n_eval_envs", "eval_episodes", "evals_per_phase", "n_steps", "batch_size",
-                     "solver_iterations"):
-            if getattr(s, name) <= 0:
-                raise ValueError(f"{name} = {getattr(s, name)}: must be > 0")
-        for p, kl in s.target_kl.items():
-            if not kl > 0:  # also refuses nan
-                raise ValueError(
-                    f"target_kl.{p} = {kl}: must be > 0 (SB3 stops an update's epochs once approx_kl "
-                    f"> 1.5 × target_kl: 0 would stop every update after its first minibatch, a "
-                    f"negative value before it)"
-                )
-        if s.batch_size < 2:
-            raise ValueError(f"batch_size = {s.batch_size}: must be > 1 (SB3 normalises advantages per minibatch)")
         rollout = s.n_steps * s.n_envs
         if rollout % s.batch_size:
             raise ValueError(
@@ -208,8 +199,8 @@ class CurriculaSettings:
                 f"minibatch of {rollout % s.batch_size}); choose n_envs, n_steps or batch_size so that it is"
             )
         lo, hi = s.ent_decay_steps
-        if not 0 <= lo <= hi:
-            raise ValueError(f"ent_decay_steps = {s.ent_decay_steps}: need 0 ≤ start ≤ end")
+        if not lo <= hi:
+            raise ValueError(f"ent_decay_steps = {s.ent_decay_steps}: need start ≤ end")
 
 
 def check_task(task: str, s: CurriculaSettings) -> None:

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Literal
+from typing import Annotated, Literal
 
 from tactile_rl.families.base import check_choices
+from tactile_rl.families.ranges import Range, check_ranges
 from tactile_rl.families.tactile.paper import PEER_TASKS
 
 ConditionId = Literal["E1", "E2", "E3", "E4", "E5", "E6", "E7", "E8", "E9", "E10", "E11"]
@@ -31,56 +32,56 @@ class TactileSettings:
     """Observation condition E1–E10; ``E11`` probes trained agents of the experiment it needs."""
     env_version: EnvVersion = "v1"
     """Gymnasium-Robotics id suffix of the touch environments (``-v1``: mujoco bindings)."""
-    epochs: int = 1000
+    epochs: Annotated[int, Range(ge=1)] = 1000
     """Training epochs (paper: Egg 1,000, BlockRotateXYZ 300, PenRotate 1,000, Block 2,000)."""
-    workers: int = 19
+    workers: Annotated[int, Range(ge=1)] = 19
     """Parallel environments standing in for the paper's 19 MPI workers."""
-    rollouts_per_worker: int = 2
+    rollouts_per_worker: Annotated[int, Range(ge=1)] = 2
     """Episodes each worker collects per cycle."""
-    cycles: int = 50
+    cycles: Annotated[int, Range(ge=1)] = 50
     """Cycles per epoch."""
-    batches_per_cycle: int = 40
+    batches_per_cycle: Annotated[int, Range(ge=1)] = 40
     """Gradient batches per cycle."""
-    test_rollouts: int = 10
+    test_rollouts: Annotated[int, Range(ge=1)] = 10
     """Rounds of deterministic test episodes after every epoch, each one episode on every one
     of the ``workers × rollouts_per_worker`` test envs (baselines' evaluator: 10 rounds × 2
     envs per worker = 380 episodes at 19 workers; the paper's text says 10 per worker)."""
-    max_episode_steps: int = 100
+    max_episode_steps: Annotated[int, Range(ge=1)] = 100
     """Episode length T (timesteps at 25 Hz)."""
-    batch_size: int = 256
+    batch_size: Annotated[int, Range(ge=1)] = 256
     """Transitions per gradient batch."""
-    buffer_size: int = 1_000_000
+    buffer_size: Annotated[int, Range(ge=1)] = 1_000_000
     """Replay buffer capacity in transitions: per worker (``replay = "per_worker"``, as
     baselines) or in all (``pooled``). Stored as whole episodes in float32."""
     replay: ReplayKind = "per_worker"
     """Replay layout: ``per_worker`` keeps ``workers × buffer_size`` transitions and draws
     each worker's ``batch_size`` from its own episodes (baselines; 14.3 GB for E2 at the
     paper's 19 × 10⁶); ``pooled`` keeps ``buffer_size`` in all (small machines)."""
-    hidden: int = 256
+    hidden: Annotated[int, Range(ge=1)] = 256
     """Units per hidden layer of actor and critic."""
-    layers: int = 3
+    layers: Annotated[int, Range(ge=1)] = 3
     """Hidden layers of actor and critic."""
-    lr_actor: float = 1e-3
+    lr_actor: Annotated[float, Range(gt=0)] = 1e-3
     """Adam learning rate of the actor."""
-    lr_critic: float = 1e-3
+    lr_critic: Annotated[float, Range(gt=0)] = 1e-3
     """Adam learning rate of the critic."""
-    polyak: float = 0.95
+    polyak: Annotated[float, Range(ge=0, le=1)] = 0.95
     """Target-network averaging coefficient, applied once per cycle."""
-    gamma: float = 0.99
+    gamma: Annotated[float, Range(ge=0, le=1)] = 0.99
     """Discount (baselines: 1 − 1/T)."""
-    action_l2: float = 1.0
+    action_l2: Annotated[float, Range(ge=0)] = 1.0
     """L2 penalty on the actor's pre-scaled actions in its loss."""
-    clip_obs: float = 200.0
+    clip_obs: Annotated[float, Range(gt=0)] = 200.0
     """Observation clipping before normalisation."""
-    clip_norm: float = 5.0
+    clip_norm: Annotated[float, Range(gt=0)] = 5.0
     """Clipping of normalised observations and goals."""
-    random_eps: float = 0.3
+    random_eps: Annotated[float, Range(ge=0, le=1)] = 0.3
     """Probability of a uniformly random action during training rollouts."""
-    noise_eps: float = 0.2
+    noise_eps: Annotated[float, Range(ge=0)] = 0.2
     """Scale of additive Gaussian action noise."""
-    her_future_p: float = 0.8
+    her_future_p: Annotated[float, Range(ge=0, le=1)] = 0.8
     """Probability that a sampled transition's goal is relabelled with a future achieved goal."""
-    probe_episodes: int = 20
+    probe_episodes: Annotated[int, Range(ge=1)] = 20
     """E11: probe episodes per trained agent (one run = one seed's agent); the paper ran 100
     episodes per task spread over its five trained agents, 20 each. The activation counts
     and the Q-difference probe come from the same episodes."""
@@ -93,18 +94,13 @@ class TactileSettings:
     """E3: noise on ``every`` sensor at every step (the paper's reading) or on ``touched`` ones (> 0 after smoothing)."""
 
     def __post_init__(self) -> None:
-        """Raise ``ValueError`` naming the fault: a size that is not positive or a probability
-        or coefficient outside [0, 1]. Each choice (a ``Literal``) is checked by the registry
-        when it loads (``specs._check_settings``) and here first (``base.check_choices``), as for
-        every family."""
+        """Raise ``ValueError`` naming the fault. Each choice (a ``Literal``) and each number's
+        range (the ``Range`` in its annotation: sizes at least 1, rates > 0, probabilities and
+        coefficients in [0, 1], never NaN or ±inf) are checked by the registry when it loads
+        (``specs._check_settings``) and here first (``base.check_choices``, ``check_ranges``), as
+        for every family; this family has no rules across fields."""
         check_choices(self)
-        for name in ("epochs", "workers", "rollouts_per_worker", "cycles", "max_episode_steps",
-                     "batch_size", "buffer_size", "hidden", "layers"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} = {getattr(self, name)}: must be at least 1")
-        for name in ("polyak", "gamma", "random_eps", "her_future_p"):
-            if not 0.0 <= getattr(self, name) <= 1.0:  # also refuses nan
-                raise ValueError(f"{name} = {getattr(self, name)}: must be in [0, 1]")
+        check_ranges(self)
 
 
 PEER_CONDITION: ConditionId = "E1"

@@ -142,7 +142,10 @@ def test_ppo_sizes_and_target_kl_refused_at_load_by_the_cli(
         code = main(["--experiments", str(bad), "--db", f"sqlite:///{db}", *argv])
         err = capsys.readouterr().err
         assert code == 2 and err.startswith("error: ") and err.count("\n") == 1, err
-        assert message in err and "experiment 'all', budget small" in err
+        # a rule across fields names the first experiment it fails; a value outside its declared
+        # range (target_kl > 0) already the budget table that holds it
+        where = "families.curricula.budgets.small: " if "target_kl" in added else "experiment 'all', budget small"
+        assert message in err and where in err
     assert not db.exists()
 
 

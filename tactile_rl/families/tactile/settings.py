@@ -40,8 +40,8 @@ class TactileSettings:
     """Episodes each worker collects per cycle."""
     cycles: Annotated[int, Range(ge=1)] = 50
     """Cycles per epoch."""
-    batches_per_cycle: Annotated[int, Range(ge=1)] = 40
-    """Gradient batches per cycle."""
+    batches_per_cycle: Annotated[int, Range(ge=0)] = 40
+    """Gradient batches per cycle (0: collect without learning, as ``trl plan``'s learner probe does)."""
     test_rollouts: Annotated[int, Range(ge=1)] = 10
     """Rounds of deterministic test episodes after every epoch, each one episode on every one
     of the ``workers × rollouts_per_worker`` test envs (baselines' evaluator: 10 rounds × 2

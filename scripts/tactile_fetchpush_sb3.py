@@ -1,7 +1,8 @@
 """The peer side of the agent check (issue 15 part 1): Stable-Baselines3's own ``DDPG`` with
 its ``HerReplayBuffer`` on FetchPush-v4, at the layout of our ``fetchpush`` runs, as far as
-SB3's API allows. Beside ``scripts/tactile_fetchpush.py`` (ours), it tells whether a gap to
-baselines' curve is ours or the layout's.
+SB3's API allows. Beside ours (the report's ``fetchpush`` analysis, which reads this CSV:
+``trl report figures --only fetchpush``), it tells whether a gap to baselines' curve is ours or
+the layout's.
 
 An epoch is what a ``fetchpush`` run's epoch is (``TactileSettings`` at the paper's values,
 T = 50, γ = 1 − 1/T = 0.98):
@@ -39,6 +40,7 @@ in the CSV make it refuse unless ``--replace``).
 
     OMP_NUM_THREADS=1 python scripts/tactile_fetchpush_sb3.py --seed 0 --epochs 10 \\
         --csv docs/results/tactile-fetchpush-sb3.csv
+    trl report figures --only fetchpush --include-unfinished   # draws this CSV beside ours at paper
 """
 
 from __future__ import annotations

@@ -7,6 +7,8 @@
 * :mod:`~tactile_rl.analysis.stats` — quartiles, interquartile mean, stratified bootstrap.
 * :mod:`~tactile_rl.analysis.progress` — curves of runs still training: settled smoothing,
   first epoch reaching a level, seed-paired differences.
+* :mod:`~tactile_rl.analysis.bands` — per-step rows of runs, the median and min–max over the
+  seeds that reached each step (and how many did, in words), running sums of a cost.
 """
 
 from tactile_rl.analysis.convergence import (

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Literal
 
 import pandas as pd
 import pytest
@@ -124,12 +125,22 @@ def test_only_draws_one_analysis(probe: str, tmp_path: Path, capsys: pytest.Capt
     assert [p.name for p in (tmp_path / "only").iterdir()] == ["probe_steps_tiny.png"]
 
 
+def _builtin(kind: Literal["table", "figure"]) -> str:
+    """The built-in families' analyses that draw ``kind``, as the error names them: ``headline
+    (tactile), fetchpush (tactile), …`` (the families' own lists, which grow as studies do)."""
+    found = find_analyses(kind)
+    names = [f"{name} ({', '.join(fam for fam, _ in pairs)})" for name, pairs in found.items()
+             if all(fam != "probe" for fam, _ in pairs)]
+    assert names and names[0] == "headline (tactile)"
+    return ", ".join(names)
+
+
 @pytest.mark.parametrize(("command", "message"), [
     (["report", "tables", "--only", "nope"],
-     "error: --only 'nope' is not a named analysis that draws tables; choose one of headline (tactile), "
+     "error: --only 'nope' is not a named analysis that draws tables; choose one of {table}, "
      "checksum (probe), both (probe)"),
     (["report", "figures", "--only", "checksum", "--out", "never"],
-     "error: --only 'checksum' is not a named analysis that draws figures; choose one of headline (tactile), "
+     "error: --only 'checksum' is not a named analysis that draws figures; choose one of {figure}, "
      "steps (probe), both (probe)"),
     (["report", "figures", "--family", "probe", "--only", "headline", "--out", "never"],
      "error: --only 'headline' is not a named analysis of probe that draws figures; choose one of "
@@ -146,7 +157,7 @@ def test_an_unknown_name_is_one_line_exit_2_and_nothing_written(
     before = files()
     assert main(command) == 2
     out, err = capsys.readouterr()
-    assert err == message + "\n" and out == ""
+    assert err == message.format(table=_builtin("table"), figure=_builtin("figure")) + "\n" and out == ""
     assert files() == before and not (tmp_path / "never").exists()  # no figures folder made
 
 
@@ -159,7 +170,8 @@ def test_the_store_reads_the_keys_of_the_family_and_of_its_analyses() -> None:
 
 def test_find_analyses_lists_each_name_with_its_families(probe: str) -> None:
     tables = find_analyses("table")  # the built-in families first, then the plug-ins
-    assert list(tables) == ["headline", "checksum", "both"]
+    names = list(tables)  # the built-ins' (tactile's headline, fetchpush, …), then the probe's
+    assert names[-2:] == ["checksum", "both"] and names[0] == "headline"
     assert [fam for fam, _ in tables["headline"]] == ["tactile"]
     assert list(find_analyses("figure", "probe")) == ["steps", "both"]
 

@@ -5,6 +5,7 @@ figures; ``--only NAME`` draws one alone:
 
     trl report figures --only headline --include-unfinished
     trl report tables --only headline --include-unfinished --format markdown
+    trl report figures --only fetchpush --include-unfinished
 
 * ``headline`` — E1 vs E2 on BlockRotateXYZ (issue 27): the paper's claim that touch
   (E2, 92 continuous sensors) reaches E1's level in fewer epochs (Table 5: 56 against
@@ -13,6 +14,15 @@ figures; ``--only NAME`` draws one alone:
   level and both convergence epochs) and one table (per run and per median: epochs done of
   the total, the first epochs reaching 0.5, 0.8 and 0.92, E2 − E1 at epochs 30, 50 and
   70 seed by seed, and the convergence level and epoch once the curves are whole).
+
+* ``fetchpush`` — the agent check (issue 15 part 1): the registry experiment ``fetchpush``, our
+  DDPG + HER on FetchPush-v4 at the paper's per-epoch layout. Per budget, one figure (test
+  success against epochs and CPU-hours: the median over the seeds that reached each epoch,
+  their min–max band where ≥ 2 seeds, baselines' published run of openai/baselines#591 and,
+  at ``paper``, SB3's peer run from the committed ``docs/results/tactile-fetchpush-sb3.csv``
+  that ``scripts/tactile_fetchpush_sb3.py`` writes) and two tables (the median per epoch beside
+  both; the first epoch and CPU-hours at which each median reaches 0.5 and 0.9). Drawn from
+  the committed per-epoch CSV through a store ``studies/csv_store.py`` rebuilds from it.
 
 Epochs are counted from 1, as in the report (the epoch logged at step ``e`` is epoch
 ``e + 1``: epochs trained). A run is complete when it has logged its ``epochs`` (300 at the
@@ -30,6 +40,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
+from tactile_rl.analysis.bands import (
+    first_reaching,
+    median_band,
+    running_sum,
+    seed_counts,
+    seed_spans,
+    wide_steps,
+)
 from tactile_rl.analysis.convergence import convergence_epoch, convergence_level, learned
 from tactile_rl.analysis.curves import SmoothingAlign, median_iqr, median_smooth
 from tactile_rl.analysis.progress import first_reach, median_of_pairs, paired_differences
@@ -362,10 +380,329 @@ def headline_figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
     return written
 
 
+# ------------------------------------------------------------------ the FetchPush agent check
+FETCHPUSH = "fetchpush"
+"""The registry experiment of the agent check (issue 15 part 1): E1 on FetchPush-v4 at the
+paper's per-epoch layout (19 workers × 2 rollouts × 50 cycles, 40 batches of 19 × 256, 380
+test episodes), γ 0.98; ``trl queue fetchpush --budget paper --seeds 3``."""
+FETCHPUSH_TASK = "FetchPush"
+EPOCH_CPU, EPOCH_WALL = "time/epoch_cpu_s", "time/epoch_s"
+FETCHPUSH_KEYS: tuple[str, ...] = (HEADLINE_KEY, EPOCH_CPU, EPOCH_WALL)
+"""What the agent check reads of each run (``agent.train`` logs them after every epoch): test
+success, and the epoch's CPU and wall seconds (training and the epoch's test episodes; CPU of
+the run's own process, so with ``vec_env = "subproc"`` the env processes' CPU is not in it)."""
+EPOCH_COLUMNS = ["run_id", "seed", "budget", "status", "epoch", "test_success_rate", "epoch_cpu_s",
+                 "epoch_wall_s", "cpu_s", "wall_s"]
+"""One row per run and epoch (:func:`fetchpush_epochs`): the columns of the committed
+``docs/results/tactile-fetchpush.csv``."""
+FETCHPUSH_LEVELS: tuple[float, ...] = (0.5, 0.9)
+"""The median test success levels whose first epoch (and CPU-hours) the check reports."""
+PEER_CSV = Path("docs/results/tactile-fetchpush-sb3.csv")
+"""The peer run's epochs, as ``scripts/tactile_fetchpush_sb3.py`` writes them (committed),
+relative to the working directory or, failing that, to the source checkout (:data:`CHECKOUT`)."""
+CHECKOUT = Path(__file__).resolve().parents[3]
+"""The source checkout this module was imported from (where :data:`PEER_CSV` is committed)."""
+PEER_COLUMNS = ["implementation", "seed", "epoch", "test_success_rate", "epoch_cpu_s", "epoch_wall_s",
+                "cpu_s", "wall_s"]
+"""The columns of ``scripts/tactile_fetchpush_sb3.py``'s CSV."""
+PEER_BUDGET = "paper"
+"""The peer run is at the paper's per-epoch layout, so it is drawn beside this budget only."""
+REFERENCE_LABEL = "baselines HER (openai/baselines#591)"
+PEER_LABEL = "SB3 DDPG + HerReplayBuffer"
+FETCHPUSH_CAPTION = (
+    "★ openai/baselines#591: a maintainer's run of baselines' HER on FetchPush-v1, 19 MPI workers, one seed, "
+    "at epochs trained (its epoch 8 at our 9); on the right at our median CPU-hours of the same epoch, its time "
+    "not being published. Plappert et al. 2018's FetchPush curve: its values are not available here, not plotted.")
+
+
+@dataclass(frozen=True)
+class Peer:
+    """The peer run beside one budget's runs: its band (:func:`fetchpush_band`) or None, and
+    what the caption says of it (why it is not drawn, where it is not)."""
+
+    band: pd.DataFrame | None
+    words: str
+
+
+def fetchpush_epochs(part: ReportData) -> pd.DataFrame:
+    """One row per ``fetchpush`` run on FetchPush and epoch, :data:`EPOCH_COLUMNS`: ``epoch``
+    counts epochs trained (step + 1); ``cpu_s`` / ``wall_s`` are the running sums of the
+    per-epoch seconds (nan from the first epoch a run did not time). Sorted by seed, then epoch."""
+    runs = part.runs[(part.runs["experiment"] == FETCHPUSH) & (part.runs["task"] == FETCHPUSH_TASK)]
+    wide = wide_steps(part.metrics[part.metrics["run_id"].isin(set(runs["run_id"]))], FETCHPUSH_KEYS)
+    if wide.empty:
+        return pd.DataFrame(columns=EPOCH_COLUMNS)
+    wide = wide.merge(runs[["run_id", "seed", "budget", "status"]], on="run_id")
+    wide = wide.rename(columns={HEADLINE_KEY: "test_success_rate", EPOCH_CPU: "epoch_cpu_s",
+                                EPOCH_WALL: "epoch_wall_s"})
+    wide["epoch"] = wide["step"].astype(int) + 1
+    wide = wide.sort_values(["seed", "run_id", "epoch"]).reset_index(drop=True)
+    wide["cpu_s"] = running_sum(wide, "epoch_cpu_s")
+    wide["wall_s"] = running_sum(wide, "epoch_wall_s")
+    for column, kind in (("run_id", int), ("seed", int), ("status", str), ("budget", str)):
+        wide[column] = wide[column].astype(kind)
+    return wide[EPOCH_COLUMNS]
+
+
+def fetchpush_band(epochs: pd.DataFrame) -> pd.DataFrame:
+    """Per epoch, over the seeds that reached it: ``seeds``, test success ``median``, ``low``
+    and ``high`` (the seeds' min and max) and ``cpu_hours`` (the median of the seeds'
+    cumulative CPU-hours there). ``epochs``: :func:`fetchpush_epochs`, or the peer's CSV."""
+    band = median_band(epochs, x="epoch", y="test_success_rate", cost="cpu_s", cost_scale=1 / 3600)
+    return band.rename(columns={"cost": "cpu_hours"})
+
+
+def read_peer(path: Path) -> pd.DataFrame:
+    """The epochs of ``scripts/tactile_fetchpush_sb3.py``'s CSV at ``path``; ``ValueError``
+    naming the missing columns if it is not one."""
+    frame = pd.read_csv(path)
+    missing = [c for c in PEER_COLUMNS if c not in frame]
+    if missing:
+        raise ValueError(f"{path} is not a CSV of scripts/tactile_fetchpush_sb3.py (no {', '.join(missing)})")
+    return frame.sort_values(["seed", "epoch"]).reset_index(drop=True)
+
+
+def peer_csv() -> Path | None:
+    """:data:`PEER_CSV` under the working directory, else under the source checkout; None
+    where neither holds it (an installed package without the repository)."""
+    for root in (Path.cwd(), CHECKOUT):
+        if (root / PEER_CSV).is_file():
+            return root / PEER_CSV
+    return None
+
+
+def peer_beside(budget: str) -> Peer:
+    """The peer run to draw beside ``budget``'s runs: read from :func:`peer_csv` at
+    :data:`PEER_BUDGET` only; otherwise None, with the reason in :attr:`Peer.words`."""
+    if budget != PEER_BUDGET:
+        return Peer(None, f"SB3's peer run ({PEER_CSV}) is at the paper's layout: drawn beside budget "
+                          f"{PEER_BUDGET} only.")
+    path = peer_csv()
+    if path is None:
+        return Peer(None, f"SB3's peer run: no {PEER_CSV} here (scripts/tactile_fetchpush_sb3.py writes it); "
+                          "not drawn.")
+    try:
+        return Peer(fetchpush_band(read_peer(path)), "")
+    except (OSError, ValueError) as error:
+        return Peer(None, f"SB3's peer run not drawn: {error}.")
+
+
+def reference_points() -> pd.DataFrame:
+    """The baselines run's points at epochs trained: ``epoch, success`` (baselines' epoch + 1)."""
+    items = sorted(paper.FETCHPUSH_BASELINES_591.items())
+    return pd.DataFrame({"epoch": [e + 1 for e, _ in items], "success": [v for _, v in items]})
+
+
+def layout_words(runs: pd.DataFrame) -> tuple[str, str]:
+    """How the axes name an epoch's episodes, from the runs' stored settings: ``("1,900
+    training episodes", "380 test episodes")`` at ``paper``; empty where the runs differ."""
+    def count(settings: object, per: str) -> int:
+        s = resolve_settings(settings, TactileSettings)
+        return int(s.workers * s.rollouts_per_worker * getattr(s, per))
+
+    words = []
+    for per, what in (("cycles", "training"), ("test_rollouts", "test")):
+        counts = {count(s, per) for s in runs["settings"]}
+        n = counts.pop() if len(counts) == 1 else 0
+        words.append(f"{n:,} {what} episode{'s' if n != 1 else ''}" if n else "")
+    return words[0], words[1]
+
+
+def curve_labels(name: str, band: pd.DataFrame) -> tuple[str, str | None]:
+    """The legend's words for one curve of :func:`fetchpush_band`: the line's, giving how many
+    seeds each epoch's point has (:func:`~tactile_rl.analysis.bands.seed_counts` where the
+    count changes), and the band's, None where no epoch has two seeds (a min–max of one seed is
+    no range)."""
+    counts = sorted({int(n) for n in band["seeds"]})
+    if counts == [1]:
+        line = f"{name}: 1 seed"
+    elif len(counts) == 1:
+        line = f"{name}: median over {counts[0]} seeds"
+    else:
+        line = f"{name}: median over the seeds at each epoch\n({seed_counts(band)})"
+    has_band = bool((band["seeds"] >= 2).any())
+    return line, (f"{name}: the seeds' min–max" + ("" if min(counts) >= 2 else " (where ≥ 2 seeds)")
+                  if has_band else None)
+
+
+def plot_fetchpush(ax_epochs: Axes, ax_cpu: Axes, band: pd.DataFrame, reference: pd.DataFrame,
+                   layout: tuple[str, str] = ("", ""), peer: pd.DataFrame | None = None) -> None:
+    """Our median against epochs (``ax_epochs``) and CPU-hours (``ax_cpu``), with the seeds'
+    min–max band over the epochs that at least two seeds reached, and the reference points; on
+    the CPU axis they sit at our CPU-hours of their epoch. ``layout``: how an epoch's training
+    and test episodes are named on the axes. ``peer``: SB3's band (:func:`fetchpush_band` of
+    :func:`read_peer`), drawn the same way (no band for a single seed)."""
+    curves = [(band, "ours", "tab:blue", "o-")]
+    if peer is not None and len(peer):
+        curves.append((peer, f"{PEER_LABEL} (peer run)", "tab:orange", "s--"))
+    for ax, x in ((ax_epochs, "epoch"), (ax_cpu, "cpu_hours")):
+        for frame, name, color, style in curves:
+            line, band_label = curve_labels(name, frame)
+            if band_label is not None:
+                ax.fill_between(frame[x], frame["low"], frame["high"], where=(frame["seeds"] >= 2).to_numpy(),
+                                color=color, alpha=0.2, label=band_label, lw=0)
+            ax.plot(frame[x], frame["median"], style, color=color, ms=3, label=line)
+    ax_epochs.plot(reference["epoch"], reference["success"], "*", color="black", ms=10,
+                   ls="none", label=f"{REFERENCE_LABEL}, published")
+    at_ours = reference.merge(band[["epoch", "cpu_hours"]], on="epoch").dropna()
+    if len(at_ours):
+        ax_cpu.plot(at_ours["cpu_hours"], at_ours["success"], "*", color="black", ms=10, ls="none",
+                    label=f"{REFERENCE_LABEL}, published, at our CPU-hours")
+    training, test = layout
+    ax_epochs.set_xlabel("epochs trained" + (f" ({training} each)" if training else ""), fontsize=8)
+    ax_cpu.set_xlabel("cumulative CPU-hours of the run's process (training and test)", fontsize=8)
+    for ax in (ax_epochs, ax_cpu):
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_ylabel("test success rate" + (f" ({test} per epoch)" if test else ""), fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6, loc="upper left")
+
+
+def _fetchpush_parts(data: ReportData) -> list[tuple[str, ReportData, pd.DataFrame]]:
+    """Per budget (the registry's order): the ``fetchpush`` runs and their epochs; budgets
+    whose runs have logged no epoch are left out."""
+    on_task = _on_task(data, FETCHPUSH_TASK, (FETCHPUSH,))
+    if on_task is None:
+        return []
+    out = []
+    for budget, part in on_task.by_budget([FETCHPUSH]):
+        epochs = fetchpush_epochs(part)
+        if len(epochs):
+            out.append((budget, part, epochs))
+    return out
+
+
+def _fetchpush_provenance(part: ReportData, peer: Peer) -> str:
+    text = f"{part.provenance([FETCHPUSH])} · {code_versions(part.runs)}"
+    return text + (f" · SB3: {PEER_CSV}" if peer.band is not None else "")
+
+
+def fetchpush_figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
+    """``tactile_fetchpush_<budget>.<fmt>`` per budget with ``fetchpush`` epochs: test success
+    against epochs and against CPU-hours, our median over the seeds that reached each epoch
+    (the legend gives how many) with their min–max band where ≥ 2 seeds, beside baselines'
+    published points and, at ``paper``, SB3's peer run (:func:`peer_beside`)."""
+    import textwrap
+
+    from matplotlib.ticker import MaxNLocator
+
+    written: list[Path] = []
+    for budget, part, epochs in _fetchpush_parts(data):
+        band, peer = fetchpush_band(epochs), peer_beside(budget)
+        fig, (ax_epochs, ax_cpu) = pyplot().subplots(1, 2, figsize=(10, 5.0))
+        plot_fetchpush(ax_epochs, ax_cpu, band, reference_points(), layout_words(part.runs), peer.band)
+        ax_cpu.xaxis.set_major_locator(MaxNLocator(6))
+        ax_epochs.xaxis.set_major_locator(MaxNLocator(8, integer=True))
+        title = (f"FetchPush-v4 ({FETCHPUSH}, budget {budget}): our median test success across seeds (band: "
+                 "min–max where ≥ 2 seeds) against epochs and CPU-hours, beside baselines' published HER run"
+                 + (" and SB3's DDPG + HER without baselines' additions at the same layout (peer run)"
+                    if peer.band is not None else ""))
+        fig.suptitle(textwrap.fill(title, 130), fontsize=9)
+        caption = f"Ours: the median of {seed_spans(band)}; the band where ≥ 2 seeds."
+        if peer.band is not None:
+            caption += (f" SB3's DDPG + HerReplayBuffer without baselines' additions (peer run, "
+                        f"scripts/tactile_fetchpush_sb3.py, {PEER_CSV}): {seed_spans(peer.band)}; what it leaves "
+                        "out (random actions, action-L2 term, target clip, per-cycle target updates, baselines' "
+                        "normaliser, per-worker buffers and relabelling) is listed in that script.")
+        else:
+            caption += f" {peer.words}"
+        caption += f" {FETCHPUSH_CAPTION}"
+        fig.text(0.5, 0.04, textwrap.fill(caption, 160), fontsize=6.5, ha="center", va="bottom")
+        written.append(save_figure(fig, Path(out_dir) / f"tactile_fetchpush_{budget}.{fmt}",
+                                   _fetchpush_provenance(part, peer), layout=(0.0, 0.15, 1.0, 1.0)))
+    return written
+
+
+def _reference_words() -> str:
+    """baselines' published points in words: ``0.061 at epoch 1, 0.687 at 9, 0.895 at 10``."""
+    points = [f"{s:.3f} at {'epoch ' if i == 0 else ''}{int(e)}"
+              for i, (e, s) in enumerate(zip(reference_points()["epoch"], reference_points()["success"], strict=True))]
+    return ", ".join(points)
+
+
+def _not_reached(band: pd.DataFrame) -> str:
+    return f"not reached ({int(band['epoch'].max())} epochs)" if len(band) else "no epochs"
+
+
+def fetchpush_frame(band: pd.DataFrame, peer: pd.DataFrame | None = None) -> pd.DataFrame:
+    """The median per epoch beside baselines' published points (and SB3's median, seeds and
+    CPU-hours where ``peer`` is given): one row per epoch of ours; blank where the other has
+    no such epoch."""
+    reference = dict(zip(reference_points()["epoch"], reference_points()["success"], strict=True))
+    peers = {} if peer is None else {int(r.epoch): r for r in peer.itertuples(index=False)}
+    rows: list[dict[str, object]] = []
+    for r in band.itertuples(index=False):
+        row: dict[str, object] = {
+            "epoch": int(r.epoch), "seeds": int(r.seeds), "median test success": float(r.median),
+            "min": float(r.low), "max": float(r.high), "CPU-hours (median)": float(r.cpu_hours),
+            "baselines #591 (published)": reference.get(int(r.epoch), ""),
+        }
+        if peer is not None:
+            other = peers.get(int(r.epoch))
+            row["SB3 median (peer)"] = "" if other is None else float(other.median)
+            row["SB3 seeds"] = "" if other is None else int(other.seeds)
+            row["SB3 CPU-hours"] = "" if other is None else float(other.cpu_hours)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def levels_frame(curves: list[tuple[str, pd.DataFrame]]) -> pd.DataFrame:
+    """Per curve (``ours``, the peer), the first epoch and its CPU-hours at which the median
+    reaches each of :data:`FETCHPUSH_LEVELS` (``not reached (N epochs)`` where it has not)."""
+    rows: list[dict[str, object]] = []
+    for name, band in curves:
+        row: dict[str, object] = {"curve": name, "seeds": int(band["seeds"].max()) if len(band) else 0,
+                                  "epochs": int(band["epoch"].max()) if len(band) else 0}
+        for level in FETCHPUSH_LEVELS:
+            epoch, hours = first_reaching(band.rename(columns={"cpu_hours": "cost"}), level)
+            row[f"median ≥ {level:g}: epoch"] = int(epoch) if np.isfinite(epoch) else _not_reached(band)
+            row[f"median ≥ {level:g}: CPU-hours"] = float(hours) if np.isfinite(epoch) else ""
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+FETCHPUSH_NOTE = (
+    "Epochs counted as trained (the stored step + 1). Ours: the median, min and max over the seeds that reached "
+    "each epoch (runs still under way have fewer), CPU-hours the median of the seeds' cumulative CPU of the run's "
+    "process (training and test). baselines #591: the published test success of a maintainer's run of "
+    "baselines' HER on FetchPush-v1 with 19 MPI workers, one seed (openai/baselines#591), at epochs trained (its "
+    "epoch 8 at our 9); only three of its epochs could be read. Plappert et al. 2018's curve: not available here.")
+
+
+def fetchpush_tables(data: ReportData) -> list[ReportTable]:
+    """Per budget with ``fetchpush`` epochs: the median per epoch beside baselines' published
+    points (and SB3's peer run at ``paper``), and the first epochs at which the medians reach
+    0.5 and 0.9."""
+    out: list[ReportTable] = []
+    for budget, part, epochs in _fetchpush_parts(data):
+        band, peer = fetchpush_band(epochs), peer_beside(budget)
+        provenance = _fetchpush_provenance(part, peer)
+        peer_note = (f" SB3 (peer run): SB3's DDPG + HerReplayBuffer without baselines' additions at the same "
+                     f"layout (scripts/tactile_fetchpush_sb3.py, {PEER_CSV}), its median over its seeds."
+                     if peer.band is not None else f" {peer.words}")
+        beside = " and SB3's peer run" if peer.band is not None else ""
+        out.append(ReportTable(
+            title=f"FetchPush agent check ({budget}) — our median test success per epoch beside baselines' "
+                  f"published HER run{beside}",
+            frame=fetchpush_frame(band, peer.band), provenance=provenance, note=FETCHPUSH_NOTE + peer_note))
+        curves = [("ours", band)] + ([(f"{PEER_LABEL} (peer run)", peer.band)] if peer.band is not None else [])
+        out.append(ReportTable(
+            title=f"FetchPush agent check ({budget}) — the first epoch at which the median test success reaches "
+                  + " and ".join(f"{level:g}" for level in FETCHPUSH_LEVELS),
+            frame=levels_frame(curves), provenance=provenance,
+            note="CPU-hours: the median of the seeds' cumulative CPU-hours at that epoch. baselines' published run "
+                 f"(openai/baselines#591, epochs trained): {_reference_words()}." + peer_note))
+    return out
+
+
 ANALYSES: dict[str, Analysis] = {
     "headline": Analysis(
         description="E1 vs E2 on BlockRotateXYZ: test success per epoch, first epochs reaching "
                     "0.5/0.8/0.92 and E2 − E1, as far as the runs have got",
         tables=headline_tables, figures=headline_figures, report_keys=HEADLINE_KEYS),
+    "fetchpush": Analysis(
+        description="the agent check: our DDPG + HER on FetchPush-v4 at the paper's per-epoch layout, median "
+                    "test success against epochs and CPU-hours beside baselines' published run and SB3's peer run",
+        tables=fetchpush_tables, figures=fetchpush_figures, report_keys=FETCHPUSH_KEYS),
 }
 """The tactile family's named analyses (``FAMILY.analyses``; ``trl report … --only NAME``)."""

@@ -84,8 +84,8 @@ def _rows(data: ReportData) -> dict[tuple[str, str], dict[str, object]]:
 
 def test_the_tactile_family_declares_the_headline_and_meets_the_contract() -> None:
     check_family(FAMILY, "tactile", resolve_lazy=True)
-    assert list(find_analyses("table", "tactile")) == ["headline"]
-    assert list(find_analyses("figure", "tactile")) == ["headline"]
+    assert list(find_analyses("table", "tactile")) == ["headline", "fetchpush"]
+    assert list(find_analyses("figure", "tactile")) == ["headline", "fetchpush"]
     assert analyses.ANALYSES["headline"].report_keys == ("test/success_rate",)
 
 

@@ -1,6 +1,7 @@
 """The agent check on FetchPush (issue 15 part 1): the peer task's env, the registry
 experiment ``fetchpush`` at the paper's layout, a tiny run of it through the runner, the
-tactile report blind to it, and ``scripts/tactile_fetchpush.py`` on that store."""
+tactile report's own tables and figures blind to it, and its ``fetchpush`` analysis on that
+store (``trl report … --only fetchpush``)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,6 @@ import dataclasses
 import json
 from collections.abc import Iterator
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pandas as pd
@@ -19,12 +19,6 @@ from tactile_rl.families.tactile import FAMILY, paper
 from tactile_rl.families.tactile.envs import make_env
 from tactile_rl.specs import PACKAGED_REGISTRY, SpecError, load_registry
 from tactile_rl.store import Store
-from tests.scripts import load_script
-
-
-def _script() -> ModuleType:
-    return load_script("tactile_fetchpush")
-
 
 # --- the registry -----------------------------------------------------------------------
 
@@ -115,7 +109,7 @@ def test_a_fetchpush_run_resumes_from_its_checkpoint_bit_for_bit(tmp_path: Path)
     pd.testing.assert_frame_equal(frames[0], frames[1])
 
 
-# --- a tiny run through the runner, the report, the script ------------------------------
+# --- a tiny run through the runner, the report, the analysis ----------------------------
 
 
 @dataclasses.dataclass(frozen=True)
@@ -173,30 +167,28 @@ def test_a_tiny_fetchpush_run_records_test_success_per_epoch(store: TinyStore) -
 def test_the_tactile_report_of_a_store_with_fetchpush_runs_is_unchanged(store: TinyStore) -> None:
     after_tables, after_figures = _report(store.db, store.tmp / "after")
     assert [str(t["title"]).split(" — ")[0] for t in store.tables_before] == ["Table 4", "Table 5"]
-    assert after_tables == store.tables_before  # provenance too: experiments E1 · … · seeds 0
+    # the family's own tables and figures as before; the fetchpush analysis's after them
+    assert after_tables[:2] == store.tables_before  # provenance too: experiments E1 · … · seeds 0
     assert after_tables[0]["provenance"] == f"experiments E1 · budget tiny · seeds 0 · store {store.db}"
-    assert after_figures == store.figures_before == ["tactile_fig4_success_rate_tiny.svg",
-                                               "tactile_fig5_mean_q_tiny.svg"]
-    assert '"FetchPush"' not in json.dumps(after_tables)
+    assert [str(t["title"]).split(" — ")[0] for t in after_tables[2:]] == ["FetchPush agent check (tiny)"] * 2
+    assert '"FetchPush"' not in json.dumps(after_tables[:2])
+    assert store.figures_before == ["tactile_fig4_success_rate_tiny.svg", "tactile_fig5_mean_q_tiny.svg"]
+    assert after_figures == sorted([*store.figures_before, "tactile_fetchpush_tiny.svg"])
 
 
-def test_the_script_writes_the_csv_and_the_figure_of_the_tiny_store(
-        store: TinyStore, capsys: pytest.CaptureFixture[str]) -> None:
-    csv, figure = store.tmp / "out" / "fetchpush.csv", store.tmp / "out" / "fetchpush.svg"
-    # --no-peer: the default SB3 CSV exists in a checkout
-    assert _script().main(["--db", store.db, "--csv", str(csv), "--figure", str(figure), "--no-peer"]) == 0
-    frame = pd.read_csv(csv)
-    assert list(frame.columns) == ["run_id", "seed", "budget", "status", "epoch", "test_success_rate",
-                                   "epoch_cpu_s", "epoch_wall_s", "cpu_s", "wall_s"]
-    assert list(frame["epoch"]) == [1, 2] and set(frame["seed"]) == {0} and set(frame["budget"]) == {"tiny"}
-    assert frame["cpu_s"].iloc[1] == pytest.approx(frame["epoch_cpu_s"].sum())
-    assert frame["wall_s"].iloc[1] == pytest.approx(frame["epoch_wall_s"].sum())
-    text = figure.read_text()
-    assert f"experiments fetchpush · budget tiny · seeds 0 · store {store.db} · scripts/tactile_fetchpush.py" in text
-    out = capsys.readouterr().out
-    assert "| 1 | 1 |" in out and "| 0.061 |" in out  # our epoch 1 beside baselines' epoch 0
-    assert "ours: median test success ≥ 0.9:" in out and "SB3" not in out
-    missing = store.tmp / "no-such.csv"
-    assert _script().main(["--db", store.db, "--csv", str(csv), "--figure", str(figure),
-                           "--peer-csv", str(missing)]) == 2
-    assert "no such file" in capsys.readouterr().err
+def test_the_fetchpush_analysis_draws_the_tiny_store(store: TinyStore, capsys: pytest.CaptureFixture[str]) -> None:
+    figures = store.tmp / "only"
+    assert main(["--db", store.db, "report", "figures", "--only", "fetchpush", "--out", str(figures),
+                 "--format", "svg"]) == 0
+    assert sorted(p.name for p in figures.iterdir()) == ["tactile_fetchpush_tiny.svg"]
+    text = (figures / "tactile_fetchpush_tiny.svg").read_text()
+    assert f"experiments fetchpush · budget tiny · seeds 0 · store {store.db} · code trl" in text
+    assert "SB3's peer run (docs/results/tactile-fetchpush-sb3.csv) is at the paper's layout" in text
+    capsys.readouterr()
+    assert main(["--db", store.db, "report", "tables", "--only", "fetchpush", "--format", "json"]) == 0
+    per_epoch, levels = json.loads(capsys.readouterr().out)
+    rows = per_epoch["records"]
+    assert [r["epoch"] for r in rows] == [1, 2] and {r["seeds"] for r in rows} == {1}
+    assert rows[0]["baselines #591 (published)"] == pytest.approx(paper.FETCHPUSH_BASELINES_591[0])
+    assert "SB3 median (peer)" not in rows[0]  # the peer ran the paper's layout, not tiny's
+    assert levels["title"].startswith("FetchPush agent check (tiny) — the first epoch")

@@ -5,7 +5,7 @@ so that some of the paper's results come out. ``CALIBRATED`` names those results
 report row that compares one of them with the paper is marked ``calibrated`` (the testbed
 was tuned so that this value comes out), every other comparison ``emergent``. Tuning
 uses only ``CALIBRATION_SEEDS``, disjoint from the seeds a study reports (``--seeds N``
-runs seeds 0 … N−1). ``scripts/contour_calibration.py`` measures what the tuning targets.
+runs seeds 0 … N−1). ``studies/contour_calibration.py`` measures what the tuning targets.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from __future__ import annotations
 CALIBRATION_SEEDS: tuple[int, ...] = (1000, 1001, 1002)
 """The only seeds the testbed was tuned on: the classifier of ``CALIBRATION_SEEDS[0]``
 and trial / exploration streams derived from all of them (``calibration_seed`` in
-``scripts/contour_calibration.py``). A study
+``studies/contour_calibration.py``). A study
 reports seeds 0 … N−1 (``trl run contour --seeds N``), so N up to 1000 never overlaps;
 the contour report says so in its notes if a reported seed is one of these."""
 

@@ -77,7 +77,7 @@ PROXIMAL_SLIP_GAIN = 0.0
 """Extra slip of proximally directed moves (up, away from the fingertip): the relative slip's
 σ is × (1 + this × max(0, sin θ)²), the hypothesis that a steep pull up unloads the pinch
 and slips more at 135° than at 155° (issue 10, gap 1). 0: not part of the model —
-``scripts/contour_proximal_sweep.py`` measured it and it did not make 155° win (see
+``studies/contour_proximal_sweep.py`` measured it and it did not make 155° win (see
 ``docs/contour.md``, "Calibration")."""
 PROXIMAL_LIFT = 0.0
 """Extra drag of proximally directed moves: the mean drag fraction κ is × (1 + this ×

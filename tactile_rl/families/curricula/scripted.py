@@ -2,7 +2,7 @@
 
 Its job is trust: if it solves Reach, Grasp and Pick-and-Place in this simulator, the
 fingers can hold, lift and place the cube, and a learner that fails cannot blame the
-world. Success rates over 50 seeded episodes per phase: ``scripts/curricula_scripted.py``.
+world. Success rates over 50 seeded episodes per phase: ``studies/curricula_scripted.py``.
 The inverse kinematics and the action rescaling it uses are in ``kinematics``.
 """
 

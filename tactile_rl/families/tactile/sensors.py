@@ -3,7 +3,7 @@
 Paper §2.2, Table 2 (92 sensors in 16 areas) and Table 8 (sensor names). Everything here
 is derived from the compiled MuJoCo model by :func:`derive_sensor_map` and stored as data
 (``data/sensor_map.json``, ``data/paper_names.csv``, written by
-``scripts/tactile_sensor_maps.py``); the environments read the stored data, and
+``studies/tactile_sensor_maps.py``); the environments read the stored data, and
 ``tests/families/tactile/test_sensors.py`` checks that the stored data still equals what
 the installed asset gives.
 

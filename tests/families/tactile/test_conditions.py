@@ -20,7 +20,7 @@ from tactile_rl.families.tactile.conditions import (
     spread_to_neighbours,
 )
 from tactile_rl.families.tactile.envs import make_upstream
-from tests.scripts import load_script
+from tests.scripts import load_study
 
 STEPS = 120
 
@@ -199,10 +199,10 @@ def test_e3_is_log_of_smoothed_plus_fixed_noise_at_every_step() -> None:
 
 
 def test_e3_sigma_is_calibrated_per_task_from_non_zero_readings() -> None:
-    """``NOISE_SIGMA_N`` is what ``scripts/tactile_calibrate_e3.py`` measures."""
+    """``NOISE_SIGMA_N`` is what ``studies/tactile_calibrate_e3.py`` measures."""
     from tactile_rl.families.tactile.envs import make_env
 
-    module = load_script("tactile_calibrate_e3")
+    module = load_study("tactile_calibrate_e3")
     c = module.calibrate_noise_sigma("PenRotate", episodes=20)
     assert c["sigma"] == pytest.approx(NOISE_SIGMA_N["PenRotate"]) == NOISE_SIGMA * c["median"]
     assert make_env("Egg", "E3").get_wrapper_attr("_touch").keywords == {

@@ -1,4 +1,4 @@
-"""``scripts/tactile_smoothing_shift.py``, the command behind the smoothing table of
+"""``studies/tactile_smoothing_shift.py``, the command behind the smoothing table of
 docs/tactile.md: on its synthetic curves a trailing window dates every convergence epoch
 exactly two epochs after the centred one."""
 
@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from tactile_rl.families.tactile import paper
-from tests.scripts import load_script
+from tests.scripts import load_study
 
 
 def _script() -> ModuleType:
-    return load_script("tactile_smoothing_shift")
+    return load_study("tactile_smoothing_shift")
 
 
 def test_the_synthetic_curves_rise_to_the_papers_levels_at_the_papers_epochs() -> None:

@@ -17,7 +17,7 @@ it, steps where J4 was active and their mean q_4 and per-step penalty, success. 
 behaviour that PPO could settle in instead of placing is one whose return beats
 ``place``'s. First it prints Table 3's per-step reward at a few representative states with
 and without the wrist's tilt (``--analytic`` stops there).
-Run: ``python scripts/curricula_j4_tilt.py --seeds 10``.
+Run: ``python studies/curricula_j4_tilt.py --seeds 10``.
 """
 
 from __future__ import annotations

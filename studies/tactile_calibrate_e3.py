@@ -4,7 +4,7 @@
 uniformly random actions per task (paper §3: "standard deviation equal to 1 % of the median
 amplitude of nonzero continuous-value sensor readings").
 
-    python scripts/tactile_calibrate_e3.py [--episodes 20] [--seed 0]
+    python studies/tactile_calibrate_e3.py [--episodes 20] [--seed 0]
 """
 
 from __future__ import annotations

@@ -6,8 +6,8 @@ Writes ``tactile_rl/families/tactile/data/sensor_map.json`` (sensors, sites, bod
 the script checks they give the same map. ``--check`` runs the 92-sensor and the dense
 hand side by side (:func:`compare_with_92`), the measurements in ``docs/tactile.md``.
 
-    python scripts/tactile_sensor_maps.py            # regenerate the data
-    python scripts/tactile_sensor_maps.py --check    # E6 vs the 92-sensor hand, per task
+    python studies/tactile_sensor_maps.py            # regenerate the data
+    python studies/tactile_sensor_maps.py --check    # E6 vs the 92-sensor hand, per task
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Gap 1 of issue 10: can a model of the proximal moves make 155° beat 135° in "high"?
 
-    python scripts/contour_proximal_sweep.py [--steps 20000] [--trials 100]
+    python studies/contour_proximal_sweep.py [--steps 20000] [--trials 100]
 
 The paper's learners chose 155° in "high"; ours choose 135°. Two hypotheses about steep
 upward moves are modelled in the testbed and off by default: they slip more
@@ -8,7 +8,7 @@ upward moves are modelled in the testbed and off by default: they slip more
 with the pad (``testbed.PROXIMAL_LIFT``: drag κ × (1 + l·sin²θ)); a narrower proximal pad
 (``testbed.PAD_PROXIMAL_MM``) is the third. For each setting, on the calibration seeds
 only: the expected immediate reward of 135° and 155° in the true "high" state under random
-moves (``reward_table`` of ``scripts/contour_calibration.py``), the paper's policy's
+moves (``reward_table`` of ``studies/contour_calibration.py``), the paper's policy's
 closure rate on the industrial and test bags (truth states, 100 trials each) and the center
 fraction of random moves.
 """

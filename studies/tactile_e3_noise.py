@@ -1,7 +1,7 @@
 """What E3's two noise choices (setting ``e3_noise``) make of real touch readings.
 
 Per task: the raw touch of 20 seeded episodes of uniformly random actions (the readings
-``scripts/tactile_calibrate_e3.py`` calibrates σ on), passed through E3 once with noise on
+``studies/tactile_calibrate_e3.py`` calibrates σ on), passed through E3 once with noise on
 ``every`` sensor (the default) and once on ``touched`` sensors only (non-zero after the
 neighbour smoothing), from the same noise stream. Printed as a markdown table:
 
@@ -16,7 +16,7 @@ neighbour smoothing), from the same noise stream. Printed as a markdown table:
   comes from untouched sensors;
 - ``steps all-zero``: share of steps whose 92 observations are all 0 (``every`` | ``touched``).
 
-    python scripts/tactile_e3_noise.py [--episodes 20] [--seed 0] [--tasks Egg Block]
+    python studies/tactile_e3_noise.py [--episodes 20] [--seed 0] [--tasks Egg Block]
 """
 
 from __future__ import annotations

@@ -1,12 +1,12 @@
 """What the contour testbed's calibration targets, measured on the calibration seeds only
 (``tactile_rl.families.contour.calibration``: ``CALIBRATION_SEEDS``, ``CALIBRATED``).
 
-    python scripts/contour_calibration.py                 # truth states only
-    python scripts/contour_calibration.py --classifier    # + classifier states
-    python scripts/contour_calibration.py --speed         # env steps per second
-    python scripts/contour_calibration.py --reward-table  # E[reward | state, move]
-    python scripts/contour_calibration.py --high-state    # 135° vs 155° in high
-    python scripts/contour_calibration.py --baseline      # the straight line
+    python studies/contour_calibration.py                 # truth states only
+    python studies/contour_calibration.py --classifier    # + classifier states
+    python studies/contour_calibration.py --speed         # env steps per second
+    python studies/contour_calibration.py --reward-table  # E[reward | state, move]
+    python studies/contour_calibration.py --high-state    # 135° vs 155° in high
+    python studies/contour_calibration.py --baseline      # the straight line
 
 Per contour, the paper's learned policy (high → 155°, center → 180°, low → 225° or 270°)
 acting on the ground-truth label and, with ``--classifier``, on a classifier trained at
@@ -14,7 +14,7 @@ the paper's settings (calibration seed ``CALIBRATION_SEEDS[0]``, day-0 data) whi
 sensor is at day 84: closure rate, mean actions per trial, center fraction (the learning
 reward rate), classifier accuracy on the visited states. Then a uniformly random policy,
 and the straight-line baseline (paper §4.3.1: trajectories and zippers at 5°, 0°, −5°).
-``scripts/contour_proximal_sweep.py`` imports :func:`reward_table` and :func:`policy_stats`.
+``studies/contour_proximal_sweep.py`` imports :func:`reward_table` and :func:`policy_stats`.
 """
 
 from __future__ import annotations

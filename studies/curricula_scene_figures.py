@@ -5,7 +5,7 @@ the scene at reset, the scene mid-task, and the wrist camera's RGB and depth cha
 that moment (the 64 × 64 × 4 observation the policy gets). Rendering: PyBullet
 ``getCameraImage`` with ``ER_TINY_RENDERER`` in DIRECT mode (CPU).
 
-Run: ``python scripts/curricula_scene_figures.py [--out docs/img] [--seed 3]``.
+Run: ``python studies/curricula_scene_figures.py [--out docs/img] [--seed 3]``.
 """
 
 from __future__ import annotations

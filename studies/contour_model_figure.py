@@ -1,6 +1,6 @@
 """Draw the contour testbed's model for docs/contour.md: docs/img/contour_model.png.
 
-    python scripts/contour_model_figure.py [--out docs/img/contour_model.png]
+    python studies/contour_model_figure.py [--out docs/img/contour_model.png]
 
 Panels: (a) the bag's frame, a sampled zipper and the five moves; (b) the fingerpad: the
 label bands and pad limits along the finger axis over the BioTac electrode layout, with

@@ -1,9 +1,9 @@
 """Success rates of the scripted controller (IK + grasp state machine) in every curriculum phase.
 
-    python scripts/curricula_scripted.py                    # 50 seeded episodes per phase
-    python scripts/curricula_scripted.py --episodes 10 --phases grasp pick_place
-    python scripts/curricula_scripted.py --first-seed 50 --episodes 100 --phases pick_place
-    python scripts/curricula_scripted.py --solver-iterations 10   # cheaper physics (not the default)
+    python studies/curricula_scripted.py                    # 50 seeded episodes per phase
+    python studies/curricula_scripted.py --episodes 10 --phases grasp pick_place
+    python studies/curricula_scripted.py --first-seed 50 --episodes 100 --phases pick_place
+    python studies/curricula_scripted.py --solver-iterations 10   # cheaper physics (not the default)
 
 Episode i of a phase is ``env.reset(seed=i)``; the controller reads the simulator's
 privileged state (:func:`tactile_rl.families.curricula.scripted.read_state`) and acts

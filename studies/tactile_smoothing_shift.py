@@ -14,7 +14,7 @@ five is the curve, as the report takes it. ``--draws`` independent draws; the no
 curve (``--draws 0`` row) is the exact logistic. Each draw goes through
 ``convergence_table`` (50 bins, intersection rule) once per window.
 
-    python scripts/tactile_smoothing_shift.py [--draws 200] [--seed 0]
+    python studies/tactile_smoothing_shift.py [--draws 200] [--seed 0]
 """
 
 from __future__ import annotations

@@ -6,6 +6,7 @@ figures; ``--only NAME`` draws one alone:
     trl report figures --only headline --include-unfinished
     trl report tables --only headline --include-unfinished --format markdown
     trl report figures --only fetchpush --include-unfinished
+    trl report figures --only learning_curve --include-unfinished
 
 * ``headline`` — E1 vs E2 on BlockRotateXYZ (issue 27): the paper's claim that touch
   (E2, 92 continuous sensors) reaches E1's level in fewer epochs (Table 5: 56 against
@@ -23,6 +24,12 @@ figures; ``--only NAME`` draws one alone:
   that ``scripts/tactile_fetchpush_sb3.py`` writes) and two tables (the median per epoch beside
   both; the first epoch and CPU-hours at which each median reaches 0.5 and 0.9). Drawn from
   the committed per-epoch CSV through a store ``studies/csv_store.py`` rebuilds from it.
+
+* ``learning_curve`` — the learning-curve runs ``E1-curve`` and ``E2-curve`` on BlockRotateXYZ
+  (the paper's per-epoch settings, replay capped; superseded by E1 / E2 with a stop point, kept
+  for the stores that hold them). Per budget, one figure (each run's test success against
+  epochs and CPU-hours, log axes, beside the paper's convergence epochs at 0.95 core-hours per
+  epoch and at our CPU per epoch) and two tables (per run and epoch; per run).
 
 Epochs are counted from 1, as in the report (the epoch logged at step ``e`` is epoch
 ``e + 1``: epochs trained). A run is complete when it has logged its ``epochs`` (300 at the
@@ -695,6 +702,137 @@ def fetchpush_tables(data: ReportData) -> list[ReportTable]:
     return out
 
 
+# ------------------------------------------------------------------ the learning-curve runs
+CURVE_EXPERIMENTS: dict[str, str] = {"E1-curve": "E1", "E2-curve": "E2"}
+"""The learning-curve runs (registry, BlockRotateXYZ only, superseded by E1 / E2 with a stop
+point but kept in the stores that hold them) → the paper's condition each one is."""
+CURVE_TASK = "BlockRotateXYZ"
+CURVE_KEYS: tuple[str, ...] = ("test/success_rate", "test/mean_q", "train/success_rate", EPOCH_CPU, EPOCH_WALL)
+"""What the learning-curve analysis reads per epoch (``agent.train`` logs them)."""
+CURVE_COLORS = {"E1": COLORS["E1"], "E2": COLORS["E2"]}
+
+
+def curve_epochs(part: ReportData) -> pd.DataFrame:
+    """One row per learning-curve run and epoch: ``run_id, experiment, condition, seed,
+    status, epoch`` (trained, from 1), the :data:`CURVE_KEYS` and ``cpu_hours`` (the running
+    sum of the epochs' CPU seconds, in hours; nan from the first epoch not timed). Sorted
+    by experiment, seed, epoch."""
+    runs = part.runs[part.runs["experiment"].isin(list(CURVE_EXPERIMENTS)) & (part.runs["task"] == CURVE_TASK)]
+    wide = wide_steps(part.metrics[part.metrics["run_id"].isin(set(runs["run_id"]))], CURVE_KEYS)
+    columns = ["run_id", "experiment", "condition", "seed", "status", "epoch", *CURVE_KEYS, "cpu_hours"]
+    if wide.empty:
+        return pd.DataFrame(columns=columns)
+    wide = wide.merge(runs[["run_id", "experiment", "seed", "status"]], on="run_id")
+    wide["condition"] = wide["experiment"].map(CURVE_EXPERIMENTS)
+    wide["epoch"] = wide["step"].astype(int) + 1
+    wide = wide.sort_values(["experiment", "seed", "run_id", "epoch"]).reset_index(drop=True)
+    wide["cpu_hours"] = running_sum(wide, EPOCH_CPU) / 3600.0
+    return wide[columns]
+
+
+def _curve_parts(data: ReportData) -> list[tuple[str, ReportData, pd.DataFrame]]:
+    on_task = _on_task(data, CURVE_TASK, tuple(CURVE_EXPERIMENTS))
+    if on_task is None:
+        return []
+    out = []
+    for budget, part in on_task.by_budget(list(CURVE_EXPERIMENTS)):
+        epochs = curve_epochs(part)
+        if len(epochs):
+            out.append((budget, part, epochs))
+    return out
+
+
+def _curve_provenance(part: ReportData) -> str:
+    return f"{part.provenance(list(CURVE_EXPERIMENTS))} · {code_versions(part.runs)}"
+
+
+def plot_learning_curve(ax_epochs: Axes, ax_cpu: Axes, epochs: pd.DataFrame) -> None:
+    """Each run's test success against epochs (``ax_epochs``) and its CPU-hours (``ax_cpu``),
+    log axes, beside the paper's convergence epochs of E1 and E2 on the task (Table 5) at
+    E1's level (Table 4): on the CPU axis at the paper's 0.95 core-hours per epoch and at
+    our median CPU per epoch."""
+    level = paper.LEVELS[CURVE_TASK]["E1"]
+    for (experiment, seed), run in epochs.groupby(["experiment", "seed"], sort=True):
+        color = CURVE_COLORS[CURVE_EXPERIMENTS[str(experiment)]]
+        label = f"{experiment} seed {seed} (ours, {len(run)} epochs)"
+        ax_epochs.plot(run["epoch"], run["test/success_rate"], "o-", color=color, ms=3, label=label)
+        ax_cpu.plot(run["cpu_hours"], run["test/success_rate"], "o-", color=color, ms=3, label=label)
+    per_epoch_h = float(np.nanmedian(epochs[EPOCH_CPU])) / 3600.0 if epochs[EPOCH_CPU].notna().any() else np.nan
+    for condition in sorted(set(CURVE_EXPERIMENTS.values())):
+        epoch, color = paper.CONVERGENCE_EPOCHS[CURVE_TASK][condition], CURVE_COLORS[condition]
+        ax_epochs.plot([epoch], [level], marker="*", ms=12, color=color, ls="none",
+                       label=f"paper {condition}: reaches {level} at epoch {epoch:g}")
+        hours = epoch * paper.EPOCH_CORE_HOURS
+        ax_cpu.plot([hours], [level], marker="*", ms=12, color=color, ls="none",
+                    label=f"paper {condition}: epoch {epoch:g} ≈ {hours:.0f} core-hours")
+        if np.isfinite(per_epoch_h):
+            ax_cpu.plot([epoch * per_epoch_h], [level], marker="x", ms=9, color=color, ls="none",
+                        label=f"paper's epoch {epoch:g} ({condition}) at our {per_epoch_h * 60:.0f} CPU-min per epoch")
+    for ax in (ax_epochs, ax_cpu):
+        ax.axhline(level, color=CURVE_COLORS["E1"], ls="--", lw=0.8)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_ylabel("test success rate")
+        ax.grid(alpha=0.3, which="both")
+        ax.set_xscale("log")
+        ax.legend(fontsize=7, loc="center left")
+    ax_epochs.set_xlim(0.8, 400)
+    ax_epochs.set_xlabel("epochs trained (log scale)", fontsize=8)
+    low = float(np.nanmin(epochs["cpu_hours"])) if epochs["cpu_hours"].notna().any() else 0.05
+    ax_cpu.set_xlim(min(0.05, low * 0.8) or 0.05, 400)
+    ax_cpu.set_xlabel(f"CPU-hours of the run's process (paper: {paper.EPOCH_MINUTES:g} min × "
+                      f"{paper.EPOCH_CORES} cores per epoch; log scale)", fontsize=8)
+
+
+def learning_curve_figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
+    """``tactile_learning_curve_<budget>.<fmt>`` per budget with E1-curve / E2-curve epochs on
+    BlockRotateXYZ: :func:`plot_learning_curve`."""
+    written: list[Path] = []
+    for budget, part, epochs in _curve_parts(data):
+        fig, (ax_epochs, ax_cpu) = pyplot().subplots(1, 2, figsize=(10, 4.4))
+        plot_learning_curve(ax_epochs, ax_cpu, epochs)
+        statuses = ", ".join(f"{r.experiment} seed {r.seed} {r.status}"
+                             for r in part.runs.sort_values(["experiment", "seed"]).itertuples(index=False))
+        fig.suptitle(f"Hand{CURVE_TASK} (budget {budget}): test success per epoch against epochs and CPU-hours, "
+                     f"beside the paper's convergence epochs ({statuses})", fontsize=9)
+        written.append(save_figure(fig, Path(out_dir) / f"tactile_learning_curve_{budget}.{fmt}",
+                                   _curve_provenance(part)))
+    return written
+
+
+def learning_curve_tables(data: ReportData) -> list[ReportTable]:
+    """Per budget: one row per learning-curve run and epoch (test and train success, mean test
+    Q, the epoch's CPU and wall minutes, CPU-hours so far), then per run its epochs, median
+    CPU-minutes per epoch and best test success."""
+    out: list[ReportTable] = []
+    for budget, part, epochs in _curve_parts(data):
+        provenance = _curve_provenance(part)
+        frame = pd.DataFrame({
+            "run": [f"{e} seed {s}" for e, s in zip(epochs["experiment"], epochs["seed"], strict=True)],
+            "epoch": epochs["epoch"].astype(int), "test success": epochs["test/success_rate"],
+            "train success": epochs["train/success_rate"], "mean test Q": epochs["test/mean_q"],
+            "epoch CPU min": epochs[EPOCH_CPU] / 60, "epoch wall min": epochs[EPOCH_WALL] / 60,
+            "CPU-hours so far": epochs["cpu_hours"]})
+        out.append(ReportTable(
+            title=f"Learning-curve runs on {CURVE_TASK} ({budget}) — per epoch", frame=frame,
+            provenance=provenance,
+            note="Epochs counted as trained (the stored step + 1); CPU of the run's own process (training and the "
+                 "epoch's test episodes)."))
+        rows = []
+        for (experiment, seed), run in epochs.groupby(["experiment", "seed"], sort=True):
+            rows.append({"run": f"{experiment} seed {seed}", "status": str(run["status"].iloc[0]),
+                         "epochs": len(run), "CPU min per epoch (median)": float(run[EPOCH_CPU].median() / 60),
+                         "best test success": float(run["test/success_rate"].max()),
+                         f"paper: {CURVE_EXPERIMENTS[str(experiment)]} reaches {paper.LEVELS[CURVE_TASK]['E1']} at epoch":
+                             paper.CONVERGENCE_EPOCHS[CURVE_TASK][CURVE_EXPERIMENTS[str(experiment)]]})
+        out.append(ReportTable(
+            title=f"Learning-curve runs on {CURVE_TASK} ({budget}) — per run", frame=pd.DataFrame(rows),
+            provenance=provenance,
+            note=f"The paper's epoch: {paper.EPOCH_MINUTES:g} min on {paper.EPOCH_CORES} cores "
+                 f"({paper.EPOCH_CORE_HOURS:.2f} core-hours; §2.3–2.4); its convergence epochs: Table 5, E1's "
+                 "level: Table 4."))
+    return out
+
+
 ANALYSES: dict[str, Analysis] = {
     "headline": Analysis(
         description="E1 vs E2 on BlockRotateXYZ: test success per epoch, first epochs reaching "
@@ -704,5 +842,9 @@ ANALYSES: dict[str, Analysis] = {
         description="the agent check: our DDPG + HER on FetchPush-v4 at the paper's per-epoch layout, median "
                     "test success against epochs and CPU-hours beside baselines' published run and SB3's peer run",
         tables=fetchpush_tables, figures=fetchpush_figures, report_keys=FETCHPUSH_KEYS),
+    "learning_curve": Analysis(
+        description="the learning-curve runs E1-curve and E2-curve on BlockRotateXYZ: test success per epoch "
+                    "against epochs and CPU-hours beside the paper's convergence epochs",
+        tables=learning_curve_tables, figures=learning_curve_figures, report_keys=CURVE_KEYS),
 }
 """The tactile family's named analyses (``FAMILY.analyses``; ``trl report … --only NAME``)."""

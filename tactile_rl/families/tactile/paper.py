@@ -196,6 +196,15 @@ MF MP FR, MF MP BL, MF DP FL ("1.280"), RF PP BR ("/8"), RF PP Tip, RF MP FL, LF
 LF PP BR, LF PP Tip, LF MP FL, LF MP FR."""
 
 
+EPOCH_MINUTES = 3.0
+"""Wall-clock minutes of one epoch on the paper's machine (§2.4: "3 min per epoch")."""
+EPOCH_CORES = 19
+"""The CPU cores one epoch ran on there (§2.3: "a single machine with 19 CPU cores, one
+worker per CPU core")."""
+EPOCH_CORE_HOURS = EPOCH_MINUTES * EPOCH_CORES / 60
+"""Core-hours of one of the paper's epochs: 3 min × 19 cores = 0.95."""
+
+
 # --- Not the paper's: the agent check on a standard task (issue 15) ---------------------
 
 PEER_TASKS = ("FetchPush",)

@@ -43,7 +43,7 @@ def _store(url: str, epochs: int, status: RunStatus | None) -> None:
             assert run is not None
             slope = SLOPES[(run.experiment, run.seed)]
             rows = [(e - 1, "test/success_rate", min(1.0, e / slope), 0.0) for e in range(1, epochs + 1)]
-            rows += [(e - 1, key, 0.5, 0.0) for e in range(1, epochs + 1) for key in ("test/mean_q", "train/success_rate")]
+            rows += [(e - 1, key, 0.5, 0.0) for e in range(1, epochs + 1) for key in ("test/mean_q", "train/success_rate", "train/episodes")]
             store.write_metrics(run.lease, rows)
             if status is not None:
                 store.finish(run.lease, status)
@@ -84,8 +84,8 @@ def _rows(data: ReportData) -> dict[tuple[str, str], dict[str, object]]:
 
 def test_the_tactile_family_declares_the_headline_and_meets_the_contract() -> None:
     check_family(FAMILY, "tactile", resolve_lazy=True)
-    assert list(find_analyses("table", "tactile")) == ["headline", "fetchpush"]
-    assert list(find_analyses("figure", "tactile")) == ["headline", "fetchpush"]
+    assert list(find_analyses("table", "tactile")) == ["headline", "fetchpush", "learning_curve"]
+    assert list(find_analyses("figure", "tactile")) == ["headline", "fetchpush", "learning_curve"]
     assert analyses.ANALYSES["headline"].report_keys == ("test/success_rate",)
 
 
@@ -144,7 +144,8 @@ def test_the_headline_of_complete_runs_has_the_convergence_values(complete: str)
 
 def test_the_headline_reads_only_its_declared_keys(at_70: str) -> None:
     data = _data(at_70)
-    assert set(data.metrics["key"]) == {"test/success_rate", "test/mean_q"}  # train/* left out by the store
+    # train/episodes, which no report of the family reads, is left out by the store
+    assert set(data.metrics["key"]) == {"test/success_rate", "test/mean_q", "train/success_rate"}
     everything = declared_only(data, None)
     ours = declared_only(data, analyses.HEADLINE_KEYS)
     [a], [b] = analyses.headline_tables(ours), analyses.headline_tables(everything)

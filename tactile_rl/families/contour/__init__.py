@@ -3,8 +3,8 @@
 Paper: ``shared/papers/contour-following-cmab.txt``. A simulated haptic testbed
 (``testbed``), a DNN state classifier (``classifier``), the learners (``learners``), the
 experiment entry point (``experiment``), evaluation trials (``trials``) and the report
-(``report`` for the tables, ``figures``; reference values in ``paper``, what the testbed
-was tuned on in ``calibration``). Import-light: torch and the testbed load only
+(``report`` for the tables, ``figures``, the named ``analyses``; reference values in
+``paper``, what the testbed was tuned on in ``calibration``). Import-light: torch and the testbed load only
 when a run or a report is made.
 """
 
@@ -20,6 +20,7 @@ FAMILY = Family(
     tables=lazy("tactile_rl.families.contour.report:tables"),
     figures=lazy("tactile_rl.families.contour.figures:figures"),
     report_keys=lazy("tactile_rl.families.contour.report:REPORT_KEYS"),
+    analyses=lazy("tactile_rl.families.contour.analyses:ANALYSES"),  # trl report tables --only learning
     tasks=("bag",),
     summary_keys=(("reward", "learning/cumulative_reward"), ("val_accuracy", "classifier/val_accuracy")),
     costs=lazy("tactile_rl.families.contour.costs:cost_parts"),

@@ -30,6 +30,10 @@ _FAMILY_KEYS = {"title", "paper", "budgets"}
 _TOP_KEYS = {"schema", "budgets", "families", "experiments"}
 RESERVED_IDS = {"_cache"}
 """Names the runs folder uses itself (``<runs>/_cache`` is shared between runs)."""
+NAME_LIMITS = {"id": ("runs.experiment", 64), "task": ("runs.task", 64), "budget": ("runs.budget", 16)}
+"""The longest experiment id, task and budget the store holds: its columns' lengths
+(``store/models.py``; SQLite ignores them, PostgreSQL refuses a longer value at insert — a test
+keeps the two equal). Each name is also a folder name, far below a file system's 255 bytes."""
 
 
 @dataclass(frozen=True)
@@ -319,7 +323,7 @@ def _experiment_spec(i: int, raw: Any, experiments: Mapping[str, ExperimentSpec]
     for required in ("id", "family", "tasks"):
         if required not in raw:
             raise SpecError(f"{where}: {ctx}: missing key {required!r}")
-    exp_id = _safe_name(_typed(raw["id"], str, where, f"{ctx}.id"), where, f"{ctx}.id")
+    exp_id = _safe_name(_typed(raw["id"], str, where, f"{ctx}.id"), where, f"{ctx}.id", "id")
     ctx = f"experiments[{i}] (id {exp_id!r})"
     if exp_id in experiments:
         raise SpecError(f"{where}: {ctx}: duplicate experiment id {exp_id!r}")
@@ -335,7 +339,7 @@ def _experiment_spec(i: int, raw: Any, experiments: Mapping[str, ExperimentSpec]
         raise SpecError(f"{where}: {ctx}.tasks: expected a non-empty list of strings, got {tasks!r}")
     known_tasks = get_family(family).tasks
     for t in tasks:
-        _safe_name(t, where, f"{ctx}.tasks")
+        _safe_name(t, where, f"{ctx}.tasks", "task")
         if known_tasks and t not in known_tasks:
             raise SpecError(f"{where}: {ctx}.tasks: unknown task {t!r} for family {family}; expected one of {', '.join(known_tasks)}")
     settings = raw.get("settings", {})
@@ -430,8 +434,15 @@ def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str, ctx: st
             raise SpecError(f"{where}: {ctx}: unknown key {key!r}; expected one of {', '.join(sorted(allowed))}")
 
 
-def _safe_name(name: str, where: str, ctx: str) -> str:
-    """Ids and tasks become folder names under the runs folder: allow only safe ones."""
+def _safe_name(name: str, where: str, ctx: str, kind: str | None = None) -> str:
+    """Ids and tasks become folder names under the runs folder: allow only safe ones; and the
+    store's columns hold ids, tasks and budgets of a limited length (``kind``: :data:`NAME_LIMITS`)."""
+    if kind is not None:
+        column, limit = NAME_LIMITS[kind]
+        if len(name) > limit:
+            shown = repr(name) if len(name) <= 40 else repr(name[:40]) + "…"
+            raise SpecError(f"{where}: {ctx}: {shown} is {len(name):,} characters long; the store holds "
+                            f"{kind}s of at most {limit} ({column}): choose a shorter one")
     if not SAFE_NAME.fullmatch(name) or name in RESERVED_IDS:
         raise SpecError(
             f"{where}: {ctx}: {name!r} is not a valid name; use letters, digits, '_', '-' and '.', "
@@ -453,7 +464,7 @@ def _check_budget_names(names: Any, where: str) -> tuple[str, ...]:
         raise SpecError(f"{where}: budgets: expected a non-empty list of budget names in order, "
                         f"e.g. {list(DEFAULT_BUDGETS)}, got {names!r}")
     for n in names:
-        _safe_name(n, where, "budgets")
+        _safe_name(n, where, "budgets", "budget")
     repeated = [n for i, n in enumerate(names) if n in names[:i]]
     if repeated:
         raise SpecError(f"{where}: budgets: {repeated[0]!r} is listed twice; list each budget once")

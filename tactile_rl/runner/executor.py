@@ -19,11 +19,12 @@ import signal
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from multiprocessing.process import BaseProcess
 from typing import Self
 
 from tactile_rl.runner.events import EmitFn, Event, WorkerLog
-from tactile_rl.runner.worker import WorkerConfig, work_loop
+from tactile_rl.runner.worker import StoreUnwritable, WorkerConfig, work_loop
 from tactile_rl.store import RunStatus, Store, worker_name
 
 
@@ -76,6 +77,14 @@ def _interrupt_once(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+@dataclass(frozen=True)
+class _StoreGone:
+    """A pool worker found the store cannot be written and stopped (:class:`StoreUnwritable`'s
+    line): the parent starts no replacement and raises it once its workers have stopped."""
+
+    reason: str
+
+
 def _child(config: WorkerConfig, run_ids: Sequence[int] | None, events: mp.Queue) -> None:
     signal.signal(signal.SIGINT, _interrupt_once)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -83,6 +92,8 @@ def _child(config: WorkerConfig, run_ids: Sequence[int] | None, events: mp.Queue
         work_loop(config, events.put, run_ids)
     except KeyboardInterrupt:
         pass  # the run was marked interrupted by execute_run
+    except StoreUnwritable as exc:
+        events.put(_StoreGone(str(exc)))
     except Exception as exc:  # report, don't hang the parent
         events.put(WorkerLog(f"worker failed: {type(exc).__name__}: {exc}"))
 
@@ -114,17 +125,27 @@ class LocalPoolExecutor(Executor):
             proc.start()
             return proc
 
+        gone: list[str] = []
+
+        def forward(event: Event | _StoreGone) -> None:
+            if isinstance(event, _StoreGone):
+                gone.append(event.reason)
+            else:
+                emit(event)
+
         procs = [start() for _ in range(self.workers)]
         interrupted: KeyboardInterrupt | None = None
         try:
             while procs:
-                _drain(events, emit, self.poll_s)
+                _drain(events, forward, self.poll_s)
                 for proc in [p for p in procs if not p.is_alive()]:
                     procs.remove(proc)
                     proc.join()
                     if proc.exitcode != 0:
-                        _drain(events, emit, 0)
-                        if self._replace_dead(store, config, run_ids, proc, emit):
+                        _drain(events, forward, 0)
+                        # Where the store cannot be written, a requeue cannot be either: the
+                        # next command requeues the runs of dead workers on this host.
+                        if not gone and self._replace_dead(store, config, run_ids, proc, emit):
                             procs.append(start())
         except KeyboardInterrupt as exc:  # re-raised as it came: SIGTERM's kind is kept
             interrupted = exc
@@ -137,7 +158,7 @@ class LocalPoolExecutor(Executor):
             deadline = time.monotonic() + 30
             while any(p.is_alive() for p in procs) and time.monotonic() < deadline:
                 try:
-                    _drain(events, emit, self.poll_s)
+                    _drain(events, forward, self.poll_s)
                 except KeyboardInterrupt:
                     continue
             for proc in procs:
@@ -146,10 +167,12 @@ class LocalPoolExecutor(Executor):
         finally:
             for proc in procs:
                 proc.join()
-            _drain(events, emit, 0)
+            _drain(events, forward, 0)
             store.close()
         if interrupted is not None:
             raise interrupted
+        if gone:
+            raise StoreUnwritable(gone[0])
 
     def _replace_dead(self, store: Store, config: WorkerConfig, run_ids: Sequence[int] | None,
                       proc: BaseProcess, emit: EmitFn) -> bool:
@@ -159,7 +182,7 @@ class LocalPoolExecutor(Executor):
         return any(r.status == RunStatus.QUEUED for r in store.list_runs(run_ids))
 
 
-def _drain(events: mp.Queue, emit: Callable[[Event], None], wait_s: float) -> None:
+def _drain(events: mp.Queue, emit: Callable[[Event | _StoreGone], None], wait_s: float) -> None:
     try:
         item = events.get(timeout=wait_s) if wait_s > 0 else events.get_nowait()
     except queue.Empty:

@@ -6,6 +6,7 @@ local pool; only the ``emit`` callback that carries progress events differs.
 
 from __future__ import annotations
 
+import hashlib
 import sys
 import threading
 import time
@@ -31,7 +32,16 @@ from tactile_rl.families.checkpoint import (
 )
 from tactile_rl.runner.events import EmitFn, RunEnded, RunProgress, RunStarted, WorkerLog
 from tactile_rl.runner.storage import ArtifactMismatch, Published, RunStorage, StorageError
-from tactile_rl.store import CheckpointRef, Lease, RunInfo, RunLost, RunStatus, Store, worker_name
+from tactile_rl.store import (
+    CheckpointRef,
+    Lease,
+    RunInfo,
+    RunLost,
+    RunStatus,
+    Store,
+    StoreError,
+    worker_name,
+)
 
 
 @dataclass(frozen=True)
@@ -196,56 +206,77 @@ class _Heartbeat:
         self._thread.join(timeout=5)
 
 
+NAME_MAX = 255
+"""The longest file name (bytes) the usual file systems hold (ext4, xfs, tmpfs, NTFS, APFS)."""
+
+
+def _folder_name(part: str) -> str:
+    """``part``, or where it is longer than :data:`NAME_MAX` its head and a digest of the whole:
+    the same folder for the same name, on every attempt."""
+    if len(part.encode()) <= NAME_MAX:
+        return part
+    digest = hashlib.sha256(part.encode()).hexdigest()[:16]
+    return part[:NAME_MAX - len(digest) - 1] + "-" + digest  # safe names are ASCII: a char is a byte
+
+
 def run_directory(runs_root: Path, run: RunInfo) -> Path:
     """``<runs_root>/<experiment>/<task>/seed<N>-<budget>-<settings hash>``, always inside
     ``runs_root``: a component that is not a safe name (the registry allows no other, but a
-    store can be written by other code) is a ``ValueError``, not a folder elsewhere."""
+    store can be written by other code) is a ``ValueError``, not a folder elsewhere. Safe at
+    any length: a component longer than a file name can be (the registry refuses ids and tasks
+    longer than the store's columns; other code may not) is cut to its head and a digest."""
     parts = (run.experiment, run.task, f"seed{run.seed}-{run.budget}-{run.settings_hash}")
     bad = [p for p in parts if not SAFE_NAME.fullmatch(p)]
     if bad:  # a safe name has no separator and no leading dot, so the join cannot climb out
-        raise ValueError(f"run {run.id}: {bad[0]!r} cannot name a folder inside {runs_root}")
-    return runs_root.joinpath(*parts)
+        shown = repr(bad[0]) if len(bad[0]) <= 60 else repr(bad[0][:60]) + "…"
+        raise ValueError(f"run {run.id}: {shown} cannot name a folder inside {runs_root}")
+    return runs_root.joinpath(*map(_folder_name, parts))
+
+
+class _Refused(Exception):
+    """A claimed run that cannot start, failed with this message (one line) before it runs."""
+
+
+class StoreUnwritable(StoreError):
+    """The store itself cannot be written (its disk is full, it went read-only): the worker
+    stops, saying so in one line (a :class:`StoreError`: the CLI prints it, exit 2). Nothing can be recorded then, so its run stays ``running``
+    under this worker's ``host:pid``, which the next command on this host finds gone and
+    requeues at once (``Store.requeue_gone``)."""
+
+
+def unwritable_reason(exc: BaseException) -> str | None:
+    """Why the store refused a write because it cannot be written at all (SQLite's "database
+    or disk is full" and "attempt to write a readonly database", PostgreSQL's disk_full), or
+    None for any other error (a dropped connection is retried, a bug is raised)."""
+    orig = getattr(exc, "orig", None) or exc
+    text = str(orig).strip().splitlines()[0] if str(orig).strip() else ""
+    if getattr(orig, "sqlstate", None) == "53100" or any(
+            marker in text for marker in ("database or disk is full", "readonly database", "No space left on device")):
+        return text[:160]
+    return None
 
 
 def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) -> RunStatus:
     """Run one claimed run to completion; returns its final status (for a run this worker
-    lost, the status the run has now)."""
-    from tactile_rl.specs import settings_from_json
-
+    lost, the status the run has now). A run that cannot start (its stored settings, its run
+    folder, an old checkpoint, a needed run's missing checkpoint) is failed with the reason in
+    one line, never left running; only a store that cannot be written leaves it so
+    (:class:`StoreUnwritable`)."""
     family = get_family(run.family)
     storage = config.storage()
-    runs_root = storage.local_root
     lease = run.lease
-    try:
-        run_dir = run_directory(runs_root, run)
-    except ValueError as exc:  # written by other code than the registry: fail it, keep working
-        store.finish(lease, RunStatus.FAILED, str(exc))
-        emit(RunEnded(run.id, RunStatus.FAILED, 0.0))
-        return RunStatus.FAILED
-    run_dir.mkdir(parents=True, exist_ok=True)
-    cache_dir = runs_root / "_cache"
-    cache_dir.mkdir(parents=True, exist_ok=True)
     lost = threading.Event()
     retry_s = config.db_retry_s
-    resume = _resume_from(store, storage, run, emit, retry_s, lost)
-    if resume is not None and is_legacy(resume):
-        # Written by trl before checkpoint files: loading it would unpickle it.
-        store.finish(lease, RunStatus.FAILED, legacy_message(resume))
-        emit(RunEnded(run.id, RunStatus.FAILED, 0.0))
-        return RunStatus.FAILED
-    # The runs this one needs are done (claim_next waits for them): hand over their final
-    # checkpoints, by experiment id, fetched like the run's own.
-    # (The newest that verifies, as for a resume.)
-    needs = db_retry(lambda: {dep.experiment: resume_point(store, storage, dep.id)[0]
-                              for dep in store.needs_of(run.id)}, emit, run.label, retry_s)
-    job = Job(
-        experiment=run.experiment, family=run.family, task=run.task, seed=run.seed,
-        budget=run.budget, settings=settings_from_json(run.family, run.settings),
-        run_dir=run_dir, cache_dir=cache_dir, resume_from=resume, run_id=run.id, needs=needs,
-        stop_at=run.stop_at, checkpoint_every_s=config.checkpoint_every_s,
-    )
-    recorder = StoreRecorder(store, run, config, emit, storage, lost)
+    started = time.perf_counter()
     emit(RunStarted(run.id, run.label))
+    try:
+        job = _prepare(store, storage, run, config, emit, lost)
+    except _Refused as exc:
+        reason = str(exc)
+        db_retry(lambda: store.finish(lease, RunStatus.FAILED, reason), emit, run.label, retry_s)
+        emit(RunEnded(run.id, RunStatus.FAILED, time.perf_counter() - started))
+        return RunStatus.FAILED
+    recorder = StoreRecorder(store, run, config, emit, storage, lost)
     t0 = time.perf_counter()
     status, error, stop = _run_family(family, job, recorder, store, run, config, emit, lost)
     if lost.is_set() or not db_retry(lambda: store.finish(lease, status, error), emit, run.label, retry_s):
@@ -258,6 +289,63 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
     if stop is not None:
         raise stop
     return status
+
+
+def _prepare(store: Store, storage: RunStorage, run: RunInfo, config: WorkerConfig, emit: EmitFn,
+             lost: threading.Event) -> Job:
+    """The claimed run's :class:`Job`: its settings rebuilt (and checked) from the store, its
+    folder, the checkpoint it resumes from, the final checkpoints of the runs it needs.
+    :class:`_Refused` (one line) where the run cannot start."""
+    from tactile_rl.specs import settings_from_json
+
+    retry_s = config.db_retry_s
+    try:
+        settings = settings_from_json(run.family, run.settings)
+    except (TypeError, ValueError) as exc:  # stored by other code, or by a trl with other ranges
+        raise _Refused(f"the stored settings of run {run.id} do not check: {exc}") from None
+    runs_root = storage.local_root
+    try:
+        run_dir = run_directory(runs_root, run)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        cache_dir = runs_root / "_cache"
+        cache_dir.mkdir(parents=True, exist_ok=True)
+    except ValueError as exc:  # written by other code than the registry: fail it, keep working
+        raise _Refused(str(exc)) from None
+    except OSError as exc:
+        raise _Refused(f"cannot create the run folder under {runs_root}: {exc.strerror or exc}") from None
+    resume = _resume_from(store, storage, run, emit, retry_s, lost)
+    if resume is not None and is_legacy(resume):
+        # Written by trl before checkpoint files: loading it would unpickle it.
+        raise _Refused(legacy_message(resume))
+    # The runs this one needs are done (claim_next waits for them): hand over their final
+    # checkpoints, by experiment id, fetched like the run's own.
+    needs = db_retry(lambda: {dep.experiment: _needed_checkpoint(store, storage, dep)
+                              for dep in store.needs_of(run.id)}, emit, run.label, retry_s)
+    return Job(
+        experiment=run.experiment, family=run.family, task=run.task, seed=run.seed,
+        budget=run.budget, settings=settings,
+        run_dir=run_dir, cache_dir=cache_dir, resume_from=resume, run_id=run.id, needs=needs,
+        stop_at=run.stop_at, checkpoint_every_s=config.checkpoint_every_s,
+    )
+
+
+def _needed_checkpoint(store: Store, storage: RunStorage, dep: RunInfo) -> Path | None:
+    """The final checkpoint of ``dep``, a run this one needs: the newest that verifies, as for a
+    resume; None where it recorded none. One it recorded but whose file is gone (deleted,
+    truncated) is :class:`_Refused`, naming the file and how to make it again."""
+    local, _, warning = resume_point(store, storage, dep.id)
+    if local is not None or warning is None:
+        return local
+    newest = store.checkpoints(dep.id)[0]
+    try:
+        storage.fetch(newest.path, newest.size, newest.sha256)
+        problem = f"{newest.path} does not verify"
+    except (ArtifactMismatch, OSError) as exc:
+        problem = str(exc)
+    # The fix first: a summary shows a failed run's error cut at 160 characters; the file after it.
+    raise _Refused(f"needs run {dep.id} ({dep.label}), whose checkpoint is gone; make it again with "
+                   f"`trl run {dep.experiment} --force --task {dep.task} --seed {dep.seed} --budget {dep.budget}`, "
+                   f"then repeat this command (checkpoint {problem})")
 
 
 def _resume_from(store: Store, storage: RunStorage, run: RunInfo, emit: EmitFn, retry_s: float,
@@ -295,6 +383,8 @@ def _run_family(family: FamilyContract, job: Job, recorder: StoreRecorder, store
         recorder.flush()
     except RunLost:
         lost.set()
+    except StoreUnwritable:  # not the run's failure: nothing can be recorded, the worker stops
+        raise
     except StopPointReached as exc:  # its checkpoint is saved and recorded: resumable
         status = RunStatus.STOPPED
         error = f"{exc} {_stop_unit(family)}; continue it with a later --stop-at, or without one to its end"
@@ -328,7 +418,10 @@ def db_retry(fn: Callable[[], T], emit: EmitFn, who: str, timeout_s: float) -> T
     retried here is idempotent: a metric row already stored is left out (unique run, key and
     step), an artifact recorded already word for word is not recorded again, a warning, a
     claim and a finish whose COMMIT went through are recognised (``store/queue.py``). So the
-    retry stores each write once, whether the first attempt was rolled back or committed."""
+    retry stores each write once, whether the first attempt was rolled back or committed.
+
+    A store that cannot be written at all (:func:`unwritable_reason`: a full disk, a read-only
+    store) is not retried: :class:`StoreUnwritable` at once, in one line."""
     from sqlalchemy.exc import InterfaceError, OperationalError
 
     retryable: tuple[type[BaseException], ...] = (OperationalError, InterfaceError)
@@ -341,6 +434,9 @@ def db_retry(fn: Callable[[], T], emit: EmitFn, who: str, timeout_s: float) -> T
         try:
             return fn()
         except retryable as exc:
+            full = unwritable_reason(exc)
+            if full is not None:
+                raise StoreUnwritable(f"{who}: the store cannot be written ({full})") from None
             if time.monotonic() + wait > deadline:
                 raise
             if not said:
@@ -406,6 +502,11 @@ def work_loop(config: WorkerConfig, emit: EmitFn, run_ids: Sequence[int] | None 
                 return done
             execute_run(store, run, config, emit)
             done += 1
+    except StoreUnwritable as exc:
+        from tactile_rl.store import display_url
+
+        raise StoreUnwritable(f"--db {display_url(config.db_url)}: {exc}: this worker ({worker}) stopped; "
+                              "make room, then repeat the command: it requeues the run at once") from None
     finally:
         if own_store:
             store.close()

@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 from typing import Any
 
 from sqlalchemy import Engine
@@ -36,6 +37,21 @@ log = logging.getLogger("tactile_rl.store")
 warning: without a handler configured, Python prints it on stderr as it is)."""
 
 
+def _remove_empty(path: Path) -> None:
+    """Remove the SQLite file a failed open created (a full disk leaves it at 0 bytes), and its
+    WAL and shared-memory files, where it is still empty: an empty file holds nothing of anyone's
+    (another process that created it at the same moment and wrote its schema made it longer)."""
+    try:
+        if path.stat().st_size == 0:
+            path.unlink()
+            for suffix in ("-wal", "-shm", "-journal"):
+                side = path.with_name(path.name + suffix)
+                if side.exists() and side.stat().st_size == 0:
+                    side.unlink()
+    except OSError:
+        pass
+
+
 class Store(QueueMixin, ReadsMixin):
     """A results database at a SQLAlchemy URL; ``Store.open`` validates it."""
 
@@ -54,6 +70,9 @@ class Store(QueueMixin, ReadsMixin):
         """Connect, check the URL is a usable database, create the schema if missing."""
         engine = create_store_engine(url)
         store = cls(engine, url)
+        new_file = sqlite_file(url) if engine.dialect.name == "sqlite" else None
+        if new_file is not None and new_file.exists():
+            new_file = None
         try:
             if engine.dialect.name == "sqlite":
                 retry_locked(lambda: store._ensure_schema(create))
@@ -62,6 +81,8 @@ class Store(QueueMixin, ReadsMixin):
         except (OperationalError, DatabaseError) as exc:
             reason = str(exc.orig) if getattr(exc, "orig", None) else str(exc)
             engine.dispose()
+            if new_file is not None:
+                _remove_empty(new_file)
             raise StoreError(f"--db {display_url(url)}: cannot open the store ({scrub(reason.splitlines()[0], url)})") from None
         for notice in store.notices:
             log.warning("warning: --db %s: %s", display_url(url), notice)

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import json
+from collections.abc import Iterator, Mapping
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
@@ -41,6 +42,35 @@ family = "synthetic"
 tasks = ["work"]
 settings = { crash_at_step = 6, checkpoint_every = 4 }
 """
+
+
+def synthetic_registry(tiny: Mapping[str, object], experiments: Mapping[str, Mapping[str, object]]) -> str:
+    """A registry of the runner's synthetic family: its ``tiny`` budget's settings (``small``
+    and ``paper`` declared, empty) and each experiment, by id, on the task ``work`` with its
+    settings. Values are numbers, booleans or strings (a path: ``str(gate)``).
+
+    Example: ``synthetic_registry({"steps": 40}, {"R": {"wait_at_step": 20, "wait_for": str(gate)}})``.
+    """
+    def value(v: object) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, int | float):
+            return repr(v)
+        if isinstance(v, str):
+            return json.dumps(v)  # a TOML basic string
+        raise TypeError(f"synthetic_registry: {v!r} is not a number, a boolean or a string")
+
+    def table(settings: Mapping[str, object]) -> str:
+        return ", ".join(f"{k} = {value(v)}" for k, v in settings.items())
+
+    lines = ["schema = 1", "[families.synthetic]", "[families.synthetic.budgets.tiny]",
+             *(f"{k} = {value(v)}" for k, v in tiny.items()),
+             "[families.synthetic.budgets.small]", "[families.synthetic.budgets.paper]"]
+    for exp_id, settings in experiments.items():
+        lines += ["[[experiments]]", f"id = {value(exp_id)}", 'family = "synthetic"', 'tasks = ["work"]']
+        if settings:
+            lines.append(f"settings = {{ {table(settings)} }}")
+    return "\n".join(lines) + "\n"
 
 
 @pytest.fixture

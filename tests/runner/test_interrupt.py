@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -13,25 +12,11 @@ from pathlib import Path
 import pytest
 
 from tactile_rl.store import RunStatus, Store
+from tests.conftest import synthetic_registry
 
 GATE_STEP = 700
 """LONG's runs stop before this step (after checkpoint 700, which flushes their metrics to the
 store) and wait there until the test creates the gate file: :func:`_setup`."""
-REGISTRY = """
-schema = 1
-[families.synthetic]
-[families.synthetic.budgets.tiny]
-steps = 1500
-work = 10
-checkpoint_every = 50
-[families.synthetic.budgets.small]
-[families.synthetic.budgets.paper]
-[[experiments]]
-id = "LONG"
-family = "synthetic"
-tasks = ["work"]
-settings = {{ wait_at_step = {step}, wait_for = {gate} }}
-"""
 
 
 def _setup(tmp_path: Path) -> tuple[dict[str, str], Path]:
@@ -39,7 +24,8 @@ def _setup(tmp_path: Path) -> tuple[dict[str, str], Path]:
     file: LONG's runs wait at :data:`GATE_STEP` until it exists. So a run is stopped while it
     runs however fast or slow the machine, and the test lets it finish by creating the file."""
     gate = tmp_path / "gate"
-    (tmp_path / "experiments.toml").write_text(REGISTRY.format(step=GATE_STEP, gate=json.dumps(str(gate))))
+    (tmp_path / "experiments.toml").write_text(
+        synthetic_registry({"steps": 1500, "work": 10, "checkpoint_every": 50}, {"LONG": {"wait_at_step": GATE_STEP, "wait_for": str(gate)}}))
     env = {**os.environ, "TRL_FAMILY_MODULES": "synthetic=tactile_rl.runner.synthetic",
            "TRL_EXPERIMENTS": str(tmp_path / "experiments.toml"), "TRL_DB": f"sqlite:///{tmp_path / 'results.db'}"}
     return env, gate

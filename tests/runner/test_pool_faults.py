@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -13,22 +12,8 @@ from pathlib import Path
 import pytest
 
 from tactile_rl.store import RunInfo, Store, StoreError
+from tests.conftest import synthetic_registry
 
-REGISTRY = """
-schema = 1
-[families.synthetic]
-[families.synthetic.budgets.tiny]
-steps = 120
-step_s = 0.04
-checkpoint_every = 10
-[families.synthetic.budgets.small]
-[families.synthetic.budgets.paper]
-[[experiments]]
-id = "Q"
-family = "synthetic"
-tasks = ["work"]
-settings = {{ wait_at_step = {step}, wait_for = {gate} }}
-"""
 STEPS = 120
 GATE_STEP = 60
 """Q's runs stop before this step, after their checkpoint at it, and wait until the test creates
@@ -43,7 +28,8 @@ def _start(tmp_path: Path) -> tuple[subprocess.Popen[str], dict[str, str], list[
     """``trl run Q`` on two seeds and two workers; returns the process, its environment, the
     command and the gate file (:data:`GATE_STEP`)."""
     gate = tmp_path / "gate"
-    (tmp_path / "experiments.toml").write_text(REGISTRY.format(step=GATE_STEP, gate=json.dumps(str(gate))))
+    (tmp_path / "experiments.toml").write_text(
+        synthetic_registry({"steps": STEPS, "step_s": 0.04, "checkpoint_every": 10}, {"Q": {"wait_at_step": GATE_STEP, "wait_for": str(gate)}}))
     env = {**os.environ, "TRL_FAMILY_MODULES": "synthetic=tactile_rl.runner.synthetic",
            "TRL_EXPERIMENTS": str(tmp_path / "experiments.toml"), "TRL_DB": f"sqlite:///{tmp_path / 'results.db'}"}
     cmd = [sys.executable, "-m", "tactile_rl.cli", "run", "Q", "--seeds", "2", "--budget", "tiny", "--workers", "2"]

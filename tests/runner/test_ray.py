@@ -26,29 +26,17 @@ from tactile_rl.runner.ray_executor import RayExecutor
 from tactile_rl.runner.worker import WorkerConfig
 from tactile_rl.specs import load_registry
 from tactile_rl.store import Store
+from tests.conftest import synthetic_registry
 
 STEPS = 40
-REGISTRY = f"""
-schema = 1
-[families.synthetic]
-[families.synthetic.budgets.tiny]
-steps = {STEPS}
-step_s = 0.05
-checkpoint_every = 5
-[families.synthetic.budgets.small]
-[families.synthetic.budgets.paper]
-[[experiments]]
-id = "R"
-family = "synthetic"
-tasks = ["work"]
-"""
+TINY = {"steps": STEPS, "step_s": 0.05, "checkpoint_every": 5}
+REGISTRY = synthetic_registry(TINY, {"R": {}})
 
 
-def _gated(registry: str, step: int, gate: Path) -> str:
-    """``registry`` with R's runs waiting before ``step`` (after their checkpoint at it) until
+def _gated(step: int, gate: Path, steps: int = STEPS) -> str:
+    """The registry with R's runs waiting before ``step`` (after their checkpoint at it) until
     the file ``gate`` exists: a fault then lands while the runs run, however loaded the machine."""
-    return registry.replace('tasks = ["work"]\n', f'tasks = ["work"]\nsettings = {{ wait_at_step = {step}, '
-                            f'wait_for = {json.dumps(str(gate))} }}\n')
+    return synthetic_registry({**TINY, "steps": steps}, {"R": {"wait_at_step": step, "wait_for": str(gate)}})
 
 
 def _at(store: Store, run_id: int, step: int) -> bool:
@@ -142,7 +130,7 @@ def test_runs_spread_over_nodes_and_sync_artifacts_to_the_storage_uri(
 def test_a_removed_node_requeues_its_run_which_resumes_from_its_checkpoint_elsewhere(
         cluster: Cluster, registry: Path, tmp_path: Path, pg_url: str) -> None:
     gate, gate_step = tmp_path / "gate", 20
-    registry.write_text(_gated(REGISTRY, gate_step, gate))
+    registry.write_text(_gated(gate_step, gate))
     # Reference: the same seeds and settings, uninterrupted (the gate open), inline.
     gate.touch()
     ref_store, ref_ids = _queue(f"sqlite:///{tmp_path / 'ref.db'}", registry, 2)
@@ -203,7 +191,7 @@ def _default_sigint() -> None:
 
 def test_a_local_ray_instance_with_sqlite_runs_is_interrupted_by_ctrl_c_and_resumes(tmp_path: Path) -> None:
     gate, gate_step = tmp_path / "gate", 100
-    (tmp_path / "experiments.toml").write_text(_gated(REGISTRY.replace(f"steps = {STEPS}", "steps = 200"), gate_step, gate))
+    (tmp_path / "experiments.toml").write_text(_gated(gate_step, gate, steps=200))
     env = {**os.environ, "TRL_FAMILY_MODULES": "synthetic=tactile_rl.runner.synthetic",
            "TRL_EXPERIMENTS": str(tmp_path / "experiments.toml"), "TRL_DB": f"sqlite:///{tmp_path / 'results.db'}"}
     env.pop("RAY_ADDRESS", None)

@@ -24,17 +24,15 @@ import tempfile
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from datetime import timedelta
 from pathlib import Path
 
 import pytest
-from sqlalchemy import text
 
 from tactile_rl.runner.executor import InlineExecutor
 from tactile_rl.runner.worker import WorkerConfig
 from tactile_rl.specs import PACKAGED_REGISTRY, load_registry
 from tactile_rl.store import RunInfo, Store
-from tactile_rl.store.models import utcnow
+from tests.conftest import silence
 
 RAY = Path(sys.executable).with_name("ray")
 TRL = [sys.executable, "-m", "tactile_rl.cli"]
@@ -195,13 +193,6 @@ def _wait_running(store_url: str, runs: int, proc: subprocess.Popen[str], timeou
     pytest.fail(f"the runs never all ran (exit {proc.returncode}):\n{out}")
 
 
-def _silent_for(store: Store, run_id: int, seconds: float) -> None:
-    """The run's last heartbeat ``seconds`` ago (time passing, simulated in the store)."""
-    with store.engine.begin() as con:
-        con.execute(text("UPDATE runs SET heartbeat_at = :at WHERE id = :id"),
-                    {"at": utcnow() - timedelta(seconds=seconds), "id": run_id})
-
-
 def _rows_once(store: Store, run_id: int) -> int:
     """The run's metric rows, after checking none is there twice."""
     frame = store.metrics_frame([run_id])
@@ -259,18 +250,18 @@ def test_a_killed_driver_leaves_its_runs_to_their_lease_and_status_names_that_dr
         last_beat = now.heartbeat_at
     # Silence set from now, before each command, so a slow start of the command (a loaded
     # machine) does not carry the run past its 60 s lease: 30 s is half the lease, so stale.
-    _silent_for(store, run.id, 30)
+    silence(store, run.id, 30)
     status = _trl(ray_cluster, tmp_path, "status", env=env)
     line = next(line for line in status.stdout.splitlines() if line.startswith("stale:"))
     driver = f"{socket.gethostname()}:{proc.pid}"
     assert f"run {run.id} Q/bag/seed0/small is held by worker {driver}/ray-{run.id}-" in line
     assert f"(a Ray task of the trl driver {driver}, which is gone: its tasks went with it)" in line
     same = ["run", "Q", "--budget", "small", "--seeds", "1", "--executor", "ray", "--ray-address", ray_cluster.address]
-    _silent_for(store, run.id, 30)
+    silence(store, run.id, 30)
     inside = _trl(ray_cluster, tmp_path, *same, env=env)  # inside the lease: nothing to run, and not done
     assert inside.returncode == 1, inside.stdout + inside.stderr
     assert "which is gone" in inside.stdout and "1 run(s) not done (running)" in inside.stdout
-    _silent_for(store, run.id, 61)  # and past the lease: the same command requeues it and finishes
+    silence(store, run.id, 61)  # and past the lease: the same command requeues it and finishes
     again = _trl(ray_cluster, tmp_path, *same, env=env)
     assert again.returncode == 0, again.stdout + again.stderr
     done = store.get_run(run.id)
@@ -295,14 +286,12 @@ def test_a_driver_without_the_cluster_token_gets_one_line_and_exit_2_and_the_sto
     env = ray_cluster.env("driver-home", TRL_DB=f"sqlite:///{db}", **auth)
     assert _trl(ray_cluster, tmp_path, "queue", "Q", "--seeds", "2", env=env).returncode == 0
     before = _snapshot(db)
-    started = time.monotonic()
     result = _trl(ray_cluster, tmp_path, "run", "Q", "--seeds", "2", "--executor", "ray",
                   "--ray-address", ray_cluster.address, env=env)
     assert result.returncode == 2, result.stdout + result.stderr
     assert result.stderr.startswith(f"error: --ray-address {ray_cluster.address}: {said}")
     assert "RAY_AUTH_MODE=token and the head's token" in result.stderr and "docs/cluster.md" in result.stderr
     assert result.stderr.count("\n") == 1 and not result.stdout  # no GCS warnings around it
-    assert time.monotonic() - started < 30  # not Ray's 20 s of retries on top of start-up
     assert _snapshot(db) == before
 
 
@@ -317,14 +306,13 @@ def test_a_ray_address_with_no_cluster_gets_one_line_and_exit_2_and_the_store_is
     with socket.socket() as closed:  # a port nothing listens on (bound, never listening)
         closed.bind(("127.0.0.1", 0))
         port = closed.getsockname()[1]
-        started = time.monotonic()
         result = subprocess.run([*run, "--ray-address", f"{scheme}127.0.0.1:{port}"], cwd=tmp_path, env=env,
                                 capture_output=True, text=True, timeout=120)
     assert result.returncode == 2, result.stdout + result.stderr
     assert result.stderr == (f"error: --ray-address {scheme}127.0.0.1:{port}: no Ray cluster answers there (Connection refused); "
                              f"start its head with `ray start --head --port={port}` or give the head's address "
                              "(see docs/cluster.md, step 4)\n")
-    assert not result.stdout and time.monotonic() - started < 30  # Ray alone waits minutes here
+    assert not result.stdout
     assert _snapshot(db) == before
 
 

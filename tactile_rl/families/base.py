@@ -159,6 +159,9 @@ class ReportData:
     ``superseded``: runs left out because their experiment, task and budget have newer runs
     of other settings (``report.build.newest_settings``), the same columns as ``runs``;
     :meth:`provenance` counts them.
+    ``attempts``: every attempt of the runs, columns ``run_id, number, started_at, ended_at,
+    status`` (``Store.attempts_frame``: when each ran, so a report can tell which runs ran
+    side by side); None where the data were built without them.
     """
 
     runs: pd.DataFrame
@@ -167,6 +170,7 @@ class ReportData:
     source: str
     budgets: tuple[str, ...] = DEFAULT_BUDGETS
     superseded: pd.DataFrame | None = None
+    attempts: pd.DataFrame | None = None
 
     def _budget_order(self, names: Iterable[str]) -> list[str]:
         """``names`` in the registry's budget order; budgets it does not declare after them,
@@ -203,7 +207,8 @@ class ReportData:
             older = self._superseded(experiments)
             if older is not None:
                 older = older[older["budget"] == budget]
-            out.append((budget, ReportData(part, metrics, artifacts, self.source, self.budgets, older)))
+            attempts = None if self.attempts is None else self.attempts[self.attempts["run_id"].isin(ids)]
+            out.append((budget, ReportData(part, metrics, artifacts, self.source, self.budgets, older, attempts)))
         return out
 
     def _superseded(self, experiments: Iterable[str] | None) -> pd.DataFrame | None:

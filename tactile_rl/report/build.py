@@ -38,7 +38,8 @@ def report_data(store: Store, family: str, include_unfinished: bool = False,
     named as it was opened (``store.url``, a relative SQLite path stays relative), its
     password masked. The metrics are the keys the family's reports and its analyses declare
     (:func:`read_keys`); ``runs`` also holds each run's ``package_version`` and
-    ``git_revision`` (the code that queued it; ``report.provenance.code_versions``)."""
+    ``git_revision`` (the code that queued it; ``report.provenance.code_versions``), and
+    ``attempts`` every attempt of those runs (``Store.attempts_frame``)."""
     statuses = None if include_unfinished else [RunStatus.DONE]
     runs = store.runs_frame(family=family, statuses=statuses)
     if runs.empty:
@@ -57,7 +58,7 @@ def report_data(store: Store, family: str, include_unfinished: bool = False,
     runs = runs.assign(package_version=[code[i][0] for i in ids], git_revision=[code[i][1] for i in ids])
     artifacts = store.artifacts_frame(ids)
     return ReportData(runs=runs, metrics=metrics, artifacts=artifacts, source=display_url(store.url),
-                      budgets=tuple(budgets), superseded=superseded)
+                      budgets=tuple(budgets), superseded=superseded, attempts=store.attempts_frame(ids))
 
 
 def newest_settings(runs: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:

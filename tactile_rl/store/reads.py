@@ -197,6 +197,21 @@ class ReadsMixin:
                 cursor.close()
         return pd.DataFrame.from_records(data, columns=columns, coerce_float=True)
 
+    def attempts_frame(self, run_ids: Sequence[int] | None = None) -> pd.DataFrame:
+        """One row per attempt, in run and number order: ``run_id, number, started_at,
+        ended_at, status`` (UTC, without tzinfo; ``ended_at`` None while it runs, a lost
+        attempt's last heartbeat). Reports place a run's metric rows in time with it (a row's
+        ``wall_s`` counts from its attempt's start)."""
+        import pandas as pd
+
+        query = select(Attempt.run_id, Attempt.number, Attempt.started_at, Attempt.ended_at,
+                       Attempt.status).order_by(Attempt.run_id, Attempt.number)
+        if run_ids is not None:
+            query = query.where(Attempt.run_id.in_(list(run_ids)))
+        with Session(self.engine) as s:
+            rows = s.execute(query).all()
+        return pd.DataFrame([tuple(r) for r in rows], columns=["run_id", "number", "started_at", "ended_at", "status"])
+
     def artifacts_frame(self, run_ids: Sequence[int] | None = None) -> pd.DataFrame:
         import pandas as pd
 

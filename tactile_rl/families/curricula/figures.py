@@ -31,6 +31,10 @@ from tactile_rl.families.curricula.report import (
     curriculum_of,
     curve,
     evaluations,
+    matched_time,
+    needed_experiment,
+    offset_evaluations,
+    verdicts,
 )
 from tactile_rl.families.figures import pyplot, save_figure
 
@@ -42,7 +46,13 @@ if TYPE_CHECKING:
 # ------------------------------------------------------------------ plots
 SECONDS = {"train_s": "training wall-clock (s)", "train_cpu_s": "training CPU time (s)",
            "chain_train_s": "chain's training wall-clock (s)",
-           "chain_train_cpu_s": "chain's training CPU time (s)"}
+           "chain_train_cpu_s": "chain's training CPU time (s)",
+           "cum_train_s": "wall-clock with earlier phases (s)",
+           "cum_train_cpu_s": "CPU time with earlier phases (s)",
+           "cum_timesteps": "timesteps with earlier phases"}
+WALL = ("train_s", "chain_train_s", "cum_train_s")
+"""The wall-clock axes: each says at what parallelism our runs stepped their envs, beside the
+paper's 96 SubprocVecEnv workers (:func:`wall_note`)."""
 LOAD_SPREAD = 1.25
 """CPU ÷ wall-clock ratios of the drawn runs more than this factor apart: the runs did not
 share one load, and the caption says to read the CPU panels."""
@@ -71,6 +81,17 @@ class FigureSpec:
     title: str
     claim: str
     symlog: bool = False
+    offset: bool = False
+    """Phase 3 offset by each run's earlier phases (:func:`~.report.offset_evaluations`;
+    Figures 4 and 5), and the offsets in the caption."""
+    matched: bool = False
+    """Figure 5: the x axes reach all's total time, marked, and the caption says how far
+    developed's runs go (:func:`~.report.matched_time`)."""
+
+    @property
+    def figure(self) -> int:
+        """The paper's figure number."""
+        return int(self.name.split("fig")[-1].split("_")[0])
 
 
 @dataclass
@@ -95,12 +116,18 @@ def figure_specs(study: Study = STUDIES[0]) -> list[FigureSpec]:
     """Figures 1–6 as the paper's Results describe them, those of ``study`` (the phase-1
     study draws Figure 1 only); every time axis is drawn twice, in training CPU time and in
     wall-clock."""
-    specs = [s for s in _chain_figure_specs() if int(s.name.removeprefix("fig").split("_")[0]) in study.figures]
+    specs = [s for s in _chain_figure_specs() if s.figure in study.figures]
     if study is STUDIES[0]:
         return specs
-    return [dataclasses.replace(
-        s, name=study.name + s.name, experiments=study.experiments,
-        title=s.title.replace("Fig. 1 — ", f"Fig. 1 ({study.label}) — ")) for s in specs]
+    out = []
+    for s in specs:
+        phases = {p.phase for row in s.panels for p in row}
+        experiments = tuple(dict.fromkeys(
+            e for p in sorted(phases) for c in CHAIN if (e := study.experiment(c, p)) is not None))
+        out.append(dataclasses.replace(
+            s, name=study.name + s.name, experiments=experiments,
+            title=s.title.replace(f"Fig. {s.figure} — ", f"Fig. {s.figure} ({study.label}) — ")))
+    return out
 
 
 def _chain_figure_specs() -> list[FigureSpec]:
@@ -113,27 +140,31 @@ def _chain_figure_specs() -> list[FigureSpec]:
         "Fig. 1 — Phase 1A (top) and 1B (bottom): success rate against timesteps, training CPU time "
         "and wall-clock; median and IQR across seeds", paper.FIGURES[1])]
     for n, phase in ((2, "grasp"), (3, "pick_place")):
+        xs = ("timesteps", "train_cpu_s", "train_s")
+        labels = (ts, SECONDS["train_cpu_s"], SECONDS["train_s"])
         specs.append(FigureSpec(
             f"fig{n}_{phase}",
-            ((_success(phase, "timesteps", ts), _success(phase, "train_cpu_s", SECONDS["train_cpu_s"]),
-              _success(phase, "train_s", SECONDS["train_s"]), _reward(phase, "timesteps", ts)),),
-            CHAIN, f"Fig. {n} — {paper.PHASE_TITLES[phase]}: success rate against timesteps, CPU time "
-                   "and wall-clock, and mean episode reward; median and IQR across seeds",
+            (tuple(_success(phase, x, label) for x, label in zip(xs, labels, strict=True)),
+             tuple(_reward(phase, x, label) for x, label in zip(xs, labels, strict=True))),
+            CHAIN, f"Fig. {n} — {paper.PHASE_TITLES[phase]}: success rate (top) and mean episode reward "
+                   "(bottom) against timesteps, training CPU time and wall-clock; median and IQR across seeds",
             paper.FIGURES[n]))
+    cum = ("cum_timesteps", "cum_train_cpu_s", "cum_train_s")
     specs.append(FigureSpec(
         "fig4_offset",
-        tuple((_success("pick_place", x, SECONDS[x]), _reward("pick_place", x, SECONDS[x]))
-              for x in ("chain_train_cpu_s", "chain_train_s")),
-        CHAIN, "Fig. 4 — Phase 3 (Pick-and-Place) against the chain's cumulative training time (each "
-               "curriculum offset by its earlier phases), CPU (top) and wall-clock (bottom)",
-        paper.FIGURES[4]))
+        (tuple(_success("pick_place", x, SECONDS[x]) for x in cum),
+         tuple(_reward("pick_place", x, SECONDS[x]) for x in cum)),
+        CHAIN, "Fig. 4 — Phase 3 (Pick-and-Place) with each curriculum offset by its earlier phases: success "
+               "(top) and mean episode reward (bottom) against timesteps, training CPU time and wall-clock "
+               "counted from the chain's start",
+        paper.FIGURES[4], offset=True))
     specs.append(FigureSpec(
         "fig5_matched_time",
-        ((_reward("pick_place", "chain_train_cpu_s", SECONDS["chain_train_cpu_s"], True),
-          _reward("pick_place", "chain_train_s", SECONDS["chain_train_s"], True)),),
-        CHAIN, "Fig. 5 — Phase 3 (Pick-and-Place) mean episode reward against the chain's cumulative "
-               "training time, symlog y; developed is not extended to all's time here",
-        paper.FIGURES[5], symlog=True))
+        (tuple(_success("pick_place", x, SECONDS[x]) for x in cum[1:]),
+         tuple(_reward("pick_place", x, SECONDS[x], True) for x in cum[1:])),
+        CHAIN, "Fig. 5 — Phase 3 (Pick-and-Place) against the chain's training CPU time and wall-clock, "
+               "up to all's total (dashed), success (top) and mean episode reward (bottom, symlog y)",
+        paper.FIGURES[5], symlog=True, offset=True, matched=True))
     specs.append(FigureSpec(
         "fig6_scratch",
         ((_success("pick_place", "chain_timesteps", "cumulative timesteps"),
@@ -243,20 +274,66 @@ def title_of(spec: FigureSpec, drawn: Sequence[str]) -> str:
     return spec.title
 
 
-def draw(part: ReportData, spec: FigureSpec) -> Drawn | None:
-    """Draw ``spec`` from ``part`` (one budget); None when no panel has a curve."""
+def wall_note(runs: pd.DataFrame) -> str:
+    """The second line of a wall-clock axis: how our runs stepped their envs (their
+    ``n_envs`` and ``vec_env``), beside the paper's 96 SubprocVecEnv workers per run."""
+    kinds = set()
+    for settings in runs["settings"]:
+        if isinstance(settings, dict) and "vec_env" in settings:
+            kinds.add((settings.get("n_envs"), settings["vec_env"]))
+    if len(kinds) == 1:
+        n, vec = next(iter(kinds))
+        return f"{n} env{'' if n == 1 else 's'} {'in-process' if vec == 'dummy' else 'in subprocs'}; paper 96 workers"
+    return "paper: 96 workers per run"
+
+
+def offset_caption(evals: pd.DataFrame, drawn: Sequence[str]) -> list[str]:
+    """Figures 4–5: per drawn experiment, the median over seeds of what its Phase 3 is offset
+    by (:func:`~.report.offset_evaluations`), CPU and wall-clock, and where the earlier phases
+    come from (the run itself, or for ``phase23-*`` the ``phase1-*`` run it continues)."""
+    parts = []
+    for exp in drawn:
+        sel = evals[evals["experiment"] == exp].groupby("run_id").head(1)
+        if sel.empty:
+            continue
+        cpu, wall = float(np.median(sel["offset_cpu_s"])), float(np.median(sel["offset_s"]))
+        needed = needed_experiment(exp)
+        source = f"Grasp + {needed}'s Reach, Reach-Hold" if needed else "its Reach, Reach-Hold, Grasp"
+        parts.append(f"{exp} {si_label(cpu)} CPU-s, {si_label(wall)} s wall ({source})")
+    return ["Phase 3 offset by the earlier phases (median over seeds): " + "; ".join(parts) + "."] if parts else []
+
+
+def matched_caption(m: dict[str, float]) -> list[str]:
+    """Figure 5: how far developed's runs go against all's total time."""
+    if np.isnan(m["all_end"]):
+        return []
+    if np.isnan(m["developed_success"]):
+        return [f"developed's runs end at {si_label(m['developed_end'])} CPU-s, "
+                f"{m['developed_end'] / m['all_end']:.2f} of all's total {si_label(m['all_end'])} (dashed): "
+                "not extended to all's time — no developed run trained longer."]
+    return [f"at all's total {si_label(m['all_end'])} CPU-s (dashed): developed success "
+            f"{m['developed_success']:.2f}, reward {si_label(m['developed_reward'])}; all "
+            f"{m['all_success']:.2f}, {si_label(m['all_reward'])}."]
+
+
+def draw(part: ReportData, spec: FigureSpec, study: Study = STUDIES[0], verdict: str = "") -> Drawn | None:
+    """Draw ``spec`` from ``part`` (one budget) of ``study``; None when no panel has a curve.
+    ``verdict``: the figure's verdict line (:func:`~.report.verdicts`), printed in the caption."""
     plt = pyplot()
     runs = part.runs[part.runs["experiment"].isin(list(spec.experiments))]
     if runs.empty:
         return None
     phases = list(dict.fromkeys(p.phase for row in spec.panels for p in row))
-    evals = {phase: evaluations(part, phase) for phase in phases}
+    evals = {phase: offset_evaluations(part, phase, study) if spec.offset else evaluations(part, phase)
+             for phase in phases}
     drawn = [e for e in spec.experiments
              if any(not f[f["experiment"] == e].empty for f in evals.values())]
     if not drawn:
         return None
+    matched = matched_time(part, study) if spec.matched else None
     n_rows, n_cols = len(spec.panels), max(len(row) for row in spec.panels)
     fig, axes = plt.subplots(n_rows, n_cols, figsize=(3.6 * n_cols, 2.9 * n_rows + 0.9), squeeze=False)
+    note = wall_note(runs)
     for r, row in enumerate(spec.panels):
         for c in range(n_cols):
             ax = axes[r][c]
@@ -267,27 +344,53 @@ def draw(part: ReportData, spec: FigureSpec) -> Drawn | None:
             frame = evals[panel.phase]
             curves = {e: curve(frame, e, panel.y, panel.x) for e in drawn}
             curves = {e: k.dropna(subset=["x"]) for e, k in curves.items()}
-            plot_curves(ax, curves, panel.xlabel, panel.ylabel)
+            xlabel = f"{panel.xlabel}\n{note}" if panel.x in WALL else panel.xlabel
+            plot_curves(ax, curves, xlabel, panel.ylabel)
             if all(k.empty for k in curves.values()):
                 ax.text(0.5, 0.5, f"no {panel.xlabel.split(' (')[0]} logged", ha="center", va="center",
                         transform=ax.transAxes, fontsize=8, color="0.4")
-            if spec.symlog:
+            if matched is not None and not np.isnan(matched["all_end"]):
+                total = _all_total(frame, panel.x)
+                if not np.isnan(total):
+                    ax.axvline(total, color=COLORS["all"], ls="--", lw=1)
+            symlog = spec.symlog and panel.y == "mean_reward"
+            if symlog:
                 ax.set_yscale("symlog")
             if panel.y == "success_rate":
                 ax.set_ylim(-0.02, 1.02)
-            engineering_ticks(ax, y=panel.y != "success_rate" and not spec.symlog)
+            engineering_ticks(ax, y=panel.y != "success_rate" and not symlog)
             ax.set_title(paper.PHASE_TITLES[panel.phase], fontsize=9)
     handles, labels = axes[0][0].get_legend_handles_labels()
     if handles:
         axes[0][0].legend(fontsize=7, loc="best")
-    wall = any(p.x in ("train_s", "chain_train_s") for row in spec.panels for p in row)
+    wall = any(p.x in WALL for row in spec.panels for p in row)
     caption = missing_caption(spec, drawn) + goal_captions(evals, drawn) + load_caption(evals, drawn, wall)
+    if spec.offset:
+        caption += offset_caption(evals["pick_place"], drawn)
+    if matched is not None:
+        caption += matched_caption(matched)
+    if verdict:
+        caption.append(f"verdict: {verdict}")
     ids = set()
     for f in evals.values():
         ids |= set(f[f["experiment"].isin(drawn)]["run_id"])
+    if spec.offset:  # the runs whose earlier phases the offsets add
+        for exp in drawn:
+            needed = needed_experiment(exp)
+            seeds = set(evals["pick_place"][evals["pick_place"]["experiment"] == exp]["seed"])
+            if needed is not None:
+                ids |= set(part.runs[(part.runs["experiment"] == needed) & part.runs["seed"].isin(seeds)]["run_id"])
     drawn_runs = ReportData(part.runs[part.runs["run_id"].isin(ids)], part.metrics, part.artifacts, part.source)
     figure_texts(fig, title_of(spec, drawn), spec.claim, caption)
     return Drawn(fig, drawn_runs.provenance(), caption)
+
+
+def _all_total(frame: pd.DataFrame, x: str) -> float:
+    """All's total of ``x`` at its last evaluation, the median over seeds (Figure 5's mark)."""
+    sel = frame[frame["experiment"].map(curriculum_of) == "all"]
+    if sel.empty:
+        return float("nan")
+    return float(np.median(sel.groupby("seed").tail(1)[x]))
 
 
 def _wrap(text: str, width_in: float, points: float) -> list[str]:
@@ -339,8 +442,9 @@ def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
     written: list[Path] = []
     for study in STUDIES:
         for budget, part in data.by_budget(study.experiments):
+            found = {v.figure: v.verdict for v in verdicts(part, study, budget)}
             for spec in figure_specs(study):
-                drawn = draw(part, spec)
+                drawn = draw(part, spec, study, found.get(spec.figure, ""))
                 if drawn is not None:
                     written.append(save(drawn, out_dir / f"curricula_{spec.name}_{budget}.{fmt}"))
     return written

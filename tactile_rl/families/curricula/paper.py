@@ -64,3 +64,21 @@ images absent from the text). Our figures print these on a line of their own, ma
 ALL_TRAINING_TIME = "roughly one day"
 """Results: "the all-sensors condition in this work trains in roughly one day" (96 envs,
 2 × AMD EPYC 7601)."""
+
+FINAL_SUCCESS_WORD: dict[str, tuple[str, tuple[str, ...]]] = {
+    "reach": ("similar", CURRICULA),
+    "reach_hold": ("similar", CURRICULA),
+    "grasp": ("close", CURRICULA),
+    "pick_place": ("similar", ("all", "developed")),
+}
+"""Per phase, the paper's word for the final successes (:data:`FINAL_SUCCESS_STATEMENTS`) and
+the curricula it says it of. Results: Figure 1 "all three curricula have similar final success
+rates"; Figure 2 "all three runs had close final successes"; Figure 3 "all and developed
+achieve a similar final success rate, with random falling far below both"."""
+
+BELOW: dict[str, tuple[str, str]] = {
+    "grasp": ("developed", "slightly below random and all"),
+    "pick_place": ("random", "far below all and developed"),
+}
+"""Per phase, the curriculum the paper places below the others, and how (Results, Figures 2
+and 3)."""

@@ -103,7 +103,8 @@ def test_phase_rows_give_final_success_and_time_to_level() -> None:
 
 
 def test_ratio_table_is_developed_over_all_beside_the_paper() -> None:
-    ratios = report.ratio_rows(report.phase_rows(_data())).set_index("phase")
+    ratios = report.ratio_rows(_data()).set_index("phase")
+    assert ratios.loc["reach", "window"] == "not recorded"  # hand-built data: no attempt times
     assert ratios.loc["reach", "ratio_phase"] == pytest.approx(30.0 / 150.0)
     assert ratios.loc["reach", "cpu_ratio_phase"] == pytest.approx(30.0 / 120.0)
     assert ratios.loc["reach", "paper_ratio"] == "≈ 1/5"
@@ -117,17 +118,22 @@ def test_the_phase1_study_gets_its_own_tables_and_figure_1(tmp_path: Path) -> No
                       chain.artifacts, chain.source)
     tables = report.tables(data)
     assert [t.title for t in tables] == [
-        "Curricula — final success per curriculum and phase (phase 1 at 96 envs, paper)",
-        "Curricula — training-time ratio developed / all per phase (phase 1 at 96 envs, paper)"]
+        "Curricula — final success per curriculum and phase (96 envs, paper)",
+        "Curricula — training-time ratio developed / all per phase (96 envs, paper)",
+        "Curricula — final success per phase beside the paper (96 envs, paper)",
+        "Curricula — verdict per figure (96 envs, paper)"]
     ratios = tables[1].frame.set_index("phase")
     assert ratios.loc["reach", "cpu_ratio_phase"] == pytest.approx(30.0 / 120.0)  # the headline
-    assert ratios.loc["reach", "seeds"] == "2, 2"
+    assert ratios.loc["reach", "seeds"] == "developed 0, 1; all 0, 1"
+    verdicts = tables[3].frame.set_index("figure")["verdict"]
+    assert verdicts["Fig. 2"] == ("not yet measured (no runs of phase23-all, phase23-random, phase23-developed: "
+                                  "trl run phase23 --budget paper --seed 0)")
     assert list(tables[0].frame["experiment"].unique()) == ["phase1-all", "phase1-developed"]
     assert tables[1].provenance.startswith("experiments phase1-all, phase1-developed · budget paper")
     written = figures.figures(data, tmp_path, "svg")
     assert [p.name for p in written] == ["curricula_96envs_fig1_phase1_paper.svg"]
     text = html.unescape(written[0].read_text())
-    assert "Fig. 1 (phase 1 at 96 envs) — Phase 1A" in text
+    assert "Fig. 1 (96 envs) — Phase 1A" in text
     assert "phase1-developed (n=2)" in text
 
 
@@ -136,7 +142,9 @@ def test_tables_and_figures_name_experiments_budget_seeds_and_store(tmp_path: Pa
     tables = report.tables(data)
     assert [t.title for t in tables] == [
         "Curricula — final success per curriculum and phase (small)",
-        "Curricula — training-time ratio developed / all per phase (small)"]
+        "Curricula — training-time ratio developed / all per phase (small)",
+        "Curricula — final success per phase beside the paper (small)",
+        "Curricula — verdict per figure (small)"]
     assert tables[0].provenance == "experiments all, developed, scratch · budget small · seeds 0–1 · store sqlite:///t.db"
     written = figures.figures(data, tmp_path, "svg")
     names = sorted(p.name for p in written)
@@ -262,7 +270,7 @@ def test_figures_say_what_they_show(tmp_path: Path) -> None:
     assert ("Fig. 1 — Phase 1A (top) and 1B (bottom): success rate against timesteps, "
                            "training CPU time and wall-clock; median and IQR across seeds paper: ") in fig1
     assert f"paper: {paper.FIGURES[1]}" in fig1
-    assert "Fig. 3 — Phase 3 (Pick-and-Place): success rate against timesteps" in fig3
+    assert "Fig. 3 — Phase 3 (Pick-and-Place): success rate (top) and mean episode reward (bottom) against" in fig3
     assert f"paper: {paper.FIGURES[3]}" in fig3 and "similar final success" not in fig3.split("paper: ")[0]
     # both time axes; all ran at half the CPU ÷ wall of the others: the caption says so
     assert "training CPU time (s)" in fig1 and "training wall-clock (s)" in fig1

@@ -1,0 +1,71 @@
+"""Which runs ran side by side: a run's metric rows placed in time by its attempts, and
+windows of overlapping time spans.
+
+A metric row's ``wall_s`` counts from the start of the attempt that logged it (the worker's
+recorder starts with each attempt), and the store keeps each attempt's start and end. A
+resumed attempt first deletes the rows after its checkpoint, so a run's rows in step order
+are its attempts' rows one attempt after another, ``wall_s`` starting again near 0 with each.
+:func:`attempt_of_rows` recovers which attempt logged each row; :func:`overlap_windows` groups
+time spans that overlap, directly or through a chain of overlaps, into windows. Pure
+functions over sequences; the family's report decides what spans it groups.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from datetime import datetime
+
+SLACK_S = 60.0
+"""Seconds a row may lie past its attempt's recorded end: a lost attempt ends at its last
+heartbeat, and rows flushed after it still reach the store."""
+
+
+def attempt_of_rows(wall_s: Sequence[float], durations_s: Sequence[float], slack_s: float = SLACK_S) -> list[int]:
+    """For a run's rows in step order (each one's seconds since its attempt started), the
+    index into ``durations_s`` (the run's attempts in number order: each one's length in
+    seconds, ``inf`` while it runs) of the attempt that logged it; -1 where none fits.
+
+    A row stays with the attempt of the row before it while its seconds do not fall back and
+    fit in that attempt; otherwise it belongs to the next attempt it fits in (attempts that
+    logged nothing, a start that failed, are passed over).
+
+    Example::
+
+        attempt_of_rows([5, 9, 3, 8], [10, 20])   # [0, 0, 1, 1]
+    """
+    out: list[int] = []
+    current, last = 0, float("-inf")
+    for w in wall_s:
+        if current < len(durations_s) and last <= w <= durations_s[current] + slack_s:
+            out.append(current)
+            last = w
+            continue
+        nxt = next((j for j in range(current + 1, len(durations_s)) if w <= durations_s[j] + slack_s), None)
+        if nxt is None:
+            out.append(-1)
+            continue
+        current, last = nxt, w
+        out.append(current)
+    return out
+
+
+def overlap_windows(starts: Sequence[datetime], ends: Sequence[datetime]) -> list[int]:
+    """The window of each span ``[starts[i], ends[i]]``: spans that overlap share a window,
+    and so do spans linked by a chain of overlaps; windows are numbered 0, 1, … in time
+    order. Spans that only touch (one ends when the next starts) do not overlap.
+
+    Example (hours)::
+
+        overlap_windows([0, 1, 5], [2, 3, 6])   # [0, 0, 1]
+    """
+    order = sorted(range(len(starts)), key=lambda i: (starts[i], ends[i]))
+    window = [0] * len(starts)
+    current, reach = -1, None
+    for i in order:
+        if reach is None or starts[i] >= reach:
+            current += 1
+            reach = ends[i]
+        elif ends[i] > reach:
+            reach = ends[i]
+        window[i] = current
+    return window

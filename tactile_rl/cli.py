@@ -442,7 +442,7 @@ def _execute(state: AppState, store: Store, run_ids: list[int] | None, engine: E
     ``checkpoint_minutes``: the runs' checkpoint cadence (``--checkpoint-minutes``)."""
     from tactile_rl.runner.orchestrate import execute_runs, summary_rows
     from tactile_rl.runner.progress import ProgressDisplay
-    from tactile_rl.runner.views import held_lines, outcome_line, summary_table
+    from tactile_rl.runner.views import Line, held_lines, outcome_line, summary_table
     from tactile_rl.runner.worker import WorkerConfig
 
     config = WorkerConfig(db_url=store.url, runs_root=state.runs_root(), checkpoint_every_s=checkpoint_minutes * 60)
@@ -450,6 +450,8 @@ def _execute(state: AppState, store: Store, run_ids: list[int] | None, engine: E
         store, run_ids, engine,
         lambda total: ProgressDisplay(state.console, total_runs=total, live=state.console.is_terminal),
         config, on_held=lambda held: _show(state, held_lines(held), soft_wrap=True),
+        on_gone=lambda lines: _show(state, [Line(f"[yellow]requeued:[/] {line}", highlight=False) for line in lines],
+                                    soft_wrap=True),
     )
     if not outcome.queued:
         state.console.print("nothing to run: no queued runs.")
@@ -864,6 +866,30 @@ def version_cmd() -> None:
     print(__version__)
 
 
+def reflowed_help(doc: str) -> str:
+    """A command's docstring as its help: the lines of each paragraph joined, so that the
+    terminal wraps them at its width (Typer keeps a docstring's own line breaks, which then
+    break lines in the middle); each ``Example:`` line and each item of a list starts a line of its own."""
+    import inspect
+
+    paragraphs = []
+    for paragraph in inspect.cleandoc(doc).split("\n\n"):
+        lines: list[str] = []
+        for line in paragraph.splitlines():
+            if lines and not line.startswith(("Example:", "- ", "* ")):
+                lines[-1] += " " + line.strip()
+            else:
+                lines.append(line.strip())
+        paragraphs.append("\n".join(lines))
+    return "\n\n".join(paragraphs)
+
+
+for _typer in (app, report_app, checkpoint_app):
+    for _info in _typer.registered_commands:
+        if _info.help is None and _info.callback is not None and _info.callback.__doc__:
+            _info.help = reflowed_help(_info.callback.__doc__)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``trl`` and ``python cli.py``; domain errors → one line, exit 2."""
     from tactile_rl.families.base import FamilyError
@@ -875,7 +901,7 @@ def main(argv: list[str] | None = None) -> int:
 
     debug = "--debug" in (argv if argv is not None else sys.argv[1:])
     try:
-        code = app(args=argv, standalone_mode=False)
+        code = app(args=argv, prog_name="trl", standalone_mode=False)
     except (SpecError, StoreError, UsageError, FamilyError, RayUnavailable, StorageError, PidfileError) as exc:
         if debug:
             raise
@@ -891,7 +917,8 @@ def main(argv: list[str] | None = None) -> int:
         # Command-line usage errors (Typer's click): unknown option, extra argument, bad value.
         format_message = getattr(exc, "format_message", None)
         if callable(format_message) and hasattr(exc, "exit_code"):
-            print(f"error: {format_message()} (see trl --help)", file=sys.stderr)
+            command = getattr(getattr(exc, "ctx", None), "command_path", None) or "trl"
+            print(f"error: {format_message()} (see {command} --help)", file=sys.stderr)
             return EXIT_BAD_INPUT
         raise
     return code if isinstance(code, int) else EXIT_OK

@@ -84,16 +84,41 @@ class _Tally:
                 self.values[run_id] = dict(values) or self.values.get(run_id, {})
 
 
+def requeue_gone_workers(store: Store, max_attempts: int) -> list[str]:
+    """Requeue now (or fail past ``max_attempts``) the running runs whose worker is certainly
+    gone: a process of this host that no longer runs, or whose id another program has since
+    (``runner.liveness``). Runs of workers on other hosts keep their lease. A line per run."""
+    from tactile_rl.runner.liveness import gone_reason
+
+    gone: dict[str, tuple[str, list[int]]] = {}
+    for run_id, worker, claimed_at in store.running_holders():
+        reason = gone_reason(worker, claimed_at)
+        if reason is not None:
+            gone.setdefault(worker, (reason, []))[1].append(run_id)
+    lines: list[str] = []
+    for worker, (reason, ids) in gone.items():
+        requeued, failed = store.requeue_worker(worker, max_attempts, reason, ids)
+        labels = {r.id: r.label for r in store.list_runs(requeued + failed)}
+        lines += [f"run {i} {labels[i]}: {reason}; requeued now, without waiting out its lease" for i in requeued]
+        lines += [f"run {i} {labels[i]}: {reason}; failed after {max_attempts} attempts" for i in failed]
+    return lines
+
+
 def execute_runs(store: Store, run_ids: Sequence[int] | None, executor: Executor, display: DisplayFactory,
-                 config: WorkerConfig, on_held: Callable[[list[HeldRun]], None] | None = None) -> Outcome:
+                 config: WorkerConfig, on_held: Callable[[list[HeldRun]], None] | None = None,
+                 on_gone: Callable[[list[str]], None] | None = None) -> Outcome:
     """Execute the queued runs among ``run_ids`` (every queued run if None) on ``executor``.
 
-    Before anything runs, stale runs (silent past their lease) are requeued and the runs
-    held by a worker silent inside its lease are passed to ``on_held``. With no queued run,
-    nothing starts. SIGTERM, while this runs in the main thread, stops like Ctrl-C. The
-    executor is used, not closed: whoever opened it closes it.
+    Before anything runs, the runs of workers on this host that are gone are requeued at once
+    (a line each to ``on_gone``: :func:`requeue_gone_workers`), stale runs (silent past their
+    lease) are requeued, and the runs held by a worker silent inside its lease are passed to
+    ``on_held``. With no queued run, nothing starts. SIGTERM, while this runs in the main
+    thread, stops like Ctrl-C. The executor is used, not closed: whoever opened it closes it.
     """
     ids = list(run_ids) if run_ids is not None else None
+    gone = requeue_gone_workers(store, config.max_attempts)
+    if on_gone is not None and gone:
+        on_gone(gone)
     store.requeue_stale(config.lease_s, config.max_attempts)
     held = store.held_runs(ids, default_lease_s=config.lease_s)
     if on_held is not None and held:

@@ -207,5 +207,30 @@ def run_details(store: Store, info: RunInfo) -> list[Line | Table]:
             step, value = last[key]
             table.add_row(key, str(step), f"{value:.6g}")
         lines.append(table)
-    lines += [Line.literal(f"artifact {row.kind}: {row.path}") for row in store.artifacts_frame([info.id]).itertuples(index=False)]
+    lines += artifact_lines(store, info.id)
+    return lines
+
+
+def artifact_lines(store: Store, run_id: int) -> list[Line]:
+    """A line per recorded artifact of the run, marked where its file is not there: a checkpoint
+    older than the newest ones kept was pruned on purpose; any other missing file is flagged
+    (a dependant or a resume that needs it fails). Files in run storage behind a URI are not
+    looked for (that would reach the network)."""
+    from pathlib import Path
+
+    from tactile_rl.families.base import KEEP_CHECKPOINTS
+
+    rows = list(store.artifacts_frame([run_id]).itertuples(index=False))
+    kept = {str(r.path) for r in [r for r in rows if r.kind == "checkpoint"][-KEEP_CHECKPOINTS:]}
+    lines = []
+    for row in rows:
+        path = str(row.path)
+        text = f"artifact {row.kind}: {path}"
+        if "://" in path or Path(path).exists():
+            lines.append(Line.literal(text))
+        elif row.kind == "checkpoint" and path not in kept:
+            lines.append(Line.literal(f"{text} (pruned: only the newest {KEEP_CHECKPOINTS} checkpoints are kept)",
+                                      style="dim"))
+        else:
+            lines.append(Line.literal(f"{text} — MISSING: no file there", style="red"))
     return lines

@@ -479,24 +479,37 @@ class QueueMixin:
                     failed.append(run.id)
         return requeued, failed
 
-    def requeue_worker(self, worker: str, max_attempts: int, reason: str) -> tuple[list[int], list[int]]:
-        """Runs held by ``worker``, known to be gone (its process or node died): requeue them
-        now, without waiting for the lease, or fail them past ``max_attempts``.
+    def requeue_worker(self, worker: str, max_attempts: int, reason: str,
+                       run_ids: Sequence[int] | None = None) -> tuple[list[int], list[int]]:
+        """Runs held by ``worker`` (only ``run_ids`` among them, if given), known to be gone (its
+        process or node died): requeue them now, without waiting for the lease, or fail them
+        past ``max_attempts``.
 
         Returns (requeued ids, failed ids).
         """
         requeued: list[int] = []
         failed: list[int] = []
+        query = select(Run).where(Run.status == RunStatus.RUNNING, Run.worker == worker)
+        if run_ids is not None:
+            query = query.where(Run.id.in_(list(run_ids)))
         with Session(self.engine) as s, s.begin():
-            held = s.scalars(
-                select(Run).where(Run.status == RunStatus.RUNNING, Run.worker == worker).with_for_update()
-            ).all()
+            held = s.scalars(query.order_by(Run.id).with_for_update()).all()
             for run in held:
                 if self._release(s, run, AttemptStatus.LOST, reason, max_attempts):
                     requeued.append(run.id)
                 else:
                     failed.append(run.id)
         return requeued, failed
+
+    def running_holders(self) -> list[tuple[int, str, datetime]]:
+        """``(run id, worker, when its attempt began)`` of every running run: what a command
+        checks against the processes of its own host (``runner.liveness``)."""
+        with Session(self.engine) as s:
+            rows = s.execute(
+                select(Run.id, Run.worker, Attempt.started_at).join(Attempt, Attempt.id == Run.attempt_id)
+                .where(Run.status == RunStatus.RUNNING).order_by(Run.id)
+            ).all()
+        return [(run_id, worker, started) for run_id, worker, started in rows if worker]
 
     def requeue(self, run_ids: Sequence[int], reason: str = "by hand (trl requeue)") -> list[int]:
         """Requeue runs now: running ones are taken from their worker (its later writes are

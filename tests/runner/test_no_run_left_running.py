@@ -137,6 +137,14 @@ def test_a_store_whose_disk_fills_mid_run_stops_the_worker_in_one_line(synthetic
     assert run.status == RunStatus.RUNNING
     host, pid = (run.worker or "").rsplit(":", 1)
     assert host == socket.gethostname() and int(pid) > 0
+    # The next command on this host knows that worker is gone: it requeues the run at once
+    # (not after the 60 s lease), says so, and runs it to its end.
+    again = subprocess.run([*TRL, "run", "BIG", "--budget", "tiny"], cwd=tmp_path, env=env, capture_output=True,
+                           text=True, timeout=300)
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert (f"requeued: run {run.id} BIG/work/seed0/tiny: its worker {run.worker} is no longer running on this host; "
+            "requeued now, without waiting out its lease") in again.stdout
+    assert store.list_runs([run.id])[0].status == RunStatus.DONE
 
 
 def _no_room_for_files() -> None:
@@ -188,7 +196,28 @@ def test_a_needed_run_s_deleted_checkpoint_names_the_file_and_the_fix(synthetic:
     assert "\n" not in b.error  # one line, no traceback
     assert "trl run S1 --force --task work --seed 0 --budget tiny" in out  # the summary shows the fix
     assert "B/work/seed0/tiny: failed in" in out  # the progress line names the run
+    code, out, _ = trl(capsys, "show", str(s1.id))
+    assert f"artifact checkpoint: {checkpoints[0].path} — MISSING: no file there" in out
     # The fix, as it says: S1 again, then the same command.
     assert trl(capsys, "run", "S1", "--force", "--task", "work", "--seed", "0", "--budget", "tiny")[0] == 0
     assert trl(capsys, "run", "B", "--budget", "tiny")[0] == 0
     assert next(r for r in store.list_runs() if r.experiment == "B").status == RunStatus.DONE
+
+
+def test_trl_show_tells_a_pruned_checkpoint_from_a_missing_one(synthetic: Path, tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    synthetic.write_text(SYNTHETIC_REGISTRY + '\n[[experiments]]\nid = "LONG"\nfamily = "synthetic"\n'
+                         'tasks = ["work"]\nsettings = { steps = 20 }\n')
+    assert trl(capsys, "run", "LONG", "--budget", "tiny")[0] == 0
+    store = Store.open(f"sqlite:///{tmp_path / 'results.db'}")
+    (run,) = store.list_runs()
+    paths = [ref.path for ref in reversed(store.checkpoints(run.id))]  # checkpoint-5, -10, -15
+    assert [Path(p).name for p in paths] == ["checkpoint-5.json", "checkpoint-10.json", "checkpoint-15.json"]
+    # The family's loop prunes a checkpoint older than the newest two (its files are named so
+    # that checkpoint_index reads them; the synthetic family's are not): as it would have.
+    Path(paths[0]).unlink()
+    Path(paths[2]).unlink()  # the newest: deleted by hand
+    out = trl(capsys, "show", str(run.id))[1]
+    assert f"artifact checkpoint: {paths[0]} (pruned: only the newest 2 checkpoints are kept)" in out
+    assert f"artifact checkpoint: {paths[1]}\n" in out
+    assert f"artifact checkpoint: {paths[2]} — MISSING: no file there" in out

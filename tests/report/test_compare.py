@@ -49,7 +49,8 @@ def test_curricula_rows_say_their_basis_and_the_tables_what_they_show() -> None:
     assert set(paper_tables[0].frame["basis"]) == {"emergent"}
     ratios = paper_tables[1].frame.set_index("phase")
     assert ratios.loc["reach", "basis"] == "emergent"
-    assert shows_of(paper_tables[1]) == "developed / all training CPU time: Phase 1A (Reach) 0.25 (paper ≈ 1/5)"
+    assert shows_of(paper_tables[1]) == ("developed / all training CPU time (CPU seconds here, wall-clock in the "
+                                         "paper): Phase 1A (Reach) 0.25 (windows not recorded) (paper ≈ 1/5)")
     assert shows_of(small[0]).startswith("final success (median over seeds): Phase 1A (Reach) all 0.82, developed")
     # a run still in progress is read as it stands: not the paper's scale
     data = _data("paper")

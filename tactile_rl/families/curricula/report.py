@@ -401,6 +401,11 @@ def _ratio_row(phase: str, window: str, dev: pd.DataFrame, al: pd.DataFrame, tex
     }
 
 
+def _in_window(label: str) -> str:
+    """``in window 2`` for a :func:`window_label`; ``(windows not recorded)`` without attempt times."""
+    return "(windows not recorded)" if label == "not recorded" else f"in window {label.split(' ')[0]}"
+
+
 def _seed_list(frame: pd.DataFrame) -> str:
     seeds = ", ".join(str(int(s)) for s in sorted(frame["seed"]))
     return f"{curriculum_of(str(frame['experiment'].iloc[0]))} {seeds}"
@@ -681,7 +686,7 @@ def _ratio_claims(part: ReportData, study: Study, phases: Sequence[str]) -> list
             ours = float(r.cpu_ratio_phase)
             ok = ours < value if text.startswith("<") else value / RATIO_TOLERANCE <= ours <= value * RATIO_TOLERANCE
             held.append(ok)
-            texts.append(f"{number(ours, 2)} in window {str(r.window).split(' ')[0]}")
+            texts.append(f"{number(ours, 2)} {_in_window(str(r.window))}")
             if not ok:
                 by.append(f"{title} {number(ours / value, 2)}× the paper's {text}")
         claims.append(Claim(all(held), f"{title} developed / all CPU {', '.join(texts)} (paper {text}, wall-clock)",
@@ -875,6 +880,6 @@ def _ratio_shows(ratios: pd.DataFrame) -> str:
     parts = []
     for r in ratios.itertuples(index=False):
         where = "no pair in one window" if r.window == "none shared" else (
-            f"{number(r.cpu_ratio_phase, 2)} in window {str(r.window).split(' ')[0]}")
+            f"{number(r.cpu_ratio_phase, 2)} {_in_window(str(r.window))}")
         parts.append(f"{paper.PHASE_TITLES[r.phase]} {where} (paper {r.paper_ratio})")
     return ("developed / all training CPU time (CPU seconds here, wall-clock in the paper): " + ", ".join(parts))

@@ -1,6 +1,8 @@
-"""Rebuild a metrics-only store from a committed CSV of per-epoch rows, so that ``trl report``
-draws the docs' figure from it as it draws any store.
+"""Rebuild a metrics-only store from committed CSVs of per-epoch (or per-evaluation) rows, so
+that ``trl report`` draws the docs' figures from it as it draws any store. Two kinds:
+``fetchpush`` (the tactile agent check) and ``trust`` (the curricula trust check).
 
+**fetchpush.**
 The docs' FetchPush figure (``docs/img/tactile_fetchpush.png``) was drawn from runs whose store
 is not committed; what is committed is their epochs, ``docs/results/tactile-fetchpush.csv``
 (one row per run and epoch: ``run_id, seed, budget, status, epoch, test_success_rate,
@@ -20,11 +22,30 @@ names the CSV; the code version the store records for it is this checkout's, the
 none of the code that trained it. The store is for reports only: it has no checkpoints, so
 ``trl run`` on it would start its runs again. The store must not hold runs of the experiment
 yet (it refuses, naming them), so a CSV is never merged into a store of real runs.
+
+**trust.** The curricula trust check's CSVs, one row per evaluation of Phase 1A (Reach) as the
+retired ``scripts/curricula_trust_check.py --out`` wrote them (``curriculum, n_envs, seed,
+timesteps, success_rate, mean_reward, train_s, …``; the first CSVs lack ``curriculum`` and
+``n_envs``: developed, 8 envs), become runs of the registry experiments ``trust-<curriculum>``
+at the budget whose ``n_envs`` is the row's (8: ``small``, 96: ``paper``), with the
+evaluation layout the script used (10 evaluation envs, 20 episodes, 10 evaluations: the
+``small`` budget's, so there the settings are the registry's)::
+
+    python studies/csv_store.py trust docs/results/curricula-trust.csv docs/results/curricula-trust-96envs.csv \
+        --db sqlite:///trust-csv.db
+    trl --db sqlite:///trust-csv.db report tables --only trust --format markdown
+    python studies/csv_store.py trust docs/results/curricula-1a-developed.csv docs/results/curricula-1a-all.csv \
+        --db sqlite:///1a-csv.db      # developed beside all, seed 0
+    trl --db sqlite:///1a-csv.db report tables --only trust --format markdown
+
+A run is ``done``, with a warning naming its CSV; one experiment, seed and budget twice
+(in two CSVs) is refused, as is a store that already holds trust runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -121,20 +142,103 @@ def fetchpush_store(csv: Path, db: str, registry: str | Path | None = None) -> l
         store.close()
 
 
+# ------------------------------------------------------------------ the curricula trust check
+TRUST_COLUMNS = ("seed", "timesteps", "success_rate", "train_s")
+"""The columns every trust CSV has; ``success_final_step``, ``mean_reward`` and
+``train_cpu_s`` are stored where a CSV has them."""
+TRUST_METRICS = ("success_rate", "success_final_step", "mean_reward", "timesteps", "train_s", "train_cpu_s")
+"""The CSV's columns stored as ``reach/<column>`` (what an evaluation logs)."""
+TRUST_EVALS = {"n_eval_envs": 10, "eval_episodes": 20, "evals_per_phase": 10}
+"""The evaluation layout ``scripts/curricula_trust_check.py`` used at every env count."""
+
+
+def read_trust(path: Path) -> pd.DataFrame:
+    """The evaluations of a trust CSV, with ``curriculum`` and ``n_envs`` filled in where the
+    CSV predates them (developed, 8 envs); ``ValueError`` naming missing columns."""
+    frame = pd.read_csv(path)
+    missing = [c for c in TRUST_COLUMNS if c not in frame]
+    if missing:
+        raise ValueError(f"{path} is not a CSV of the trust check (no {', '.join(missing)})")
+    if "curriculum" not in frame:
+        frame["curriculum"] = "developed"
+    if "n_envs" not in frame:
+        frame["n_envs"] = 8
+    return frame.sort_values(["curriculum", "n_envs", "seed", "timesteps"]).reset_index(drop=True)
+
+
+def trust_store(csvs: Sequence[Path], db: str, registry: str | Path | None = None) -> list[int]:
+    """Write the evaluations of ``csvs`` into the store at ``db`` as ``trust-<curriculum>``
+    runs (see the module's text); returns the new run ids."""
+    from tactile_rl.families.curricula.analyses import TRUST
+
+    reg = load_registry(default_registry_path(registry))
+    plans: list[tuple[Path, RunKey, pd.DataFrame]] = []
+    for csv in csvs:
+        frame = read_trust(csv)
+        if frame.empty:
+            raise ValueError(f"{csv} holds no evaluations")
+        for (curriculum, n_envs, seed), rows in frame.groupby(["curriculum", "n_envs", "seed"], sort=True):
+            experiment = f"trust-{curriculum}"
+            if experiment not in reg.experiments or experiment not in TRUST:
+                raise ValueError(f"{csv}: no trust experiment for curriculum {curriculum!r} (the registry has "
+                                 f"{', '.join(e for e in TRUST if e in reg.experiments)})")
+            spec = reg.experiments[experiment]
+            budgets = [b for b in reg.budgets
+                       if reg.resolve_settings(spec, "chain", b).n_envs == int(n_envs)]
+            if not budgets:
+                raise ValueError(f"{csv}: no budget of {experiment} trains on {n_envs} envs")
+            settings = dataclasses.replace(reg.resolve_settings(spec, "chain", budgets[0]), **TRUST_EVALS)
+            key = RunKey(experiment, "curricula", "chain", int(seed), budgets[0], settings_to_json(settings))
+            if any((k.experiment, k.seed, k.budget) == (key.experiment, key.seed, key.budget) for _, k, _ in plans):
+                raise ValueError(f"{experiment} seed {seed} at {budgets[0]} is in two of the CSVs; rebuild them "
+                                 "into separate stores")
+            plans.append((csv, key, rows))
+    store = Store.open(db)
+    try:
+        held = store.runs_frame(family="curricula")
+        held = held[held["experiment"].isin(list(TRUST))]
+        if len(held):
+            raise ValueError(f"{display_url(db)} already holds trust runs ({', '.join(map(str, held['run_id']))}); "
+                             "rebuild into a new store")
+        ids: list[int] = []
+        for csv, key, rows in plans:
+            [run_id] = store.enqueue([key]).queued
+            run = store.claim_next(WORKER, run_ids=[run_id])
+            assert run is not None and run.lease is not None
+            metrics = [(int(r["timesteps"]), f"reach/{column}", float(r[column]), float(r["train_s"]))
+                       for _, r in rows.iterrows() for column in TRUST_METRICS
+                       if column in r and pd.notna(r[column])]
+            store.write_metrics(run.lease, metrics)
+            store.add_warning(run.lease, f"rebuilt by {WORKER} from {csv}: metrics only, the CSV's evaluations of "
+                                         "scripts/curricula_trust_check.py; no checkpoint; the code version is the "
+                                         "rebuilding checkout's")
+            store.finish(run.lease, RunStatus.DONE)
+            ids.append(run_id)
+        return ids
+    finally:
+        store.close()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     sub = parser.add_subparsers(dest="kind", required=True)
     fetchpush = sub.add_parser("fetchpush", help="docs/results/tactile-fetchpush.csv → fetchpush runs")
     fetchpush.add_argument("csv", type=Path)
-    fetchpush.add_argument("--db", required=True, help="the new store (a SQLAlchemy URL)")
-    fetchpush.add_argument("--experiments", default=None, help="the registry (default: trl's)")
+    trust = sub.add_parser("trust", help="docs/results/curricula-trust*.csv, curricula-1a-*.csv → trust-* runs")
+    trust.add_argument("csvs", type=Path, nargs="+")
+    for command in (fetchpush, trust):
+        command.add_argument("--db", required=True, help="the new store (a SQLAlchemy URL)")
+        command.add_argument("--experiments", default=None, help="the registry (default: trl's)")
     args = parser.parse_args(argv)
     try:
-        ids = fetchpush_store(args.csv, args.db, args.experiments)
+        if args.kind == "fetchpush":
+            ids, what = fetchpush_store(args.csv, args.db, args.experiments), FETCHPUSH
+        else:
+            ids, what = trust_store(args.csvs, args.db, args.experiments), "trust"
     except (OSError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    print(f"wrote {len(ids)} {FETCHPUSH} runs ({', '.join(map(str, ids))}) into {display_url(args.db)}")
+    print(f"wrote {len(ids)} {what} runs ({', '.join(map(str, ids))}) into {display_url(args.db)}")
     return 0
 
 

@@ -1,7 +1,8 @@
 """The sensor-curricula study: all / random / developed sensor curricula for PPO on a 4-DoF arm.
 
 Paper: ``shared/papers/sensor-curricula.txt``. The environments (``env.py``), the paper's
-network (``policy.py``) and the PPO transfer chain (``ppo.py``, run by ``experiment.py``).
+network (``policy.py``) and the PPO transfer chain (``ppo.py``, run by ``experiment.py``); the
+report's tables (``report.py``), figures (``figures.py``) and named analyses (``analyses.py``).
 """
 
 from tactile_rl.families.base import Family, lazy
@@ -24,6 +25,7 @@ FAMILY = Family(
     tables=lazy("tactile_rl.families.curricula.report:tables"),
     figures=lazy("tactile_rl.families.curricula.figures:figures"),
     report_keys=lazy("tactile_rl.families.curricula.report:REPORT_KEYS"),
+    analyses=lazy("tactile_rl.families.curricula.analyses:ANALYSES"),  # trl report … --only reach96 | trust
     tasks=("chain", *PHASES),
     # the live display's "success" (the phase in training's success rate), read back for done runs
     summary_keys=(("success", "chain/success_rate"),),

@@ -638,7 +638,8 @@ def _closeness(phase: str, success: dict[str, float]) -> Claim:
             parts.append(f"{low} {'' if held else 'not '}{how.split(' ')[0]} below ({low} {number(success[low], 2)},"
                          f" the others' lowest {number(min(others), 2)})")
             if not held:
-                by.append(f"{low} {number(gap, 2)} below the others")
+                by.append(f"{low} at {number(success[low], 2)}, the others' lowest {number(min(others), 2)}"
+                          f" (paper: {how})")
             ok = (ok and held) if ok is not None else None
     return Claim(ok, "; ".join(parts), "; ".join(by), spread)
 

@@ -233,3 +233,34 @@ def test_a_phase_resumed_in_another_window_pairs_with_nothing() -> None:
     whole = _two_runs(70.0, attempts.iloc[:2].assign(ended_at=[t + timedelta(seconds=110), t + timedelta(seconds=75)]))
     (row,) = report.ratio_rows(whole).to_dict("records")
     assert row["window"] == "1 (12-25 10:00:00–10:01:40 UTC)" and row["cpu_ratio_phase"] == pytest.approx(0.4)
+
+
+def _grasp_runs(dev_cpu: float, successes: dict[str, float]) -> ReportData:
+    """The chain's three curricula at paper, seed 0, one Grasp evaluation each, all three
+    trained side by side in one attempt each; all's Grasp costs 100 CPU-s."""
+    t = datetime(2026, 12, 25, 10)
+    runs, rows, attempts = [], [], []
+    for run_id, curriculum in enumerate(("all", "random", "developed"), start=1):
+        runs.append({"run_id": run_id, "experiment": curriculum, "task": "chain", "seed": 0, "budget": "paper",
+                     "status": "done", "settings": {}})
+        cpu = {"developed": dev_cpu, "all": 100.0, "random": 90.0}[curriculum]
+        for key, value in (("grasp/success_rate", successes[curriculum]), ("grasp/train_cpu_s", cpu),
+                           ("grasp/train_s", cpu), ("grasp/timesteps", 5e6), ("grasp/mean_reward", 10.0)):
+            rows.append({"run_id": run_id, "step": 5_000_000, "key": key, "value": value, "wall_s": 50.0})
+        attempts.append({"run_id": run_id, "number": 1, "started_at": t, "ended_at": t + timedelta(seconds=60),
+                         "status": "done"})
+    return ReportData(pd.DataFrame(runs), pd.DataFrame(rows), pd.DataFrame(columns=["run_id", "kind", "path"]),
+                      "sqlite:///t.db", attempts=pd.DataFrame(attempts))
+
+
+def test_figure_2_verdicts_at_the_papers_budget() -> None:
+    close = {"all": 0.80, "random": 0.78, "developed": 0.72}
+    (fig2,) = [v for v in report.verdicts(_grasp_runs(20.0, close), report.STUDIES[0], "paper") if v.figure == 2]
+    assert fig2.verdict == "reproduced" and fig2.basis == "emergent"
+    assert "Phase 2 (Grasp) developed / all CPU 0.2 in window 1 (paper < 1/4, wall-clock)" in fig2.ours
+    (fig2,) = [v for v in report.verdicts(_grasp_runs(50.0, close), report.STUDIES[0], "paper") if v.figure == 2]
+    assert fig2.verdict == "not reproduced (Phase 2 (Grasp) 2× the paper's < 1/4)"
+    apart = {"all": 0.80, "random": 0.78, "developed": 0.40}
+    (fig2,) = [v for v in report.verdicts(_grasp_runs(20.0, apart), report.STUDIES[0], "paper") if v.figure == 2]
+    assert fig2.verdict == ("not reproduced (spread 0.4, 0.3 over 0.1; developed at 0.4, the others' lowest 0.78 "
+                            "(paper: slightly below random and all))")

@@ -3,8 +3,10 @@
 Domain errors (:class:`SpecError`, :class:`StoreError`, :class:`UsageError`,
 :class:`FamilyError`) become a one-line message and exit code 2 in exactly one place,
 :func:`main`.
-Exit codes: 0 ok, 1 some run failed or is not done, 2 bad input, 130 interrupted (Ctrl-C),
-143 terminated (SIGTERM).
+Exit codes (docs/usage.md, "Exit codes"): 0 every run done, 1 a run failed, 2 bad input or a
+store that cannot be opened or written, 3 nothing failed but not every run is done (in
+progress under another worker, lost to another by fencing, a long run not started), 130
+interrupted (Ctrl-C), 143 terminated (SIGTERM).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ if TYPE_CHECKING:  # the CLI imports these on use, so that `trl --help` stays in
     from tactile_rl.store import EnqueueResult, RunInfo, Store
 
 T = TypeVar("T")
-EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
+EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT, EXIT_NOT_DONE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 3, 130, 143
 
 
 class UsageError(ValueError):
@@ -320,7 +322,7 @@ def run_cmd(
 
     Before a local run that the store's finished runs or cached calibrations (trl plan) put
     above two hours on this machine, prints the estimate and, on a terminal, asks whether to
-    start it (answering no stores nothing, exit 1); --yes does not ask.
+    start it (answering no stores nothing, exit 3); --yes does not ask.
 
     Example: trl run contour --seeds 5 --budget paper --workers 2
     Example: trl run E1 E2 --task BlockRotateXYZ --budget paper --stop-at 70  (later, without --stop-at: on to 300)
@@ -346,7 +348,7 @@ def _interactive() -> bool:
 def _confirm_long_run(state: AppState, keys: list[RunKey], workers: int, force: bool, yes: bool) -> None:
     """Print the estimate of a local run longer than ``LONG_LOCAL_HOURS`` here, from what the
     store holds (never a new calibration); on a terminal without ``--yes``, ask whether to go on.
-    No answer stops the command before anything is queued (exit 1). Says nothing when the store
+    No answer stops the command before anything is queued (exit 3: nothing failed, nothing done). Says nothing when the store
     holds nothing about these runs."""
     from tactile_rl.runner.plan import LONG_LOCAL_HOURS, PlanError, local_estimate
 
@@ -366,7 +368,7 @@ def _confirm_long_run(state: AppState, keys: list[RunKey], workers: int, force: 
         return
     if not typer.confirm("Start it?", default=False):
         state.console.print("not started: nothing queued. (--yes starts it without asking; --executor ray runs it on a cluster)")
-        raise typer.Exit(EXIT_RUN_FAILED)
+        raise typer.Exit(EXIT_NOT_DONE)
 
 
 @app.command("queue")
@@ -632,11 +634,16 @@ def hold_cmd(
     Example: trl hold 9 12  (later: trl requeue 9 12)
     """
     from tactile_rl.runner.views import hold_lines
+    from tactile_rl.store import RunStatus
 
     state: AppState = ctx.obj
     store = _store_with_runs(state, runs, False, "give the ids of queued runs (e.g. trl hold 9 12)", "hold")
     ids = list(dict.fromkeys(runs or []))
     before = _stored_runs(state, store, ids)
+    finished = [i for i in ids if before[i].status in (RunStatus.DONE, RunStatus.STOPPED)]
+    if finished:  # as `trl requeue` refuses them: nothing is held, exit 2
+        raise UsageError(f"run {', '.join(map(str, finished))} is {before[finished[0]].status}: only queued runs "
+                         "can be held; `trl status` lists them")
     _show(state, hold_lines(before, ids, store.hold(ids)))
 
 
@@ -903,8 +910,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         code = app(args=argv, prog_name="trl", standalone_mode=False)
     except (SpecError, StoreError, UsageError, FamilyError, RayUnavailable, StorageError, PidfileError) as exc:
-        if debug:
-            raise
+        if debug:  # the traceback too, and the same line and exit code as without --debug
+            import traceback
+
+            traceback.print_exc()
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except typer.Exit as exc:

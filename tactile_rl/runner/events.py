@@ -46,6 +46,9 @@ class RunEnded:
     seconds: float
     values: Mapping[str, float] = field(default_factory=dict)
     """The last values the run showed."""
+    lost_to: str | None = None
+    """Where this worker lost the run to another (fencing), who has it now: ``status`` is then
+    the run's status now, not this attempt's, and ``seconds`` what the attempt worked."""
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,11 @@ class ExitCode(IntEnum):
     OK = 0
     """Every run of the command is done, or stopped at its stop point (``--stop-at``)."""
     RUN_FAILED = 1
-    """A run failed, or is still not done (held by a silent worker, lost and not yet rerun)."""
+    """A run of the command failed (whatever became of the others)."""
+    NOT_DONE = 3
+    """No run failed, but not every run is done: some are in progress under another worker
+    (one that holds them, or took them from this one: fencing), or queued again and not yet
+    rerun. Nothing is wrong here; the same command repeated once they end skips them."""
     INTERRUPTED = 130
     """Ctrl-C: running runs were marked interrupted; the same command resumes them."""
     TERMINATED = 143
@@ -161,11 +165,11 @@ def execute_runs(store: Store, run_ids: Sequence[int] | None, executor: Executor
 def _settled(store: Store, covered: list[int], values: dict[int, dict[str, float]], held: list[HeldRun],
              queued: int) -> Outcome:
     """The outcome once nothing of this command runs any more: 0 only when every run it covers
-    is done or stopped at its stop point (what was asked of it)."""
+    is done or stopped at its stop point (what was asked of it); 1 when one failed; else 3."""
     runs = store.list_runs(covered) if covered else []
     failed = [r for r in runs if r.status == RunStatus.FAILED]
     unfinished = [r for r in runs if r.status not in (RunStatus.DONE, RunStatus.FAILED, RunStatus.STOPPED)]
-    code = ExitCode.RUN_FAILED if failed or unfinished else ExitCode.OK
+    code = ExitCode.RUN_FAILED if failed else ExitCode.NOT_DONE if unfinished else ExitCode.OK
     return Outcome(code, covered, values, held, queued, None, unfinished)
 
 

@@ -144,7 +144,7 @@ class ProgressDisplay:
                         self._share[run_id] = (fraction - start) / (1.0 - start) if start < 1.0 else 1.0
                         if self._clock() - self._overall_at >= OVERALL_EVERY_S:
                             self._update_overall()
-            case RunEnded(run_id, status, seconds, values):
+            case RunEnded(run_id, status, seconds, values, lost_to):
                 outcome = self.outcomes.setdefault(run_id, RunOutcome(run_id))
                 outcome.status, outcome.seconds = status, seconds
                 outcome.values = dict(values) or outcome.values
@@ -157,7 +157,9 @@ class ProgressDisplay:
                 self._ended += 1
                 self._update_overall()
                 if not self.live:
-                    line = " ".join(filter(None, (f"{outcome.label}: {status} in {seconds:.1f} s",
+                    what = (f"lost to another worker ({lost_to}) after {seconds:.1f} s" if lost_to is not None
+                            else f"{status} in {seconds:.1f} s")
+                    line = " ".join(filter(None, (f"{outcome.label}: {what}",
                                                   _values_text(outcome.values), self._left_text())))
                     self.console.print(line)
             case WorkerLog(text):

@@ -101,6 +101,11 @@ def outcome_line(outcome: Outcome, store: Store, given_runs: bool) -> Line | Non
         return Line(f"{what}: running runs are marked interrupted; resume them with `trl requeue {ids}` and `trl worker`.")
     if outcome.unfinished:
         statuses = ", ".join(sorted({r.status for r in outcome.unfinished}))
+        workers = sorted({r.worker or "?" for r in outcome.unfinished if r.status == RunStatus.RUNNING})
+        if workers:  # exit 3: in progress elsewhere, nothing failed
+            return Line(f"{len(outcome.unfinished)} run(s) not done ({statuses}): in progress under another worker "
+                        f"({', '.join(workers)}); `trl status` follows them, and the same command, repeated, "
+                        "skips them once done.", highlight=False)
         return Line(f"{len(outcome.unfinished)} run(s) not done ({statuses}); repeat the command to finish them.")
     stopped_runs = [r for r in store.list_runs(outcome.run_ids) if r.status == RunStatus.STOPPED] \
         if outcome.run_ids else []

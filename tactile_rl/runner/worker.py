@@ -279,13 +279,19 @@ def execute_run(store: Store, run: RunInfo, config: WorkerConfig, emit: EmitFn) 
     recorder = StoreRecorder(store, run, config, emit, storage, lost)
     t0 = time.perf_counter()
     status, error, stop = _run_family(family, job, recorder, store, run, config, emit, lost)
+    lost_to: str | None = None
     if lost.is_set() or not db_retry(lambda: store.finish(lease, status, error), emit, run.label, retry_s):
-        # Fenced: another attempt (or the queue) has the run; this worker records nothing more.
+        # Fenced: another attempt (or the queue) has the run; this worker records nothing more
+        # of it, but the time its own attempt took (which the store ended at its last heartbeat).
+        _safe(lambda: db_retry(lambda: store.end_lost_attempt(lease), emit, run.label, retry_s), emit,
+              f"{run.label}: the lost attempt's end not recorded")
         now = db_retry(lambda: store.get_run(run.id), emit, run.label, retry_s)
         status = now.status if now is not None else RunStatus.QUEUED
-        emit(WorkerLog(f"{run.label}: this worker lost the run (it was requeued; now {status}); "
+        lost_to = f"now {status}" + (f" under {now.worker}" if now is not None and now.worker and
+                                      status == RunStatus.RUNNING else "")
+        emit(WorkerLog(f"{run.label}: this worker lost the run (it was requeued; {lost_to}); "
                        "stopped without recording more"))
-    emit(RunEnded(run.id, status, time.perf_counter() - t0, recorder.last_values))
+    emit(RunEnded(run.id, status, time.perf_counter() - t0, recorder.last_values, lost_to))
     if stop is not None:
         raise stop
     return status

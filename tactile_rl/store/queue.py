@@ -501,6 +501,18 @@ class QueueMixin:
                     failed.append(run.id)
         return requeued, failed
 
+    def end_lost_attempt(self, lease: Lease) -> None:
+        """A fenced worker's own attempt, taken from it (requeued, or lost past its lease): its
+        end set to now, when the worker stopped working on it, where the store ended it earlier
+        (at its last heartbeat, or at the hand requeue), so that the attempt's time counts whole.
+        Only that attempt's row, never the run: the run belongs to whoever holds it now."""
+        now = utcnow()
+        with Session(self.engine) as s, s.begin():
+            s.execute(update(Attempt).where(
+                Attempt.id == lease.attempt_id, Attempt.run_id == lease.run_id, Attempt.worker == lease.worker,
+                Attempt.status != AttemptStatus.RUNNING.value, Attempt.ended_at < now,
+            ).values(ended_at=now))
+
     def running_holders(self) -> list[tuple[int, str, datetime]]:
         """``(run id, worker, when its attempt began)`` of every running run: what a command
         checks against the processes of its own host (``runner.liveness``)."""

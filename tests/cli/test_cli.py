@@ -292,7 +292,7 @@ def test_stale_runs_are_named_by_status_and_run_and_requeue_takes_them(
     # `trl run` says so too, runs what it can, and leaves the held run to its worker.
     code, out, _ = trl(capsys, "run", "S1", "--seeds", "2", "--budget", "tiny")
     assert "held by worker node7:4242" in out
-    assert code == 1 and "1 run(s) not done (running)" in out  # exit 1: not every run is done
+    assert code == 3 and "1 run(s) not done (running): in progress under another worker (node7:4242)" in out
     assert "S1/work/seed1/tiny" in out
     code, out, _ = trl(capsys, "requeue", "--stale")
     assert code == 0 and f"requeued run {held.id} S1/work/seed0/tiny (taken from worker node7:4242)" in out
@@ -338,8 +338,8 @@ def test_held_runs_wait_while_the_worker_runs_the_others_until_requeued(
     code, out, _ = trl(capsys, "worker")
     assert code == 0
     assert [row[:2] for row in snapshot(tmp_path / "results.db")[:3]] == [(1, "interrupted"), (2, "interrupted"), (3, "done")]
-    code, out, _ = trl(capsys, "hold", "3")
-    assert code == 0 and "run 3 S1/work/seed2/tiny is done, not queued: left as it is" in out
+    code, out, err = trl(capsys, "hold", "3")  # refused, as `trl requeue 3` is (issue 30 part 4)
+    assert code == 2 and err.startswith("error: run 3 is done: only queued runs can be held")
     assert trl(capsys, "requeue", "1", "2")[0] == 0
     assert trl(capsys, "worker")[0] == 0
     assert {row[1] for row in snapshot(tmp_path / "results.db")[:3]} == {"done"}

@@ -152,7 +152,7 @@ def test_on_a_terminal_no_stores_nothing_and_yes_runs(synthetic: Path, tmp_path:
     store = cache_calibration(tmp_path, synthetic, 3600.0)
     code, shown = in_a_terminal(tmp_path, ["run", "S1", "--budget", "tiny", "--seeds", "2"], "n")
     flat = " ".join(shown.split())
-    assert code == 1, shown
+    assert code == 3, shown  # nothing failed, nothing done
     assert long_line(2, 1, 20.0) in flat and "Start it? [y/N]:" in flat
     assert "not started: nothing queued." in flat
     assert store.list_runs() == [] and not (tmp_path / "runs").exists()  # nothing stored, no run folder

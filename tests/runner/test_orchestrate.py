@@ -102,7 +102,7 @@ def test_a_failed_run_exits_1_and_a_worker_covers_the_runs_it_touched(synthetic:
     assert not outcome.unfinished  # failed is finished: exit 1 for the failure itself
 
 
-def test_a_run_held_by_a_silent_worker_is_named_before_running_and_exits_1(synthetic: Path, tmp_path: Path) -> None:
+def test_a_run_held_by_a_silent_worker_is_named_before_running_and_exits_3(synthetic: Path, tmp_path: Path) -> None:
     store, ids, config = _setup(tmp_path, synthetic, ["S1"], 2)
     held = store.claim_next("node7:4242", [ids[0]], lease_s=config.lease_s)
     assert held is not None
@@ -115,13 +115,13 @@ def test_a_run_held_by_a_silent_worker_is_named_before_running_and_exits_1(synth
         outcome = execute_runs(store, ids, executor, shown, config, on_held=named.append)
     assert [[h.run_id for h in n] for n in named] == [[held.id]] and named[0][0].worker == "node7:4242"
     assert outcome.held == named[0] and outcome.queued == 1 and shown.totals == [1]
-    assert outcome.code == ExitCode.RUN_FAILED
+    assert outcome.code == ExitCode.NOT_DONE  # nothing failed: in progress elsewhere
     assert [(r.id, r.status) for r in outcome.unfinished] == [(held.id, RunStatus.RUNNING)]
 
 
-def test_nothing_queued_but_a_run_held_by_a_silent_worker_exits_1_not_0(synthetic: Path, tmp_path: Path) -> None:
+def test_nothing_queued_but_a_run_held_by_a_silent_worker_exits_3_not_0(synthetic: Path, tmp_path: Path) -> None:
     """Repeating `trl run` while its only run is held by a worker gone silent (a dead driver's, inside
-    the lease) runs nothing, names it, and exits 1: not every run of the command is done."""
+    the lease) runs nothing, names it, and exits 3: nothing failed, not every run of the command is done."""
     store, ids, config = _setup(tmp_path, synthetic, ["S1"])
     held = store.claim_next("node7:4242", ids, lease_s=config.lease_s)
     assert held is not None
@@ -133,7 +133,7 @@ def test_nothing_queued_but_a_run_held_by_a_silent_worker_exits_1_not_0(syntheti
     with InlineExecutor() as executor:
         outcome = execute_runs(store, ids, executor, shown, config, on_held=named.append)
     assert outcome.queued == 0 and shown.totals == [] and [h.run_id for h in named[0]] == ids
-    assert outcome.code == ExitCode.RUN_FAILED and [r.id for r in outcome.unfinished] == ids
+    assert outcome.code == ExitCode.NOT_DONE and [r.id for r in outcome.unfinished] == ids
 
 
 @pytest.mark.parametrize("executor_kind", ["inline", "pool"])

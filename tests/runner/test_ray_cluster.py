@@ -259,7 +259,7 @@ def test_a_killed_driver_leaves_its_runs_to_their_lease_and_status_names_that_dr
     same = ["run", "Q", "--budget", "small", "--seeds", "1", "--executor", "ray", "--ray-address", ray_cluster.address]
     silence(store, run.id, 30)
     inside = _trl(ray_cluster, tmp_path, *same, env=env)  # inside the lease: nothing to run, and not done
-    assert inside.returncode == 1, inside.stdout + inside.stderr
+    assert inside.returncode == 3, inside.stdout + inside.stderr  # nothing failed; in progress elsewhere
     assert "which is gone" in inside.stdout and "1 run(s) not done (running)" in inside.stdout
     silence(store, run.id, 61)  # and past the lease: the same command requeues it and finishes
     again = _trl(ray_cluster, tmp_path, *same, env=env)

@@ -4,8 +4,8 @@ the verdicts, and a store without phase23 runs saying 'not yet measured'."""
 
 from __future__ import annotations
 
-import dataclasses
 import html
+import json
 import re
 import sqlite3
 from datetime import datetime, timedelta
@@ -169,18 +169,36 @@ def test_verdicts_at_tiny_are_not_yet_measured(stores: dict[str, Path]) -> None:
 
 
 def test_a_store_without_phase23_runs_says_not_yet_measured_and_draws_no_empty_figure(
-        stores: dict[str, Path], tmp_path: Path) -> None:
-    data = _data(stores["starts"])
-    keep = data.runs[data.runs["experiment"].str.startswith("phase1-")]
-    phase1 = dataclasses.replace(data, runs=keep.reset_index(drop=True))
-    verdicts = _table(report.tables(phase1), "Curricula — verdict per figure").frame.set_index("figure")
+        stores: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The phase-1 runs alone (the store with its phase23 runs taken out), through the CLI."""
+    db = tmp_path / "phase1.db"
+    source, con = sqlite3.connect(stores["starts"]), sqlite3.connect(db)
+    source.backup(con)
+    source.close()
+    later = [i for (i,) in con.execute("SELECT id FROM runs WHERE experiment LIKE 'phase23-%'")]
+    assert len(later) == 2
+    for table, column in (("metrics", "run_id"), ("attempts", "run_id"), ("artifacts", "run_id"),
+                          ("run_needs", "run_id"), ("runs", "id")):
+        con.execute(f"DELETE FROM {table} WHERE {column} IN ({', '.join('?' * len(later))})", later)
+    con.commit()
+    con.close()
+    capsys.readouterr()
+    assert main(["--db", f"sqlite:///{db}", "report", "tables", "--family", "curricula", "--format", "json"]) == 0
+    tables = json.loads(capsys.readouterr().out)
+    (verdicts,) = [t for t in tables if t["title"] == "Curricula — verdict per figure (96 envs, tiny)"]
+    by_figure = {r["figure"]: r for r in verdicts["records"]}
+    assert list(by_figure) == ["Fig. 1", "Fig. 2", "Fig. 3", "Fig. 4", "Fig. 5"]
     for n in (2, 3, 4, 5):
-        assert verdicts.loc[f"Fig. {n}", "verdict"] == (
+        assert by_figure[f"Fig. {n}"]["verdict"] == (
             "not yet measured (no runs of phase23-all, phase23-random, phase23-developed: "
             "trl run phase23 --budget paper --seed 0)")
-        assert verdicts.loc[f"Fig. {n}", "basis"] == "not yet measured"
-    written = figures.figures(phase1, tmp_path, "png")
-    assert [p.name for p in written] == ["curricula_96envs_fig1_phase1_tiny.png"]
+        assert by_figure[f"Fig. {n}"]["basis"] == "not yet measured"
+    assert by_figure["Fig. 1"]["verdict"].startswith("not yet measured (runs at tiny, below the paper's budget)")
+    out = tmp_path / "figures"
+    assert main(["--db", f"sqlite:///{db}", "report", "figures", "--family", "curricula", "--out", str(out)]) == 0
+    # the paper's figures (the family's analyses, such as reach96, draw their own beside them)
+    assert sorted(p.name for p in out.iterdir() if re.match(r"curricula_(96envs_)?fig", p.name)) == [
+        "curricula_96envs_fig1_phase1_tiny.png"]
 
 
 def test_attempts_place_rows_and_overlapping_spans_share_a_window() -> None:

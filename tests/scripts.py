@@ -1,5 +1,5 @@
 """Load a file of ``scripts/`` or ``studies/`` as a module, for tests of the commands that live
-there (the peer runs, the one-off studies)."""
+there (the peer run, the one-off studies)."""
 
 from __future__ import annotations
 

@@ -156,7 +156,6 @@ KNOWN_UPWARD: dict[str, str] = {
     "tactile_rl.families.contour.report -> tactile_rl.report.compare": "ComparedTable, PaperPart, bases",
     "tactile_rl.families.curricula.report -> tactile_rl.report.compare": "ComparedTable, PaperPart, bases",
     "tactile_rl.families.tactile.report -> tactile_rl.report.compare": "ComparedTable, PaperPart, bases",
-    "tactile_rl.families.tactile.analyses -> tactile_rl.report.provenance": "code_versions",
 }
 """The imports against the layer order that are known and not yet moved, with what they import."""
 

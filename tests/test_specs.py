@@ -26,8 +26,8 @@ def test_packaged_registry_holds_every_experiment_of_the_three_studies() -> None
     for exp in registry.experiments.values():
         if exp.family == "tactile":
             curve = exp.id.endswith("-curve")  # the learning-curve evidence: one task
-            if exp.id == "fetchpush":  # the agent check on the peer task (test_fetchpush.py)
-                assert exp.tasks == ("FetchPush",)
+            if exp.id in ("fetchpush", "fetchreach"):  # the agent checks on the peer tasks (test_fetch*.py)
+                assert exp.tasks == ({"fetchpush": "FetchPush", "fetchreach": "FetchReach"}[exp.id],)
                 continue
             assert exp.tasks == (("BlockRotateXYZ",) if curve else ("Egg", "BlockRotateXYZ", "PenRotate", "Block"))
     assert registry.experiments["E11"].needs == ("E4",)

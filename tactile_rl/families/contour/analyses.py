@@ -26,7 +26,7 @@ from tactile_rl.analysis.bands import wide_steps
 from tactile_rl.families.base import Analysis, ReportData, ReportTable
 from tactile_rl.families.contour.learners import clup_explored
 from tactile_rl.families.contour.paper import ACTIONS_DEG, STATES
-from tactile_rl.report.provenance import code_versions
+from tactile_rl.families.provenance import code_versions
 
 LEARNERS = ("Q", "Q-decay", "CLUP")
 """The learning experiments whose per-action logs the analysis reads, in the tables' order."""

@@ -48,7 +48,7 @@ from tactile_rl.families.base import Analysis, ReportData, ReportTable, resolve_
 from tactile_rl.families.curricula import paper
 from tactile_rl.families.curricula.settings import CurriculaSettings
 from tactile_rl.families.figures import pyplot, save_figure
-from tactile_rl.report.provenance import code_versions
+from tactile_rl.families.provenance import code_versions
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

@@ -7,6 +7,7 @@ figures; ``--only NAME`` draws one alone:
     trl report tables --only headline --include-unfinished --format markdown
     trl report figures --only fetchpush --include-unfinished
     trl report figures --only learning_curve --include-unfinished
+    trl report tables --only fetchreach --format markdown
 
 * ``headline`` — E1 vs E2 on BlockRotateXYZ (issue 27): the paper's claim that touch
   (E2, 92 continuous sensors) reaches E1's level in fewer epochs (Table 5: 56 against
@@ -24,6 +25,10 @@ figures; ``--only NAME`` draws one alone:
   that ``scripts/tactile_fetchpush_sb3.py`` writes) and two tables (the median per epoch beside
   both; the first epoch and CPU-hours at which each median reaches 0.5 and 0.9). Drawn from
   the committed per-epoch CSV through a store ``studies/csv_store.py`` rebuilds from it.
+
+* ``fetchreach`` — the agent's trust check (issue #4): the registry experiment ``fetchreach``,
+  our DDPG + HER on FetchReach-v4 (``trl run fetchreach --budget small --seeds 3``). Per budget,
+  one table: per seed its test success per epoch, the first epoch at ≥ 0.9 and the verdict.
 
 * ``learning_curve`` — the learning-curve runs ``E1-curve`` and ``E2-curve`` on BlockRotateXYZ
   (the paper's per-epoch settings, replay capped; superseded by E1 / E2 with a stop point, kept
@@ -66,11 +71,11 @@ from tactile_rl.families.base import (
     resolve_settings,
 )
 from tactile_rl.families.figures import pyplot, save_figure
+from tactile_rl.families.provenance import code_versions
 from tactile_rl.families.tactile import paper
 from tactile_rl.families.tactile.figures import COLORS
 from tactile_rl.families.tactile.report import ALIGN_WORDS, SMOOTHING_WINDOW, smoothing_align
 from tactile_rl.families.tactile.settings import TactileSettings
-from tactile_rl.report.provenance import code_versions
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -833,6 +838,61 @@ def learning_curve_tables(data: ReportData) -> list[ReportTable]:
     return out
 
 
+# ------------------------------------------------------------------ the FetchReach trust check
+FETCHREACH = "fetchreach"
+"""The registry experiment of the agent's trust check (issue #4): E1 on FetchReach-v4, γ 0.98;
+``trl run fetchreach --budget small --seeds 3``."""
+FETCHREACH_TASK = "FetchReach"
+FETCHREACH_LEVEL = 0.9
+"""The check's bar: a seed's test success ≥ 0.9 within its epochs."""
+FETCHREACH_KEYS: tuple[str, ...] = (HEADLINE_KEY, "test/mean_q", "train/success_rate", EPOCH_WALL)
+
+
+def fetchreach_frame(part: ReportData) -> pd.DataFrame:
+    """Per ``fetchreach`` run on FetchReach: seed, status, epochs logged, the test success of
+    each epoch, the first epoch (from 1) at ≥ :data:`FETCHREACH_LEVEL` (blank where none),
+    the best, the median wall seconds per epoch, and the verdict (``met``; ``not met`` for a
+    run that ended without; ``not yet`` for one still training)."""
+    runs = part.runs[(part.runs["experiment"] == FETCHREACH) & (part.runs["task"] == FETCHREACH_TASK)]
+    wide = wide_steps(part.metrics[part.metrics["run_id"].isin(set(runs["run_id"]))], FETCHREACH_KEYS)
+    rows = []
+    for run in runs.sort_values(["seed", "run_id"]).itertuples(index=False):
+        epochs = wide[wide["run_id"] == run.run_id].sort_values("step")
+        if epochs.empty:
+            continue
+        success = epochs[HEADLINE_KEY].to_numpy(dtype=float)
+        hit = np.flatnonzero(success >= FETCHREACH_LEVEL)
+        status = str(run.status)
+        rows.append({"seed": int(run.seed), "status": status, "epochs": len(epochs),
+                     "test success per epoch": ", ".join(f"{v:.2f}" for v in success),
+                     f"first epoch ≥ {FETCHREACH_LEVEL:g}": int(hit[0]) + 1 if hit.size else "",
+                     "best": float(np.nanmax(success)),
+                     "wall s per epoch (median)": float(epochs[EPOCH_WALL].median()),
+                     "verdict": "met" if hit.size else ("not yet" if status in ("running", "queued") else "not met")})
+    return pd.DataFrame(rows)
+
+
+def fetchreach_tables(data: ReportData) -> list[ReportTable]:
+    """Per budget with ``fetchreach`` epochs: :func:`fetchreach_frame`."""
+    on_task = _on_task(data, FETCHREACH_TASK, (FETCHREACH,))
+    if on_task is None:
+        return []
+    out = []
+    for budget, part in on_task.by_budget([FETCHREACH]):
+        frame = fetchreach_frame(part)
+        if frame.empty:
+            continue
+        met = int((frame["verdict"] == "met").sum())
+        out.append(ReportTable(
+            title=f"FetchReach trust check ({budget}) — test success ≥ {FETCHREACH_LEVEL:g} within the run's epochs: "
+                  f"{met} of {len(frame)} seeds",
+            frame=frame, provenance=f"{part.provenance([FETCHREACH])} · {code_versions(part.runs)}",
+            note="DDPG + HER with the paper's agent settings on FetchReach-v4 (T = 50, γ 0.98), the task HER solves "
+                 "fastest: an agent that does not reach the bar within a few small epochs is broken. Epochs counted "
+                 "as trained; wall seconds under whatever load the machine had."))
+    return out
+
+
 ANALYSES: dict[str, Analysis] = {
     "headline": Analysis(
         description="E1 vs E2 on BlockRotateXYZ: test success per epoch, first epochs reaching "
@@ -842,6 +902,10 @@ ANALYSES: dict[str, Analysis] = {
         description="the agent check: our DDPG + HER on FetchPush-v4 at the paper's per-epoch layout, median "
                     "test success against epochs and CPU-hours beside baselines' published run and SB3's peer run",
         tables=fetchpush_tables, figures=fetchpush_figures, report_keys=FETCHPUSH_KEYS),
+    "fetchreach": Analysis(
+        description="the agent's trust check: DDPG + HER on FetchReach-v4, test success per epoch and the first "
+                    "epoch at ≥ 0.9 per seed",
+        tables=fetchreach_tables, report_keys=FETCHREACH_KEYS),
     "learning_curve": Analysis(
         description="the learning-curve runs E1-curve and E2-curve on BlockRotateXYZ: test success per epoch "
                     "against epochs and CPU-hours beside the paper's convergence epochs",

@@ -55,9 +55,10 @@ TIMED_CONDITION = {False: "E2", True: "E6"}
 """The condition each hand's env steps are timed with (dense hand → E6)."""
 GOAL_SIZE = 7
 ACTION_SIZE = 20
-PEER_SIZES: dict[str, tuple[int, int, int]] = {"FetchPush": (25, 3, 4)}
+PEER_SIZES: dict[str, tuple[int, int, int]] = {"FetchPush": (25, 3, 4), "FetchReach": (10, 3, 4)}
 """A peer task's ``(observation, desired_goal, action)`` sizes (FetchPush-v4: gripper and
-object state 25, object position 3, gripper motion and opening 4); checked against the built
+object state 25, object position 3, gripper motion and opening 4; FetchReach-v4: gripper state
+10, target position 3, the same 4); checked against the built
 env when its learner cycle is timed."""
 PEER_BODY = "none (Fetch arm)"
 """The ``hand`` of a peer task's env-step class: it has none."""

@@ -207,13 +207,14 @@ EPOCH_CORE_HOURS = EPOCH_MINUTES * EPOCH_CORES / 60
 
 # --- Not the paper's: the agent check on a standard task (issue 15) ---------------------
 
-PEER_TASKS = ("FetchPush",)
+PEER_TASKS = ("FetchPush", "FetchReach")
 """Tasks of the family that are not the paper's: Gymnasium-Robotics tasks on which the
-paper's agent is checked against published runs of OpenAI baselines' HER, at the paper's
-per-epoch layout. They have no touch sensors, so E1 is their only condition; the report's
+paper's agent is checked — FetchPush against published runs of OpenAI baselines' HER at the
+paper's per-epoch layout (issue 15), FetchReach, the task HER solves fastest, for learning at
+all (issue #4). They have no touch sensors, so E1 is their only condition; the report's
 tables and figures never read them (they read E1–E11 on :data:`TASKS`)."""
 
-PEER_EPISODE_STEPS: dict[str, int] = {"FetchPush": 50}
+PEER_EPISODE_STEPS: dict[str, int] = {"FetchPush": 50, "FetchReach": 50}
 """T of each peer task: the Fetch tasks' own time limit (so γ = 1 − 1/T = 0.98, as
 baselines derives it)."""
 

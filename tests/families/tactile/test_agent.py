@@ -25,7 +25,6 @@ from tactile_rl.families.tactile.agent import (
     train,
 )
 from tactile_rl.families.tactile.settings import TactileSettings
-from tests.scripts import load_script
 
 T = 10
 TINY = TactileSettings(epochs=3, workers=1, rollouts_per_worker=2, cycles=2, batches_per_cycle=3,
@@ -209,13 +208,6 @@ def test_a_checkpoint_restores_an_agent_from_one_file(tmp_path: Path):
     assert other.num_timesteps == model.num_timesteps == 2 * T
     for a, b in zip(model.policy.state_dict().values(), other.policy.state_dict().values(), strict=True):
         assert th.equal(a, b)
-
-
-@pytest.mark.slow
-def test_learns_fetch_reach():
-    """The trust check of issue #4 (about a minute on 2 cores): ≥ 90 % test success."""
-    frame = load_script("tactile_fetchreach").run(seed=0)
-    assert frame["test/success_rate"].max() >= 0.9
 
 
 def test_subprocess_envs_give_the_same_run(tmp_path: Path):

@@ -84,7 +84,7 @@ def _rows(data: ReportData) -> dict[tuple[str, str], dict[str, object]]:
 
 def test_the_tactile_family_declares_the_headline_and_meets_the_contract() -> None:
     check_family(FAMILY, "tactile", resolve_lazy=True)
-    assert list(find_analyses("table", "tactile")) == ["headline", "fetchpush", "learning_curve"]
+    assert list(find_analyses("table", "tactile")) == ["headline", "fetchpush", "fetchreach", "learning_curve"]
     assert list(find_analyses("figure", "tactile")) == ["headline", "fetchpush", "learning_curve"]
     assert analyses.ANALYSES["headline"].report_keys == ("test/success_rate",)
 

@@ -40,7 +40,7 @@ def test_fetchpush_is_the_papers_per_epoch_layout_at_gamma_0_98_and_t_50() -> No
 
 
 def test_the_family_knows_fetchpush_beside_the_papers_four_tasks() -> None:
-    assert FAMILY.tasks == (*paper.TASKS, "FetchPush")
+    assert FAMILY.tasks == (*paper.TASKS, "FetchPush", "FetchReach")
     assert paper.TASKS == ("Egg", "BlockRotateXYZ", "PenRotate", "Block")  # the report's rows
 
 

@@ -355,7 +355,7 @@ def draw(part: ReportData, spec: FigureSpec, study: Study = STUDIES[0], verdict:
                     ax.axvline(total, color=COLORS["all"], ls="--", lw=1)
             symlog = spec.symlog and panel.y == "mean_reward"
             if symlog:
-                ax.set_yscale("symlog")
+                symlog_axis(ax)
             if panel.y == "success_rate":
                 ax.set_ylim(-0.02, 1.02)
             engineering_ticks(ax, y=panel.y != "success_rate" and not symlog)
@@ -383,6 +383,19 @@ def draw(part: ReportData, spec: FigureSpec, study: Study = STUDIES[0], verdict:
     drawn_runs = ReportData(part.runs[part.runs["run_id"].isin(ids)], part.metrics, part.artifacts, part.source)
     figure_texts(fig, title_of(spec, drawn), spec.claim, caption)
     return Drawn(fig, drawn_runs.provenance(), caption)
+
+
+def symlog_axis(ax: Axes) -> None:
+    """A symlog y axis (Figure 5's reward, as the paper's); where the data span less than
+    the decades it ticks (−322.3 to −322.2), its two limits are the ticks instead, so the
+    axis is never left without numbers."""
+    from matplotlib.ticker import FuncFormatter
+
+    ax.set_yscale("symlog")
+    lo, hi = ax.get_ylim()
+    if sum(lo <= t <= hi for t in ax.get_yticks()) < 2:
+        ax.set_yticks([lo, hi])
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:.4g}".replace("-", "−")))
 
 
 def _all_total(frame: pd.DataFrame, x: str) -> float:

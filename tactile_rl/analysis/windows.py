@@ -15,15 +15,33 @@ from __future__ import annotations
 from collections.abc import Sequence
 from datetime import datetime
 
-SLACK_S = 60.0
-"""Seconds a row may lie past its attempt's recorded end: a lost attempt ends at its last
-heartbeat, and rows flushed after it still reach the store."""
+LOST_SLACK_S = 60.0
+"""Seconds a row may lie past a lost attempt's recorded end: it ends at its last heartbeat,
+and rows flushed after it still reach the store. Any other attempt's end is recorded after
+its rows were written, and a row's ``wall_s`` counts from a moment after the attempt's
+start, so its rows lie inside it (:data:`END_TOLERANCE_S` for rounding)."""
+END_TOLERANCE_S = 0.5
 
 
-def attempt_of_rows(wall_s: Sequence[float], durations_s: Sequence[float], slack_s: float = SLACK_S) -> list[int]:
+def attempt_durations(started: Sequence[datetime], ended: Sequence[datetime | None],
+                      statuses: Sequence[str]) -> list[float]:
+    """The seconds each attempt's rows may reach after its start, for :func:`attempt_of_rows`:
+    its length, plus :data:`LOST_SLACK_S` for a ``lost`` one (:data:`END_TOLERANCE_S`
+    otherwise), ``inf`` while it runs (no end)."""
+    out = []
+    for begin, end, status in zip(started, ended, statuses, strict=True):
+        if end is None or end != end:  # None, or NaT
+            out.append(float("inf"))
+            continue
+        out.append((end - begin).total_seconds() + (LOST_SLACK_S if status == "lost" else END_TOLERANCE_S))
+    return out
+
+
+def attempt_of_rows(wall_s: Sequence[float], durations_s: Sequence[float], slack_s: float = 0.0) -> list[int]:
     """For a run's rows in step order (each one's seconds since its attempt started), the
-    index into ``durations_s`` (the run's attempts in number order: each one's length in
-    seconds, ``inf`` while it runs) of the attempt that logged it; -1 where none fits.
+    index into ``durations_s`` (the run's attempts in number order: the seconds after its
+    start that each one's rows may reach, :func:`attempt_durations`; ``inf`` while it runs) of
+    the attempt that logged it; -1 where none fits.
 
     A row stays with the attempt of the row before it while its seconds do not fall back and
     fit in that attempt; otherwise it belongs to the next attempt it fits in (attempts that

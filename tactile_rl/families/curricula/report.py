@@ -32,7 +32,7 @@ import pandas as pd
 
 from tactile_rl.analysis.curves import median_iqr
 from tactile_rl.analysis.stats import quartiles
-from tactile_rl.analysis.windows import attempt_of_rows, overlap_windows
+from tactile_rl.analysis.windows import attempt_durations, attempt_of_rows, overlap_windows
 from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.families.curricula import paper
 from tactile_rl.families.curricula.settings import PHASES
@@ -267,7 +267,7 @@ def phase_pieces(data: ReportData, phase: str, experiments: Sequence[str] | None
         tries = data.attempts[data.attempts["run_id"] == run_id].sort_values("number")
         started = pd.to_datetime(tries["started_at"]).tolist()
         ended = pd.to_datetime(tries["ended_at"]).tolist()
-        durations = [float("inf") if pd.isna(e) else (e - b).total_seconds() for b, e in zip(started, ended, strict=True)]
+        durations = attempt_durations(started, [None if pd.isna(e) else e for e in ended], tries["status"].tolist())
         index = attempt_of_rows(run["wall_s"].astype(float).tolist(), durations)
         times = [started[i] + pd.Timedelta(seconds=float(w)) if i >= 0 else pd.NaT
                  for i, w in zip(index, run["wall_s"], strict=True)]

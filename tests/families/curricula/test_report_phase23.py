@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tactile_rl.analysis.windows import attempt_of_rows, overlap_windows
+from tactile_rl.analysis.windows import attempt_durations, attempt_of_rows, overlap_windows
 from tactile_rl.cli import main
 from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.families.curricula import figures, report
@@ -205,7 +205,11 @@ def test_attempts_place_rows_and_overlapping_spans_share_a_window() -> None:
     # a run stopped after 9 s of its first attempt, resumed in a second; an attempt that
     # logged nothing (a failed start, 1 s) is passed over
     assert attempt_of_rows([5, 9, 3, 8], [10, 20]) == [0, 0, 1, 1]
-    assert attempt_of_rows([5, 30], [10, 1, 40], slack_s=0) == [0, 2]
+    assert attempt_of_rows([5, 30], [10, 1, 40]) == [0, 2]
+    # a lost attempt (ended at its last heartbeat) may have rows a little past its end
+    t0 = datetime(2026, 12, 25, 10)
+    ends = [t0 + timedelta(seconds=10), t0 + timedelta(seconds=20), None]
+    assert attempt_durations([t0, t0, t0], ends, ["lost", "stopped", "running"]) == [70.0, 20.5, float("inf")]
     t = datetime(2026, 12, 25, 10)
     h = timedelta(hours=1)
     assert overlap_windows([t, t + h, t + 5 * h], [t + 2 * h, t + 3 * h, t + 6 * h]) == [0, 0, 1]
@@ -282,3 +286,24 @@ def test_figure_2_verdicts_at_the_papers_budget() -> None:
     (fig2,) = [v for v in report.verdicts(_grasp_runs(20.0, apart), report.STUDIES[0], "paper") if v.figure == 2]
     assert fig2.verdict == ("not reproduced (spread 0.4, 0.3 over 0.1; developed at 0.4, the others' lowest 0.78 "
                             "(paper: slightly below random and all))")
+
+
+def test_a_run_stopped_and_resumed_has_a_piece_in_each_attempt(tmp_path: Path) -> None:
+    """phase23-developed stopped at the Grasp boundary (chain timestep 96 at tiny) and resumed:
+    Grasp lies in its first attempt, Pick-and-Place in its second, each inside its attempt."""
+    db = f"sqlite:///{tmp_path / 'stopped.db'}"
+    runs_dir = str(tmp_path / "runs")
+    assert main(["--db", db, "--runs-dir", runs_dir, "run", "phase23-developed", "--budget", "tiny", "--seeds", "1",
+                 "--stop-at", "96"]) == 0
+    assert main(["--db", db, "--runs-dir", runs_dir, "run", "phase23-developed", "--budget", "tiny", "--seeds", "1"]) == 0
+    data = _data(tmp_path / "stopped.db")
+    run_id = int(data.runs[data.runs["experiment"] == "phase23-developed"]["run_id"].iloc[0])
+    assert data.attempts is not None
+    tries = data.attempts[data.attempts["run_id"] == run_id].set_index("number")
+    assert list(tries["status"]) == ["stopped", "done"]
+    grasp, place = (report.phase_pieces(data, p).set_index("run_id").loc[run_id] for p in ("grasp", "pick_place"))
+    assert grasp["attempt"] == 1 and place["attempt"] == 2
+    assert place["start"] == pd.Timestamp(tries.loc[2, "started_at"])  # the attempt's first phase
+    for piece in (grasp, place):
+        attempt = tries.loc[int(piece["attempt"])]
+        assert pd.Timestamp(attempt["started_at"]) <= piece["start"] < piece["end"] <= pd.Timestamp(attempt["ended_at"])

@@ -77,6 +77,14 @@ class AppState:
 
         return Store.open_existing(self.db) if must_exist else Store.open(self.db)
 
+    def reader(self) -> Store | None:
+        """The store for a command that only reads it (status, show, export, reports): None
+        where nothing is stored yet; a SQLite file is opened read-only, so that a store this
+        user cannot write (another's, a read-only mount) is read all the same."""
+        from tactile_rl.store import Store
+
+        return Store.open_existing(self.db, read_only=True)
+
     def runs_root(self) -> str:
         """Where run folders go (``runner.storage.runs_root``)."""
         from tactile_rl.runner.storage import runs_root
@@ -226,9 +234,33 @@ def _seeds(seeds: int | None, seed: list[int] | None) -> list[int]:
     return list(range(n))
 
 
-def _check_workers(workers: int) -> None:
+OVERSUBSCRIBED = 4
+"""``--workers`` above this many times the CPUs cannot be meant (a typo, a cluster's count):
+refused without ``--yes``."""
+
+
+def machine_cpus() -> int:
+    """The CPUs this process may run on (its affinity: a container's or taskset's share)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _check_workers(workers: int, yes: bool, ray_address: str | None = None) -> None:
+    """At least one worker; more than this machine's CPUs is said on stderr (the runs then share
+    them, each slower), more than :data:`OVERSUBSCRIBED` × the CPUs refused unless ``--yes``.
+    With ``--ray-address`` the workers are a cluster's, not this machine's: not counted here."""
     if workers < 1:
         raise UsageError(f"--workers must be at least 1, got {workers}")
+    cpus = machine_cpus()
+    if ray_address is not None or workers <= cpus:
+        return
+    if workers > OVERSUBSCRIBED * cpus and not yes:
+        raise UsageError(f"--workers {workers} is more than {OVERSUBSCRIBED} × this machine's {cpus} CPU(s); give "
+                         f"--yes to start that many anyway, or fewer: {cpus} use this machine whole")
+    print(f"warning: --workers {workers} is more than this machine's {cpus} CPU(s): the runs share them, each "
+          "slower, and finish no sooner", file=sys.stderr)
 
 
 def _queue(
@@ -314,7 +346,7 @@ def run_cmd(
     force: ForceOpt = False,
     executor: ExecutorOpt = ExecutorName.local,
     ray_address: RayAddressOpt = None,
-    yes: Annotated[bool, typer.Option("--yes", "-y", help="Start a long local run without asking (its estimate is still printed).")] = False,
+    yes: Annotated[bool, typer.Option("--yes", "-y", help="Start a long local run without asking (its estimate is still printed), and more workers than 4 × this machine's CPUs.")] = False,
     stop_at: StopAtOpt = None,
     checkpoint_minutes: CheckpointMinutesOpt = 0.0,
 ) -> None:
@@ -329,7 +361,7 @@ def run_cmd(
     Example: trl --db postgresql+psycopg://trl@db/trl run tactile --seeds 5 --budget paper --executor ray --ray-address auto
     """
     state: AppState = ctx.obj
-    _check_workers(workers)
+    _check_workers(workers, yes, ray_address)
     confirm = functools.partial(_confirm_long_run, state, workers=workers, force=force, yes=yes) \
         if executor is ExecutorName.local else None
     with _make_executor(state, executor, ray_address, workers) as engine:  # refuses a bad setup before queuing
@@ -352,7 +384,7 @@ def _confirm_long_run(state: AppState, keys: list[RunKey], workers: int, force: 
     holds nothing about these runs."""
     from tactile_rl.runner.plan import LONG_LOCAL_HOURS, PlanError, local_estimate
 
-    store = state.store(must_exist=True)
+    store = state.reader()  # its estimate only reads
     if store is None:
         return
     try:
@@ -403,6 +435,7 @@ def worker_cmd(
     ray_address: RayAddressOpt = None,
     pidfile: PidfileOpt = None,
     checkpoint_minutes: CheckpointMinutesOpt = 0.0,
+    yes: Annotated[bool, typer.Option("--yes", "-y", help="Start more workers than 4 × this machine's CPUs without refusing.")] = False,
 ) -> None:
     """Claim and run queued runs until none are left.
 
@@ -413,7 +446,7 @@ def worker_cmd(
     from tactile_rl.runner.pidfile import holding
 
     state: AppState = ctx.obj
-    _check_workers(workers)
+    _check_workers(workers, yes, ray_address)
     with holding(pidfile), _make_executor(state, executor, ray_address, workers) as engine:
         store = state.store()
         _check_runs_dir(state)
@@ -519,7 +552,7 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
     from tactile_rl.runner.worker import WorkerConfig
 
     state: AppState = ctx.obj
-    store = state.store(must_exist=True)
+    store = state.reader()
     rows = store.status_rows() if store else []
     lease_s = WorkerConfig.lease_s
     if as_json:
@@ -656,7 +689,7 @@ def show_cmd(ctx: typer.Context, run: Annotated[int, typer.Argument(help="Run id
     from tactile_rl.runner.views import run_details
 
     state: AppState = ctx.obj
-    store = state.store(must_exist=True)
+    store = state.reader()
     info = store.get_run(run) if store else None
     if store is None or info is None:
         raise UsageError(f"no run with id {run} in {state.shown_db}; `trl status` lists what is stored")
@@ -687,7 +720,7 @@ def export_cmd(
         if missing:
             raise UsageError(missing)
     _writable_folder(out)
-    store = state.store(must_exist=True)
+    store = state.reader()
     if store is None:
         state.console.print("nothing to export: the store holds no runs.")
         return
@@ -727,7 +760,7 @@ def _report(state: AppState, kind: Literal["table", "figure"], formats: tuple[st
     if fmt not in formats:
         raise UsageError(f"--format {fmt!r} is not a {kind} format; choose one of {', '.join(formats)}")
     description = _check_only(only, kind, family)
-    store = state.store(must_exist=True)
+    store = state.reader()
     if out is not None:
         _writable_folder(out)
     try:
@@ -829,7 +862,7 @@ def report_html(
 
     state: AppState = ctx.obj
     _check_family(family)
-    store = state.store(must_exist=True)
+    store = state.reader()
     if store is None:
         state.console.print(f"nothing to report: no store at {state.shown_db}.", markup=False, highlight=False)
         return

@@ -16,6 +16,7 @@ import multiprocessing as mp
 import os
 import queue
 import signal
+import threading
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
@@ -85,13 +86,45 @@ class _StoreGone:
     reason: str
 
 
-def _child(config: WorkerConfig, run_ids: Sequence[int] | None, events: mp.Queue) -> None:
+PR_SET_PDEATHSIG = 1
+"""Linux's prctl option: the signal this process gets when its parent dies."""
+PARENT_POLL_S = 1.0
+"""Where that is not available, how often a worker looks whether its parent is still there."""
+
+
+def _die_with_parent(parent: int) -> None:
+    """Stop this pool worker as Ctrl-C stops it (its run marked interrupted, resumable) once its
+    parent ``trl`` process is gone, however it went (``kill -9`` too): Linux's
+    ``PR_SET_PDEATHSIG``, else a thread that polls the parent's pid. A parent gone before this
+    was set up is seen at once."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        armed = libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGINT), 0, 0, 0) == 0
+    except (OSError, AttributeError):  # not Linux
+        armed = False
+    if not armed:
+        def watch() -> None:
+            while os.getppid() == parent:
+                time.sleep(PARENT_POLL_S)
+            os.kill(os.getpid(), signal.SIGINT)
+
+        threading.Thread(target=watch, name="trl-parent-watch", daemon=True).start()
+    if os.getppid() != parent:  # it died before the signal was armed
+        os.kill(os.getpid(), signal.SIGINT)
+
+
+def _child(config: WorkerConfig, run_ids: Sequence[int] | None, events: mp.Queue, parent: int | None = None) -> None:
     signal.signal(signal.SIGINT, _interrupt_once)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
+        if parent is not None:
+            _die_with_parent(parent)
         work_loop(config, events.put, run_ids)
     except KeyboardInterrupt:
-        pass  # the run was marked interrupted by execute_run
+        if parent is not None and os.getppid() != parent:
+            events.cancel_join_thread()  # nobody reads the events any more: exit without waiting to send them
     except StoreUnwritable as exc:
         events.put(_StoreGone(str(exc)))
     except Exception as exc:  # report, don't hang the parent
@@ -121,7 +154,7 @@ class LocalPoolExecutor(Executor):
         store = Store.open(config.db_url)
 
         def start() -> BaseProcess:
-            proc = ctx.Process(target=_child, args=(config, run_ids, events), daemon=False)
+            proc = ctx.Process(target=_child, args=(config, run_ids, events, os.getpid()), daemon=False)
             proc.start()
             return proc
 

@@ -62,16 +62,22 @@ def without_password(url: str) -> str:
     return bare.difference_update_query(secret).render_as_string(hide_password=False)
 
 
-def create_store_engine(url: str) -> Engine:
+def create_store_engine(url: str, read_only: bool = False) -> Engine:
     """The engine of the database at ``url``, once the URL is known to be usable: a SQLite
     file's folder exists and is writable, a server database's driver is installed.
-    Anything else is a one-line :class:`StoreError`."""
+    Anything else is a one-line :class:`StoreError`.
+
+    ``read_only`` (an existing SQLite file): opened read-only (SQLite's ``mode=ro``), so that
+    a store its reader cannot write (another user's, a read-only mount) can be read; nothing
+    is written, not even the WAL switch. A server database is opened as always."""
     try:
         parsed = make_url(url)
     except ArgumentError:
         raise StoreError(f"--db {display_url(url)!r} is not a database URL; use e.g. sqlite:///results.db") from None
     if parsed.get_backend_name() == "sqlite":
         path = sqlite_file(parsed)
+        if path is not None and read_only:
+            return _read_only_sqlite(path)
         if path is not None:
             _check_sqlite_file(url, path)
             parsed = parsed.set(database=str(path))  # SQLite itself would read ``~`` literally
@@ -123,6 +129,35 @@ def retry_locked(fn: Callable[[], object], timeout_s: float = SQLITE_BUSY_TIMEOU
                 raise
         time.sleep(delay)
         delay = min(delay * 2, 0.2)
+
+
+def _read_only_sqlite(path: Path) -> Engine:
+    """An engine that reads the SQLite file at ``path`` and never writes it. Where its folder
+    cannot be written and no WAL index (``-shm``) is there, no process has the file open in WAL
+    mode, and SQLite is told the file will not change (``immutable``: it then needs no index)."""
+    from urllib.parse import quote
+
+    resolved = path.resolve()
+    query = "mode=ro"
+    shm = resolved.with_name(resolved.name + "-shm")
+    if not shm.exists() and not os.access(resolved.parent, os.W_OK):
+        query += "&immutable=1"
+    engine = create_engine(f"sqlite:///file:{quote(str(resolved))}?{query}&uri=true",
+                           connect_args={"timeout": SQLITE_BUSY_TIMEOUT_S, "check_same_thread": False})
+
+    @event.listens_for(engine, "connect")
+    def _on_connect(dbapi_conn: Any, _record: Any) -> None:
+        dbapi_conn.isolation_level = None
+        cursor = dbapi_conn.cursor()
+        cursor.execute("PRAGMA busy_timeout = 60000")
+        cursor.execute("PRAGMA query_only = ON")
+        cursor.close()
+
+    @event.listens_for(engine, "begin")
+    def _on_begin(conn: Any) -> None:
+        conn.exec_driver_sql("BEGIN")  # deferred: a read takes no write lock
+
+    return engine
 
 
 def _configure_sqlite(engine: Engine) -> None:

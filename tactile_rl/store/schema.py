@@ -154,6 +154,14 @@ def _version(conn: Connection) -> int | None:
     return conn.scalar(select(func.max(SchemaVersion.version)))
 
 
+def stored_version(engine: Engine) -> int | None:
+    """The schema version a store holds; None where it holds no trl schema (a read only)."""
+    with engine.connect() as conn:
+        if not engine.dialect.has_table(conn, "schema_version"):
+            return None
+        return _version(conn)
+
+
 def ensure_schema(engine: Engine, name: str, create: bool, notes: list[str] | None = None) -> bool:
     """Create the schema in a new store (``create``) or migrate an older one to
     :data:`SCHEMA_VERSION`; returns whether the store now has a schema. ``name``: how
@@ -192,4 +200,5 @@ def ensure_schema(engine: Engine, name: str, create: bool, notes: list[str] | No
     return True
 
 
-__all__ = ["MIGRATIONS", "SCHEMA_LOCK_KEY", "SCHEMA_VERSION", "Migration", "SchemaError", "ensure_schema", "lock"]
+__all__ = ["MIGRATIONS", "SCHEMA_LOCK_KEY", "SCHEMA_VERSION", "Migration", "SchemaError", "ensure_schema", "lock",
+           "stored_version"]

@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
 from typing import Any
 
@@ -66,9 +67,11 @@ class Store(QueueMixin, ReadsMixin):
         e.g. how many duplicate metric rows schema 5 moved aside."""
 
     @classmethod
-    def open(cls, url: str, *, create: bool = True) -> Store:
-        """Connect, check the URL is a usable database, create the schema if missing."""
-        engine = create_store_engine(url)
+    def open(cls, url: str, *, create: bool = True, read_only: bool = False) -> Store:
+        """Connect, check the URL is a usable database, create the schema if missing.
+        ``read_only`` (an existing SQLite file, ``create`` False): read it without writing
+        (:func:`~tactile_rl.store.engine.create_store_engine`)."""
+        engine = create_store_engine(url, read_only=read_only and not create)
         store = cls(engine, url)
         new_file = sqlite_file(url) if engine.dialect.name == "sqlite" else None
         if new_file is not None and new_file.exists():
@@ -89,10 +92,12 @@ class Store(QueueMixin, ReadsMixin):
         return store
 
     @classmethod
-    def open_existing(cls, url: str) -> Store | None:
+    def open_existing(cls, url: str, *, read_only: bool = False) -> Store | None:
         """The store at ``url`` if trl has written to it, else None and nothing created: a SQLite
         file that does not exist yet (its folder must, else a :class:`StoreError`), or a server
-        database without trl's schema. What read-only commands open (``trl status``)."""
+        database without trl's schema. What reading commands open (``trl status``), with
+        ``read_only``: a SQLite file is then read without being written (a store of another
+        user, on a read-only mount), unless it needs a migration and can be written."""
         try:
             path = sqlite_file(url)
         except Exception:  # Store.open words the error
@@ -101,11 +106,28 @@ class Store(QueueMixin, ReadsMixin):
             if not path.resolve().parent.is_dir():
                 raise StoreError(f"--db {display_url(url)}: directory {path.resolve().parent} does not exist")
             return None
-        store = cls.open(url, create=False)
+        store = cls._open_to_read(url, path) if read_only and path is not None else cls.open(url, create=False)
         if not store.has_schema:  # a server database that trl has not written to yet
             store.close()
             return None
         return store
+
+    @classmethod
+    def _open_to_read(cls, url: str, path: Path) -> Store:
+        """The SQLite store at ``path``, read-only where its schema is this trl's; one of an older
+        schema is opened to be migrated where it can be written, else a one-line error."""
+        from tactile_rl.store.schema import SCHEMA_VERSION, stored_version
+
+        store = cls.open(url, create=False, read_only=True)
+        version = stored_version(store.engine)
+        if version is None or version >= SCHEMA_VERSION:
+            return store
+        store.close()
+        if not os.access(path, os.W_OK) or not os.access(path.resolve().parent, os.W_OK):
+            raise StoreError(f"--db {display_url(url)}: the store is of schema {version} and read-only here; this trl "
+                             f"reads schema {SCHEMA_VERSION}: open it once where it can be written (any trl command) "
+                             "to migrate it")
+        return cls.open(url, create=False)
 
     def _ensure_schema(self, create: bool) -> None:
         """Create the schema in a new store (``create``) or migrate an older one

@@ -17,7 +17,6 @@ import re
 import subprocess
 import sys
 import time
-import traceback
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -27,7 +26,7 @@ from urllib.parse import quote, quote_plus
 import pytest
 
 from tactile_rl.cli import main
-from tactile_rl.store import StoreError, display_url
+from tactile_rl.store import display_url
 from tests.pg import PostgresServer
 
 SENTINEL = "S3ntinelPw-xyz"
@@ -258,10 +257,10 @@ def test_a_wrong_password_is_one_line_without_it_exit_2(
         assert out == "" and len(err.splitlines()) == 1 and err.startswith("error: --db "), err
         assert not contains(err, WRONG), err
 
-    # --debug shows the traceback: that too names no password.
-    with pytest.raises(StoreError) as caught:
-        main(["--debug", "--db", wrong, "status"])
-    shown = "".join(traceback.format_exception(caught.value))
+    # --debug shows the traceback (and still exits 2, issue 30 part 4): that too names no password.
+    assert main(["--debug", "--db", wrong, "status"]) == 2
+    shown = capsys.readouterr().err
+    assert shown.startswith("Traceback (most recent call last):") and "StoreError" in shown
     assert "password authentication failed" in shown
     assert not contains(shown, WRONG)
 

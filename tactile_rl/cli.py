@@ -215,6 +215,10 @@ TableFormatOpt = Annotated[str, typer.Option("--format", help="rich | markdown |
 FigureFormatOpt = Annotated[str, typer.Option("--format", help="png | pdf | svg")]
 FiguresOutOpt = Annotated[Path, typer.Option("--out", help="Folder for the figure files.")]
 SiteOutOpt = Annotated[Path, typer.Option("--out", help="Folder for the pages: index.html and a folder per study.")]
+ReportOptionOpt = Annotated[list[str] | None, typer.Option(
+    "--option", metavar="NAME=VALUE",
+    help="A report option of a family, repeatable (the tactile report's: smoothing=centred|trailing, where "
+         "the five-epoch median window sits); an unknown name or value is refused, naming the ones there are.")]
 OnlyOpt = Annotated[str | None, typer.Option(
     "--only", metavar="NAME",
     help="Only this named analysis of a family (the tactile study's: headline), not the papers' own; "
@@ -752,20 +756,23 @@ def _export_tensorboard(state: AppState, store: Store, out: Path) -> None:
 
 def _report(state: AppState, kind: Literal["table", "figure"], formats: tuple[str, ...], fmt: str,
             family: str | None, include_unfinished: bool, build: Callable[..., Sequence[T]],
-            out: Path | None = None, only: str | None = None) -> Sequence[T]:
+            out: Path | None = None, only: str | None = None, options: list[str] | None = None) -> Sequence[T]:
     """Check the options (``only`` against the families' named analyses; that ``out`` can be
     written, where the report writes files), then ``build`` the tables or figures from the store;
     none, after saying so, where nothing is to report."""
+    from tactile_rl.report.build import parse_report_options
+
     _check_family(family)
     if fmt not in formats:
         raise UsageError(f"--format {fmt!r} is not a {kind} format; choose one of {', '.join(formats)}")
     description = _check_only(only, kind, family)
+    chosen = parse_report_options(options or [], family)
     store = state.reader()
     if out is not None:
         _writable_folder(out)
     try:
         built = build(store, family=family, include_unfinished=include_unfinished,
-                      budgets=state.registry().budgets, only=only) if store else []
+                      budgets=state.registry().budgets, only=only, options=chosen) if store else []
     except OSError as exc:
         if out is None:
             raise
@@ -805,6 +812,7 @@ def report_tables(
     fmt: TableFormatOpt = "rich",
     include_unfinished: UnfinishedOpt = False,
     only: OnlyOpt = None,
+    option: ReportOptionOpt = None,
 ) -> None:
     """The papers' tables, our numbers beside theirs, and the families' named analyses.
 
@@ -815,7 +823,8 @@ def report_tables(
     from tactile_rl.report.render import TABLE_FORMATS, render_tables
 
     state: AppState = ctx.obj
-    tables = _report(state, "table", TABLE_FORMATS, fmt, family, include_unfinished, build_tables, only=only)
+    tables = _report(state, "table", TABLE_FORMATS, fmt, family, include_unfinished, build_tables, only=only,
+                     options=option)
     if tables:
         render_tables(tables, fmt, state.console)
 
@@ -828,6 +837,7 @@ def report_figures(
     fmt: FigureFormatOpt = "png",
     include_unfinished: UnfinishedOpt = False,
     only: OnlyOpt = None,
+    option: ReportOptionOpt = None,
 ) -> None:
     """The papers' figures, redrawn from the store, and the families' named analyses.
 
@@ -839,7 +849,7 @@ def report_figures(
 
     state: AppState = ctx.obj
     build = functools.partial(build_figures, out_dir=out, fmt=fmt)
-    for path in _report(state, "figure", FIGURE_FORMATS, fmt, family, include_unfinished, build, out, only):
+    for path in _report(state, "figure", FIGURE_FORMATS, fmt, family, include_unfinished, build, out, only, option):
         state.console.print(f"wrote {path}")
 
 
@@ -849,6 +859,7 @@ def report_html(
     out: SiteOutOpt = Path("site"),
     family: FamilyOpt = None,
     include_unfinished: UnfinishedOpt = False,
+    option: ReportOptionOpt = None,
 ) -> None:
     """A static page per study and an index: the paper's tables with ours beside them, each
     value tagged with its basis, every figure with its caption and provenance, what is missing.
@@ -858,10 +869,12 @@ def report_html(
     """
     import time
 
+    from tactile_rl.report.build import parse_report_options
     from tactile_rl.report.html import build_site
 
     state: AppState = ctx.obj
     _check_family(family)
+    chosen = parse_report_options(option or [], family)
     store = state.reader()
     if store is None:
         state.console.print(f"nothing to report: no store at {state.shown_db}.", markup=False, highlight=False)
@@ -869,7 +882,7 @@ def report_html(
     _writable_folder(out)
     started = time.monotonic()
     try:
-        site = build_site(store, out, state.registry(), include_unfinished, family)
+        site = build_site(store, out, state.registry(), include_unfinished, family, chosen)
     except OSError as exc:
         raise UsageError(f"--out {out}: cannot write the pages ({exc.strerror or exc})") from None
     for study in site.studies:

@@ -8,4 +8,4 @@ from __future__ import annotations
 
 class SpecError(ValueError):
     """The registry is malformed or a request names something it does not hold (also: a
-    report option set to a value it does not take, as ``TRL_TACTILE_SMOOTHING``)."""
+    report option set to a value it does not take: ``trl report … --option smoothing=leading``)."""

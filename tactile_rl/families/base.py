@@ -162,6 +162,9 @@ class ReportData:
     ``attempts``: every attempt of the runs, columns ``run_id, number, started_at, ended_at,
     status`` (``Store.attempts_frame``: when each ran, so a report can tell which runs ran
     side by side); None where the data were built without them.
+    ``options``: the family's report options (:class:`ReportOption`) by name, each chosen with
+    ``trl report … --option NAME=VALUE`` or at its default; a name the family does not declare
+    is absent (read them with :meth:`option`).
     """
 
     runs: pd.DataFrame
@@ -171,6 +174,18 @@ class ReportData:
     budgets: tuple[str, ...] = DEFAULT_BUDGETS
     superseded: pd.DataFrame | None = None
     attempts: pd.DataFrame | None = None
+    options: Mapping[str, str] = field(default_factory=dict)
+
+    def option(self, name: str, declared: ReportOption) -> str:
+        """The chosen value of the report option ``name`` (``declared``: the family's own
+        declaration of it): its default where none was chosen. A value it does not take (set by
+        hand on a ReportData built in code) is a :class:`~tactile_rl.errors.SpecError`."""
+        from tactile_rl.errors import SpecError
+
+        value = self.options.get(name, declared.default)
+        if value not in declared.choices:
+            raise SpecError(f"report option {name}={value!r}: choose one of {', '.join(declared.choices)}")
+        return value
 
     def _budget_order(self, names: Iterable[str]) -> list[str]:
         """``names`` in the registry's budget order; budgets it does not declare after them,
@@ -208,7 +223,8 @@ class ReportData:
             if older is not None:
                 older = older[older["budget"] == budget]
             attempts = None if self.attempts is None else self.attempts[self.attempts["run_id"].isin(ids)]
-            out.append((budget, ReportData(part, metrics, artifacts, self.source, self.budgets, older, attempts)))
+            out.append((budget, ReportData(part, metrics, artifacts, self.source, self.budgets, older, attempts,
+                                           self.options)))
         return out
 
     def _superseded(self, experiments: Iterable[str] | None) -> pd.DataFrame | None:
@@ -316,6 +332,26 @@ class FiguresFn(Protocol):
 
 
 @dataclass(frozen=True)
+class ReportOption:
+    """A choice a family's report takes that is no run's setting: it changes how the stored
+    runs are read, never a run (so it stays out of the runs' settings and their identity).
+    ``trl report tables|figures|html --option NAME=VALUE`` sets it; the tables, figures and
+    analyses read it as ``data.option(NAME, OPTION)``.
+
+    Example: ``ReportOption(("centred", "trailing"), "centred", "where the five-epoch median
+    window sits")`` (the tactile report's ``smoothing``)."""
+
+    choices: tuple[str, ...]
+    default: str
+    help: str
+    """One line: what it chooses (``trl report --help`` and the error for a bad value name it)."""
+
+    def __post_init__(self) -> None:
+        if self.default not in self.choices:
+            raise ValueError(f"ReportOption: default {self.default!r} is not one of {self.choices}")
+
+
+@dataclass(frozen=True)
 class Analysis:
     """A named analysis of a family's runs, beside its tables and figures: a question of the
     study that the paper's tables do not answer (the tactile ``headline``: E1 vs E2 on
@@ -357,8 +393,9 @@ class FamilyContract(Protocol):
 
     Optional, read with ``getattr`` so an object without them still meets the contract:
     ``analyses`` (:class:`Analysis` by name, or a :class:`Lazy` naming that mapping; read
-    through :func:`analyses_of`), and :class:`Family`'s run-planning hooks (``resources``,
-    ``work``, ``calibration``, ``check_task``, ``costs``).
+    through :func:`analyses_of`), ``report_options`` (:class:`ReportOption` by name; read
+    through :func:`report_options_of`), and :class:`Family`'s run-planning hooks
+    (``resources``, ``work``, ``calibration``, ``check_task``, ``costs``).
     """
 
     @property
@@ -418,6 +455,9 @@ class Family:
     summary_keys: tuple[tuple[str, str], ...] = ()
     """``(label, metric key)`` pairs the run summary shows for a run finished earlier
     (``(("reward", "learning/cumulative_reward"),)``): the values its last progress showed."""
+    report_options: Mapping[str, ReportOption] = field(default_factory=dict)
+    """Choices its report takes (:class:`ReportOption` by name; ``trl report … --option
+    NAME=VALUE``), none by default."""
     analyses: Analyses | Lazy | None = None
     """Named analyses beside the tables and figures (:class:`Analysis`; ``trl report …
     --only NAME``), named lazily in a package: ``lazy("….analyses:ANALYSES")``; None: none."""
@@ -461,6 +501,11 @@ def run_resources(family: object, settings: Any) -> dict[str, float]:
     if declared is not None:
         needs.update({k: float(v) for k, v in declared(settings).items()})
     return needs
+
+
+def report_options_of(family: object) -> Mapping[str, ReportOption]:
+    """The report options ``family`` declares (any contract object; none where it has none)."""
+    return getattr(family, "report_options", None) or {}
 
 
 def run_work(family: object, settings: Any) -> float:

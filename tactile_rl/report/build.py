@@ -4,19 +4,22 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
+from tactile_rl.errors import SpecError
 from tactile_rl.families import get_family, known_families
 from tactile_rl.families.base import (
     DEFAULT_BUDGETS,
     Analysis,
     FamilyContract,
     ReportData,
+    ReportOption,
     ReportTable,
     analyses_of,
     report_keys_of,
+    report_options_of,
 )
 from tactile_rl.store import RunStatus, Store, display_url
 
@@ -28,7 +31,8 @@ ReportKind = Literal["table", "figure"]
 
 
 def report_data(store: Store, family: str, include_unfinished: bool = False,
-                budgets: Sequence[str] = DEFAULT_BUDGETS) -> ReportData | None:
+                budgets: Sequence[str] = DEFAULT_BUDGETS,
+                options: Mapping[str, str] | None = None) -> ReportData | None:
     """Every done run of ``family`` with the metrics its reports read; None if there are none.
 
     ``include_unfinished``: also runs not done yet (running, queued again after a lost or
@@ -57,8 +61,10 @@ def report_data(store: Store, family: str, include_unfinished: bool = False,
     code = {r.id: (r.package_version, r.git_revision) for r in store.list_runs(ids)}
     runs = runs.assign(package_version=[code[i][0] for i in ids], git_revision=[code[i][1] for i in ids])
     artifacts = store.artifacts_frame(ids)
+    declared = report_options_of(fam)
+    chosen = {name: value for name, value in (options or {}).items() if name in declared}
     return ReportData(runs=runs, metrics=metrics, artifacts=artifacts, source=display_url(store.url),
-                      budgets=tuple(budgets), superseded=superseded, attempts=store.attempts_frame(ids))
+                      budgets=tuple(budgets), superseded=superseded, options=chosen, attempts=store.attempts_frame(ids))
 
 
 def newest_settings(runs: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -97,6 +103,34 @@ def families_with_reports(family: str | None) -> list[str]:
             or getattr(get_family(n), "analyses", None) is not None]
 
 
+def parse_report_options(pairs: Sequence[str], family: str | None = None) -> dict[str, str]:
+    """``--option NAME=VALUE`` (repeatable) checked against the report options the families
+    declare (``family``'s alone where given): name → value. A malformed pair, a name no family
+    declares or a value the option does not take is a :class:`SpecError` in one line that
+    names the options there are."""
+    declared: dict[str, list[tuple[str, ReportOption]]] = {}
+    for name in families_with_reports(family):
+        for option, spec in report_options_of(get_family(name)).items():
+            declared.setdefault(option, []).append((name, spec))
+    where = f" of {family}" if family else ""
+    there = "; ".join(f"{o} ({', '.join(f for f, _ in specs)}): {' | '.join(specs[0][1].choices)}"
+                      for o, specs in declared.items()) or f"no family{where} declares any"
+    chosen: dict[str, str] = {}
+    for pair in pairs:
+        name, sep, value = pair.partition("=")
+        name, value = name.strip(), value.strip()
+        if not sep or not name or not value:
+            raise SpecError(f"--option {pair!r}: expected NAME=VALUE, e.g. smoothing=trailing; report options: {there}")
+        if name not in declared:
+            raise SpecError(f"--option {name}: no report option of that name{where}; report options: {there}")
+        for fam, spec in declared[name]:
+            if value not in spec.choices:
+                raise SpecError(f"--option {name}={value!r}: {fam}'s {name} is one of "
+                                f"{', '.join(spec.choices)} ({spec.help})")
+        chosen[name] = value
+    return chosen
+
+
 def find_analyses(kind: ReportKind, family: str | None = None) -> dict[str, list[tuple[str, Analysis]]]:
     """The named analyses that draw ``kind`` (``"table"`` or ``"figure"``) of ``family`` (every
     family where None): name → ``[(family, analysis)]`` (one name may serve several
@@ -112,14 +146,14 @@ def find_analyses(kind: ReportKind, family: str | None = None) -> dict[str, list
 
 
 def _families_data(store: Store, family: str | None, include_unfinished: bool,
-                   budgets: Sequence[str], only: str | None = None,
-                   kind: ReportKind = "table") -> Iterator[tuple[FamilyContract, ReportData]]:
+                   budgets: Sequence[str], only: str | None = None, kind: ReportKind = "table",
+                   options: Mapping[str, str] | None = None) -> Iterator[tuple[FamilyContract, ReportData]]:
     """Each family with a report (``family`` alone if given; with ``only``, the families that
     have that analysis of ``kind``) and the runs it has to report."""
     names = families_with_reports(family) if only is None else [
         name for name, _ in find_analyses(kind, family).get(only, [])]
     for name in names:
-        data = report_data(store, name, include_unfinished, budgets)
+        data = report_data(store, name, include_unfinished, budgets, options)
         if data is not None:
             yield get_family(name), data
 
@@ -155,22 +189,24 @@ def family_figures(family: FamilyContract, data: ReportData, out_dir: Path, fmt:
 
 
 def build_tables(store: Store, family: str | None = None, include_unfinished: bool = False,
-                 budgets: Sequence[str] = DEFAULT_BUDGETS, only: str | None = None) -> list[ReportTable]:
+                 budgets: Sequence[str] = DEFAULT_BUDGETS, only: str | None = None,
+                 options: Mapping[str, str] | None = None) -> list[ReportTable]:
     """Every family's tables, then its analyses' tables; ``only``: just the tables of the
-    analysis of that name (the caller has checked it against :func:`find_analyses`)."""
+    analysis of that name (the caller has checked it against :func:`find_analyses`);
+    ``options``: report options by name (:func:`parse_report_options`)."""
     tables: list[ReportTable] = []
-    for fam, data in _families_data(store, family, include_unfinished, budgets, only, "table"):
+    for fam, data in _families_data(store, family, include_unfinished, budgets, only, "table", options):
         tables.extend(family_tables(fam, data, only))
     return tables
 
 
 def build_figures(store: Store, out_dir: Path, fmt: str, family: str | None = None,
                   include_unfinished: bool = False, budgets: Sequence[str] = DEFAULT_BUDGETS,
-                  only: str | None = None) -> list[Path]:
+                  only: str | None = None, options: Mapping[str, str] | None = None) -> list[Path]:
     """Every family's figures, then its analyses' figures, written to ``out_dir`` in ``fmt``;
     ``only``: just the figures of the analysis of that name. Returns the paths written."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
-    for fam, data in _families_data(store, family, include_unfinished, budgets, only, "figure"):
+    for fam, data in _families_data(store, family, include_unfinished, budgets, only, "figure", options):
         paths.extend(family_figures(fam, data, out_dir, fmt, only))
     return paths

@@ -25,7 +25,7 @@ import inspect
 import re
 import shutil
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -173,10 +173,11 @@ class Site:
 
 
 def build_site(store: Store, out: Path, registry: Registry, include_unfinished: bool = False,
-               family: str | None = None) -> Site:
+               family: str | None = None, options: Mapping[str, str] | None = None) -> Site:
     """Write the index and a page per family with a report (``family`` alone where given)
     under ``out``; figures as PNG beside their page. A study without runs gets a page that
-    says so and lists what the paper has. Returns what was written."""
+    says so and lists what the paper has. ``options``: report options by name
+    (``report.build.parse_report_options``). Returns what was written."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     studies: list[StudyPage] = []
@@ -184,7 +185,7 @@ def build_site(store: Store, out: Path, registry: Registry, include_unfinished: 
     pages: dict[str, Path] = {}
     env = _environment()
     for name in families_with_reports(family):
-        page, written = _study(store, name, out / name, registry, include_unfinished)
+        page, written = _study(store, name, out / name, registry, include_unfinished, options)
         studies.append(page)
         figures += written
         path = out / name / PAGE
@@ -204,8 +205,8 @@ def _environment() -> Any:
                               undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True)
 
 
-def _study(store: Store, name: str, folder: Path, registry: Registry,
-           include_unfinished: bool) -> tuple[StudyPage, list[Path]]:
+def _study(store: Store, name: str, folder: Path, registry: Registry, include_unfinished: bool,
+           options: Mapping[str, str] | None = None) -> tuple[StudyPage, list[Path]]:
     fam = get_family(name)
     spec = registry.families.get(name)
     page = StudyPage(family=name, title=spec.title if spec else name, paper=spec.paper if spec else "",
@@ -215,7 +216,7 @@ def _study(store: Store, name: str, folder: Path, registry: Registry,
     folder.mkdir(parents=True)
     every = store.runs_frame(family=name)
     page.runs = _run_groups(every)
-    data = report_data(store, name, include_unfinished, registry.budgets)
+    data = report_data(store, name, include_unfinished, registry.budgets, options)
     written: list[Path] = []
     if data is not None:
         page.code = code_versions(data.runs)

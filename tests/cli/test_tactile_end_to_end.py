@@ -30,6 +30,13 @@ def test_tactile_tiny_end_to_end(capsys: pytest.CaptureFixture[str], tmp_path: P
     assert egg["E4"]["seeds"] == 2 and egg["E4"]["epochs"] == 2  # the tiny budget: 2 epochs
     # tiny runs do not learn: "no learning" (nan → null) rather than a level of 0
     assert egg["E4"]["level"] is None or 0.0 < egg["E4"]["level"] <= 1.0
+    assert "centred window: the epoch ± 2" in tables[1]["note"]
+    # a report option: the smoothing window moves, nothing else is asked of the runs
+    assert main(["--db", db, "report", "tables", "--family", "tactile", "--format", "json",
+                 "--option", "smoothing=trailing"]) == 0
+    trailing = json.loads(capsys.readouterr().out)
+    assert "trailing window: the epoch and the 4 before" in trailing[1]["note"]
+    assert [t["provenance"] for t in trailing] == [t["provenance"] for t in tables]
 
     figures = tmp_path / "figures"
     assert main(["--db", db, "report", "figures", "--family", "tactile", "--out", str(figures),
@@ -61,3 +68,20 @@ def test_e11_runs_after_the_e4_run_it_needs_and_shows_the_link(
     assert main(["--db", db, "report", "tables", "--family", "tactile", "--format", "json"]) == 0
     tables = json.loads(capsys.readouterr().out)
     assert [t["title"].split(" — ")[0] for t in tables] == ["Table 4", "Table 5", "Table 8"]
+
+
+@pytest.mark.parametrize(("option", "said"), [
+    ("smoothing=leading", "error: --option smoothing='leading': tactile's smoothing is one of centred, trailing ("),
+    ("colour=red", "error: --option colour: no report option of that name; report options: smoothing (tactile): "
+                   "centred | trailing"),
+    ("smoothing", "error: --option 'smoothing': expected NAME=VALUE, e.g. smoothing=trailing; report options: "),
+])
+@pytest.mark.parametrize("command", [["tables"], ["figures"], ["html"]])
+def test_a_bad_report_option_is_one_line_and_exit_2_before_the_store_is_read(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, option: str, said: str, command: list[str]) -> None:
+    db = tmp_path / "results.db"
+    out = ["--out", str(tmp_path / "out")] if command != ["tables"] else []
+    assert main(["--db", f"sqlite:///{db}", "report", *command, *out, "--option", option]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(said) and err.count("\n") == 1, err
+    assert not db.exists() and not (tmp_path / "out").exists()

@@ -380,7 +380,8 @@ def draw(part: ReportData, spec: FigureSpec, study: Study = STUDIES[0], verdict:
             seeds = set(evals["pick_place"][evals["pick_place"]["experiment"] == exp]["seed"])
             if needed is not None:
                 ids |= set(part.runs[(part.runs["experiment"] == needed) & part.runs["seed"].isin(seeds)]["run_id"])
-    drawn_runs = ReportData(part.runs[part.runs["run_id"].isin(ids)], part.metrics, part.artifacts, part.source)
+    drawn_runs = ReportData(part.runs[part.runs["run_id"].isin(ids)], part.metrics, part.artifacts, part.source,
+                            options=part.options)
     figure_texts(fig, title_of(spec, drawn), spec.claim, caption)
     return Drawn(fig, drawn_runs.provenance(), caption)
 

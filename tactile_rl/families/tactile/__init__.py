@@ -9,7 +9,7 @@ Paper: ``shared/papers/tactile-ddpg-her.txt``. Environments (``envs``, ``conditi
 
 from __future__ import annotations
 
-from tactile_rl.families.base import Family, lazy
+from tactile_rl.families.base import Family, ReportOption, lazy
 from tactile_rl.families.tactile.paper import PEER_TASKS, TASKS
 from tactile_rl.families.tactile.settings import (
     TactileSettings,
@@ -19,6 +19,15 @@ from tactile_rl.families.tactile.settings import (
     run_work,
 )
 
+REPORT_OPTIONS = {
+    "smoothing": ReportOption(
+        ("centred", "trailing"), "centred",
+        "where the five-epoch median window of the tactile tables and figures sits: centred (the epoch "
+        "± 2) or trailing (the epoch and the 4 before)"),
+}
+"""The tactile report's options (``trl report … --option smoothing=trailing``): a report
+choice, never a run's setting (``report.smoothing_align``)."""
+
 FAMILY = Family(
     name="tactile",
     settings_type=TactileSettings,
@@ -27,6 +36,7 @@ FAMILY = Family(
     figures=lazy("tactile_rl.families.tactile.figures:figures"),
     report_keys=lazy("tactile_rl.families.tactile.report:REPORT_KEYS"),
     analyses=lazy("tactile_rl.families.tactile.analyses:ANALYSES"),  # trl report … --only headline
+    report_options=REPORT_OPTIONS,  # trl report … --option smoothing=trailing
     tasks=TASKS + PEER_TASKS,  # the paper's four, then FetchPush and FetchReach (E1 only: the agent checks)
     summary_keys=(("test_success", "test/success_rate"),),
     resources=run_resources,

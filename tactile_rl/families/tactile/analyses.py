@@ -137,7 +137,7 @@ def _on_task(data: ReportData, task: str, experiments: tuple[str, ...]) -> Repor
     if older is not None:
         older = older[(older["task"] == task) & older["experiment"].isin(list(experiments))]
     return ReportData(runs.reset_index(drop=True), data.metrics[data.metrics["run_id"].isin(ids)],
-                      artifacts, data.source, data.budgets, older)
+                      artifacts, data.source, data.budgets, older, options=data.options)
 
 
 def headline_curves(part: ReportData) -> list[HeadlineCurve]:
@@ -321,7 +321,7 @@ def _note(curves: list[HeadlineCurve], align: SmoothingAlign) -> str:
 def headline_tables(data: ReportData) -> list[ReportTable]:
     """The headline table per budget (:func:`headline_frame`); none without E1 or E2 runs on
     BlockRotateXYZ."""
-    align = smoothing_align()
+    align = smoothing_align(data)
     out: list[ReportTable] = []
     for _, part in _parts(data):
         curves = headline_curves(part)
@@ -372,7 +372,7 @@ def plot_headline(ax: Axes, curves: list[HeadlineCurve], align: SmoothingAlign =
 def headline_figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
     """``tactile_headline_<budget>.<fmt>`` per budget (:func:`plot_headline`), titled with how
     far the runs are; none without E1 or E2 runs on BlockRotateXYZ."""
-    align = smoothing_align()
+    align = smoothing_align(data)
     written: list[Path] = []
     for budget, part in _parts(data):
         curves = headline_curves(part)

@@ -100,7 +100,7 @@ def _smoothing_caption(align: SmoothingAlign) -> str:
 def figures(data: ReportData, out_dir: Path, fmt: str) -> list[Path]:
     """Fig. 4 (E1–E7) and Fig. 6 (E1, E8–E10): median test success rate per epoch with IQR
     and convergence lines; Fig. 5: mean test Q of E1–E7 (as the paper's); per budget."""
-    align = smoothing_align()
+    align = smoothing_align(data)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []

@@ -24,7 +24,6 @@ names the table's experiments and the tasks that have not (no row of nan). Each 
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -37,9 +36,9 @@ from tactile_rl.analysis.convergence import (
     learned,
     mean_over_tasks,
 )
-from tactile_rl.analysis.curves import SMOOTHING_ALIGNS, SmoothingAlign, median_iqr
+from tactile_rl.analysis.curves import SmoothingAlign, median_iqr
 from tactile_rl.families.base import ReportData, ReportTable
-from tactile_rl.families.tactile import paper
+from tactile_rl.families.tactile import REPORT_OPTIONS, paper
 from tactile_rl.report.compare import ComparedTable, PaperPart, not_run_note, number, scale_basis
 
 TASKS = paper.TASKS
@@ -75,31 +74,23 @@ SMOOTHING_WINDOW = 5
 ALIGN_WORDS: dict[str, str] = {"centred": "centred window: the epoch ± 2",
                                "trailing": "trailing window: the epoch and the 4 before"}
 """How a table note or figure caption names the smoothing window."""
-SMOOTHING_ENV = "TRL_TACTILE_SMOOTHING"
-"""Environment variable that places the smoothing window of the tables and figures:
-``centred`` (default) or ``trailing`` (:func:`smoothing_align`)."""
+SMOOTHING = REPORT_OPTIONS["smoothing"]
+"""The report option ``smoothing`` (``trl report … --option smoothing=trailing``): where the
+five-epoch smoothing window sits (:func:`smoothing_align`); its choices are
+``analysis.curves.SMOOTHING_ALIGNS`` (a test keeps them equal)."""
 
 
-def smoothing_align() -> SmoothingAlign:
-    """Where the five-epoch smoothing window sits, from ``TRL_TACTILE_SMOOTHING``.
+def smoothing_align(data: ReportData) -> SmoothingAlign:
+    """Where the five-epoch smoothing window sits: the report option ``smoothing`` of ``data``.
 
     ``centred`` (default): the epoch, the two before and the two after; ``trailing``: the
     epoch and the four before (:func:`~tactile_rl.analysis.curves.median_smooth`). The
     paper does not say which it used; centred adds no lag, so a convergence epoch is the
     epoch the curve got there, while trailing dates it two epochs later on a rising curve
     (``docs/tactile.md``). A report choice, not a run setting: it changes no run, so it is
-    kept out of the runs' settings (and their identity). Anything else is refused, naming
-    the choices (``trl`` exits 2 with that line).
+    kept out of the runs' settings (and their identity).
     """
-    from tactile_rl.errors import SpecError
-
-    value = os.environ.get(SMOOTHING_ENV, "centred")
-    if value == "centred":
-        return "centred"
-    if value == "trailing":
-        return "trailing"
-    raise SpecError(f"{SMOOTHING_ENV}={value!r}: the smoothing window is one of "
-                    f"{', '.join(SMOOTHING_ALIGNS)}")
+    return "trailing" if data.option("smoothing", SMOOTHING) == "trailing" else "centred"
 
 
 # ------------------------------------------------------------------ frames
@@ -133,9 +124,9 @@ def convergence_rows(data: ReportData, experiments: Sequence[str],
     Columns ``task, experiment, seeds, epochs, level, epoch, performance_ratio,
     sample_efficiency_ratio, learned``. Where a task has no E1 runs the ratios and epochs
     are nan; a curve that never leaves 0 has ``learned`` False and nan values. ``align``:
-    where the smoothing window sits for the epochs (None: :func:`smoothing_align`).
+    where the smoothing window sits for the epochs (None: :func:`smoothing_align` of ``data``).
     """
-    align = smoothing_align() if align is None else align
+    align = smoothing_align(data) if align is None else align
     curves = learning_curves(data)
     seeds = _seed_counts(data)
     rows: list[dict[str, object]] = []
@@ -201,7 +192,7 @@ def _budget(data: ReportData) -> str:
 def _convergence_table(
     data: ReportData, experiments: Sequence[str], title: str, m: _ConvergenceMeasure
 ) -> ReportTable:
-    align = smoothing_align()
+    align = smoothing_align(data)
     rows = convergence_rows(data, experiments, align)
     budget = _budget(data)
     out: list[dict[str, object]] = []
@@ -407,7 +398,7 @@ def _e11_shows(frame: pd.DataFrame) -> str:
 
 def tables(data: ReportData) -> list[ReportTable]:
     """Tables 4–7 for the experiment groups present, and Table 8 when E11 ran, per budget."""
-    smoothing_align()  # a bad TRL_TACTILE_SMOOTHING stops here, before any table
+    smoothing_align(data)  # a bad smoothing option stops here, before any table
     out: list[ReportTable] = []
     for _, part in data.by_budget():
         present = set(part.runs["experiment"])

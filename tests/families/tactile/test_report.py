@@ -198,37 +198,39 @@ def test_levels_epochs_and_ratios_of_known_curves() -> None:
     assert tables["Table 4"]["experiment"].tolist() == ["E1", "E1"]
 
 
-def test_the_smoothing_window_is_a_report_choice(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+def test_the_smoothing_window_is_a_report_choice(tmp_path: Path) -> None:
+    from tactile_rl.analysis.curves import SMOOTHING_ALIGNS
     from tactile_rl.specs import SpecError
 
     e1 = [0.0, 0.0, 0.0, 0.0, 0.5] + [0.5] * 15
     e8 = [0.0, 0.0, 0.0, 0.5] + [0.5] * 16
     data = _curve_data({("Block", "E1"): [e1, e1, e1], ("Block", "E8"): [e8, e8, e8]})
 
-    def table7() -> tuple[pd.DataFrame, str]:
-        table = next(t for t in report.tables(data) if t.title.startswith("Table 7"))
+    def table7(chosen: ReportData) -> tuple[pd.DataFrame, str]:
+        table = next(t for t in report.tables(chosen) if t.title.startswith("Table 7"))
         return table.frame.set_index(["task", "experiment"]), table.note
 
-    monkeypatch.delenv(report.SMOOTHING_ENV, raising=False)
-    assert report.smoothing_align() == "centred"
-    frame, note = table7()
+    assert report.SMOOTHING.choices == SMOOTHING_ALIGNS and report.SMOOTHING.default == "centred"
+    assert report.smoothing_align(data) == "centred"
+    frame, note = table7(data)
     assert frame.loc[("Block", "E1"), "epoch"] == 5.0 and frame.loc[("Block", "E8"), "epoch"] == 4.0
     assert "centred window: the epoch ± 2" in note
-    monkeypatch.setenv(report.SMOOTHING_ENV, "trailing")
-    frame, note = table7()
+    trailing = dataclasses.replace(data, options={"smoothing": "trailing"})
+    frame, note = table7(trailing)
     # the same curves, two epochs later each; the ratio 5 / 4 becomes 7 / 6
     assert frame.loc[("Block", "E1"), "epoch"] == 7.0 and frame.loc[("Block", "E8"), "epoch"] == 6.0
     assert frame.loc[("Block", "E8"), "sample_efficiency_ratio"] == pytest.approx(7 / 6)
     assert "trailing window: the epoch and the 4 before" in note
-    # levels do not depend on it
-    levels = next(t for t in report.tables(data) if t.title.startswith("Table 6")).frame
+    # each budget's part keeps the choice; levels do not depend on it
+    assert all(part.options == {"smoothing": "trailing"} for _, part in trailing.by_budget())
+    levels = next(t for t in report.tables(trailing) if t.title.startswith("Table 6")).frame
     assert levels.set_index(["task", "experiment"]).loc[("Block", "E1"), "level"] == pytest.approx(0.495)
-    assert "tactile_fig6_success_rate_tiny.svg" in [p.name for p in figures.figures(data, tmp_path, "svg")]
-    monkeypatch.setenv(report.SMOOTHING_ENV, "leading")
-    with pytest.raises(SpecError, match="TRL_TACTILE_SMOOTHING='leading'.*one of centred, trailing"):
-        report.tables(data)
+    assert "tactile_fig6_success_rate_tiny.svg" in [p.name for p in figures.figures(trailing, tmp_path, "svg")]
+    leading = dataclasses.replace(data, options={"smoothing": "leading"})
+    with pytest.raises(SpecError, match="smoothing='leading': choose one of centred, trailing"):
+        report.tables(leading)
     with pytest.raises(SpecError, match="one of centred, trailing"):
-        figures.figures(data, tmp_path, "svg")
+        figures.figures(leading, tmp_path, "svg")
 
 
 def test_curves_are_cut_to_the_papers_epochs() -> None:

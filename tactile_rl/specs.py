@@ -130,8 +130,11 @@ class Registry:
                 members = [name]
             elif name in groups:
                 members = groups[name]
+            elif not self.experiments:
+                raise SpecError(f"unknown experiment or group {name!r}: the registry {self.path} holds no experiments; "
+                                "add [[experiments]] to it, or give another with --experiments (TRL_EXPERIMENTS)")
             else:
-                choices = ", ".join([*groups, *self.experiments])
+                choices = ", ".join([*(g for g, members in groups.items() if members), *self.experiments])
                 raise SpecError(f"unknown experiment or group {name!r}; choose from: {choices}")
             wanted.extend(m for m in members if m not in wanted)
         return [self.experiments[i] for i in wanted]

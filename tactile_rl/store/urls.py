@@ -14,6 +14,8 @@ from urllib.parse import quote, quote_plus
 MASK = "***"
 _SECRET_QUERY = re.compile(r"password|passwd|secret|token", re.IGNORECASE)
 _USERINFO = re.compile(r"(//[^/@:?#]*):[^/@?#]*@")
+_BARE_USERINFO = re.compile(r"^([^/@:?#\s]*):[^/@?#\s]*@")
+"""A user and password written without a scheme (``u:SECRET@host``)."""
 _QUERY_SECRET = re.compile(r"([?&][^=&#]*(?:password|passwd|secret|token)[^=&#]*=)[^&#]*", re.IGNORECASE)
 
 
@@ -33,7 +35,10 @@ def display_url(url: str) -> str:
     try:
         parsed = make_url(url)
     except (ArgumentError, ValueError, TypeError):
-        return _QUERY_SECRET.sub(rf"\g<1>{MASK}", _USERINFO.sub(rf"\g<1>:{MASK}@", str(url)))
+        text = _USERINFO.sub(rf"\g<1>:{MASK}@", str(url))
+        if "://" not in text:
+            text = _BARE_USERINFO.sub(rf"\g<1>:{MASK}@", text)
+        return _QUERY_SECRET.sub(rf"\g<1>{MASK}", text)
     secret_keys = [k for k in parsed.query if _SECRET_QUERY.search(k)]
     if parsed.password is None and not secret_keys:
         return url

@@ -33,10 +33,10 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import pybullet as pb
 from gymnasium import spaces
 
 from tactile_rl.families.curricula import rewards
+from tactile_rl.families.curricula.bullet import pb
 from tactile_rl.families.curricula.robot import (
     ACTION_HALF_RANGE_RAD,
     ACTION_MID_RAD,

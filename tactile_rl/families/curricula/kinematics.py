@@ -277,7 +277,7 @@ def arm_geometry_from_urdf(
 ) -> ArmGeometry:
     """Measure :class:`ArmGeometry` from the URDF in a private PyBullet DIRECT client, with
     q = 0 and the fingers at ``gripper_angle_rad`` (the grasp point moves as they close)."""
-    import pybullet as pb
+    from tactile_rl.families.curricula.bullet import pb
 
     client = pb.connect(pb.DIRECT)
     try:

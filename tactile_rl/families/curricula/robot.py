@@ -17,8 +17,8 @@ import math
 from importlib import resources
 
 import numpy as np
-import pybullet as pb
 
+from tactile_rl.families.curricula.bullet import pb
 from tactile_rl.families.curricula.world import (
     FRICTION_LATERAL,
     FRICTION_ROLLING,

@@ -292,7 +292,8 @@ class WristCamera:
     """
 
     def __init__(self, client: int, width: int = IMAGE_SHAPE[1], height: int = IMAGE_SHAPE[0]) -> None:
-        import pybullet as pb  # the camera is the only part of this module that needs PyBullet
+        # the camera is the only part of this module that needs PyBullet
+        from tactile_rl.families.curricula.bullet import pb
 
         self._pb = pb
         self.client = client

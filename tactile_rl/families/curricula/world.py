@@ -18,7 +18,8 @@ import math
 from collections.abc import Iterator, Sequence
 
 import numpy as np
-import pybullet as pb
+
+from tactile_rl.families.curricula.bullet import pb
 
 SIM_HZ = 240
 """Physics rate f_sim (Hz)."""

@@ -552,7 +552,7 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
 
     Example: trl status --json
     """
-    from tactile_rl.runner.views import held_lines, status_table
+    from tactile_rl.runner.views import gone_lines, held_lines, status_table
     from tactile_rl.runner.worker import WorkerConfig
 
     state: AppState = ctx.obj
@@ -568,7 +568,9 @@ def status_cmd(ctx: typer.Context, as_json: Annotated[bool, typer.Option("--json
         return
     state.console.print(status_table(rows, f"Runs in {state.shown_db}"))
     assert store is not None  # it holds runs
-    _show(state, held_lines(store.held_runs(default_lease_s=lease_s)), soft_wrap=True)
+    gone, gone_ids = gone_lines(store)
+    held = [h for h in store.held_runs(default_lease_s=lease_s) if h.run_id not in gone_ids]
+    _show(state, [*gone, *held_lines(held)], soft_wrap=True)
 
 
 def _store_with_runs(state: AppState, runs: list[int] | None, flag: bool, usage: str, verb: str) -> Store:

@@ -87,6 +87,20 @@ def held_lines(held: Sequence[HeldRun]) -> list[Line]:
     return [Line(f"[yellow]stale:[/] {h.describe(now, describe_ray_worker(h.worker))}", highlight=False) for h in held]
 
 
+def gone_lines(store: Store) -> tuple[list[Line], set[int]]:
+    """A line per running run whose worker is a process of this host that is gone
+    (``runner.liveness``), and their ids: ``trl status`` reads and does not requeue, so it says
+    that the next command here does, at once."""
+    from tactile_rl.runner.liveness import gone_reason
+
+    gone = {run_id: reason for run_id, worker, claimed_at in store.running_holders()
+            if (reason := gone_reason(worker, claimed_at)) is not None}
+    labels = {r.id: r.label for r in store.list_runs(list(gone))} if gone else {}
+    lines = [Line(f"[yellow]gone:[/] run {i} {labels[i]}: {reason}; the next `trl run` or `trl worker` here requeues "
+                  f"it at once (`trl requeue {i}`: now)", highlight=False) for i, reason in gone.items()]
+    return lines, set(gone)
+
+
 def outcome_line(outcome: Outcome, store: Store, given_runs: bool) -> Line | None:
     """After the summary: a stop (Ctrl-C or SIGTERM) and how to resume, or the runs not done;
     None when every run is done or failed. ``given_runs``: the command queued its runs

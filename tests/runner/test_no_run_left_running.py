@@ -137,7 +137,11 @@ def test_a_store_whose_disk_fills_mid_run_stops_the_worker_in_one_line(synthetic
     assert run.status == RunStatus.RUNNING
     host, pid = (run.worker or "").rsplit(":", 1)
     assert host == socket.gethostname() and int(pid) > 0
-    # The next command on this host knows that worker is gone: it requeues the run at once
+    status = subprocess.run([*TRL, "status"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert (f"gone: run {run.id} BIG/work/seed0/tiny: its worker {run.worker} is no longer running on this host; the "
+            f"next `trl run` or `trl worker` here requeues it at once (`trl requeue {run.id}`: now)") in status.stdout
+    # trl status (which only reads) says so; the next command on this host knows that worker
+    # is gone too: it requeues the run at once
     # (not after the 60 s lease), says so, and runs it to its end.
     again = subprocess.run([*TRL, "run", "BIG", "--budget", "tiny"], cwd=tmp_path, env=env, capture_output=True,
                            text=True, timeout=300)

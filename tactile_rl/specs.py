@@ -20,7 +20,7 @@ from typing import Any
 
 from tactile_rl.errors import SpecError
 from tactile_rl.families import get_family, known_families
-from tactile_rl.families.base import DEFAULT_BUDGETS, SAFE_NAME
+from tactile_rl.families.base import DEFAULT_BUDGETS, SAFE_NAME, as_settings
 from tactile_rl.families.ranges import field_ranges
 
 PACKAGED_REGISTRY = Path(__file__).with_name("experiments.toml")
@@ -158,7 +158,7 @@ class Registry:
             default = getattr(defaults, key, None)
             if isinstance(value, dict) and isinstance(default, dict):
                 merged[key] = {**default, **value}
-        return settings_type(**{k: _freeze(v) for k, v in merged.items()})
+        return as_settings(merged, settings_type)
 
     def expand(
         self,
@@ -236,12 +236,7 @@ def settings_from_json(family: str, settings: Mapping[str, Any]) -> Any:
     """Rebuild a family's settings dataclass from the JSON stored with a run: checked as the
     registry checks it (its ``__post_init__``: choices, each number's declared range, the rules
     across fields), a ``ValueError`` naming the first fault."""
-    settings_type = get_family(family).settings_type
-    return settings_type(**{k: _freeze(v) for k, v in settings.items()})
-
-
-def _freeze(value: Any) -> Any:
-    return tuple(value) if isinstance(value, list) else value
+    return as_settings(dict(settings), get_family(family).settings_type)
 
 
 def default_registry_path(explicit: str | Path | None) -> Path:

@@ -771,17 +771,20 @@ def check_choices(settings: Any) -> None:
             raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
 
 
-def resolve_settings(settings: Any, settings_type: type[S]) -> S:
-    """A run's settings as the family's dataclass ``settings_type``.
+def as_settings(settings: Any, settings_type: type[S]) -> S:
+    """A run's settings as the family's dataclass ``settings_type``: the one way from a mapping
+    to a settings object (the registry's layered settings, a stored run's JSON, a notebook's
+    dict all come through here).
 
-    The runner hands families the dataclass itself; a mapping of its fields (a stored
-    run's JSON, a notebook's dict) is accepted too and built into one, so that the
-    dataclass's own checks run. Anything else is a ``TypeError``.
+    The dataclass itself is returned as it is; a mapping of its fields is built into one, its
+    lists made tuples (JSON and TOML have no tuples; a tuple field compares and hashes as a
+    tuple only then), so that the dataclass's own checks run (choices, ranges, the rules across
+    fields: a ``ValueError`` naming the first fault). Anything else is a ``TypeError``.
 
-    Example: ``settings = resolve_settings(job.settings, ContourSettings)``.
+    Example: ``settings = as_settings(job.settings, ContourSettings)``.
     """
     if isinstance(settings, settings_type):
         return settings
     if isinstance(settings, Mapping):
-        return settings_type(**settings)
+        return settings_type(**{k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()})
     raise TypeError(f"expected {settings_type.__name__}, got {type(settings).__name__}")

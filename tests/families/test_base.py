@@ -113,26 +113,33 @@ def test_joined_attaches_the_runs_columns_with_plain_string_keys() -> None:
     assert len(_two_budget_data().joined()) == 5
 
 
-def test_resolve_settings_accepts_the_dataclass_or_a_mapping_of_its_fields() -> None:
+def test_as_settings_accepts_the_dataclass_or_a_mapping_of_its_fields() -> None:
     import dataclasses
+    import json
 
     import pytest
 
-    from tactile_rl.families.base import resolve_settings
+    from tactile_rl.families.base import as_settings
     from tactile_rl.families.contour.settings import ContourSettings
     from tactile_rl.families.tactile.settings import TactileSettings
+    from tactile_rl.specs import settings_from_json
 
     tactile = TactileSettings(epochs=2, hidden=16)
-    assert resolve_settings(tactile, TactileSettings) is tactile
-    assert resolve_settings(dataclasses.asdict(tactile), TactileSettings) == tactile
+    assert as_settings(tactile, TactileSettings) is tactile
+    assert as_settings(dataclasses.asdict(tactile), TactileSettings) == tactile
     with pytest.raises(TypeError, match="TactileSettings"):
-        resolve_settings(3, TactileSettings)
-    s = resolve_settings({"learner": "q", "actions": 5}, ContourSettings)
+        as_settings(3, TactileSettings)
+    s = as_settings({"learner": "q", "actions": 5}, ContourSettings)
     assert s == ContourSettings(learner="q", actions=5)
     with pytest.raises(ValueError, match="learner must be"):
         ContourSettings(learner="sarsa")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="learner must be"):
-        resolve_settings({"learner": "sarsa"}, ContourSettings)  # the dataclass's own checks run
+        as_settings({"learner": "sarsa"}, ContourSettings)  # the dataclass's own checks run
+    # a stored run's JSON has lists where the dataclass has tuples: the same settings come back
+    stored = json.loads(json.dumps(dataclasses.asdict(ContourSettings(baseline_contours=("test_bag",)))))
+    assert stored["baseline_contours"] == ["test_bag"]
+    assert as_settings(stored, ContourSettings) == ContourSettings(baseline_contours=("test_bag",))
+    assert settings_from_json("contour", stored) == as_settings(stored, ContourSettings)
 
 
 def test_save_figure_stamps_provenance_writes_the_format_and_closes(tmp_path: Path) -> None:

@@ -20,7 +20,7 @@ import dataclasses
 import functools
 from typing import Any
 
-from tactile_rl.families.base import resolve_settings
+from tactile_rl.families.base import as_settings
 from tactile_rl.families.contour.settings import ContourSettings
 from tactile_rl.families.costs import CostPart, Measurement, cpu_seconds, single_torch_thread
 
@@ -33,7 +33,7 @@ def _classifier_sizes(s: ContourSettings) -> dict[str, Any]:
 
 
 def cost_parts(task: str, settings: Any) -> list[CostPart]:
-    s = resolve_settings(settings, ContourSettings)
+    s = as_settings(settings, ContourSettings)
     from tactile_rl.families.contour.experiment import TRIAL_CONTOURS
 
     trials = sum(int(getattr(s, field)) for _, field in TRIAL_CONTOURS)

@@ -54,7 +54,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from tactile_rl.analysis.curves import segment_sums
-from tactile_rl.families.base import Job, Recorder, resolve_settings
+from tactile_rl.families.base import Job, Recorder, as_settings
 from tactile_rl.families.contour.learners import CLUPLearner, QLearner, make_learner
 from tactile_rl.families.contour.paper import ACTIONS_DEG, STATES
 from tactile_rl.families.contour.settings import ContourSettings
@@ -274,7 +274,7 @@ def run(job: Job, recorder: Recorder) -> None:
     and the evaluation trials with it (``stage = "learning"``); module docstring."""
     from tactile_rl.families.contour.classifier import ClassifierSettings
 
-    settings = resolve_settings(job.settings, ContourSettings)
+    settings = as_settings(job.settings, ContourSettings)
     classifier_settings = ClassifierSettings(**settings.classifier_kwargs())
     if settings.stage == "classifier":
         train_and_record_classifier(job, recorder, classifier_settings)

@@ -44,7 +44,7 @@ import numpy as np
 import pandas as pd
 
 from tactile_rl.analysis.bands import wide_steps
-from tactile_rl.families.base import Analysis, ReportData, ReportTable, resolve_settings
+from tactile_rl.families.base import Analysis, ReportData, ReportTable, as_settings
 from tactile_rl.families.curricula import paper
 from tactile_rl.families.curricula.settings import CurriculaSettings
 from tactile_rl.families.figures import pyplot, save_figure
@@ -102,7 +102,7 @@ def per_update(part: ReportData) -> pd.DataFrame:
 
 def update_epochs(runs: pd.DataFrame) -> dict[int, dict[str, int]]:
     """run_id → its ``n_epochs`` per phase (the epochs an update runs unless the KL rule stops it)."""
-    return {int(r.run_id): {str(phase): int(n) for phase, n in resolve_settings(r.settings, CurriculaSettings)
+    return {int(r.run_id): {str(phase): int(n) for phase, n in as_settings(r.settings, CurriculaSettings)
                             .n_epochs.items()} for r in runs.itertuples(index=False)}
 
 
@@ -324,7 +324,7 @@ def trust_frame(rows: pd.DataFrame, budgets: dict[int, int]) -> pd.DataFrame:
 
 
 def _phase_budgets(runs: pd.DataFrame) -> dict[int, int]:
-    return {int(r.run_id): int(resolve_settings(r.settings, CurriculaSettings).timesteps["reach"])
+    return {int(r.run_id): int(as_settings(r.settings, CurriculaSettings).timesteps["reach"])
             for r in runs.itertuples(index=False)}
 
 

@@ -29,7 +29,7 @@ import functools
 import math
 from typing import Any
 
-from tactile_rl.families.base import resolve_settings
+from tactile_rl.families.base import as_settings
 from tactile_rl.families.costs import (
     CostPart,
     Measurement,
@@ -77,7 +77,7 @@ def cost_parts(task: str, settings: Any) -> list[CostPart]:
     phase trained alone, which ``settings.phases`` already says)."""
     from tactile_rl.families.curricula.rewards import phase_spec
 
-    s = resolve_settings(settings, CurriculaSettings)
+    s = as_settings(settings, CurriculaSettings)
     parts: list[CostPart] = []
     for phase in s.phases:
         timesteps = phase_timesteps(s, phase)

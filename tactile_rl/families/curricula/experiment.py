@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from tactile_rl.families.base import Job, Recorder, resolve_settings
+from tactile_rl.families.base import Job, Recorder, as_settings
 from tactile_rl.families.curricula.settings import CurriculaSettings, check_task
 
 
@@ -23,7 +23,7 @@ def run(job: Job, recorder: Recorder) -> None:
     """Train the run's chain (see :mod:`.ppo`), continuing the chain of the run it needs, if any."""
     from tactile_rl.families.curricula.ppo import train_chain
 
-    settings = resolve_settings(job.settings, CurriculaSettings)
+    settings = as_settings(job.settings, CurriculaSettings)
     check_task(job.task, settings)  # the registry checked it at load; a run queued by another registry too
     needed = needed_chain(job)
     train_chain(settings, job.seed, recorder, job.run_dir, resume_from=job.resume_from, stop_at=job.stop_at,

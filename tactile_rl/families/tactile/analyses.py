@@ -68,7 +68,7 @@ from tactile_rl.families.base import (
     ReportData,
     ReportTable,
     _compact_ranges,
-    resolve_settings,
+    as_settings,
 )
 from tactile_rl.families.figures import pyplot, save_figure
 from tactile_rl.families.provenance import code_versions
@@ -155,7 +155,7 @@ def headline_curves(part: ReportData) -> list[HeadlineCurve]:
             values = rows.groupby("step")["value"].mean().sort_index()  # an epoch logged twice counts once
             values.index = values.index.astype(int) + 1
             values.index.name = "epoch"
-            total = int(resolve_settings(run.settings, TactileSettings).epochs)
+            total = int(as_settings(run.settings, TactileSettings).epochs)
             done = int(values.index.max()) if len(values) else 0
             seeds.append(HeadlineCurve(condition, (int(run.seed),), False, values.astype(float), total, done,
                                        done >= total, str(run.status)))
@@ -509,7 +509,7 @@ def layout_words(runs: pd.DataFrame) -> tuple[str, str]:
     """How the axes name an epoch's episodes, from the runs' stored settings: ``("1,900
     training episodes", "380 test episodes")`` at ``paper``; empty where the runs differ."""
     def count(settings: object, per: str) -> int:
-        s = resolve_settings(settings, TactileSettings)
+        s = as_settings(settings, TactileSettings)
         return int(s.workers * s.rollouts_per_worker * getattr(s, per))
 
     words = []

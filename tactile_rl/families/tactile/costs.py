@@ -37,7 +37,7 @@ import gc
 from collections.abc import Callable
 from typing import Any
 
-from tactile_rl.families.base import resolve_settings
+from tactile_rl.families.base import as_settings
 from tactile_rl.families.costs import (
     CostPart,
     Measurement,
@@ -112,7 +112,7 @@ def gradient_batch(s: TactileSettings) -> int:
 
 def cost_parts(task: str, settings: Any) -> list[CostPart]:
     """The parts of one run of ``task`` with ``settings`` (see the module docstring)."""
-    s = resolve_settings(settings, TactileSettings)
+    s = as_settings(settings, TactileSettings)
     T = s.max_episode_steps
     if s.condition == PROBE:
         return [_env_part(task, PROBED, s, s.probe_episodes * T, parallel=False)]

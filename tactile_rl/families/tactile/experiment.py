@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tactile_rl.families.base import Job, Recorder, resolve_settings
+from tactile_rl.families.base import Job, Recorder, as_settings
 from tactile_rl.families.tactile.settings import ConditionId, TactileSettings
 
 if TYPE_CHECKING:
@@ -61,7 +61,7 @@ def run(job: Job, recorder: Recorder) -> None:
     from tactile_rl.families.tactile.agent import train
     from tactile_rl.families.tactile.envs import make_env
 
-    settings = resolve_settings(job.settings, TactileSettings)
+    settings = as_settings(job.settings, TactileSettings)
     if settings.condition == PROBE:
         probe_needed(job, settings, recorder)
         return

@@ -204,6 +204,7 @@ class Cluster:
     """Host name → process group of its ``ray start``."""
     moto: subprocess.Popen[bytes] | None = None
     pg_bindir: Path = Path()
+    cpus_per_worker: int = 1
 
     # ------------------------------------------------------------------ addresses
     @property
@@ -255,7 +256,7 @@ class Cluster:
 
     def driver_env(self, **extra: str) -> dict[str, str]:
         """The driver's, on the head host: the store URL with its password, run storage."""
-        return self.env(self.head, "driver-home", TRL_DB=self.db_url(), TRL_RUNS=self.runs_uri, **extra)
+        return self.env(self.head, "driver-home", **{"TRL_DB": self.db_url(), "TRL_RUNS": self.runs_uri, **extra})
 
     def trl(self, *args: str, env: dict[str, str] | None = None, cwd: Path | None = None,
             **popen: object) -> subprocess.Popen[str]:
@@ -272,6 +273,16 @@ class Cluster:
         pgid = self.ray_groups.pop(host.name, None)
         if pgid is not None:
             stop_group(pgid)
+
+    def restart_ray(self, host: Host) -> None:
+        """Stop ``host``'s Ray (its ``ray start``'s whole process group) and start it again:
+        the head anew (on its port, with its token), a worker node joining the head."""
+        self.stop_ray(host)
+        shutil.rmtree(self.root / host.name / "ray", ignore_errors=True)
+        if host == self.head:
+            _ray_start(self, host, HEAD_ARGS)
+        else:
+            _ray_start(self, host, ["--address", self.ray_address, "--num-cpus", str(self.cpus_per_worker)])
 
     def stop(self) -> None:
         for name in list(self.ray_groups):
@@ -388,6 +399,10 @@ def _ray_start(c: Cluster, host: Host, args: list[str]) -> None:
         raise RuntimeError(f"ray start on {host.name} failed:\n{out}")
 
 
+HEAD_ARGS = ["--head", "--port", str(RAY_PORT), "--num-cpus", "0", "--include-dashboard", "false"]
+"""The head node only drives (0 CPUs); no dashboard (``ray[default]``, not in the cluster extra)."""
+
+
 def _start_ray(c: Cluster, cpus_per_worker: int) -> None:
     """The token (docs/cluster.md, step 4), the head (0 CPUs) and each worker node; each
     worker node's ``~/.pgpass`` holds the store's password (step 1)."""
@@ -398,7 +413,8 @@ def _start_ray(c: Cluster, cpus_per_worker: int) -> None:
     c.token = head_home / ".ray" / "auth_token"
     if not c.token.read_text().strip():
         raise RuntimeError("ray get-auth-token --generate wrote no token")
-    _ray_start(c, c.head, ["--head", "--port", str(RAY_PORT), "--num-cpus", "0", "--include-dashboard", "false"])
+    _ray_start(c, c.head, HEAD_ARGS)
+    c.cpus_per_worker = cpus_per_worker
     for worker in c.workers:
         pgpass = c.root / worker.name / "home" / ".pgpass"
         pgpass.write_text(f"{c.db.address}:{PG_PORT}:*:{DB_USER}:{c.password}\n")  # any database of trl's

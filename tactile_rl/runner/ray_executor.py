@@ -16,6 +16,11 @@
 - A task that dies with its worker or node has its run requeued at once (the driver
   knows the task is gone) and resubmitted; the new attempt resumes from the run's last
   checkpoint, which the run storage makes reachable from any node.
+- A task cut off from the store past its run's lease (its host's link down: Ray may mark the
+  node dead and still never fail the task, whose reply cannot come) has its run requeued by
+  the lease and resubmitted without it: the driver looks for runs silent past their lease
+  every heartbeat period (:meth:`_Dispatch.reclaim_stale`). Should the old task come back,
+  the store fences it: it writes nothing more.
 - Ctrl-C (or SIGTERM) cancels the tasks: Ray raises KeyboardInterrupt inside them, the
   worker marks its run interrupted, exactly as in the local pool.
 - No secret in what Ray holds: tasks get the store URL without its password
@@ -389,7 +394,7 @@ class RayExecutor(Executor):
             while tasks.inflight:
                 ready, _ = ray.wait(list(tasks.inflight), num_returns=1, timeout=self.poll_s)
                 tasks.drain()
-                finished = tasks.collect(ready)
+                finished = tasks.collect(ready) | tasks.reclaim_stale()
                 if run_ids is None and time.monotonic() - tasks.last_scan > RESCAN_S:
                     tasks.submit_queued()  # `trl worker`: runs queued meanwhile by other commands
                 elif finished:
@@ -452,6 +457,10 @@ class _Dispatch:
         """Queued runs without a task: their needs are not done yet."""
         self.last_scan = 0.0
         """When every run (``run_ids``) was last looked at (``time.monotonic()``)."""
+        self.last_reclaim = time.monotonic()
+        """When :meth:`reclaim_stale` last looked for runs silent past their lease."""
+        self.store_ok_since: float | None = time.monotonic()
+        """Since when the store has answered this driver without a break (None: it just did not)."""
 
     def submit(self, run: Any) -> None:
         """A task for ``run``, reserving what its family says it needs."""
@@ -520,6 +529,57 @@ class _Dispatch:
             if isinstance(said, str) and said.startswith(NO_STORE):  # its node cannot open the store
                 self.emit(WorkerLog(f"run {run_id}: {said.removeprefix(NO_STORE)}; the run stays queued"))
         return finished
+
+
+    def reclaim_stale(self) -> set[int]:
+        """Every heartbeat period: runs silent past their lease requeued (or failed past
+        ``max_attempts``) as ``Store.requeue_stale`` does, and the tasks in flight that held
+        them given up (force-cancelled where Ray can still reach them; one that comes back is
+        fenced). Returns those tasks' runs, to submit again. While the store does not answer,
+        nothing is taken: the lease is judged only once the store has answered this driver for
+        half a lease, so that every live task has beaten since an outage of the store itself."""
+        from sqlalchemy.exc import InterfaceError, OperationalError
+
+        now = time.monotonic()
+        if now - self.last_reclaim < self.config.heartbeat_s or not self.inflight:
+            return set()
+        self.last_reclaim = now
+        held = {run_id: (ref, worker) for ref, (run_id, worker) in self.inflight.items()}
+        try:
+            runs = self.store.list_runs(sorted(held))
+            if self.store_ok_since is None:
+                self.store_ok_since = now
+            if now - self.store_ok_since < self.config.lease_s / 2:
+                return set()
+            _, failed = self.store.requeue_stale(self.config.lease_s, self.config.max_attempts)
+            runs = self.store.list_runs(sorted(held))
+            # A queued run's task may not have started (no free CPU yet): taken from it only
+            # when it had claimed the run (an attempt under its name).
+            claimed = {run.id for run in runs if run.status == RunStatus.QUEUED and
+                       any(a.worker == held[run.id][1] for a in self.store.attempts_of(run.id))}
+        except (OperationalError, InterfaceError):  # the store is away: asked again next period
+            self.store_ok_since = None
+            return set()
+        taken: set[int] = set()
+        for run in runs:
+            ref, worker = held[run.id]
+            if run.status == RunStatus.QUEUED:
+                if run.id not in claimed:
+                    continue  # its task waits for a CPU
+            elif run.status == RunStatus.RUNNING:
+                if run.worker == worker:
+                    continue  # still its task's
+            elif run.id not in failed:
+                continue  # ended by its task: ray.wait returns it
+            del self.inflight[ref]
+            with contextlib.suppress(Exception):  # its node unreachable or gone
+                self.ray.cancel(ref, force=True)
+            self.tries[run.id] = self.tries.get(run.id, 0) + 1
+            fate = "failed after its attempts" if run.id in failed else "requeued"
+            self.emit(WorkerLog(f"run {run.id}: its task (worker {worker}) was silent past the "
+                                f"{self.config.lease_s:g} s lease; {fate}"))
+            taken.add(run.id)
+        return taken
 
 
 def ray_worker_name(driver: str, run_id: int) -> str:

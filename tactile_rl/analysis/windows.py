@@ -5,7 +5,9 @@ A metric row's ``wall_s`` counts from the start of the attempt that logged it (t
 recorder starts with each attempt), and the store keeps each attempt's start and end. A
 resumed attempt first deletes the rows after its checkpoint, so a run's rows in step order
 are its attempts' rows one attempt after another, ``wall_s`` starting again near 0 with each.
-:func:`attempt_of_rows` recovers which attempt logged each row; :func:`overlap_windows` groups
+:func:`attempt_of_steps` recovers which attempt logged each row from the steps its attempts
+resumed from (the checkpoints recorded before each started), :func:`attempt_of_rows` from the
+rows' seconds alone where no checkpoint says; :func:`overlap_windows` groups
 time spans that overlap, directly or through a chain of overlaps, into windows. Pure
 functions over sequences; the family's report decides what spans it groups.
 """
@@ -64,6 +66,25 @@ def attempt_of_rows(wall_s: Sequence[float], durations_s: Sequence[float], slack
             continue
         current, last = nxt, w
         out.append(current)
+    return out
+
+
+def attempt_of_steps(steps: Sequence[float], resumed_from: Sequence[float]) -> list[int]:
+    """For a run's rows, the index into ``resumed_from`` (the run's attempts in number order:
+    the step of the checkpoint each one started from, ``-inf`` for none) of the attempt that
+    logged each row: the last attempt that started before the row's step. A resumed attempt
+    deletes the rows past its checkpoint and logs them anew, so a row past an attempt's
+    starting step is that attempt's or a later one's, and a later attempt that started at or
+    past the row's step did not log it.
+
+    Example::
+
+        attempt_of_steps([32, 64, 96, 128], [float("-inf"), 64, 64])   # [0, 0, 2, 2]
+    """
+    out = []
+    for step in steps:
+        fits = [i for i, start in enumerate(resumed_from) if start < step]
+        out.append(fits[-1] if fits else -1)
     return out
 
 

@@ -26,14 +26,21 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from tactile_rl.analysis.curves import median_iqr
 from tactile_rl.analysis.stats import quartiles
-from tactile_rl.analysis.windows import attempt_durations, attempt_of_rows, overlap_windows
+from tactile_rl.analysis.windows import (
+    attempt_durations,
+    attempt_of_rows,
+    attempt_of_steps,
+    overlap_windows,
+)
 from tactile_rl.families.base import ReportData, ReportTable
+from tactile_rl.families.checkpoint import checkpoint_index
 from tactile_rl.families.curricula import paper
 from tactile_rl.families.curricula.settings import PHASES
 from tactile_rl.report.compare import (
@@ -248,8 +255,11 @@ def phase_pieces(data: ReportData, phase: str, experiments: Sequence[str] | None
     attempt's number, -1 where no attempt fits a row (then ``start``/``end`` are NaT).
 
     A row's time is its attempt's start plus its ``wall_s`` (seconds since that attempt's
-    recorder started; :func:`~tactile_rl.analysis.windows.attempt_of_rows` finds the attempt of
-    each of the run's evaluations, every phase, in step order). A piece ends at the phase's last
+    recorder started). The attempt of each of the run's evaluations: the last attempt that
+    started from a checkpoint before the row's step
+    (:func:`~tactile_rl.analysis.windows.attempt_of_steps`, from the run's checkpoint
+    artifacts: each one's time and chain step); without checkpoint times, from the rows'
+    seconds in step order (:func:`~tactile_rl.analysis.windows.attempt_of_rows`). A piece ends at the phase's last
     evaluation in that attempt and begins at the evaluation before it in the same attempt (the
     previous phase's last) or, where there is none, at the attempt's start. Empty where
     ``data`` has no attempts."""
@@ -267,8 +277,13 @@ def phase_pieces(data: ReportData, phase: str, experiments: Sequence[str] | None
         tries = data.attempts[data.attempts["run_id"] == run_id].sort_values("number")
         started = pd.to_datetime(tries["started_at"]).tolist()
         ended = pd.to_datetime(tries["ended_at"]).tolist()
-        durations = attempt_durations(started, [None if pd.isna(e) else e for e in ended], tries["status"].tolist())
-        index = attempt_of_rows(run["wall_s"].astype(float).tolist(), durations)
+        resumed = _resumed_from(data.artifacts, int(run_id), started)
+        if resumed is not None:
+            index = attempt_of_steps(run["step"].astype(float).tolist(), resumed)
+        else:
+            durations = attempt_durations(started, [None if pd.isna(e) else e for e in ended],
+                                          tries["status"].tolist())
+            index = attempt_of_rows(run["wall_s"].astype(float).tolist(), durations)
         times = [started[i] + pd.Timedelta(seconds=float(w)) if i >= 0 else pd.NaT
                  for i, w in zip(index, run["wall_s"], strict=True)]
         phases = run["phase"].tolist()
@@ -287,6 +302,24 @@ def phase_pieces(data: ReportData, phase: str, experiments: Sequence[str] | None
             out.append({"run_id": run_id, "experiment": first["experiment"], "seed": int(first["seed"]),
                         "attempt": number, "start": begin, "end": finish})
     return pd.DataFrame(out, columns=columns)
+
+
+def _resumed_from(artifacts: pd.DataFrame, run_id: int, started: Sequence[pd.Timestamp]) -> list[float] | None:
+    """Per attempt of the run (``started``: their starts in number order), the chain step of
+    the newest checkpoint recorded before it started (its checkpoint's index, the chunk's
+    mark: chain timesteps), ``-inf`` for none; None where the artifacts carry no checkpoint
+    times (hand-built data), and the rows' seconds must say."""
+    if "created_at" not in artifacts.columns or artifacts.empty:
+        return None
+    own = artifacts[(artifacts["run_id"] == run_id) & (artifacts["kind"] == "checkpoint")]
+    marks: list[tuple[pd.Timestamp, int]] = []
+    for created, path in zip(own["created_at"], own["path"], strict=True):
+        index = checkpoint_index(Path(str(path)))
+        if index is not None:
+            marks.append((pd.Timestamp(created), index))
+    if not marks:
+        return None
+    return [max((float(m) for c, m in marks if c < begin), default=float("-inf")) for begin in started]
 
 
 def pair_windows(data: ReportData, phase: str, experiments: Sequence[str]) -> pd.DataFrame:
@@ -481,7 +514,8 @@ def tables(data: ReportData) -> list[ReportTable]:
 
 WINDOW_NOTE = (
     "window: runs that trained the phase side by side, recognised from the store: each "
-    "evaluation's time is its attempt's start (the attempts table) plus its wall_s, a run's "
+    "evaluation belongs to the last attempt that resumed from a checkpoint before its step, and "
+    "its time is that attempt's start (the attempts table) plus its wall_s; a run's "
     "piece of the phase runs from the evaluation before it in that attempt (or the attempt's "
     "start) to the phase's last evaluation in it, and pieces of developed's and all's runs "
     "that overlap in time, directly or through a chain of overlaps, are one window (numbered "

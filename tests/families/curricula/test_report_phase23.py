@@ -15,7 +15,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tactile_rl.analysis.windows import attempt_durations, attempt_of_rows, overlap_windows
+from tactile_rl.analysis.windows import (
+    attempt_durations,
+    attempt_of_rows,
+    attempt_of_steps,
+    overlap_windows,
+)
 from tactile_rl.cli import main
 from tactile_rl.families.base import ReportData, ReportTable
 from tactile_rl.families.curricula import figures, report
@@ -206,6 +211,9 @@ def test_attempts_place_rows_and_overlapping_spans_share_a_window() -> None:
     # logged nothing (a failed start, 1 s) is passed over
     assert attempt_of_rows([5, 9, 3, 8], [10, 20]) == [0, 0, 1, 1]
     assert attempt_of_rows([5, 30], [10, 1, 40]) == [0, 2]
+    # from the checkpoints each attempt resumed from: a second attempt that failed at its start
+    # (resumed from 64, logged nothing) and a third from 64 again, which logged 96 and 128
+    assert attempt_of_steps([32, 64, 96, 128], [float("-inf"), 64, 64]) == [0, 0, 2, 2]
     # a lost attempt (ended at its last heartbeat) may have rows a little past its end
     t0 = datetime(2026, 12, 25, 10)
     ends = [t0 + timedelta(seconds=10), t0 + timedelta(seconds=20), None]

@@ -10,7 +10,6 @@ from tactile_rl.families.curricula import registration  # noqa: F401  registers 
 from tactile_rl.families.curricula.settings import (
     PHASES,
     CurriculaSettings,
-    calibration_settings,
     check_needs,
     check_task,
     run_resources,
@@ -31,7 +30,6 @@ FAMILY = Family(
     summary_keys=(("success", "chain/success_rate"),),
     resources=run_resources,
     work=run_work,
-    calibration=calibration_settings,
     check_task=check_task,
     check_needs=check_needs,
     costs=lazy("tactile_rl.families.curricula.costs:cost_parts"),

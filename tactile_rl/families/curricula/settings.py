@@ -316,13 +316,3 @@ def run_resources(settings: CurriculaSettings) -> dict[str, float]:
 def run_work(settings: CurriculaSettings) -> float:
     """Work units of a run for ``trl plan``: training timesteps over its phases."""
     return float(sum(settings.timesteps[p] for p in settings.phases))
-
-
-def calibration_settings(settings: CurriculaSettings, rollouts: int) -> CurriculaSettings:
-    """``rollouts`` PPO rollouts per phase at the run's own sizes, one short evaluation per
-    phase; ``trl plan`` times 1 and 2 and takes the difference."""
-    rollout = settings.n_envs * settings.n_steps
-    return dataclasses.replace(
-        settings, timesteps={p: rollouts * rollout for p in settings.timesteps}, evals_per_phase=1,
-        eval_episodes=min(settings.eval_episodes, settings.n_eval_envs),
-    )

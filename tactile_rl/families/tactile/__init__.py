@@ -13,7 +13,6 @@ from tactile_rl.families.base import Family, ReportOption, lazy
 from tactile_rl.families.tactile.paper import PEER_TASKS, TASKS
 from tactile_rl.families.tactile.settings import (
     TactileSettings,
-    calibration_settings,
     check_task,
     run_resources,
     run_work,
@@ -41,7 +40,6 @@ FAMILY = Family(
     summary_keys=(("test_success", "test/success_rate"),),
     resources=run_resources,
     work=run_work,
-    calibration=calibration_settings,
     check_task=check_task,
     costs=lazy("tactile_rl.families.tactile.costs:cost_parts"),
     stop_unit="epochs",

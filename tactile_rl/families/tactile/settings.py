@@ -6,7 +6,6 @@ Defaults are the paper's values (which follow OpenAI baselines' HER).
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Annotated, Literal
 
@@ -130,15 +129,3 @@ def run_resources(settings: TactileSettings) -> dict[str, float]:
 def run_work(settings: TactileSettings) -> float:
     """Work units of a run for ``trl plan``: training cycles (``epochs × cycles``)."""
     return float(settings.epochs * settings.cycles)
-
-
-def calibration_settings(settings: TactileSettings, cycles: int) -> TactileSettings:
-    """One epoch of ``cycles`` cycles at the run's own network, batch and worker sizes, one
-    test episode per worker, a small replay buffer (it sets memory, not speed). ``trl plan``
-    times 1 and 2 cycles: the difference is one cycle's cost without the set-up; the
-    per-epoch test episodes (10 per worker at paper: ~10 % of a paper epoch's env steps)
-    fall out of that difference, so the estimate is low by about that share."""
-    return dataclasses.replace(
-        settings, epochs=1, cycles=cycles, test_rollouts=1,
-        buffer_size=min(settings.buffer_size, 20_000), probe_episodes=min(settings.probe_episodes, 2),
-    )

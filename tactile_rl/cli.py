@@ -26,6 +26,7 @@ from rich.console import Console, RenderableType
 from typer.core import TyperGroup
 
 from tactile_rl import __version__
+from tactile_rl.errors import TrlError
 
 if TYPE_CHECKING:  # the CLI imports these on use, so that `trl --help` stays instant
     from typer._click.core import Command, Context  # the click that Typer ships and runs on
@@ -39,7 +40,7 @@ T = TypeVar("T")
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT, EXIT_NOT_DONE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 3, 130, 143
 
 
-class UsageError(ValueError):
+class UsageError(TrlError, ValueError):
     """Bad input that is not about the registry or the store."""
 
 
@@ -154,13 +155,11 @@ def _registry_in_help(command: Command, state: AppState) -> None:
     known families (plug-ins included) to the help of the options that take them. A registry
     that does not load keeps the generic wording; the command itself reports why."""
     from tactile_rl.families import known_families
-    from tactile_rl.families.base import FamilyError
-    from tactile_rl.specs import SpecError
 
     try:
         registry = state.registry()
         families = known_families()
-    except (SpecError, FamilyError):
+    except TrlError:
         return
     extra = {"budget": f" This registry's, in order: {' | '.join(registry.budgets)}.",
              "ids": f" This registry's groups: {', '.join(registry.groups())}.",
@@ -521,7 +520,7 @@ def plan_cmd(
 
     Example: trl plan tactile --seeds 5 --budget paper --nodes 8 --cpus-per-node 64
     """
-    from tactile_rl.runner.plan import PlanError, make_plan, summary_line
+    from tactile_rl.runner.plan import make_plan, summary_line
     from tactile_rl.runner.views import plan_tables
     from tactile_rl.store.store import git_revision
 
@@ -534,8 +533,6 @@ def plan_cmd(
     log = (lambda text: print(text, file=sys.stderr)) if as_json else state.console.print
     try:
         plan = make_plan(keys, store, nodes, per_node, log=log, recalibrate=recalibrate)
-    except PlanError as exc:
-        raise UsageError(str(exc)) from None
     finally:
         store.close()
     if as_json:
@@ -605,20 +602,17 @@ def checkpoint_convert_cmd(
 
     Example: trl checkpoint convert 3 7  (or: trl checkpoint convert --all)
     """
-    from tactile_rl.runner.legacy import ConversionRefused, convert_legacy_checkpoints
+    from tactile_rl.runner.legacy import convert_legacy_checkpoints
 
     state: AppState = ctx.obj
     store = _store_with_runs(state, runs, every, "give run ids or --all (e.g. trl checkpoint convert 3, "
                              "trl checkpoint convert --all)", "convert")
     found = _stored_runs(state, store, runs) if runs else {r.id: r for r in store.list_runs()}
     converted = 0
-    try:
-        for done in convert_legacy_checkpoints(store, found.values()):
-            state.console.print(f"run {done.run.id} {done.run.label}: {done.folder.name} → {done.file.name}",
-                                highlight=False)
-            converted += 1
-    except ConversionRefused as exc:
-        raise UsageError(str(exc)) from None
+    for done in convert_legacy_checkpoints(store, found.values()):  # ConversionRefused: one line, exit 2
+        state.console.print(f"run {done.run.id} {done.run.label}: {done.folder.name} → {done.file.name}",
+                            highlight=False)
+        converted += 1
     if not converted:
         state.console.print("nothing to convert: no old checkpoint folders among these runs.")
 
@@ -946,18 +940,12 @@ for _typer in (app, report_app, checkpoint_app):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``trl`` and ``python cli.py``; domain errors → one line, exit 2."""
-    from tactile_rl.families.base import FamilyError
-    from tactile_rl.runner.pidfile import PidfileError
-    from tactile_rl.runner.ray_executor import RayUnavailable
-    from tactile_rl.runner.storage import StorageError
-    from tactile_rl.specs import SpecError
-    from tactile_rl.store import StoreError
-
+    """Entry point of ``trl`` and ``python cli.py``; domain errors (:class:`TrlError`) → one
+    line, exit 2."""
     debug = "--debug" in (argv if argv is not None else sys.argv[1:])
     try:
         code = app(args=argv, prog_name="trl", standalone_mode=False)
-    except (SpecError, StoreError, UsageError, FamilyError, RayUnavailable, StorageError, PidfileError) as exc:
+    except TrlError as exc:
         if debug:  # the traceback too, and the same line and exit code as without --debug
             import traceback
 

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar, runtime_checkable
 
+from tactile_rl.errors import TrlError
+
 if TYPE_CHECKING:  # pandas loads only where frames are built: keeps `trl list` instant
     import pandas as pd
 
@@ -519,7 +521,7 @@ SAFE_NAME = re.compile(r"[A-Za-z0-9_\-][A-Za-z0-9_.\-]*")
 ``_``, ``-`` and ``.``, not starting with ``.`` — so no name can climb out of a folder."""
 
 
-class FamilyError(TypeError):
+class FamilyError(TrlError, TypeError):
     """An object offered as a family does not meet :class:`FamilyContract`."""
 
 

@@ -8,10 +8,11 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from tactile_rl.errors import TrlError
 from tactile_rl.store import RunInfo, RunStatus, Store
 
 
-class ConversionRefused(ValueError):
+class ConversionRefused(TrlError, ValueError):
     """A run's checkpoints cannot be converted now: the run is running."""
 
 

@@ -15,8 +15,10 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from tactile_rl.errors import TrlError
 
-class PidfileError(ValueError):
+
+class PidfileError(TrlError, ValueError):
     """The pid file cannot be taken: another live process holds it, or it is not a pid file."""
 
 

@@ -43,6 +43,7 @@ from dataclasses import dataclass, field, replace
 from datetime import datetime
 from typing import TYPE_CHECKING, Any
 
+from tactile_rl.errors import TrlError
 from tactile_rl.families import get_family
 from tactile_rl.families.base import run_resources, run_work
 from tactile_rl.families.costs import CostPart, Measurement, short_runs
@@ -53,7 +54,7 @@ if TYPE_CHECKING:
     from tactile_rl.store.calibrations import Machine
 
 
-class PlanError(ValueError):
+class PlanError(TrlError, ValueError):
     """A plan cannot be made (bad cluster size, a family that cannot run)."""
 
 

@@ -46,6 +46,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
+from tactile_rl.errors import TrlError
 from tactile_rl.runner.events import EmitFn, Event, WorkerLog
 from tactile_rl.runner.executor import Executor, requeue_dead_worker
 from tactile_rl.runner.worker import WorkerConfig, work_loop
@@ -81,7 +82,7 @@ FORWARDED_ENV = ("TRL_FAMILY_MODULES", "TRL_SCRATCH", "OMP_NUM_THREADS", "MKL_NU
 """Environment variables of the driver that Ray workers on every node must see."""
 
 
-class RayUnavailable(RuntimeError):
+class RayUnavailable(TrlError, RuntimeError):
     """Ray is not installed, or the cluster cannot be reached / used with this store."""
 
 

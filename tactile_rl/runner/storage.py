@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 from urllib.parse import parse_qs, urlsplit
 
+from tactile_rl.errors import TrlError
 from tactile_rl.families.checkpoint import file_digest, newest_first
 
 if TYPE_CHECKING:
@@ -41,7 +42,7 @@ ENDPOINT_TIMEOUT_S = 5.0
 connection before it reports the endpoint unreachable."""
 
 
-class StorageError(ValueError):
+class StorageError(TrlError, ValueError):
     """The run storage location cannot be used."""
 
 

@@ -6,10 +6,11 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any
 
+from tactile_rl.errors import TrlError
 from tactile_rl.store.models import Run, RunStatus
 
 
-class StoreError(RuntimeError):
+class StoreError(TrlError, RuntimeError):
     """The store cannot be opened or used (unreachable, unwritable, not a database)."""
 
 

@@ -171,8 +171,18 @@ def family_tables(family: FamilyContract, data: ReportData, only: str | None = N
         tables.extend(family.tables(data))
     for analysis in _chosen(family, only):
         if analysis.tables is not None:
-            tables.extend(analysis.tables(data))
+            tables.extend(_saying_what_it_shows(t, analysis) for t in analysis.tables(data))
     return tables
+
+
+def _saying_what_it_shows(table: ReportTable, analysis: Analysis) -> ReportTable:
+    """An analysis's table with a "what this shows" line: its own, else the analysis's
+    one-line description (what it shows and which runs it reads)."""
+    from tactile_rl.report.compare import ComparedTable, shows_of
+
+    if shows_of(table):
+        return table
+    return ComparedTable(table.title, table.frame, table.provenance, table.note, shows=analysis.description)
 
 
 def family_figures(family: FamilyContract, data: ReportData, out_dir: Path, fmt: str,

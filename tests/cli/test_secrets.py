@@ -207,7 +207,7 @@ def test_no_command_output_or_written_file_holds_the_password(
     trl("status", db=False)
 
     tables = json.loads(dict(outputs)["report tables --format json"])
-    assert tables and all(t["provenance"].endswith(f"store {masked}") for t in tables)
+    assert tables and all(f"store {masked}" in t["provenance"] for t in tables)  # analyses add the code after it
     for name, text in outputs:
         assert not contains(text, SENTINEL), f"trl {name} printed the password:\n{text}"
 

@@ -123,6 +123,15 @@ class PaperPart:
     needs_all: bool = False
     """True where it is drawn only once every experiment has run (a ratio of two); False
     where any of them draws it."""
+    alternatives: tuple[tuple[str, ...], ...] = ()
+    """Other sets of experiments that draw it as well (the curricula figures: the whole chains,
+    or the 96-env study's phase1-* then phase23-*); what it lacks is named from the set that
+    lacks fewest (the first, on a tie)."""
+
+    def lacking(self, ran: set[str]) -> list[str]:
+        """The experiments of the set (:attr:`experiments` or an alternative) that lacks fewest
+        runs, those not in ``ran``; empty where one set has all of them."""
+        return min(([e for e in s if e not in ran] for s in (self.experiments, *self.alternatives)), key=len)
 
     def matches(self, heading: str) -> bool:
         """Whether a table title or figure caption is this part's (``Table 4 — …``,
@@ -141,7 +150,7 @@ def missing_parts(parts: Sequence[PaperPart], headings: Iterable[str],
     ran = set(present)
     out: list[tuple[PaperPart, list[str]]] = []
     for part in parts:
-        lacking = [e for e in part.experiments if e not in ran]
+        lacking = part.lacking(ran)
         drawn = any(part.matches(h) for h in headings)
         if not drawn:
             out.append((part, lacking or list(part.experiments)))

@@ -42,6 +42,18 @@ def test_missing_parts_names_what_no_table_or_figure_draws_and_what_a_drawn_one_
     assert not PaperPart("Table 1", "table", "", ()).matches("Table 10 — other")
 
 
+def test_a_part_drawn_from_another_set_of_experiments_names_what_that_set_lacks() -> None:
+    fig2 = PaperPart("Fig. 2", "figure", "Grasp", ("all", "developed"),
+                     alternatives=(("phase23-all", "phase23-developed"),))
+    drawn = ["Fig. 2 (96 envs, tiny) — Phase 2 (Grasp)"]
+    # drawn from the 96-env study with both of its runs: nothing lacking, nothing said
+    assert missing_parts([fig2], drawn, ["phase23-all", "phase23-developed"]) == []
+    # one of that study's runs missing: that one named, not the whole chains never run
+    assert missing_parts([fig2], drawn, ["phase23-developed"]) == [(fig2, ["phase23-all"])]
+    # nothing run: the first set is named
+    assert missing_parts([fig2], [], []) == [(fig2, ["all", "developed"])]
+
+
 def test_curricula_rows_say_their_basis_and_the_tables_what_they_show() -> None:
     small = report.tables(_data("small"))
     assert set(small[0].frame["basis"]) == {"reduced scale"}

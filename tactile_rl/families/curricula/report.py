@@ -102,17 +102,19 @@ STUDIES = (
 
 
 PAPER_PARTS: tuple[PaperPart, ...] = (
-    PaperPart("Fig. 1", "figure", "Phase 1A and 1B success against time", CHAIN),
-    PaperPart("Fig. 2", "figure", "Phase 2 (Grasp) success and reward", CHAIN),
-    PaperPart("Fig. 3", "figure", "Phase 3 (Pick-and-Place) success and reward", CHAIN),
-    PaperPart("Fig. 4", "figure", "Phase 3 against the chain's cumulative training time", CHAIN),
-    PaperPart("Fig. 5", "figure", "Phase 3 reward with the training time matched", CHAIN),
+    PaperPart("Fig. 1", "figure", "Phase 1A and 1B success against time", CHAIN, alternatives=(PHASE1,)),
+    PaperPart("Fig. 2", "figure", "Phase 2 (Grasp) success and reward", CHAIN, alternatives=(PHASE23,)),
+    PaperPart("Fig. 3", "figure", "Phase 3 (Pick-and-Place) success and reward", CHAIN, alternatives=(PHASE23,)),
+    PaperPart("Fig. 4", "figure", "Phase 3 against the chain's cumulative training time", CHAIN,
+              alternatives=(PHASE23,)),
+    PaperPart("Fig. 5", "figure", "Phase 3 reward with the training time matched", CHAIN, alternatives=(PHASE23,)),
     PaperPart("Fig. 6", "figure", "Pick-and-Place from scratch beside the chains' Phase 3", (*CHAIN, paper.SCRATCH),
               needs_all=True),
     PaperPart("Curricula — final success", "table", "final success per curriculum and phase (the paper: in words)",
-              EXPERIMENTS),
+              EXPERIMENTS, alternatives=((*PHASE1, *PHASE23),)),
     PaperPart("Curricula — training-time ratio", "table", "developed / all training time per phase",
-              ("developed", "all"), needs_all=True),
+              ("developed", "all"), needs_all=True,
+              alternatives=(("phase1-developed", "phase1-all", "phase23-developed", "phase23-all"),)),
 )
 """The paper's figures (its Results state no table; the two tables here hold what its text
 states) this report draws (``trl report html`` names the missing)."""

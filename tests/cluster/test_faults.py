@@ -14,6 +14,7 @@ which no cut link touches.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -361,3 +362,74 @@ def _silent(store: Store, seconds: float) -> bool:
     now = utcnow()
     return all(r.heartbeat_at is not None and (now - r.heartbeat_at).total_seconds() > seconds
                for r in store.list_runs())
+
+
+REAL_STUDY = (("Q", "CLUP", "--task", "bag", "--budget", "small"), ("E1", "--task", "Block", "--budget", "tiny"),
+              ("scratch", "--budget", "tiny"))
+"""A small real study, the issue's: contour Q and CLUP at ``small``, one tactile and one
+curricula run at ``tiny`` (seed 0 each), and the classifier run Q and CLUP need: five runs
+of a few seconds each here."""
+
+
+def _keys(store: Store, run_id: int) -> list[tuple[int, str]]:
+    """The run's metric rows as (step, key), checking none is there twice: their values may
+    differ between hosts in the last bits (threads, BLAS), their number and keys may not."""
+    frame = store.metrics_frame([run_id])
+    assert not frame.duplicated(["step", "key"]).any(), f"run {run_id} has doubled rows"
+    return sorted(zip(frame["step"].astype(int).tolist(), frame["key"].astype(str).tolist(), strict=True))
+
+
+def test_a_small_real_study_across_the_hosts_waits_out_a_postgresql_outage(cluster: Cluster, tmp_path: Path) -> None:
+    """The real families across the hosts (their runs on the worker hosts, checkpoints in S3)
+    with the database cut off from every host for 20 s from the study's first metric row on,
+    when its first runs run and the others wait to be claimed: every run done once, with the
+    rows (step, key) of the same run undisturbed, inline, into SQLite."""
+    here = {k: v for k, v in os.environ.items() if k not in ("TRL_DB", "TRL_RUNS", "TRL_EXPERIMENTS")}
+    ref_env = {**here, "TRL_DB": f"sqlite:///{tmp_path / 'reference.db'}", "TRL_RUNS": str(tmp_path / "ref-runs")}
+    for args in REAL_STUDY:
+        subprocess.run([sys.executable, "-m", "tactile_rl.cli", "queue", *args, "--seeds", "1"], env=ref_env,
+                       check=True, capture_output=True, timeout=CEILING_S)
+    subprocess.run([sys.executable, "-m", "tactile_rl.cli", "worker", "--workers", "1"], env=ref_env, check=True,
+                   capture_output=True, timeout=CEILING_S)
+    ref = Store.open(ref_env["TRL_DB"])
+    reference = {(r.experiment, r.task): _keys(ref, r.id) for r in ref.list_runs()}
+    assert len(reference) == 5 and all(r.status == RunStatus.DONE for r in ref.list_runs())
+    ref.close()
+
+    database = cluster.new_database("real_study")
+    env = cluster.driver_env(TRL_DB=cluster.db_url(database=database), COLUMNS="200")
+    env.pop("TRL_EXPERIMENTS", None)
+    for args in REAL_STUDY:
+        queued = cluster.trl("queue", *args, "--seeds", "1", env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        assert queued.wait(timeout=CEILING_S) == 0, queued.communicate()[0]
+    proc = cluster.trl("worker", *cluster.ray_address_arg(), env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    store = Store.open(cluster.local_db_url(database))
+    try:
+        deadline = time.monotonic() + CEILING_S
+        while not len(store.metrics_frame([r.id for r in store.list_runs()])):
+            assert proc.poll() is None, proc.communicate()[0]
+            assert time.monotonic() < deadline, "the study never wrote a metric row"
+            time.sleep(0.2)
+        cluster.network.cut(cluster.db)
+        cut_at = time.monotonic()
+        time.sleep(20)  # the fault's length
+        cluster.network.mend(cluster.db)
+        out = proc.communicate(timeout=CEILING_S)[0]
+        done_s = time.monotonic() - cut_at
+    finally:
+        cluster.network.mend(cluster.db)
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=60)
+    assert proc.returncode == 0, out
+    assert "Traceback" not in out, out
+    runs = store.list_runs()
+    assert [r.status for r in runs] == [RunStatus.DONE] * len(reference), out
+    assert {(r.experiment, r.task): _keys(store, r.id) for r in runs} == reference
+    assert [[a.status for a in store.attempts_of(r.id)] for r in runs] == [["done"]] * len(reference), out
+    checkpoints = [ref.path for r in runs for ref in store.checkpoints(r.id)]
+    assert checkpoints and all(p.startswith("s3://") for p in checkpoints) or cluster.s3 is None, checkpoints
+    store.close()
+    print(f"\nfault: PostgreSQL unreachable 20 s during a real study (classifier, Q, CLUP small; E1, scratch tiny) — "
+          f"the study done {done_s:.0f} s after the cut; {sum(len(v) for v in reference.values())} rows, "
+          f"0 lost, 0 doubled; attempts 1 each")

@@ -85,10 +85,32 @@ def synthetic(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Path:
     return registry
 
 
+class Clock:
+    """A store's clock (``Store.open(url, clock=Clock())``) that stands still until the test
+    moves it: a lease runs out because the test says so, not because it waited. It starts at
+    the real time now, so rows it stamps sort with those of stores on the real clock."""
+
+    def __init__(self) -> None:
+        self.now = datetime.now(UTC).replace(tzinfo=None)
+
+    def __call__(self) -> datetime:
+        return self.now
+
+    def advance(self, seconds: float) -> None:
+        self.now += timedelta(seconds=seconds)
+
+
+@pytest.fixture
+def clock() -> Clock:
+    return Clock()
+
+
 def silence(store: object, run_id: int, seconds: float) -> None:
     """The run's worker last beat ``seconds`` ago: its heartbeat moved into the past, on
     either backend. Tests of dead or paused workers use it instead of waiting out a short
-    lease, so that their leases can be long enough for any loaded machine."""
+    lease, so that their leases can be long enough for any loaded machine. It is for runs
+    another process requeues (a worker, an executor, a command: their stores keep the real
+    clock); a test whose own store requeues gives that store a :class:`Clock` instead."""
     from sqlalchemy import update
 
     from tactile_rl.store.models import Run

@@ -14,7 +14,7 @@ import math
 import os
 import socket
 import subprocess
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Any
@@ -34,7 +34,6 @@ from tactile_rl.store.models import (
     Run,
     RunNeed,
     RunStatus,
-    utcnow,
 )
 from tactile_rl.store.records import CheckpointRef, EnqueueResult, HeldRun, Lease, RunInfo, RunLost
 
@@ -125,6 +124,9 @@ class QueueMixin:
 
     engine: Engine
     has_schema: bool
+    clock: Callable[[], datetime]
+    """Now, in UTC without tzinfo: the time of claims, heartbeats, finishes and leases
+    (:class:`~tactile_rl.store.Store`'s, injectable)."""
     _unconfirmed: dict[tuple[Any, ...], Any]
     """Writes of this store object whose COMMIT may or may not have gone through (the
     connection died before its reply): what the same write, repeated (``db_retry``), checks
@@ -152,7 +154,7 @@ class QueueMixin:
         advisory lock on PostgreSQL), so each key gets exactly one run.
         """
         result = EnqueueResult([], [], [])
-        now = utcnow()
+        now = self.clock()
         revision = git_revision()
         seen: dict[tuple[Any, ...], int] = {}
 
@@ -194,6 +196,7 @@ class QueueMixin:
                 budget=key.budget, settings_hash=key.settings_hash, settings=dict(key.settings),
                 status=RunStatus.QUEUED, attempts=0, created_at=now,
                 package_version=__version__, git_revision=revision, stop_at=stop_at,
+                overrides=list(getattr(key, "overrides", ())) or None,
             )
             s.add(run)
             s.flush()
@@ -266,7 +269,7 @@ class QueueMixin:
                 return claimed
         self.fail_blocked()
         while True:
-            now = utcnow()
+            now = self.clock()
             claimed = None
             self._unconfirmed[("claim", worker)] = now  # until the COMMIT is answered
             with Session(self.engine) as s, s.begin():
@@ -327,7 +330,7 @@ class QueueMixin:
         """Refresh a running run's lease; False if the run is no longer held by ``lease``."""
         with Session(self.engine) as s, s.begin():
             result = s.execute(
-                update(Run).where(held_by(lease)).values(heartbeat_at=utcnow())
+                update(Run).where(held_by(lease)).values(heartbeat_at=self.clock())
             )
             return bool(result.rowcount)  # type: ignore[attr-defined]
 
@@ -338,7 +341,7 @@ class QueueMixin:
         """
         if status not in ENDED_STATUSES:
             raise ValueError(f"a run ends done, failed, interrupted or stopped, not {status!r}")
-        now = utcnow()
+        now = self.clock()
         with Session(self.engine) as s, s.begin():
             result = s.execute(
                 update(Run).where(held_by(lease))
@@ -382,7 +385,7 @@ class QueueMixin:
                     reason = (dependency.error or "").splitlines()[0][:200] if dependency.error else "no error recorded"
                     s.execute(
                         update(Run).where(Run.id == run_id, Run.status == RunStatus.QUEUED).values(
-                            status=RunStatus.FAILED, finished_at=utcnow(),
+                            status=RunStatus.FAILED, finished_at=self.clock(),
                             error=f"needs run {dependency.id} ({dependency.experiment}/{dependency.task}/"
                                   f"seed{dependency.seed}/{dependency.budget}), which failed: {reason}",
                         )
@@ -429,14 +432,14 @@ class QueueMixin:
         """Take a running run from its attempt: requeue it, or fail it past ``max_attempts``.
         Returns True if it was requeued. The attempt ends at its last heartbeat for a lost
         worker, now for a hand requeue."""
-        ended = run.heartbeat_at if how == AttemptStatus.LOST and run.heartbeat_at else utcnow()
+        ended = run.heartbeat_at if how == AttemptStatus.LOST and run.heartbeat_at else self.clock()
         if run.attempt_id is not None:
             s.execute(update(Attempt).where(Attempt.id == run.attempt_id).values(ended_at=ended, status=how.value))
         run.attempt_id = None
         if max_attempts is not None and run.attempts >= max_attempts:
             run.status = RunStatus.FAILED
             run.error = f"{error}; gave up after {run.attempts} attempts"
-            run.finished_at = utcnow()
+            run.finished_at = self.clock()
             return False
         run.status = RunStatus.QUEUED
         run.error = f"requeued: {error}"
@@ -454,7 +457,7 @@ class QueueMixin:
         """
         requeued: list[int] = []
         failed: list[int] = []
-        now = utcnow()
+        now = self.clock()
         with Session(self.engine) as s:
             candidates = [run_id for run_id, heartbeat, own in s.execute(
                 select(Run.id, Run.heartbeat_at, Attempt.lease_s)
@@ -470,7 +473,7 @@ class QueueMixin:
             ).all()
             for run in locked:
                 own = s.scalar(select(Attempt.lease_s).where(Attempt.id == run.attempt_id))
-                if not lease_expired(run.heartbeat_at, own, lease_s, utcnow()):
+                if not lease_expired(run.heartbeat_at, own, lease_s, self.clock()):
                     continue  # it heartbeated between the read and the lock
                 error = f"worker {run.worker} stopped heartbeating"
                 if self._release(s, run, AttemptStatus.LOST, error, max_attempts):
@@ -506,7 +509,7 @@ class QueueMixin:
         end set to now, when the worker stopped working on it, where the store ended it earlier
         (at its last heartbeat, or at the hand requeue), so that the attempt's time counts whole.
         Only that attempt's row, never the run: the run belongs to whoever holds it now."""
-        now = utcnow()
+        now = self.clock()
         with Session(self.engine) as s, s.begin():
             s.execute(update(Attempt).where(
                 Attempt.id == lease.attempt_id, Attempt.run_id == lease.run_id, Attempt.worker == lease.worker,
@@ -564,7 +567,7 @@ class QueueMixin:
         """Running runs whose worker has been silent for half its lease or more (two missed
         heartbeats at one per quarter lease): still held by it, until the lease runs out and
         the next worker or command requeues them."""
-        now = utcnow()
+        now = self.clock()
         query = (
             select(Run, Attempt.lease_s)
             .outerjoin(Attempt, Attempt.id == Run.attempt_id)
@@ -658,7 +661,7 @@ class QueueMixin:
                 # Recorded already, word for word: this is the same record again (its first
                 # COMMIT went through, the reply was lost). A second row would say nothing more.
                 return
-            s.add(Artifact(run_id=lease.run_id, kind=kind, path=str(path), created_at=utcnow(),
+            s.add(Artifact(run_id=lease.run_id, kind=kind, path=str(path), created_at=self.clock(),
                            metric_mark=mark, size=size, sha256=sha256))
 
     def replace_checkpoint(self, artifact_id: int, path: str, size: int, sha256: str) -> bool:

@@ -7,7 +7,8 @@ pandas is imported only where a frame is built, so worker processes start quickl
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -15,7 +16,7 @@ from sqlalchemy import Engine, and_, func, or_, select
 from sqlalchemy.orm import Session
 from sqlalchemy.sql.elements import ColumnElement
 
-from tactile_rl.store.models import Artifact, Attempt, Metric, Run, RunStatus, utcnow
+from tactile_rl.store.models import Artifact, Attempt, Metric, Run, RunStatus
 from tactile_rl.store.records import AttemptInfo, CheckpointRef, RunInfo
 
 if TYPE_CHECKING:  # workers write through the store without loading pandas
@@ -26,6 +27,7 @@ class ReadsMixin:
     """What the store holds, read back."""
 
     engine: Engine
+    clock: Callable[[], datetime]
 
     # ------------------------------------------------------------------- attempts
     def attempts_of(self, run_id: int) -> list[AttemptInfo]:
@@ -35,7 +37,7 @@ class ReadsMixin:
 
     def attempt_totals(self, run_ids: Sequence[int]) -> dict[int, tuple[int, float]]:
         """run id → (attempts made, seconds over all attempts); a running attempt counts until now."""
-        now = utcnow()
+        now = self.clock()
         totals: dict[int, tuple[int, float]] = {}
         with Session(self.engine) as s:
             rows = s.execute(

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Callable
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -56,9 +58,12 @@ def _remove_empty(path: Path) -> None:
 class Store(QueueMixin, ReadsMixin):
     """A results database at a SQLAlchemy URL; ``Store.open`` validates it."""
 
-    def __init__(self, engine: Engine, url: str) -> None:
+    def __init__(self, engine: Engine, url: str, clock: Callable[[], datetime] = utcnow) -> None:
         self.engine = engine
         self.url = url
+        self.clock = clock
+        """Now, in UTC without tzinfo: what claims, heartbeats, finishes, requeues and lease
+        checks read (``utcnow``; a test passes a clock it advances instead of sleeping)."""
         self.has_schema = False
         """False for a store opened with ``create=False`` that holds no trl schema yet."""
         self._unconfirmed: dict[tuple[Any, ...], Any] = {}
@@ -67,12 +72,13 @@ class Store(QueueMixin, ReadsMixin):
         e.g. how many duplicate metric rows schema 5 moved aside."""
 
     @classmethod
-    def open(cls, url: str, *, create: bool = True, read_only: bool = False) -> Store:
+    def open(cls, url: str, *, create: bool = True, read_only: bool = False,
+             clock: Callable[[], datetime] = utcnow) -> Store:
         """Connect, check the URL is a usable database, create the schema if missing.
         ``read_only`` (an existing SQLite file, ``create`` False): read it without writing
-        (:func:`~tactile_rl.store.engine.create_store_engine`)."""
+        (:func:`~tactile_rl.store.engine.create_store_engine`). ``clock``: :attr:`clock`."""
         engine = create_store_engine(url, read_only=read_only and not create)
-        store = cls(engine, url)
+        store = cls(engine, url, clock)
         new_file = sqlite_file(url) if engine.dialect.name == "sqlite" else None
         if new_file is not None and new_file.exists():
             new_file = None

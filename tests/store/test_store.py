@@ -28,11 +28,20 @@ from tactile_rl.store import (
     Store,
     StoreError,
 )
+from tests.conftest import Clock
 
 
 @pytest.fixture
 def store(db_url: str) -> Iterator[Store]:
     s = Store.open(db_url)
+    yield s
+    s.close()
+
+
+@pytest.fixture
+def timed(db_url: str, clock: Clock) -> Iterator[Store]:
+    """The store on a clock the test advances (leases run out without waiting)."""
+    s = Store.open(db_url, clock=clock)
     yield s
     s.close()
 
@@ -82,14 +91,17 @@ def test_claim_marks_running_and_counts_attempts(store: Store, synthetic: Path) 
     assert store.claim_next("w3", run_ids=[ids[0]]) is None
 
 
-def test_stale_runs_are_requeued_then_failed_after_max_attempts(store: Store, synthetic: Path) -> None:
+def test_stale_runs_are_requeued_then_failed_after_max_attempts(timed: Store, clock: Clock, synthetic: Path) -> None:
+    store = timed
     (run_id,) = store.enqueue(keys(synthetic, 1)).queued
     store.claim_next("dead-worker")
+    clock.advance(61)
     assert store.requeue_stale(lease_s=3600, max_attempts=2) == ([], [])
-    assert store.requeue_stale(lease_s=0, max_attempts=2) == ([run_id], [])
+    assert store.requeue_stale(lease_s=60, max_attempts=2) == ([run_id], [])
     assert store.get_run(run_id).status == "queued"
     store.claim_next("dead-again")
-    assert store.requeue_stale(lease_s=0, max_attempts=2) == ([], [run_id])
+    clock.advance(61)
+    assert store.requeue_stale(lease_s=60, max_attempts=2) == ([], [run_id])
     info = store.get_run(run_id)
     assert info.status == "failed" and "stopped heartbeating" in str(info.error)
 
@@ -237,27 +249,32 @@ def test_fencing_refuses_every_write_of_an_attempt_that_lost_its_run(store: Stor
     assert store.metric_count(run_id) == 2
 
 
-def test_a_run_is_stale_only_past_its_own_workers_lease(store: Store, synthetic: Path) -> None:
+def test_a_run_is_stale_only_past_its_own_workers_lease(timed: Store, clock: Clock, synthetic: Path) -> None:
     """A worker with a short lease does not take a run from one that heartbeats at a long
     lease's pace; ``trl status`` (held_runs) and the requeue tell the same time."""
+    store = timed
     slow, fast = store.enqueue(keys(synthetic, 2)).queued
     store.claim_next("patient", [slow], lease_s=3600.0)
     store.claim_next("hasty", [fast], lease_s=0.01)
-    time.sleep(0.05)
+    clock.advance(0.005)  # inside the short lease: nothing is stale yet
+    assert store.requeue_stale(lease_s=0.01, max_attempts=3) == ([], [])
+    clock.advance(0.045)
     assert store.requeue_stale(lease_s=0.01, max_attempts=3) == ([fast], [])
     assert store.get_run(slow).status == RunStatus.RUNNING and store.get_run(fast).status == RunStatus.QUEUED
     assert store.held_runs(default_lease_s=0.01) == []  # 0.05 s of silence is not half an hour
 
 
-def test_attempts_are_counted_and_timed_over_the_runs_whole_life(store: Store, synthetic: Path) -> None:
+def test_attempts_are_counted_and_timed_over_the_runs_whole_life(timed: Store, clock: Clock, synthetic: Path) -> None:
     """Fault 7: after a resume, tries shows every attempt and the time adds up over them."""
+    store = timed
     (run_id,) = store.enqueue(keys(synthetic, 1)).queued
     first = store.claim_next("w1", lease_s=30.0)
     assert store.finish(first.lease, RunStatus.INTERRUPTED)
     assert store.enqueue(keys(synthetic, 1)).queued == [run_id]  # the same command again
     second = store.claim_next("w2")
     assert second.attempts == 1  # the retry counter restarts with each command …
-    store.requeue_stale(lease_s=0, max_attempts=3)  # … w2 goes silent and loses the run
+    clock.advance(61)
+    store.requeue_stale(lease_s=60, max_attempts=3)  # … w2 goes silent and loses the run
     third = store.claim_next("w3")
     assert store.finish(third.lease, RunStatus.DONE)
     attempts = store.attempts_of(run_id)
@@ -298,16 +315,14 @@ def test_held_runs_wait_unclaimed_until_requeued_or_queued_again(store: Store, s
     assert store.claim_next("w").id == ids[1]
 
 
-def test_held_runs_are_those_whose_worker_is_silent_but_inside_its_lease(store: Store, synthetic: Path) -> None:
+def test_held_runs_are_those_whose_worker_is_silent_but_inside_its_lease(timed: Store, clock: Clock,
+                                                                          synthetic: Path) -> None:
+    store = timed
     store.enqueue(keys(synthetic, 2))
     quiet = store.claim_next("quiet-worker", lease_s=60.0)
     busy = store.claim_next("busy-worker", lease_s=60.0)
-    with store.engine.begin() as conn:  # the quiet worker's last beat was 40 s ago
-        conn.execute(text("UPDATE runs SET heartbeat_at = heartbeat_at - INTERVAL '40 seconds' WHERE id = :id")
-                     if store.engine.dialect.name == "postgresql" else
-                     text("UPDATE runs SET heartbeat_at = datetime(heartbeat_at, '-40 seconds') WHERE id = :id"),
-                     {"id": quiet.id})
-    store.heartbeat(busy.lease)
+    clock.advance(40)  # the quiet worker's last beat was 40 s ago …
+    store.heartbeat(busy.lease)  # … the busy one's is now
     (held,) = store.held_runs()
     assert held.run_id == quiet.id and held.worker == "quiet-worker"
     assert (held.requeue_at - held.heartbeat_at).total_seconds() == pytest.approx(60.0)

@@ -459,16 +459,9 @@ def worker_cmd(
 
 def _make_executor(state: AppState, executor: ExecutorName, ray_address: str | None, workers: int) -> Executor:
     """The executor, checked against the store and run storage before anything is queued."""
-    from tactile_rl.runner.executor import make_executor
+    from tactile_rl.runner.orchestrate import make_executor
 
-    if executor is ExecutorName.local:
-        if ray_address is not None:
-            raise UsageError("--ray-address needs --executor ray")
-        engine = make_executor(workers)
-    else:
-        from tactile_rl.runner.ray_executor import RayExecutor
-
-        engine = RayExecutor(ray_address, num_cpus=workers if workers > 1 and ray_address is None else None)
+    engine = make_executor(executor.value, workers, ray_address)
     engine.connect(state.db)
     return engine
 

@@ -15,6 +15,7 @@ USER_ERRORS = {
     "tactile_rl.cli": ["UsageError"],
     "tactile_rl.errors": ["SpecError"],
     "tactile_rl.families.base": ["FamilyError"],
+    "tactile_rl.runner.executor": ["ExecutorError"],
     "tactile_rl.runner.legacy": ["ConversionRefused"],
     "tactile_rl.runner.pidfile": ["PidfileError"],
     "tactile_rl.runner.plan": ["PlanError"],

@@ -24,13 +24,18 @@ from dataclasses import dataclass
 from multiprocessing.process import BaseProcess
 from typing import Self
 
+from tactile_rl.errors import TrlError
 from tactile_rl.runner.events import EmitFn, Event, WorkerLog
 from tactile_rl.runner.worker import StoreUnwritable, WorkerConfig, work_loop
 from tactile_rl.store import RunStatus, Store, worker_name
 
 
+class ExecutorError(TrlError, ValueError):
+    """An executor asked for with options it does not take (an address for the local one)."""
+
+
 class Executor(ABC):
-    """Where runs execute: ``with make_executor(2) as ex: ex.connect(url); ex.execute(config, ids, emit)``."""
+    """Where runs execute: ``with make_executor("local", 2) as ex: ex.connect(url); ex.execute(config, ids, emit)``."""
 
     def connect(self, db_url: str) -> None:  # noqa: B027 — optional: most executors have nothing to check
         """Check that this executor can serve the store at ``db_url`` (join its cluster, refuse a
@@ -226,7 +231,3 @@ def _drain(events: mp.Queue, emit: Callable[[Event | _StoreGone], None], wait_s:
             emit(events.get_nowait())
         except queue.Empty:
             return
-
-
-def make_executor(workers: int) -> Executor:
-    return InlineExecutor() if workers == 1 else LocalPoolExecutor(workers)

@@ -1,7 +1,8 @@
 """One command's runs, start to end: what ``trl run`` and ``trl worker`` do between queuing
 and printing, as a library call that needs no command line.
 
-:func:`execute_runs` requeues the runs of workers that died, names the ones held by a worker
+:func:`make_executor` builds the executor a command asks for (``--executor``, ``--workers``,
+``--ray-address``). :func:`execute_runs` requeues the runs of workers that died, names the ones held by a worker
 gone silent inside its lease, hands the queued runs to an executor while a display shows their
 progress, turns SIGTERM into the same clean stop as Ctrl-C, and decides the exit code from
 what the store holds afterwards. The CLI prints what the :class:`Outcome` says.
@@ -106,6 +107,24 @@ def requeue_gone_workers(store: Store, max_attempts: int) -> list[str]:
         lines += [f"run {i} {labels[i]}: {reason}; requeued now, without waiting out its lease" for i in requeued]
         lines += [f"run {i} {labels[i]}: {reason}; failed after {max_attempts} attempts" for i in failed]
     return lines
+
+
+def make_executor(kind: str = "local", workers: int = 1, address: str | None = None) -> Executor:
+    """The executor ``trl run`` and ``trl worker`` hand their runs to (``--executor``,
+    ``--workers``, ``--ray-address``), not yet connected: ``local`` is one worker in this
+    process (``workers`` 1) or a pool of ``workers`` processes; ``ray`` joins the cluster at
+    ``address``, or starts a local instance of ``workers`` CPUs (all of this machine's when 1)."""
+    from tactile_rl.runner.executor import ExecutorError, InlineExecutor, LocalPoolExecutor
+
+    if kind == "local":
+        if address is not None:
+            raise ExecutorError("--ray-address needs --executor ray")
+        return InlineExecutor() if workers == 1 else LocalPoolExecutor(workers)
+    if kind == "ray":
+        from tactile_rl.runner.ray_executor import RayExecutor
+
+        return RayExecutor(address, num_cpus=workers if workers > 1 and address is None else None)
+    raise ExecutorError(f"unknown executor {kind!r}; choose local or ray")
 
 
 def execute_runs(store: Store, run_ids: Sequence[int] | None, executor: Executor, display: DisplayFactory,

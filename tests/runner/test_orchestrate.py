@@ -15,8 +15,8 @@ import pytest
 from rich.console import Console
 
 from tactile_rl.runner.events import EmitFn, Event, RunProgress
-from tactile_rl.runner.executor import Executor, InlineExecutor, LocalPoolExecutor, make_executor
-from tactile_rl.runner.orchestrate import ExitCode, execute_runs
+from tactile_rl.runner.executor import Executor, ExecutorError, InlineExecutor, LocalPoolExecutor
+from tactile_rl.runner.orchestrate import ExitCode, execute_runs, make_executor
 from tactile_rl.runner.progress import ProgressDisplay
 from tactile_rl.runner.worker import WorkerConfig
 from tactile_rl.specs import load_registry
@@ -83,6 +83,24 @@ def test_every_run_done_exits_0_with_the_values_the_runs_showed(synthetic: Path,
     assert "S1/work/seed0/tiny: done" in shown.out.getvalue()
 
 
+def test_make_executor_builds_each_kind_from_the_commands_options() -> None:
+    from tactile_rl.runner.ray_executor import RayExecutor
+
+    assert isinstance(make_executor("local", 1), InlineExecutor)
+    pool = make_executor("local", 3)
+    assert isinstance(pool, LocalPoolExecutor) and pool.workers == 3
+    local_ray = make_executor("ray", 4)  # not connected: no Ray starts here
+    assert isinstance(local_ray, RayExecutor) and local_ray.address is None and local_ray.num_cpus == 4
+    cluster = make_executor("ray", 4, "auto")  # a cluster's CPUs are its own
+    assert isinstance(cluster, RayExecutor) and cluster.address == "auto" and cluster.num_cpus is None
+    every_cpu = make_executor("ray", 1)  # a local instance of all of this machine's CPUs
+    assert isinstance(every_cpu, RayExecutor) and every_cpu.num_cpus is None
+    with pytest.raises(ExecutorError, match="--ray-address needs --executor ray"):
+        make_executor("local", 2, "auto")
+    with pytest.raises(ExecutorError, match="choose local or ray"):
+        make_executor("dask", 2)
+
+
 def test_nothing_queued_opens_no_display_and_exits_0(synthetic: Path, tmp_path: Path) -> None:
     store, ids, config = _setup(tmp_path, synthetic, ["S1"])
     with InlineExecutor() as executor:
@@ -94,7 +112,7 @@ def test_nothing_queued_opens_no_display_and_exits_0(synthetic: Path, tmp_path: 
 
 def test_a_failed_run_exits_1_and_a_worker_covers_the_runs_it_touched(synthetic: Path, tmp_path: Path) -> None:
     store, ids, config = _setup(tmp_path, synthetic, ["S1", "S2"])
-    with make_executor(2) as executor:
+    with make_executor("local", 2) as executor:
         assert isinstance(executor, LocalPoolExecutor)
         outcome = execute_runs(store, None, executor, Shown(), config)  # `trl worker`: every queued run
     assert outcome.code == ExitCode.RUN_FAILED and sorted(outcome.run_ids) == sorted(ids)

@@ -26,7 +26,7 @@ from typing import Self
 
 from tactile_rl.errors import TrlError
 from tactile_rl.runner.events import EmitFn, Event, WorkerLog
-from tactile_rl.runner.worker import StoreUnwritable, WorkerConfig, work_loop
+from tactile_rl.runner.worker import StoreUnwritable, WorkerConfig, limit_threads, work_loop
 from tactile_rl.store import RunStatus, Store, worker_name
 
 
@@ -151,9 +151,7 @@ class LocalPoolExecutor(Executor):
         self.poll_s = poll_s
 
     def execute(self, config: WorkerConfig, run_ids: Sequence[int] | None, emit: EmitFn) -> None:
-        # Each run gets one core: BLAS and OpenMP pools read these when a child loads them.
-        for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-            os.environ.setdefault(var, str(config.torch_threads))
+        limit_threads(config.torch_threads)  # before the children start: they load numpy first
         ctx = mp.get_context("spawn")
         events: mp.Queue = ctx.Queue()
         store = Store.open(config.db_url)

@@ -49,7 +49,7 @@ from typing import Any
 from tactile_rl.errors import TrlError
 from tactile_rl.runner.events import EmitFn, Event, WorkerLog
 from tactile_rl.runner.executor import Executor, requeue_dead_worker
-from tactile_rl.runner.worker import WorkerConfig, work_loop
+from tactile_rl.runner.worker import THREAD_VARS, WorkerConfig, work_loop
 from tactile_rl.store import RunStatus, Store, StoreError, display_url, worker_name
 from tactile_rl.store.engine import without_password
 from tactile_rl.store.urls import scrub
@@ -77,8 +77,7 @@ STORE_HELP = ("give every node the store's password through libpq on that node: 
               "(host:port:database:user:password, mode 0600) for the user running `ray start`, or "
               "PGPASSFILE=<such a file> in its environment (see docs/cluster.md, step 1)")
 
-FORWARDED_ENV = ("TRL_FAMILY_MODULES", "TRL_SCRATCH", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
-                 "OPENBLAS_NUM_THREADS")
+FORWARDED_ENV = ("TRL_FAMILY_MODULES", "TRL_SCRATCH", *THREAD_VARS)
 """Environment variables of the driver that Ray workers on every node must see."""
 
 

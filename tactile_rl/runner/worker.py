@@ -493,7 +493,7 @@ def work_loop(config: WorkerConfig, emit: EmitFn, run_ids: Sequence[int] | None 
     names its workers can requeue exactly the runs of one that died. ``store``: an open
     store to reuse (a long-lived worker process); it is left open.
     """
-    _limit_threads(config.torch_threads)
+    limit_threads(config.torch_threads)
     own_store = store is None
     store = store or Store.open(config.db_url)
     worker = worker or worker_name()
@@ -518,10 +518,20 @@ def work_loop(config: WorkerConfig, emit: EmitFn, run_ids: Sequence[int] | None 
             store.close()
 
 
-def _limit_threads(n: int) -> None:
+THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+"""The variables the BLAS and OpenMP pools read when a library loads them; :func:`limit_threads`
+alone sets them."""
+
+
+def limit_threads(n: int) -> None:
+    """Each run gets ``n`` threads: :data:`THREAD_VARS` set (kept where the user set them) for
+    what loads later in this process and in the processes it starts — a pool's children, which
+    import numpy before their first run, and a Ray driver's workers (``FORWARDED_ENV``) — and
+    torch's own count where torch is loaded already. Every worker calls it (``work_loop``), and
+    a pool before it starts its children."""
     import os
 
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    for var in THREAD_VARS:
         os.environ.setdefault(var, str(n))
     # Families import torch lazily, after this: the variables above then take effect.
     # If torch is already loaded (inline worker in a long-lived process), set it directly.

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 from pathlib import Path
 
 import pytest
 
 from tactile_rl.runner.events import Event, RunEnded, RunProgress, RunStarted
 from tactile_rl.runner.executor import InlineExecutor, LocalPoolExecutor
-from tactile_rl.runner.worker import WorkerConfig
+from tactile_rl.runner.worker import THREAD_VARS, WorkerConfig, limit_threads
 from tactile_rl.specs import load_registry
 from tactile_rl.store import Store
 from tests.conftest import silence
@@ -85,3 +86,12 @@ def test_a_dead_worker_is_requeued_and_resumes_from_its_checkpoint(synthetic: Pa
     # … and the resumed run reproduces the uncrashed values exactly.
     assert frame["value"].tolist() == pytest.approx(expected, abs=0)
     assert store.last_checkpoint(ids[0]).name == "checkpoint-8.json"
+
+
+def test_thread_variables_are_set_once_for_every_run_and_keep_the_users(monkeypatch: pytest.MonkeyPatch) -> None:
+    for var in THREAD_VARS:
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")  # the user's own: kept
+    limit_threads(1)
+    assert {var: os.environ[var] for var in THREAD_VARS} == {
+        "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "3", "OPENBLAS_NUM_THREADS": "1"}

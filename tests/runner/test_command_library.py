@@ -173,18 +173,18 @@ def test_held_lines_name_the_silent_worker() -> None:
     assert line.markup and not line.highlight
 
 
-def test_the_plan_tables_mark_runs_too_large_for_a_node_and_list_calibrations() -> None:
-    rows = [PlanRow("E1", "Egg", "paper", 5, 2.0, 1.0, 3.0, 15.0, 1.5, True, "calibrated: #1", (1,)),
-            PlanRow("E2", "Egg", "paper", 5, 16.0, 1.0, 3.0, 15.0, 0.25, False, "calibrated: #1", (1,))]
+def test_the_plan_tables_mark_runs_too_large_for_a_node_and_list_measurements() -> None:
+    rows = [PlanRow("E1", "Egg", "paper", 5, 2.0, 1.0, 3.0, 15.0, 1.5, True, "priced: #1", (1,)),
+            PlanRow("E2", "Egg", "paper", 5, 16.0, 1.0, 3.0, 15.0, 0.25, False, "priced: #1", (1,))]
     cost = ClassCost(1, "tactile", "env", '{"task":"Egg"}', 0.002, "", "measured now", items=1e6)
-    plan = Plan(rows, nodes=2, cpus_per_node=8, wall_hours=4.0, calibrations=[cost], machine="here")
-    table, calibrations = views.plan_tables(plan, "Plan: budget paper", revision=None)
+    plan = Plan(rows, nodes=2, cpus_per_node=8, wall_hours=4.0, measurements=[cost], machine="here")
+    table, measured = views.plan_tables(plan, "Plan: budget paper", revision=None)
     assert table.title == "Plan: budget paper"
-    assert cells(table)[0] == ["E1", "Egg", "5", "2", "3", "15", "1.5", "calibrated: #1"]
+    assert cells(table)[0] == ["E1", "Egg", "5", "2", "3", "15", "1.5", "priced: #1"]
     assert cells(table)[1][6] == "[yellow]needs 16 CPUs, a node has 8[/] (0.25 h on 16)"
-    assert calibrations.title == "Calibrations: CPU-seconds per item on here"
-    assert cells(calibrations) == [["1", "tactile", "env", "task=Egg", "0.002", "0.556", "measured now (code )"]]
-    assert len(views.plan_tables(Plan(rows, 2, 8, 4.0), "no calibrations", None)) == 1
+    assert measured.title == "Measurements: CPU-seconds per item on here"
+    assert cells(measured) == [["1", "tactile", "env", "task=Egg", "0.002", "0.556", "measured now (code )"]]
+    assert len(views.plan_tables(Plan(rows, 2, 8, 4.0), "no measurements", None)) == 1
     assert "needs 16 CPUs, a node has 8 (0.25 h on 16)" in text(table)  # the markup is read
 
 

@@ -50,6 +50,13 @@ class Executor(ABC):
     def close(self) -> None:  # noqa: B027 — optional: most executors hold nothing between calls
         """Release what ``connect`` or ``execute`` acquired (a Ray instance started here). Idempotent."""
 
+    @classmethod
+    def describe_worker(cls, worker: str) -> str | None:
+        """For `trl status`: whose worker ``worker`` is, where this executor named it (each
+        executor that names its workers parses those names); None for a name it did not make.
+        The local executors' workers are ``host:pid`` (``store.worker_name``): that says itself."""
+        return None
+
     def __enter__(self) -> Self:
         return self
 

@@ -127,6 +127,20 @@ def make_executor(kind: str = "local", workers: int = 1, address: str | None = N
     raise ExecutorError(f"unknown executor {kind!r}; choose local or ray")
 
 
+def describe_worker(worker: str) -> str | None:
+    """For `trl status`: whose worker ``worker`` is, as the executor that named it says
+    (:meth:`Executor.describe_worker`); None where no executor made that name (a ``host:pid``
+    worker, which says itself)."""
+    from tactile_rl.runner.executor import InlineExecutor, LocalPoolExecutor
+    from tactile_rl.runner.ray_executor import RayExecutor
+
+    for kind in (InlineExecutor, LocalPoolExecutor, RayExecutor):
+        whose = kind.describe_worker(worker)
+        if whose is not None:
+            return whose
+    return None
+
+
 def execute_runs(store: Store, run_ids: Sequence[int] | None, executor: Executor, display: DisplayFactory,
                  config: WorkerConfig, on_held: Callable[[list[HeldRun]], None] | None = None,
                  on_gone: Callable[[list[str]], None] | None = None) -> Outcome:

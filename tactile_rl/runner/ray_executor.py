@@ -375,6 +375,11 @@ class RayExecutor(Executor):
             os.environ.pop(name, None)
         self._set_env.clear()
 
+    @classmethod
+    def describe_worker(cls, worker: str) -> str | None:
+        """Whose Ray task ``worker`` is (:func:`ray_worker_name` made it), for `trl status`."""
+        return describe_ray_worker(worker)
+
     # -------------------------------------------------------------- executing
     def execute(self, config: WorkerConfig, run_ids: Sequence[int] | None, emit: EmitFn) -> None:
         """A task for every queued run among ``run_ids`` (every queued run, and those queued
@@ -594,8 +599,9 @@ def ray_task_driver(worker: str) -> str | None:
 
 
 def describe_ray_worker(worker: str) -> str | None:
-    """For `trl status`: whose Ray task a worker name is, and whether that driver still runs
-    (known when it ran on this machine). None for a worker that is not a Ray task."""
+    """For `trl status` (:meth:`RayExecutor.describe_worker`): whose Ray task a worker name is,
+    and whether that driver still runs (known when it ran on this machine). None for a worker
+    that is not a Ray task."""
     driver = ray_task_driver(worker)
     if driver is None:
         return None

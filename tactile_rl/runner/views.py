@@ -80,11 +80,11 @@ def summary_table(rows: Sequence[SummaryRow]) -> Table | None:
 
 def held_lines(held: Sequence[HeldRun]) -> list[Line]:
     """A line per run held by a worker that went silent but is still inside its lease."""
-    from tactile_rl.runner.ray_executor import describe_ray_worker
+    from tactile_rl.runner.orchestrate import describe_worker
     from tactile_rl.store.store import utcnow
 
     now = utcnow()
-    return [Line(f"[yellow]stale:[/] {h.describe(now, describe_ray_worker(h.worker))}", highlight=False) for h in held]
+    return [Line(f"[yellow]stale:[/] {h.describe(now, describe_worker(h.worker))}", highlight=False) for h in held]
 
 
 def gone_lines(store: Store) -> tuple[list[Line], set[int]]:
@@ -132,8 +132,8 @@ def outcome_line(outcome: Outcome, store: Store, given_runs: bool) -> Line | Non
 
 # --------------------------------------------------------------------------- trl plan
 def plan_tables(plan: Plan, title: str, revision: str | None) -> list[Table]:
-    """The plan's rows, then (where it used any) its cost measurements; ``revision``: the code's
-    git revision now, to say which cached measurements older code took."""
+    """The plan's rows, then (where it used any) its calibrations; ``revision``: the code's
+    git revision now, to say which cached calibrations measured older code."""
     from tactile_rl.runner.plan import compact, number_text, source_text
 
     table = _table(title, ("experiment", "task", "runs", "CPUs/run", "CPU-h/run", "CPU-h", "h/run", "basis"), "fold")
@@ -142,14 +142,14 @@ def plan_tables(plan: Plan, title: str, revision: str | None) -> list[Table]:
             f"[yellow]needs {r.cpus_per_run:g} CPUs, a node has {plan.cpus_per_node}[/] ({number_text(r.wall_hours_per_run)} h on {r.cpus_per_run:g})"
         table.add_row(r.experiment, r.task, str(r.runs), f"{r.cpus_per_run:g}", number_text(r.cpu_hours_per_run),
                       number_text(r.cpu_hours), hours, r.basis)
-    if not plan.measurements:
+    if not plan.calibrations:
         return [table]
     columns = ("#", "family", "part", "cost class", "CPU-s/item", "CPU-h in plan", "source")
-    measured = _table(f"Measurements: CPU-seconds per item on {plan.machine}", columns, "fold")
-    for c in plan.measurements:
-        measured.add_row(str(c.index), c.family, c.part, compact(c.cost_class), f"{c.cpu_s_per_item:.4g}",
+    cal = _table(f"Calibrations: CPU-seconds per item on {plan.machine}", columns, "fold")
+    for c in plan.calibrations:
+        cal.add_row(str(c.index), c.family, c.part, compact(c.cost_class), f"{c.cpu_s_per_item:.4g}",
                     number_text(c.cpu_hours), source_text(c, revision))
-    return [table, measured]
+    return [table, cal]
 
 
 # ------------------------------------------------------------------------- trl status

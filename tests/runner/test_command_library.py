@@ -173,6 +173,21 @@ def test_held_lines_name_the_silent_worker() -> None:
     assert line.markup and not line.highlight
 
 
+def test_held_lines_ask_the_executor_that_named_a_worker_whose_it_is() -> None:
+    from tactile_rl.runner.executor import InlineExecutor, LocalPoolExecutor
+    from tactile_rl.runner.orchestrate import describe_worker
+    from tactile_rl.runner.ray_executor import RayExecutor, ray_worker_name
+
+    task = ray_worker_name("elsewhere:99", 7)  # a driver on another host: whether it runs is not known here
+    assert RayExecutor.describe_worker(task) == describe_worker(task) == "a Ray task of the trl driver elsewhere:99"
+    assert describe_worker("host:123") is None  # a local worker's host:pid says itself
+    assert InlineExecutor.describe_worker(task) is LocalPoolExecutor.describe_worker(task) is None
+    now = datetime.now()
+    (line,) = views.held_lines([HeldRun(7, "S1/work/seed0/tiny", task, now - timedelta(seconds=40),
+                                        now + timedelta(seconds=80))])
+    assert f"is held by worker {task} (a Ray task of the trl driver elsewhere:99), silent for " in line.text
+
+
 def test_the_plan_tables_mark_runs_too_large_for_a_node_and_list_measurements() -> None:
     rows = [PlanRow("E1", "Egg", "paper", 5, 2.0, 1.0, 3.0, 15.0, 1.5, True, "priced: #1", (1,)),
             PlanRow("E2", "Egg", "paper", 5, 16.0, 1.0, 3.0, 15.0, 0.25, False, "priced: #1", (1,))]

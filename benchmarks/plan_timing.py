@@ -4,7 +4,7 @@ epoch cost compares with measured epochs.
 For each family, in a new temporary folder (a fresh SQLite store):
 ``trl plan <family> --seeds 5 --budget paper --json`` twice, as real processes, with the
 wall-clock of each and the load average before it. Then, on the tactile store (its
-calibrations now cached), the plan's CPU-minutes per paper epoch of E1 and E2 on
+cost measurements now cached), the plan's CPU-minutes per paper epoch of E1 and E2 on
 BlockRotateXYZ against the epochs measured on the E1-curve / E2-curve runs (the median of
 epochs 4–10, ``docs/results.md``: 9.5 and 10.2 CPU-minutes on one core).
 
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     print(f"{os.cpu_count()} CPUs; registry {Path('experiments.toml').resolve()}\n")
     if args.families:
-        print("| family | first call (fresh store) | second call | calibrations measured | plan CPU-days |")
+        print("| family | first call (fresh store) | second call | cost classes measured | plan CPU-days |")
         print("|---|---:|---:|---:|---:|")
     stores: dict[str, Path] = {}
     with tempfile.TemporaryDirectory(prefix="trl-plan-timing-") as tmp:
@@ -87,8 +87,8 @@ def main(argv: list[str] | None = None) -> None:
             stores[family] = store
             first_s, first_load, first = plan(store, family, "--seeds", "5", "--budget", "paper")
             second_s, second_load, second = plan(store, family, "--seeds", "5", "--budget", "paper")
-            measured = sum(c["source"] == "measured now" for c in first["calibrations"])
-            again = sum(c["source"] == "measured now" for c in second["calibrations"])
+            measured = sum(c["source"] == "measured now" for c in first["measurements"])
+            again = sum(c["source"] == "measured now" for c in second["measurements"])
             assert again == 0, f"the second plan of {family} measured {again} classes again"
             print(f"| {family} | {first_s:.1f} s (load {first_load:.1f}) | {second_s:.1f} s (load {second_load:.1f}) "
                   f"| {measured} | {first['cpu_days']:,.1f} |")
@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> None:
                 measured_min = MEASURED_EPOCH_CPU_MIN[row["experiment"]]
                 print(f"| {row['experiment']} BlockRotateXYZ | {per_epoch:.2f} | {measured_min} | "
                       f"{per_epoch / measured_min:.2f} |")
-            for c in curve["calibrations"]:
+            for c in curve["measurements"]:
                 print(f"  #{c['index']} {c['part']} {c['cost_class']}: {c['detail']} (load {c['load_average']:.1f})")
     if args.curricula_small:
         curricula_small()

@@ -1,7 +1,7 @@
 """What E3's two noise choices (setting ``e3_noise``) make of real touch readings.
 
 Per task: the raw touch of 20 seeded episodes of uniformly random actions (the readings
-``studies/tactile_calibrate_e3.py`` calibrates σ on), passed through E3 once with noise on
+``studies/tactile_e3_sigma.py`` measures σ on), passed through E3 once with noise on
 ``every`` sensor (the default) and once on ``touched`` sensors only (non-zero after the
 neighbour smoothing), from the same noise stream. Printed as a markdown table:
 

@@ -355,7 +355,7 @@ def run_cmd(
 ) -> None:
     """Queue the runs of experiments and execute them on a local worker pool or on Ray.
 
-    Before a local run that the store's finished runs or cached calibrations (trl plan) put
+    Before a local run that the store's finished runs or cached cost measurements (trl plan) put
     above two hours on this machine, prints the estimate and, on a terminal, asks whether to
     start it (answering no stores nothing, exit 3); --yes does not ask.
 
@@ -382,7 +382,7 @@ def _interactive() -> bool:
 
 def _confirm_long_run(state: AppState, keys: list[RunKey], workers: int, force: bool, yes: bool) -> None:
     """Print the estimate of a local run longer than ``LONG_LOCAL_HOURS`` here, from what the
-    store holds (never a new calibration); on a terminal without ``--yes``, ask whether to go on.
+    store holds (never a new measurement); on a terminal without ``--yes``, ask whether to go on.
     No answer stops the command before anything is queued (exit 3: nothing failed, nothing done). Says nothing when the store
     holds nothing about these runs."""
     from tactile_rl.runner.plan import LONG_LOCAL_HOURS, PlanError, local_estimate
@@ -501,14 +501,14 @@ def plan_cmd(
     task: TaskOpt = None,
     nodes: Annotated[int, typer.Option("--nodes", help="Nodes of the cluster to plan for.")] = 1,
     cpus_per_node: Annotated[int | None, typer.Option("--cpus-per-node", help="CPUs per node; default this machine's.")] = None,
-    recalibrate: Annotated[bool, typer.Option("--recalibrate", help="Measure every cost class again (after a change to the code or the machine).")] = False,
-    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output: one object (totals, rows, calibrations).")] = False,
+    remeasure: Annotated[bool, typer.Option("--remeasure", help="Measure every cost class again (after a change to the code or the machine).")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output: one object (totals, rows, measurements).")] = False,
 ) -> None:
     """What runs would cost: CPU-hours per run and in total, and the wall-clock on a cluster.
 
     Each cost class (the settings that change what a run's steps cost) is measured once on
     this machine, on the CPU clock, and kept in the store for the next plan; finished runs
-    with the same settings are used as they are. The output lists the calibrations it used.
+    with the same settings are used as they are. The output lists the cost measurements it used.
     Nothing is queued.
 
     Example: trl plan tactile --seeds 5 --budget paper --nodes 8 --cpus-per-node 64
@@ -522,17 +522,17 @@ def plan_cmd(
     per_node = cpus_per_node or os.cpu_count() or 1
     if nodes < 1 or per_node < 1:
         raise UsageError(f"--nodes and --cpus-per-node must be at least 1, got {nodes} and {per_node}")
-    store = state.store()  # calibrations are kept there
+    store = state.store()  # cost measurements are kept there
     log = (lambda text: print(text, file=sys.stderr)) if as_json else state.console.print
     try:
-        plan = make_plan(keys, store, nodes, per_node, log=log, recalibrate=recalibrate)
+        plan = make_plan(keys, store, nodes, per_node, log=log, remeasure=remeasure)
     finally:
         store.close()
     if as_json:
         print(json.dumps(plan.as_json(), indent=2))
         return
     title = f"Plan: budget {budget}, {len({k.seed for k in keys})} seed(s), store {state.shown_db}"
-    revision = git_revision() if plan.calibrations else None  # which cached calibrations measured older code
+    revision = git_revision() if plan.measurements else None  # which cached measurements older code took
     _show(state, [*plan_tables(plan, title, revision), summary_line(plan)])
 
 

@@ -397,7 +397,7 @@ class FamilyContract(Protocol):
     ``analyses`` (:class:`Analysis` by name, or a :class:`Lazy` naming that mapping; read
     through :func:`analyses_of`), ``report_options`` (:class:`ReportOption` by name; read
     through :func:`report_options_of`), and :class:`Family`'s run-planning hooks
-    (``resources``, ``work``, ``calibration``, ``check_task``, ``costs``).
+    (``resources``, ``work``, ``short_settings``, ``check_task``, ``costs``).
     """
 
     @property
@@ -469,8 +469,8 @@ class Family:
     work: Callable[[Any], float] | None = None
     """The size of a run in the family's own work units (training cycles, env steps), from
     its settings: ``trl plan`` scales a measured seconds-per-unit by it."""
-    calibration: Callable[[Any, int], Any] | None = None
-    """``calibration(settings, n)``: short settings of about ``n`` work units at the run's
+    short_settings: Callable[[Any, int], Any] | None = None
+    """``short_settings(settings, n)``: short settings of about ``n`` work units at the run's
     own per-unit cost. ``trl plan`` times n = 1 and n = 2 when the store holds no finished
     run to measure, and takes the difference (set-up costs cancel); None: it times the
     settings themselves. Used only by families without ``costs``."""
@@ -492,7 +492,7 @@ class Family:
     """``costs(task, settings)``: one run's cost parts, each with its cost class (the
     settings that change what one item costs) and a way to time a few items
     (``families/costs.py``). ``trl plan`` measures each class once, keeps it in the store
-    and reuses it; None: ``calibration``'s short runs, one class per experiment and task."""
+    and reuses it; None: ``short_settings``' short runs, one class per experiment and task."""
 
 
 def run_resources(family: object, settings: Any) -> dict[str, float]:

@@ -9,7 +9,7 @@ costs ``Σ items × CPU-seconds per item``. The CPU-seconds per item come from:
 1. finished runs in the store with the very same settings (experiment, task, budget and
    settings hash): the median wall-clock of their last attempt × the CPUs they reserved;
    else
-2. the ``calibrations`` table (``store/calibrations.py``): a measurement of the class taken
+2. the store's cost measurements (``store/cost_measurements.py``): one of the class taken
    earlier on this machine (hostname, CPU model, OS) with this package version; else
 3. a measurement now: ``CostPart.measure()`` times a few items with the family's own code
    at the run's sizes on the process's CPU clock, and the plan stores it for the next plan.
@@ -17,7 +17,7 @@ costs ``Σ items × CPU-seconds per item``. The CPU-seconds per item come from:
 So a plan measures each class once, however many runs share it (tactile: 8 env classes and
 5 learner classes for E1–E11 × 4 tasks), and the next plan measures nothing. A family
 without ``costs`` gets one part per experiment and task, measured by two short runs
-(``Family.calibration(settings, n)`` at n = 1 and 2; the difference cancels set-up).
+(``Family.short_settings(settings, n)`` at n = 1 and 2; the difference cancels set-up).
 
 A run's wall-clock is its serial parts plus its parallel parts (``CostPart.parallel``: env
 steps in subprocesses) over its CPUs (``Family.resources``). The cluster's wall-clock packs
@@ -51,7 +51,7 @@ from tactile_rl.specs import RunKey, settings_from_json
 from tactile_rl.store import RunInfo, RunStatus, Store
 
 if TYPE_CHECKING:
-    from tactile_rl.store.calibrations import Machine
+    from tactile_rl.store.cost_measurements import Machine
 
 
 class PlanError(TrlError, ValueError):
@@ -122,7 +122,7 @@ class PlanRow:
             "cpus_per_run": self.cpus_per_run, "units_per_run": self.units_per_run,
             "cpu_hours_per_run": self.cpu_hours_per_run, "cpu_hours": self.cpu_hours,
             "wall_hours_per_run": self.wall_hours_per_run, "fits_on_a_node": self.fits, "basis": self.basis,
-            "calibrations": list(self.classes),
+            "measurements": list(self.classes),
         }
 
 
@@ -134,11 +134,11 @@ class Plan:
     wall_hours: float | None
     """Projected wall-clock of the runs that fit on a node, on ``nodes × cpus_per_node``
     (greedy packing); None when no run fits."""
-    calibrations: list[ClassCost] = field(default_factory=list)
+    measurements: list[ClassCost] = field(default_factory=list)
     machine: str = ""
     unknown_runs: int = 0
     """Runs left out of ``rows``: a plan made ``cached_only`` found neither finished runs of their
-    settings nor a cached calibration of every class they need."""
+    settings nor a cached measurement of every class they need."""
 
     @property
     def cpu_hours(self) -> float:
@@ -157,7 +157,7 @@ class Plan:
             "runs_too_large": sum(r.runs for r in large),
             "cpus_per_node_needed": max((math.ceil(r.cpus_per_run) for r in self.rows), default=1),
             "machine": self.machine, "rows": [r.as_json() for r in self.rows],
-            "calibrations": [c.as_json() for c in self.calibrations],
+            "measurements": [c.as_json() for c in self.measurements],
         }
 
 
@@ -184,7 +184,7 @@ def cost_parts(key: RunKey) -> list[CostPart]:
     if declared is not None:
         return list(declared(key.task, settings))
     units = run_work(fam, settings)
-    shorten = getattr(fam, "calibration", None)
+    shorten = getattr(fam, "short_settings", None)
     job = {"experiment": key.experiment, "family": key.family, "task": key.task, "seed": key.seed, "budget": key.budget}
     measure = functools.partial(short_runs, fam.run, job,
                                 (lambda n: shorten(settings, n)) if shorten is not None else (lambda n: settings),
@@ -221,26 +221,26 @@ class _RunCost:
 
 
 def make_plan(keys: Sequence[RunKey], store: Store | None, nodes: int, cpus_per_node: int,
-              log: Callable[[str], None] = lambda _: None, *, recalibrate: bool = False,
+              log: Callable[[str], None] = lambda _: None, *, remeasure: bool = False,
               cached_only: bool = False) -> Plan:
     """The plan of ``keys`` (and the runs they need) on ``nodes × cpus_per_node`` CPUs,
-    measuring the cost classes the store does not hold yet (all with ``recalibrate``) and
+    measuring the cost classes the store does not hold yet (all with ``remeasure``) and
     storing what it measures. With ``cached_only`` it measures nothing (no simulator starts):
-    runs it has no finished runs or cached calibrations for are left out and counted in
+    runs it has no finished runs or cached measurements for are left out and counted in
     ``Plan.unknown_runs``.
 
     In three steps: each run's cost from finished runs of its settings, else its cost parts
     (:func:`_run_costs`); each cost class those parts need, cached or measured now
-    (:func:`_class_costs`); the runs' costs from their classes (:func:`_calibrated`). Then
+    (:func:`_class_costs`); the runs' costs from their classes (:func:`_priced`). Then
     rows per experiment, task and budget (:func:`_plan_rows`) and the runs packed onto nodes."""
-    from tactile_rl.store.calibrations import this_machine
+    from tactile_rl.store.cost_measurements import this_machine
 
     if nodes < 1 or cpus_per_node < 1:
         raise PlanError(f"--nodes and --cpus-per-node must be at least 1, got {nodes} and {cpus_per_node}")
     machine = this_machine()
     runs, parts_of = _run_costs(keys, store)
-    classes = _class_costs(runs, parts_of, store, machine, log, recalibrate, cached_only)
-    unknown = _calibrated(runs, parts_of, classes)
+    classes = _class_costs(runs, parts_of, store, machine, log, remeasure, cached_only)
+    unknown = _priced(runs, parts_of, classes)
     runs = [rc for i, rc in enumerate(runs) if i not in unknown]
     fitting = [(rc.wall_s / 3600.0, rc.cpus) for rc in runs if rc.cpus <= cpus_per_node]
     wall = pack(fitting, nodes, cpus_per_node) if fitting else None
@@ -274,18 +274,18 @@ def _run_costs(keys: Sequence[RunKey], store: Store | None) -> tuple[list[_RunCo
 
 
 def _class_costs(runs: list[_RunCost], parts_of: dict[int, list[CostPart]], store: Store | None, machine: Machine,
-                 log: Callable[[str], None], recalibrate: bool, cached_only: bool
+                 log: Callable[[str], None], remeasure: bool, cached_only: bool
                  ) -> dict[tuple[str, str, str], ClassCost]:
     """Every cost class the parts need, numbered in order of first use: cached, else measured
     now (once) and stored; with ``cached_only`` a class not cached is left out. ``log`` gets one
-    ``calibrating …`` line per family and part before its first measurement, saying how many
+    ``measuring …`` line per family and part before its first measurement, saying how many
     cost classes of it are measured (the classes themselves are in the plan's table)."""
     from tactile_rl import __version__
-    from tactile_rl.store.calibrations import add_calibration, find_calibrations
+    from tactile_rl.store.cost_measurements import add_measurement, find_measurements
     from tactile_rl.store.store import git_revision
 
     revision = git_revision()
-    cached = {} if store is None or recalibrate else find_calibrations(store, machine, __version__)
+    cached = {} if store is None or remeasure else find_measurements(store, machine, __version__)
     classes: dict[tuple[str, str, str], ClassCost] = {}
     to_measure: dict[tuple[str, str], set[str]] = {}
     for i, parts in parts_of.items():
@@ -306,12 +306,12 @@ def _class_costs(runs: list[_RunCost], parts_of: dict[int, list[CostPart]], stor
                 if (family, part.name) not in announced:
                     announced.add((family, part.name))
                     n = len(to_measure[(family, part.name)])
-                    log(f"calibrating {family} {part.name} on this machine: "
+                    log(f"measuring {family} {part.name} on this machine: "
                         + (f"{n} cost classes …" if n > 1 else f"{compact(part.class_json)} …"))
                 load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
                 m: Measurement = part.measure()
                 if store is not None:
-                    info = add_calibration(store, family, part.name, part.class_json, m.cpu_s_per_item, m.detail,
+                    info = add_measurement(store, family, part.name, part.class_json, m.cpu_s_per_item, m.detail,
                                            machine, __version__, revision, load)
                 classes[ident] = ClassCost(len(classes) + 1, family, part.name, part.class_json, m.cpu_s_per_item,
                                            m.detail, "measured now", info.measured_at if info else None,
@@ -323,8 +323,8 @@ def _class_costs(runs: list[_RunCost], parts_of: dict[int, list[CostPart]], stor
     return classes
 
 
-def _calibrated(runs: list[_RunCost], parts_of: dict[int, list[CostPart]],
-                classes: dict[tuple[str, str, str], ClassCost]) -> set[int]:
+def _priced(runs: list[_RunCost], parts_of: dict[int, list[CostPart]],
+            classes: dict[tuple[str, str, str], ClassCost]) -> set[int]:
     """Price each run that has parts from its classes (a part ``shared`` by runs of a seed
     counted once), adding its items to the classes; returns the runs left unknown (a class
     missing)."""
@@ -354,7 +354,7 @@ def _calibrated(runs: list[_RunCost], parts_of: dict[int, list[CostPart]],
         rc.cpu_s = serial + parallel
         rc.wall_s = serial + parallel / max(rc.cpus, 1.0)
         rc.classes.sort()
-        rc.basis = "calibrated: " + ", ".join(f"#{n}" for n in rc.classes)
+        rc.basis = "priced: " + ", ".join(f"#{n}" for n in rc.classes)
     return unknown
 
 
@@ -371,7 +371,7 @@ def _plan_rows(runs: list[_RunCost], cpus_per_node: int) -> list[PlanRow]:
         bases = list(dict.fromkeys(r.basis for r in group))
         row_classes = tuple(sorted({c for r in group for c in r.classes}))
         if len(bases) > 1 and row_classes:
-            bases = ["calibrated: " + ", ".join(f"#{c}" for c in row_classes)]
+            bases = ["priced: " + ", ".join(f"#{c}" for c in row_classes)]
         rows.append(PlanRow(experiment, task, budget, n, cpus, group[0].units, cpu_h / n, cpu_h,
                             sum(r.wall_s for r in group) / 3600.0 / n, cpus <= cpus_per_node, "; ".join(bases),
                             row_classes))
@@ -420,7 +420,7 @@ class LocalEstimate:
     unknown_runs: int
     """Runs left out: nothing in the store says what they cost."""
     from_finished: int
-    """Runs estimated from finished runs of the same settings (the others: cached calibrations)."""
+    """Runs estimated from finished runs of the same settings (the others: cached cost measurements)."""
     cpu_hours: float
     wall_hours: float
     """Hours on this machine: ``workers`` runs at a time, on ``cpus`` CPUs."""
@@ -433,7 +433,7 @@ class LocalEstimate:
         if self.from_finished:
             sources.append(f"finished runs of the same settings for {self.from_finished}")
         if self.from_finished < self.runs:
-            sources.append(f"cached calibrations (trl plan) for {self.runs - self.from_finished}")
+            sources.append(f"cached cost measurements (trl plan) for {self.runs - self.from_finished}")
         text = (f"{_num(self.cpu_hours)} CPU-hours, about {_hours_text(self.wall_hours)} on this machine "
                 f"({self.workers} worker{'s' if self.workers != 1 else ''}, {self.cpus} CPUs) for "
                 f"{self.runs} run(s); from {' and '.join(sources)}")
@@ -447,7 +447,7 @@ def local_estimate(keys: Sequence[RunKey], store: Store, workers: int, *, force:
     """The runs of ``keys`` and the runs they need that are not done yet (``force``: ``keys``
     themselves also when done) as they would run here, ``workers`` at a time on ``cpus`` CPUs
     (default this machine's): a :func:`make_plan` made ``cached_only``, so from finished runs
-    and cached calibrations only; nothing is measured, no simulator starts. None when nothing
+    and cached cost measurements only; nothing is measured, no simulator starts. None when nothing
     is left to run or the store says nothing about what is.
 
     A run's wall-clock here is at least its CPU-hours over this machine's CPUs; the command's

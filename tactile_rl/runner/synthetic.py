@@ -201,7 +201,7 @@ def cost_parts(task: str, s: SyntheticSettings) -> list[CostPart]:
         return dataclasses.replace(s, steps=5 * n, checkpoint_every=0, fail_at_step=-1, crash_at_step=-1,
                                    wait_at_step=-1)
 
-    job = {"experiment": "calibration", "family": "synthetic", "task": task, "seed": 0, "budget": "calibration"}
+    job = {"experiment": "measurement", "family": "synthetic", "task": task, "seed": 0, "budget": "measurement"}
     measure = functools.partial(short_runs, run, job, settings_for, lambda x: float(x.steps), "step")
     return [CostPart("step", {"work": s.work, "step_s": s.step_s}, float(s.steps), measure, parallel=True)]
 
@@ -213,8 +213,8 @@ FAMILY = Family(
     summary_keys=(("value", "value"),),
     resources=lambda s: {"CPU": s.cpus},
     work=lambda s: float(s.steps),
-    calibration=lambda s, n: dataclasses.replace(s, steps=min(s.steps, 5 * n), fail_at_step=-1, crash_at_step=-1,
-                                                wait_at_step=-1),
+    short_settings=lambda s, n: dataclasses.replace(s, steps=min(s.steps, 5 * n), fail_at_step=-1, crash_at_step=-1,
+                                                   wait_at_step=-1),
     costs=cost_parts,
     # check_task: none; synthetic's tasks take any settings (curricula's: a one-phase task)
 )

@@ -132,8 +132,8 @@ def outcome_line(outcome: Outcome, store: Store, given_runs: bool) -> Line | Non
 
 # --------------------------------------------------------------------------- trl plan
 def plan_tables(plan: Plan, title: str, revision: str | None) -> list[Table]:
-    """The plan's rows, then (where it used any) its calibrations; ``revision``: the code's
-    git revision now, to say which cached calibrations measured older code."""
+    """The plan's rows, then (where it used any) its cost measurements; ``revision``: the code's
+    git revision now, to say which cached measurements older code took."""
     from tactile_rl.runner.plan import compact, number_text, source_text
 
     table = _table(title, ("experiment", "task", "runs", "CPUs/run", "CPU-h/run", "CPU-h", "h/run", "basis"), "fold")
@@ -142,14 +142,14 @@ def plan_tables(plan: Plan, title: str, revision: str | None) -> list[Table]:
             f"[yellow]needs {r.cpus_per_run:g} CPUs, a node has {plan.cpus_per_node}[/] ({number_text(r.wall_hours_per_run)} h on {r.cpus_per_run:g})"
         table.add_row(r.experiment, r.task, str(r.runs), f"{r.cpus_per_run:g}", number_text(r.cpu_hours_per_run),
                       number_text(r.cpu_hours), hours, r.basis)
-    if not plan.calibrations:
+    if not plan.measurements:
         return [table]
     columns = ("#", "family", "part", "cost class", "CPU-s/item", "CPU-h in plan", "source")
-    cal = _table(f"Calibrations: CPU-seconds per item on {plan.machine}", columns, "fold")
-    for c in plan.calibrations:
-        cal.add_row(str(c.index), c.family, c.part, compact(c.cost_class), f"{c.cpu_s_per_item:.4g}",
+    measured = _table(f"Measurements: CPU-seconds per item on {plan.machine}", columns, "fold")
+    for c in plan.measurements:
+        measured.add_row(str(c.index), c.family, c.part, compact(c.cost_class), f"{c.cpu_s_per_item:.4g}",
                     number_text(c.cpu_hours), source_text(c, revision))
-    return [table, cal]
+    return [table, measured]
 
 
 # ------------------------------------------------------------------------- trl status

@@ -40,7 +40,7 @@ def test_every_command_s_help_breaks_lines_only_between_paragraphs_examples_and_
             for line in paragraph.splitlines()[1:]:
                 assert line.startswith(("Example:", "- ", "* ")), (name, line)
     run_help = dict(helps)["trl run"]
-    assert ("Before a local run that the store's finished runs or cached calibrations (trl plan) put above two "
+    assert ("Before a local run that the store's finished runs or cached cost measurements (trl plan) put above two "
             "hours on this machine, prints the estimate") in run_help
 
 

@@ -1,5 +1,5 @@
 """Every built-in family's cost parts measure at their own settings: what ``trl plan`` times
-when the store holds no finished run and no cached calibration. Each probe builds its settings
+when the store holds no finished run and no cached cost measurement. Each probe builds its settings
 from the run's (a learner cycle without gradient steps, one env, a short phase), so a probe
 whose settings the family's own checks refuse would stop every plan of that family."""
 

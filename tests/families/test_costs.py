@@ -118,10 +118,10 @@ def test_contour_runs_of_a_seed_share_one_classifier(
     monkeypatch.setenv("TRL_DB", f"sqlite:///{tmp_path / 'results.db'}")
     assert main(["plan", "contour", "--seeds", "2", "--budget", "tiny", "--json"]) == 0
     plan = json.loads(capsys.readouterr().out)
-    by_part = {(c["part"], c["cost_class"].get("learner")): c for c in plan["calibrations"]}
+    by_part = {(c["part"], c["cost_class"].get("learner")): c for c in plan["measurements"]}
     assert by_part[("classifier", None)]["items"] == 2  # once per seed: the seed's classifier run
     assert by_part[("learning and trials", "q")]["items"] == 4 and by_part[("learning and trials", "clup")]["items"] == 2
     rows = {r["experiment"]: r for r in plan["rows"]}
     classifier = by_part[("classifier", None)]["index"]
-    assert rows["classifier"]["runs"] == 2 and rows["classifier"]["calibrations"] == [classifier]
-    assert classifier not in rows["Q"]["calibrations"] and classifier not in rows["CLUP"]["calibrations"]
+    assert rows["classifier"]["runs"] == 2 and rows["classifier"]["measurements"] == [classifier]
+    assert classifier not in rows["Q"]["measurements"] and classifier not in rows["CLUP"]["measurements"]

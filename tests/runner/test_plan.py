@@ -11,7 +11,7 @@ import pytest
 from tactile_rl.cli import main
 from tactile_rl.runner.plan import pack
 from tactile_rl.store import Store
-from tactile_rl.store.calibrations import calibration_count, find_calibrations, this_machine
+from tactile_rl.store.cost_measurements import find_measurements, measurement_count, this_machine
 
 
 def plan_json(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[dict, str]:
@@ -27,44 +27,44 @@ def test_packing_fills_every_node_longest_runs_first() -> None:
     assert pack([], nodes=3, cpus_per_node=8) == 0.0
 
 
-def test_one_calibration_per_cost_class_kept_in_the_store_and_reused(
+def test_one_measurement_per_cost_class_kept_in_the_store_and_reused(
         synthetic: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # S1, S2 and CRASH differ in settings that do not change what a step costs: one class.
     plan, err = plan_json(capsys, "S1", "S2", "CRASH", "--seeds", "3", "--budget", "paper")
-    assert err.count("calibrating synthetic step") == 1
-    (cal,) = plan["calibrations"]
+    assert err.count("measuring synthetic step") == 1
+    (cal,) = plan["measurements"]
     assert (cal["family"], cal["part"], cal["cost_class"], cal["source"]) == (
         "synthetic", "step", {"work": 0, "step_s": 0.0}, "measured now")
     assert cal["items"] == 3 * 3 * 60 and cal["machine"] == this_machine().describe()
-    assert [(r["experiment"], r["runs"], r["basis"], r["calibrations"]) for r in plan["rows"]] == [
-        (e, 3, "calibrated: #1", [1]) for e in ("S1", "S2", "CRASH")]
+    assert [(r["experiment"], r["runs"], r["basis"], r["measurements"]) for r in plan["rows"]] == [
+        (e, 3, "priced: #1", [1]) for e in ("S1", "S2", "CRASH")]
     assert plan["cpu_hours"] == pytest.approx(cal["cpu_hours"])
     assert plan["rows"][0]["cpu_hours_per_run"] == pytest.approx(60 * cal["cpu_s_per_item"] / 3600)
 
     store = Store.open(f"sqlite:///{tmp_path / 'results.db'}")
-    assert calibration_count(store) == 1 and store.list_runs() == []  # a calibration kept, nothing queued
-    (stored,) = find_calibrations(store, this_machine(), cal["package_version"]).values()
+    assert measurement_count(store) == 1 and store.list_runs() == []  # a measurement kept, nothing queued
+    (stored,) = find_measurements(store, this_machine(), cal["package_version"]).values()
 
     # The second plan measures nothing: same row, same numbers, said to be cached.
     again, err = plan_json(capsys, "S1", "S2", "CRASH", "--seeds", "3", "--budget", "paper")
-    assert "calibrating" not in err
-    assert calibration_count(store) == 1
-    (cached,) = again["calibrations"]
+    assert "measuring" not in err
+    assert measurement_count(store) == 1
+    (cached,) = again["measurements"]
     assert cached["source"] == "cached" and cached["cpu_s_per_item"] == stored.cpu_s_per_item
     assert cached["measured_at"] == stored.measured_at.isoformat() + "Z"
     assert again["cpu_hours"] == plan["cpu_hours"]
 
-    # Another cost class (small: work = 5) is measured once more; --recalibrate measures again.
+    # Another cost class (small: work = 5) is measured once more; --remeasure measures again.
     small, err = plan_json(capsys, "S1", "--budget", "small")
-    assert small["calibrations"][0]["cost_class"] == {"work": 5, "step_s": 0.0}
-    assert err.count("calibrating") == 1 and calibration_count(store) == 2
-    _, err = plan_json(capsys, "S1", "S2", "--budget", "paper", "--recalibrate")
-    assert err.count("calibrating") == 1 and calibration_count(store) == 3
+    assert small["measurements"][0]["cost_class"] == {"work": 5, "step_s": 0.0}
+    assert err.count("measuring") == 1 and measurement_count(store) == 2
+    _, err = plan_json(capsys, "S1", "S2", "--budget", "paper", "--remeasure")
+    assert err.count("measuring") == 1 and measurement_count(store) == 3
 
-    # The text output names the calibration and where it came from.
+    # The text output names the measurement and where it came from.
     assert main(["plan", "S1", "--budget", "paper"]) == 0
     out = capsys.readouterr().out
-    assert "Calibrations: CPU-seconds per item on" in out and "cached: measured" in out
+    assert "Measurements: CPU-seconds per item on" in out and "cached: measured" in out
     store.close()
 
 
@@ -84,10 +84,10 @@ def test_finished_runs_of_the_same_settings_are_used_as_measured(
     assert (row["experiment"], row["task"], row["runs"]) == ("S1", "work", 5)
     assert row["basis"] == "measured: 2 finished run(s) of these settings (wall-clock × CPUs)"
     assert row["cpu_hours_per_run"] == pytest.approx(sum(seconds) / 2 / 3600)  # the median of two
-    assert plan["calibrations"] == [] and "calibrating" not in err
-    # Another budget has other settings: those runs say nothing about it, so it is calibrated.
+    assert plan["measurements"] == [] and "measuring" not in err
+    # Another budget has other settings: those runs say nothing about it, so it is measured.
     plan, err = plan_json(capsys, "S1", "--budget", "paper")
-    assert plan["rows"][0]["basis"] == "calibrated: #1" and "calibrating" in err
+    assert plan["rows"][0]["basis"] == "priced: #1" and "measuring" in err
     assert store.metric_count() == before and len(store.list_runs()) == 2  # nothing queued
     store.close()
 
@@ -129,20 +129,20 @@ def test_bad_cluster_sizes_are_a_one_line_error_and_create_no_store(
     assert not (tmp_path / "results.db").exists()
 
 
-def test_the_json_output_holds_totals_rows_and_calibrations(
+def test_the_json_output_holds_totals_rows_and_measurements(
         synthetic: Path, capsys: pytest.CaptureFixture[str]) -> None:
     plan, _ = plan_json(capsys, "S1", "--seeds", "4", "--budget", "paper", "--nodes", "2", "--cpus-per-node", "1")
     assert set(plan) == {"cpu_hours", "cpu_days", "nodes", "cpus_per_node", "wall_hours", "runs_too_large",
-                         "cpus_per_node_needed", "machine", "rows", "calibrations"}
+                         "cpus_per_node_needed", "machine", "rows", "measurements"}
     assert (plan["nodes"], plan["cpus_per_node"], plan["runs_too_large"]) == (2, 1, 0)
     (row,) = plan["rows"]
     assert set(row) == {"experiment", "task", "budget", "runs", "cpus_per_run", "units_per_run", "cpu_hours_per_run",
-                        "cpu_hours", "wall_hours_per_run", "fits_on_a_node", "basis", "calibrations"}
+                        "cpu_hours", "wall_hours_per_run", "fits_on_a_node", "basis", "measurements"}
     assert row["units_per_run"] == 60 and row["wall_hours_per_run"] == pytest.approx(row["cpu_hours_per_run"])
     # 4 equal runs on 2 one-CPU nodes: two after one another on each.
     assert plan["wall_hours"] == pytest.approx(2 * row["wall_hours_per_run"])
     assert plan["cpu_days"] == pytest.approx(plan["cpu_hours"] / 24)
-    (cal,) = plan["calibrations"]
+    (cal,) = plan["measurements"]
     assert set(cal) == {"index", "family", "part", "cost_class", "cpu_s_per_item", "items", "cpu_hours", "source",
                         "measured_at", "machine", "package_version", "git_revision", "load_average", "detail"}
 
@@ -156,14 +156,14 @@ def test_a_family_without_costs_is_timed_by_short_runs_per_experiment_and_task(
     monkeypatch.setenv("TRL_FAMILY_MODULES", "synthetic=costless_synthetic")
     plan, err = plan_json(capsys, "S1", "S2", "--seeds", "2", "--budget", "paper")
     # one class per experiment and task, announced in one line
-    assert err.count("calibrating synthetic run unit") == 1 and "run unit on this machine: 2 cost classes …" in err
-    assert [c["cost_class"]["experiment"] for c in plan["calibrations"]] == ["S1", "S2"]
+    assert err.count("measuring synthetic run unit") == 1 and "run unit on this machine: 2 cost classes …" in err
+    assert [c["cost_class"]["experiment"] for c in plan["measurements"]] == ["S1", "S2"]
     assert all(c["detail"].startswith(("short runs of 5 and 10 run unit(s)", "a short run of 10 run unit(s)"))
-               for c in plan["calibrations"])
-    assert [r["calibrations"] for r in plan["rows"]] == [[1], [2]]
-    assert plan["rows"][0]["cpu_hours_per_run"] == pytest.approx(60 * plan["calibrations"][0]["cpu_s_per_item"] / 3600)
+               for c in plan["measurements"])
+    assert [r["measurements"] for r in plan["rows"]] == [[1], [2]]
+    assert plan["rows"][0]["cpu_hours_per_run"] == pytest.approx(60 * plan["measurements"][0]["cpu_s_per_item"] / 3600)
     again, err = plan_json(capsys, "S1", "S2", "--seeds", "2", "--budget", "paper")
-    assert "calibrating" not in err and {c["source"] for c in again["calibrations"]} == {"cached"}
+    assert "measuring" not in err and {c["source"] for c in again["measurements"]} == {"cached"}
 
 
 def test_numbers_print_without_exponents_and_class_names_without_unset_settings() -> None:

@@ -44,7 +44,7 @@ def logged(tmp_path_factory: pytest.TempPathFactory) -> ReportData:
 
 def test_the_template_meets_the_contract_with_every_hook() -> None:
     assert check_family(FAMILY, "synthetic", resolve_lazy=True) is FAMILY
-    for hook in ("tables", "figures", "report_keys", "resources", "work", "calibration", "costs"):
+    for hook in ("tables", "figures", "report_keys", "resources", "work", "short_settings", "costs"):
         assert getattr(FAMILY, hook) is not None, hook
     assert FAMILY.summary_keys and FAMILY.report_keys is template.REPORT_KEYS
 

@@ -80,7 +80,7 @@ NOISE_SIGMA_N: dict[str, float] = {
 }
 """E3's σ per task, in newtons: ``NOISE_SIGMA`` × the median of the non-zero raw readings
 of every sensor over 20 seeded episodes of uniformly random actions, measured by
-``calibrate_noise_sigma`` in ``studies/tactile_calibrate_e3.py`` (which prints this table). Fixed per task and
+``measure_noise_sigma`` in ``studies/tactile_e3_sigma.py`` (which prints this table). Fixed per task and
 applied at every step, contact or not (``E3_NOISE``)."""
 E3_NOISE: tuple[str, ...] = get_args(E3Noise)
 """Where E3's noise falls (setting ``e3_noise``): ``every`` sensor at every step, contact

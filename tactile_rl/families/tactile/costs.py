@@ -65,7 +65,7 @@ PEER_BODY = "none (Fetch arm)"
 COST_REVISION = 2
 """Part of every tactile cost class: raised when a change to the code makes its steps
 cheaper or dearer, so that the plan measures again rather than reuse the store's
-calibrations of the older code. 2: issue 15's fused gradient step and sensors computed on
+cost measurements of the older code. 2: issue 15's fused gradient step and sensors computed on
 the last MuJoCo substep only (``agent.PaperDDPG.losses``, ``envs.SensorsOnLastSubstep``)."""
 
 
@@ -123,7 +123,7 @@ def cost_parts(task: str, settings: Any) -> list[CostPart]:
         "gradient_batch": gradient_batch(s), "batches_per_cycle": s.batches_per_cycle, "envs": n_envs,
         "episode_steps": T, "test_rounds_per_cycle": s.test_rollouts / s.cycles, "revision": COST_REVISION,
     }
-    if task in PEER_SIZES:  # the hand's classes keep their keys: their stored calibrations stay valid
+    if task in PEER_SIZES:  # the hand's classes keep their keys: their stored cost measurements stay valid
         key.update(goal=PEER_SIZES[task][1], action=PEER_SIZES[task][2])
     learner = CostPart("learner cycle", key, float(s.epochs * s.cycles),
                        functools.partial(measure_learner_cycle, task, s))

@@ -198,12 +198,12 @@ def test_e3_is_log_of_smoothed_plus_fixed_noise_at_every_step() -> None:
     assert not np.allclose(e3, np.log1p(np.stack([spread_to_neighbours(t) for t in touch])))
 
 
-def test_e3_sigma_is_calibrated_per_task_from_non_zero_readings() -> None:
-    """``NOISE_SIGMA_N`` is what ``studies/tactile_calibrate_e3.py`` measures."""
+def test_e3_sigma_is_measured_per_task_from_non_zero_readings() -> None:
+    """``NOISE_SIGMA_N`` is what ``studies/tactile_e3_sigma.py`` measures."""
     from tactile_rl.families.tactile.envs import make_env
 
-    module = load_study("tactile_calibrate_e3")
-    c = module.calibrate_noise_sigma("PenRotate", episodes=20)
+    module = load_study("tactile_e3_sigma")
+    c = module.measure_noise_sigma("PenRotate", episodes=20)
     assert c["sigma"] == pytest.approx(NOISE_SIGMA_N["PenRotate"]) == NOISE_SIGMA * c["median"]
     assert make_env("Egg", "E3").get_wrapper_attr("_touch").keywords == {
         "sigma": NOISE_SIGMA_N["Egg"], "on": "every"}

@@ -1,10 +1,10 @@
-"""Calibrate E3's noise σ once per task and print the table for ``conditions.NOISE_SIGMA_N``.
+"""Measure E3's noise σ once per task and print the table for ``conditions.NOISE_SIGMA_N``.
 
 σ = 1 % of the median non-zero raw touch reading (newtons) over 20 seeded episodes of
 uniformly random actions per task (paper §3: "standard deviation equal to 1 % of the median
 amplitude of nonzero continuous-value sensor readings").
 
-    python studies/tactile_calibrate_e3.py [--episodes 20] [--seed 0]
+    python studies/tactile_e3_sigma.py [--episodes 20] [--seed 0]
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from tactile_rl.families.tactile.conditions import NOISE_SIGMA, TOUCH_START
 from tactile_rl.families.tactile.envs import TASKS, make_upstream
 
 
-def calibrate_noise_sigma(task: str, episodes: int = 20, seed: int = 0,
+def measure_noise_sigma(task: str, episodes: int = 20, seed: int = 0,
                           env_version: str = "v1", max_episode_steps: int = 100) -> dict[str, float]:
     """E3's σ for ``task``, measured once: ``NOISE_SIGMA`` × the median of every non-zero raw
     touch reading over ``episodes`` episodes of uniformly random actions (seeded), the
@@ -54,7 +54,7 @@ def main() -> None:
     print("|---|---|---|---|---|")
     table = {}
     for task in TASKS:
-        c = calibrate_noise_sigma(task, episodes=args.episodes, seed=args.seed)
+        c = measure_noise_sigma(task, episodes=args.episodes, seed=args.seed)
         table[task] = c["sigma"]
         print(f"| {task} | {c['steps']:.0f} | {c['readings']:.0f} | {c['median']:.6g} | {c['sigma']:.6g} |")
     print()

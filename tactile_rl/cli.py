@@ -189,6 +189,13 @@ CheckpointMinutesOpt = Annotated[float, typer.Option(
                                  "stop points and the end) instead of after every epoch or chunk: for runs whose "
                                  "checkpoints grow to gigabytes (a crash then costs up to M minutes). 0: every epoch.",
     min=0.0)]
+SetOpt = Annotated[list[str] | None, typer.Option(
+    "--set", metavar="KEY=VALUE",
+    help="Override a setting for this command, repeatable: a TOML value (--set lr_actor=0.0005, --set "
+         "'replay=\"pooled\"'; a bare word where the setting is a string: --set replay=pooled), one entry of a "
+         "table setting by its dotted name (--set timesteps.reach=1000). Checked as the registry's settings are; "
+         "applied last, to every experiment named, and part of the runs' settings and key.",
+    show_default=False)]
 WorkersOpt = Annotated[int, typer.Option("--workers", help="Worker processes on this machine (local executor), or the CPUs of a local Ray instance.")]
 
 
@@ -269,11 +276,13 @@ def _check_workers(workers: int, yes: bool, ray_address: str | None = None) -> N
 def _queue(
     state: AppState, ids: list[str], seeds: list[int], budget: str, tasks: list[str] | None, force: bool,
     confirm: Callable[[list[RunKey]], None] | None = None, stop_at: int | None = None,
+    overrides: list[str] | None = None,
 ) -> tuple[Store, EnqueueResult, list[RunKey]]:
     """Validate everything, then enqueue: a bad request leaves the store untouched. ``confirm``
     sees the runs first (and may stop the command, then nothing is stored). ``stop_at``: the
-    runs' stop point (``--stop-at``), refused for a family whose runs have none."""
-    keys = state.registry().expand(ids, seeds, budget, tasks)
+    runs' stop point (``--stop-at``), refused for a family whose runs have none. ``overrides``:
+    the command's ``--set KEY=VALUE`` (``specs.parse_overrides``)."""
+    keys = _expand(state, ids, seeds, budget, tasks, overrides)
     if stop_at is not None:
         _check_stop_at(keys, stop_at)
     if confirm is not None:
@@ -291,6 +300,14 @@ def _queue(
             f"({shown}); the new settings run anew, and reports draw only the newest settings "
             "(`trl status` lists both).", highlight=False, soft_wrap=True)
     return store, result, keys
+
+
+def _expand(state: AppState, ids: list[str], seeds: list[int], budget: str, tasks: list[str] | None,
+            overrides: list[str] | None) -> list[RunKey]:
+    """The run keys of a request, with its ``--set`` overrides layered last (``Registry.expand``)."""
+    from tactile_rl.specs import parse_overrides
+
+    return state.registry().expand(ids, seeds, budget, tasks, parse_overrides(overrides or []))
 
 
 def _check_stop_at(keys: list[RunKey], stop_at: int) -> None:
@@ -352,6 +369,7 @@ def run_cmd(
     yes: Annotated[bool, typer.Option("--yes", "-y", help="Start a long local run without asking (its estimate is still printed), and more workers than 4 × this machine's CPUs.")] = False,
     stop_at: StopAtOpt = None,
     checkpoint_minutes: CheckpointMinutesOpt = 0.0,
+    set_: SetOpt = None,
 ) -> None:
     """Queue the runs of experiments and execute them on a local worker pool or on Ray.
 
@@ -361,6 +379,7 @@ def run_cmd(
 
     Example: trl run contour --seeds 5 --budget paper --workers 2
     Example: trl run E1 E2 --task BlockRotateXYZ --budget paper --stop-at 70  (later, without --stop-at: on to 300)
+    Example: trl run E4 --task Egg --budget tiny --set hidden=64 --set replay=pooled
     Example: trl --db postgresql+psycopg://trl@db/trl run tactile --seeds 5 --budget paper --executor ray --ray-address auto
     """
     state: AppState = ctx.obj
@@ -368,7 +387,7 @@ def run_cmd(
     confirm = functools.partial(_confirm_long_run, state, workers=workers, force=force, yes=yes) \
         if executor is ExecutorName.local else None
     with _make_executor(state, executor, ray_address, workers) as engine:  # refuses a bad setup before queuing
-        store, result, keys = _queue(state, ids, _seeds(seeds, seed), budget, task, force, confirm, stop_at)
+        store, result, keys = _queue(state, ids, _seeds(seeds, seed), budget, task, force, confirm, stop_at, set_)
         if result.skipped_done:
             state.console.print(f"{len(result.skipped_done)} run(s) already done, skipped (use --force to redo).")
         code = _execute(state, store, result.all_ids, engine, checkpoint_minutes)
@@ -416,14 +435,16 @@ def queue_cmd(
     task: TaskOpt = None,
     force: ForceOpt = False,
     stop_at: StopAtOpt = None,
+    set_: SetOpt = None,
 ) -> None:
     """Queue runs without executing them; `trl worker` executes them.
 
     Example: trl queue E1 E2 --seeds 5 --budget tiny --task Egg
     Example: trl queue E1 E2 --seed 0 --budget paper --task BlockRotateXYZ --stop-at 70
+    Example: trl queue phase1-all --budget tiny --set timesteps.reach=1000
     """
     state: AppState = ctx.obj
-    _, result, _ = _queue(state, ids, _seeds(seeds, seed), budget, task, force, stop_at=stop_at)
+    _, result, _ = _queue(state, ids, _seeds(seeds, seed), budget, task, force, stop_at=stop_at, overrides=set_)
     state.console.print(
         f"queued {len(result.queued)} run(s); {len(result.skipped_done)} already done; "
         f"{len(result.skipped_active)} already queued or running"
@@ -503,6 +524,7 @@ def plan_cmd(
     cpus_per_node: Annotated[int | None, typer.Option("--cpus-per-node", help="CPUs per node; default this machine's.")] = None,
     remeasure: Annotated[bool, typer.Option("--remeasure", help="Measure every cost class again (after a change to the code or the machine).")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output: one object (totals, rows, measurements).")] = False,
+    set_: SetOpt = None,
 ) -> None:
     """What runs would cost: CPU-hours per run and in total, and the wall-clock on a cluster.
 
@@ -518,7 +540,7 @@ def plan_cmd(
     from tactile_rl.store.store import git_revision
 
     state: AppState = ctx.obj
-    keys = state.registry().expand(ids, _seeds(seeds, seed), budget, task)
+    keys = _expand(state, ids, _seeds(seeds, seed), budget, task, set_)
     per_node = cpus_per_node or os.cpu_count() or 1
     if nodes < 1 or per_node < 1:
         raise UsageError(f"--nodes and --cpus-per-node must be at least 1, got {nodes} and {per_node}")

@@ -83,6 +83,10 @@ class RunKey:
     """Resolved settings, JSON-ready."""
     needs: tuple[RunKey, ...] = ()
     """The runs this one needs (the registry's ``needs``, same task, seed and budget)."""
+    overrides: tuple[str, ...] = dataclasses.field(default=(), compare=False)
+    """The settings the command's ``--set`` gave another value than the registry's (a table's
+    entry as ``timesteps.reach``), sorted: stored beside the run (``runs.overrides``) for
+    ``trl show``. Not part of the key: the settings themselves are."""
 
     @property
     def neutral_settings(self) -> Mapping[str, Any]:
@@ -139,13 +143,19 @@ class Registry:
             wanted.extend(m for m in members if m not in wanted)
         return [self.experiments[i] for i in wanted]
 
-    def resolve_settings(self, exp: ExperimentSpec, task: str, budget: str) -> Any:
-        """The family's settings dataclass instance for this experiment, task and budget."""
+    def resolve_settings(self, exp: ExperimentSpec, task: str, budget: str,
+                         overrides: Mapping[str, Any] | None = None) -> Any:
+        """The family's settings dataclass instance for this experiment, task and budget.
+
+        Layers, each over the one before: the family's budget, its per-task values, the
+        experiment's settings, its per-budget settings, and last ``overrides`` (the command's
+        ``--set``, :func:`override_layer`)."""
         self.check_budget(budget)
         family_budget = dict(self.families[exp.family].budgets.get(budget, {}))
         per_task = family_budget.pop("tasks", {})
         merged: dict[str, Any] = {}
-        layers = (family_budget, per_task.get(task, {}), exp.settings, exp.budget_settings.get(budget, {}))
+        layers = (family_budget, per_task.get(task, {}), exp.settings, exp.budget_settings.get(budget, {}),
+                  overrides or {})
         for layer in layers:
             for key, value in layer.items():
                 if isinstance(value, dict) and isinstance(merged.get(key), dict):
@@ -166,11 +176,15 @@ class Registry:
         seeds: Sequence[int],
         budget: str,
         tasks: Sequence[str] | None = None,
+        overrides: Sequence[SettingOverride] = (),
     ) -> list[RunKey]:
         """Run keys for every (experiment, task, seed) the request names.
 
         ``tasks`` filters each experiment's tasks; a task that no requested experiment has
-        is an error.
+        is an error. ``overrides`` (``--set``, :func:`parse_overrides`) apply to every
+        experiment the request names, checked as the registry's settings are
+        (:func:`override_layer`); a run they need keeps the registry's settings unless the
+        request names its experiment too. A :class:`SpecError` on the first fault.
         """
         self.check_budget(budget)
         if not seeds:
@@ -186,20 +200,181 @@ class Registry:
                     f"unknown task {unknown[0]!r} for {', '.join(e.id for e in specs)}; "
                     f"choose from: {', '.join(sorted(known))}"
                 )
+        layers = {exp.id: override_layer(exp, overrides) for exp in specs} if overrides else {}
+        for exp in specs if overrides else ():
+            for task in exp.tasks:
+                if not tasks or task in tasks:
+                    self._check_overridden(exp, task, budget, layers, overrides)
         keys: list[RunKey] = []
         for exp in specs:
             for task in exp.tasks:
                 if tasks and task not in tasks:
                     continue
                 for seed in seeds:
-                    keys.append(self.run_key(exp, task, int(seed), budget))
+                    keys.append(self.run_key(exp, task, int(seed), budget, layers))
         return keys
 
-    def run_key(self, exp: ExperimentSpec, task: str, seed: int, budget: str) -> RunKey:
-        """The run key of one experiment, task, seed and budget, with the keys it needs."""
-        plain = settings_to_json(self.resolve_settings(exp, task, budget))
-        needs = tuple(self.run_key(self.experiments[n], task, seed, budget) for n in exp.needs)
-        return RunKey(exp.id, exp.family, task, seed, budget, plain, needs)
+    def run_key(self, exp: ExperimentSpec, task: str, seed: int, budget: str,
+                overrides: Mapping[str, Mapping[str, Any]] | None = None) -> RunKey:
+        """The run key of one experiment, task, seed and budget, with the keys it needs.
+        ``overrides``: experiment id → its ``--set`` layer (:func:`override_layer`), for this
+        experiment and the ones it needs."""
+        layer = (overrides or {}).get(exp.id)
+        plain = settings_to_json(self.resolve_settings(exp, task, budget, layer))
+        changed: tuple[str, ...] = ()
+        if layer:
+            base = settings_to_json(self.resolve_settings(exp, task, budget))
+            changed = tuple(sorted(name for name in _layer_names(layer)
+                                   if setting_at(plain, name) != setting_at(base, name)))
+        needs = tuple(self.run_key(self.experiments[n], task, seed, budget, overrides) for n in exp.needs)
+        return RunKey(exp.id, exp.family, task, seed, budget, plain, needs, changed)
+
+    def _check_overridden(self, exp: ExperimentSpec, task: str, budget: str,
+                          layers: Mapping[str, Mapping[str, Any]], overrides: Sequence[SettingOverride]) -> None:
+        """The settings with ``--set`` built and checked as the registry checks its own at load
+        (:func:`_check_every_settings`: the dataclass's rules across fields, ``check_task``,
+        ``check_needs``): a :class:`SpecError` naming the overrides and the experiment."""
+        family = get_family(exp.family)
+        check_task = getattr(family, "check_task", None)
+        check_needs = getattr(family, "check_needs", None)
+        try:
+            settings = self.resolve_settings(exp, task, budget, layers.get(exp.id))
+            if check_task is not None:
+                check_task(task, settings)
+            if check_needs is not None and exp.needs:
+                needed = {name: self.resolve_settings(self.experiments[name], task, budget, layers.get(name))
+                          for name in exp.needs}
+                check_needs(task, settings, needed)
+        except (TypeError, ValueError) as exc:
+            given = " ".join(f"--set {o.text}" for o in overrides)
+            raise SpecError(f"{given}: experiment {exp.id!r}, budget {budget}, task {task}: {exc}") from None
+
+
+# -------------------------------------------------------------------- --set
+@dataclass(frozen=True)
+class SettingOverride:
+    """One ``--set KEY=VALUE`` of a command, as given; its value is read per family
+    (:func:`override_layer`), since a bare word is a string only where the field is one."""
+
+    key: str
+    """A setting's name, or ``name.entry`` for one entry of a table setting (``timesteps.reach``)."""
+    raw: str
+    """The value as typed: a TOML value (``0.0005``, ``64``, ``"pooled"``, ``[1, 2]``,
+    ``{reach = 1000}``), or a bare word where the field takes a string."""
+
+    @property
+    def text(self) -> str:
+        return f"{self.key}={self.raw}"
+
+    @property
+    def field(self) -> str:
+        return self.key.split(".", 1)[0]
+
+    @property
+    def entry(self) -> str | None:
+        return self.key.split(".", 1)[1] if "." in self.key else None
+
+
+def parse_overrides(texts: Sequence[str]) -> tuple[SettingOverride, ...]:
+    """``--set`` arguments → overrides; a :class:`SpecError` for one that is not ``KEY=VALUE``
+    or a setting given twice (a table whole and one of its entries count as twice)."""
+    found: list[SettingOverride] = []
+    for text in texts:
+        key, sep, raw = text.partition("=")
+        key = key.strip()
+        if not sep or not key or key.count(".") > 1 or not all(key.split(".")):
+            raise SpecError(f"--set {text}: expected KEY=VALUE, a setting's name and its value "
+                            "(e.g. --set lr_actor=0.0005, --set timesteps.reach=1000)")
+        new = SettingOverride(key, raw.strip())
+        for old in found:
+            if old.key == new.key or (old.field == new.field and None in (old.entry, new.entry)):
+                raise SpecError(f"--set {old.text} and --set {new.text} both set {new.field}; give each setting once")
+        found.append(new)
+    return tuple(found)
+
+
+def override_layer(exp: ExperimentSpec, overrides: Sequence[SettingOverride]) -> dict[str, Any]:
+    """The settings layer of ``overrides`` for ``exp``'s family (``{"hidden": 64, "timesteps":
+    {"reach": 1000}}``), each value checked as :func:`_check_settings` checks the registry's:
+    a known setting (or entry of a table setting), of its field's type, one of its choices,
+    inside its declared range (``families/ranges.py``). A :class:`SpecError` on the first
+    fault, one line naming the setting, what it takes and the experiment."""
+    settings_type = get_family(exp.family).settings_type
+    hints = typing.get_type_hints(settings_type)
+    ranges = field_ranges(settings_type)
+    defaults = settings_type()
+    layer: dict[str, Any] = {}
+    for o in overrides:
+        def refuse(problem: str, o: SettingOverride = o) -> SpecError:
+            return SpecError(f"--set {o.text}: {problem} (experiment {exp.id}, family {exp.family})")
+
+        names = sorted(f.name for f in dataclasses.fields(settings_type))
+        if o.field not in names:
+            raise refuse(f"no setting {o.field!r}; the family's settings: {', '.join(names)}")
+        default = getattr(defaults, o.field)
+        hint = hints[o.field]
+        if o.entry is not None:
+            if not isinstance(default, dict):
+                raise refuse(f"{o.field} is not a table; set it whole: --set {o.field}=VALUE")
+            if o.entry not in default:
+                raise refuse(f"{o.field} has no entry {o.entry!r}; its entries: {', '.join(default)}")
+            hint = typing.get_args(hint)[1] if typing.get_args(hint) else Any
+        value = _override_value(o.raw, hint)
+        if not _matches(value, hint):
+            choices = _choices(hint)
+            takes = (f"one of {', '.join(map(repr, choices))}" if choices
+                     else f"{_type_name(hint)} (a TOML value)")
+            raise refuse(f"{o.key} takes {takes}, not {value!r}")
+        if o.entry is None and isinstance(value, dict) and isinstance(default, dict):
+            unknown = [k for k in value if k not in default]
+            if unknown:
+                raise refuse(f"{o.field} has no entry {unknown[0]!r}; its entries: {', '.join(default)}")
+        valid = ranges.get(o.field)
+        problem = valid.problem(o.key, value) if valid is not None else None
+        if problem:
+            raise refuse(problem)
+        if o.entry is None:
+            layer[o.field] = value
+        else:
+            layer.setdefault(o.field, {})[o.entry] = value
+    return layer
+
+
+def _override_value(raw: str, hint: Any) -> Any:
+    """``raw`` read as a TOML value; where that fails or does not fit ``hint`` and the field
+    takes a string (``str``, or a ``Literal`` of strings), the bare word itself
+    (``--set replay=pooled``)."""
+    try:
+        document = tomllib.loads(f"value = {raw}")
+        parsed, ok = document["value"], len(document) == 1
+    except tomllib.TOMLDecodeError:
+        parsed, ok = raw, False
+    if ok and _matches(parsed, hint):
+        return parsed
+    return raw if _matches(raw, hint) or not ok else parsed
+
+
+def _choices(hint: Any) -> tuple[Any, ...]:
+    """The values of the ``Literal``s in ``hint`` (through unions), None left out."""
+    if typing.get_origin(hint) is typing.Literal:
+        return tuple(a for a in typing.get_args(hint) if a is not None)
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return tuple(c for a in typing.get_args(hint) for c in _choices(a))
+    return ()
+
+
+def _layer_names(layer: Mapping[str, Any]) -> list[str]:
+    """The names an override layer sets: a field, or ``field.entry`` for a table's entries."""
+    return [f"{k}.{e}" if isinstance(v, dict) else k
+            for k, v in layer.items() for e in (v if isinstance(v, dict) else [None])]
+
+
+def setting_at(settings: Mapping[str, Any], name: str) -> Any:
+    """The value of ``name`` (a setting, or ``setting.entry`` of a table setting) in JSON-ready
+    settings (a run's stored settings)."""
+    field, _, entry = name.partition(".")
+    value = settings.get(field)
+    return value.get(entry) if entry and isinstance(value, dict) else value
 
 
 # -------------------------------------------------------------------- helpers

@@ -208,6 +208,11 @@ def run_details(store: Store, info: RunInfo) -> list[Line | Table]:
         Line(f"trl {info.package_version}  git {info.git_revision}  settings hash {info.settings_hash}"),
         Line.literal("settings: " + json.dumps(info.settings, sort_keys=True)),
     ]
+    if info.overrides:  # given on the command line, not the registry's
+        from tactile_rl.specs import setting_at
+
+        lines.append(Line.literal("from --set: " + ", ".join(f"{name} = {json.dumps(setting_at(info.settings, name))}"
+                                                            for name in info.overrides)))
     for dep in store.needs_of(info.id):
         checkpoint = store.last_checkpoint(dep.id)
         lines.append(Line.literal(f"needs run {dep.id} {dep.label} ({dep.status})" + (f", checkpoint {checkpoint}" if checkpoint else "")))

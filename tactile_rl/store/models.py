@@ -119,6 +119,10 @@ class Run(Base):
     """Where the run stops, resumable, in its family's stop unit (tactile: epochs done;
     curricula: chain timesteps); set by ``trl run/queue --stop-at N``; NULL: to the end.
     Not part of the run's key: the run stopped at 70 epochs is the same run at 300."""
+    overrides: Mapped[list | None] = mapped_column(JSON, nullable=True)
+    """The settings the command that first queued the run gave by ``--set`` (a table's entry
+    as ``timesteps.reach``), sorted; NULL: none, every setting from the registry (schema 6).
+    Only a mark for ``trl show``: the values are in ``settings``, and so in the key."""
 
 
 class RunNeed(Base):

@@ -196,6 +196,7 @@ class QueueMixin:
                 budget=key.budget, settings_hash=key.settings_hash, settings=dict(key.settings),
                 status=RunStatus.QUEUED, attempts=0, created_at=now,
                 package_version=__version__, git_revision=revision, stop_at=stop_at,
+                overrides=list(getattr(key, "overrides", ())) or None,
             )
             s.add(run)
             s.flush()

@@ -105,6 +105,8 @@ class RunInfo:
     """What an attempt had to work around, e.g. a damaged checkpoint it fell back from."""
     stop_at: int | None = None
     """Where the run stops, resumable (its family's stop unit); None: to the end."""
+    overrides: list[str] | None = None
+    """The settings the command that queued the run gave by ``--set``; None: none."""
 
     @classmethod
     def of(cls, run: Run) -> RunInfo:

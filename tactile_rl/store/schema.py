@@ -141,11 +141,19 @@ def _to_5(conn: Connection) -> str | None:
             "stays in metrics (see docs/cluster.md, Writes exactly once)")
 
 
+def _to_6(conn: Connection) -> str | None:
+    """Settings given on the command line: ``runs.overrides`` (``--set``; NULL in every run
+    from before: their settings all came from the registry)."""
+    _add_columns(conn, "runs", {"overrides": "JSON"})
+    return None
+
+
 MIGRATIONS: tuple[Migration, ...] = (
     Migration(2, "attempts: one row per claim", _to_2),
     Migration(3, "artifact size and sha256, run warnings, run_needs and calibrations tables", _to_3),
     Migration(4, "run stop points (runs.stop_at)", _to_4),
     Migration(5, "metrics unique per (run, key, step); earlier duplicates moved to metrics_duplicates", _to_5),
+    Migration(6, "settings given by --set (runs.overrides)", _to_6),
 )
 SCHEMA_VERSION = MIGRATIONS[-1].version
 

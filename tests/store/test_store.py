@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy import inspect, text
 
-from tactile_rl.specs import RunKey, load_registry
+from tactile_rl.specs import RunKey, load_registry, parse_overrides
 from tactile_rl.store import (
     SCHEMA_VERSION,
     AttemptStatus,
@@ -347,6 +347,7 @@ def test_a_schema_1_store_is_upgraded_in_place(db_url: str, synthetic: Path) -> 
         conn.execute(text("ALTER TABLE runs DROP COLUMN attempt_id"))
         conn.execute(text("ALTER TABLE runs DROP COLUMN warning"))
         conn.execute(text("ALTER TABLE runs DROP COLUMN stop_at"))
+        conn.execute(text("ALTER TABLE runs DROP COLUMN overrides"))
         conn.execute(text("ALTER TABLE artifacts DROP COLUMN size"))
         conn.execute(text("ALTER TABLE artifacts DROP COLUMN sha256"))
         conn.execute(text("UPDATE schema_version SET version = 1"))
@@ -360,8 +361,8 @@ def test_a_schema_1_store_is_upgraded_in_place(db_url: str, synthetic: Path) -> 
     assert store.claim_next("new-worker").id == other  # and it works as a new store
     with store.engine.connect() as conn:
         # One migration after the other, each recorded: 1 → 2 (attempts) → 3 (digests, warnings)
-        # → 4 (stop points) → 5 (metrics unique per run, key and step).
-        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [1, 2, 3, 4, SCHEMA_VERSION]
+        # → 4 (stop points) → 5 (metrics unique per run, key and step) → 6 (the marks of --set).
+        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [1, 2, 3, 4, 5, SCHEMA_VERSION]
     store.close()
 
 
@@ -374,6 +375,7 @@ def test_a_schema_2_store_gains_digests_and_trusts_its_old_checkpoints(db_url: s
     with store.engine.begin() as conn:  # back to what trl with schema 2 wrote
         conn.execute(text("ALTER TABLE runs DROP COLUMN warning"))
         conn.execute(text("ALTER TABLE runs DROP COLUMN stop_at"))
+        conn.execute(text("ALTER TABLE runs DROP COLUMN overrides"))
         conn.execute(text("ALTER TABLE artifacts DROP COLUMN size"))
         conn.execute(text("ALTER TABLE artifacts DROP COLUMN sha256"))
         conn.execute(text("UPDATE schema_version SET version = 2"))
@@ -384,7 +386,7 @@ def test_a_schema_2_store_gains_digests_and_trusts_its_old_checkpoints(db_url: s
     store.add_warning(run.lease, "fell back")
     assert store.get_run(run_id).warning == "fell back"
     with store.engine.connect() as conn:
-        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [2, 3, 4, SCHEMA_VERSION]
+        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [2, 3, 4, 5, SCHEMA_VERSION]
     store.close()
 
 
@@ -393,6 +395,7 @@ def test_a_schema_3_store_gains_stop_points_and_its_runs_go_to_their_end(db_url:
     (run_id,) = store.enqueue(keys(synthetic, 1)).queued
     with store.engine.begin() as conn:  # back to what trl with schema 3 wrote
         conn.execute(text("ALTER TABLE runs DROP COLUMN stop_at"))
+        conn.execute(text("ALTER TABLE runs DROP COLUMN overrides"))
         conn.execute(text("UPDATE schema_version SET version = 3"))
     store.close()
     store = Store.open(db_url)
@@ -400,7 +403,24 @@ def test_a_schema_3_store_gains_stop_points_and_its_runs_go_to_their_end(db_url:
     assert store.enqueue(keys(synthetic, 1), stop_at=7).skipped_active == [run_id]
     assert store.get_run(run_id).stop_at == 7
     with store.engine.connect() as conn:
-        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [3, 4, SCHEMA_VERSION]
+        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [3, 4, 5, SCHEMA_VERSION]
+    store.close()
+
+
+def test_a_schema_5_store_gains_the_marks_of_set_and_its_runs_have_none(db_url: str, synthetic: Path) -> None:
+    store = Store.open(db_url)
+    (run_id,) = store.enqueue(keys(synthetic, 1)).queued
+    with store.engine.begin() as conn:  # back to what trl with schema 5 wrote
+        conn.execute(text("ALTER TABLE runs DROP COLUMN overrides"))
+        conn.execute(text("UPDATE schema_version SET version = 5"))
+    store.close()
+    store = Store.open(db_url)
+    assert store.get_run(run_id).overrides is None  # every setting of a run from before is the registry's
+    (key,) = load_registry(synthetic).expand(["S1"], [0], "tiny", overrides=parse_overrides(["steps=3"]))
+    (new_id,) = store.enqueue([key]).queued
+    assert (store.get_run(new_id).overrides, store.get_run(new_id).settings["steps"]) == (["steps"], 3)
+    with store.engine.connect() as conn:
+        assert sorted(conn.execute(text("SELECT version FROM schema_version")).scalars()) == [5, SCHEMA_VERSION]
     store.close()
 
 

@@ -83,7 +83,9 @@ class Store(QueueMixin, ReadsMixin):
         if new_file is not None and new_file.exists():
             new_file = None
         try:
-            if engine.dialect.name == "sqlite":
+            if engine.dialect.name == "sqlite" and read_only and not create:
+                store._check_readable()  # a read-only engine migrates nothing (_open_to_read decides)
+            elif engine.dialect.name == "sqlite":
                 retry_locked(lambda: store._ensure_schema(create))
             else:
                 store._ensure_schema(create)
@@ -134,6 +136,18 @@ class Store(QueueMixin, ReadsMixin):
                              f"reads schema {SCHEMA_VERSION}: open it once where it can be written (any trl command) "
                              "to migrate it")
         return cls.open(url, create=False)
+
+    def _check_readable(self) -> None:
+        """A store opened read-only: whether it holds trl's schema (:attr:`has_schema`), nothing
+        written; a store of a newer schema than this trl's is a :class:`StoreError`, as on a
+        writable open. An older one is for the caller to migrate where it can be written."""
+        from tactile_rl.store.schema import SCHEMA_VERSION, stored_version
+
+        version = stored_version(self.engine)
+        if version is not None and version > SCHEMA_VERSION:
+            raise StoreError(f"--db {display_url(self.url)}: store schema version {version}, this trl reads up to "
+                             f"{SCHEMA_VERSION}; use the trl version that wrote it")
+        self.has_schema = version is not None
 
     def _ensure_schema(self, create: bool) -> None:
         """Create the schema in a new store (``create``) or migrate an older one

@@ -69,3 +69,28 @@ def test_a_read_only_store_refuses_writes(synthetic: Path, tmp_path: Path, capsy
         store.hold([1])
     store.close()
     assert os.path.exists(tmp_path / "results.db")
+
+
+def test_a_reading_command_migrates_an_older_store_it_can_write(synthetic: Path, tmp_path: Path,
+                                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """A store of the previous schema (a copy of a store a pinned worker still writes, say)
+    is migrated by the first reading command where it can be written, and then read."""
+    from sqlalchemy import text
+
+    from tactile_rl.store.schema import SCHEMA_VERSION
+
+    url = f"sqlite:///{tmp_path / 'results.db'}"
+    assert trl(capsys, "--db", url, "run", "S1", "--budget", "tiny")[0] == 0
+    store = Store.open(url)
+    with store.engine.begin() as conn:  # every migration leaves what is there, so one repeats cleanly
+        conn.execute(text("UPDATE schema_version SET version = :v"), {"v": SCHEMA_VERSION - 1})
+    store.close()
+    for command in (["status"], ["report", "tables", "--family", "synthetic", "--format", "json"]):
+        code, out, err = trl(capsys, "--db", url, *command)
+        assert code == 0 and err == "", err
+        assert "S1" in out
+    migrated = Store.open_existing(url, read_only=True)
+    assert migrated is not None
+    with migrated.engine.connect() as conn:
+        assert max(conn.execute(text("SELECT version FROM schema_version")).scalars()) == SCHEMA_VERSION
+    migrated.close()

@@ -121,6 +121,9 @@ def test_overrides_on_real_families_at_tiny(tmp_path: Path, monkeypatch: pytest.
     (registry_e4,) = registry.expand(["E4"], [0], "tiny", ["Egg"])
     assert e4.settings == {**registry_e4.settings, "replay": "pooled"} and e4.overrides == ["replay"]
     assert settings_to_json(registry.resolve_settings(registry.experiments["E4"], "Egg", "tiny"))["replay"] != "pooled"
+    assert main(["show", str(e4.id)]) == 0
+    shown = capsys.readouterr().out.splitlines()
+    assert 'from --set: replay = "pooled"' in shown and any('"replay": "pooled"' in line for line in shown)
     stored = len(_runs(tmp_path))
     refused = {
         ("phase1-all", "timesteps.reach=-1"): "timesteps.reach = -1: must be ≥ 0 (experiment phase1-all, family curricula)",
@@ -129,6 +132,8 @@ def test_overrides_on_real_families_at_tiny(tmp_path: Path, monkeypatch: pytest.
         ("phase1-all", "normalize.reach=old"): "normalize.reach takes one of 'none', 'new', 'seed_obs', not 'old' "
                                                "(experiment phase1-all, family curricula)",
         ("E4", "lr_actor=-0.1"): "lr_actor = -0.1: must be > 0 (experiment E4, family tactile)",
+        ("E4", "hidden=wide"): "hidden takes int (a TOML value), not 'wide' (experiment E4, family tactile)",
+        ("E4", "replay=shared"): "replay takes one of 'per_worker', 'pooled', not 'shared' (experiment E4, family tactile)",
     }
     for (exp, given), error in refused.items():
         assert main(["queue", exp, "--budget", "tiny", "--set", given]) == 2

@@ -333,6 +333,11 @@ def headline_tables(data: ReportData) -> list[ReportTable]:
 
 
 # ------------------------------------------------------------------ the figure
+SHORT_CURVE = 20
+"""Below this many epochs a seed's curve is drawn with its points marked (a run's first
+epochs: a line of one or two points is otherwise invisible; the smoothed median needs three)."""
+
+
 def plot_headline(ax: Axes, curves: list[HeadlineCurve], align: SmoothingAlign = "centred") -> list[str]:
     """Each seed's test success per epoch (thin), each condition's median over seeds
     median-smoothed over five epochs (thick), the paper's E1 level (dashed) and its
@@ -349,8 +354,9 @@ def plot_headline(ax: Axes, curves: list[HeadlineCurve], align: SmoothingAlign =
                           f"{len(curve.seeds)} seed{'s' if len(curve.seeds) != 1 else ''}, smoothed")
         else:
             first = curve.seeds[0] == min(c.seeds[0] for c in curves if c.condition == curve.condition)
-            ax.plot(x, curve.values.to_numpy(), color=color, lw=0.7, alpha=0.45,
-                    label=f"{curve.condition}: each seed" if first else None)
+            few = len(x) < SHORT_CURVE  # a line of a few points shows nothing without its points
+            ax.plot(x, curve.values.to_numpy(), color=color, lw=0.7, alpha=0.8 if few else 0.45,
+                    marker="o" if few else None, ms=3.5, label=f"{curve.condition}: each seed" if first else None)
     ax.axhline(PAPER_LEVEL, color=COLORS["E1"], ls="--", lw=0.9,
                label=f"paper: E1's convergence level {PAPER_LEVEL:g} (Table 4)")
     for condition in dict.fromkeys(c.condition for c in curves):

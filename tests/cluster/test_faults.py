@@ -8,6 +8,9 @@ command's exit code, every run ``done``, each run's metric rows exactly those of
 run undisturbed (every (step, key) once, the same values), and the attempts. Each test
 prints one line, ``fault: … recovered in … s, attempts …``, the figures of docs/results.md.
 
+The last test runs a small real study the same way (contour at ``small``, a tactile and a
+curricula run at ``tiny``), through a PostgreSQL outage from its first metric row on.
+
 The store is read through the PostgreSQL server's Unix socket (``Cluster.local_db_url``),
 which no cut link touches.
 """

@@ -293,12 +293,9 @@ def _queue(
     if result.skipped_stopped:
         state.console.print(f"{len(result.skipped_stopped)} run(s) already stopped at --stop-at {stop_at} or later, "
                             "left as they are.", soft_wrap=True)
-    for experiment, fields in result.changed_settings.items():
-        shown = ", ".join(fields[:6]) + (f" and {len(fields) - 6} more" if len(fields) > 6 else "")
-        state.console.print(
-            f"[yellow]note:[/] {experiment}: the store holds earlier runs of these seeds with other settings "
-            f"({shown}); the new settings run anew, and reports draw only the newest settings "
-            "(`trl status` lists both).", highlight=False, soft_wrap=True)
+    from tactile_rl.runner.views import changed_settings_lines
+
+    _show(state, changed_settings_lines(result.changed_settings), soft_wrap=True)
     return store, result, keys
 
 
@@ -643,9 +640,9 @@ def requeue_cmd(
 
     Example: trl requeue 3 7  (or: trl requeue --stale)
     """
+    from tactile_rl.runner.by_hand import requeue_refusal
     from tactile_rl.runner.views import requeue_lines
     from tactile_rl.runner.worker import WorkerConfig
-    from tactile_rl.store import RunStatus
 
     state: AppState = ctx.obj
     store = _store_with_runs(state, runs, stale, "give run ids or --stale (e.g. trl requeue 3 7, trl requeue --stale)",
@@ -658,14 +655,9 @@ def requeue_cmd(
     else:
         ids = list(dict.fromkeys(runs or []))
         found = _stored_runs(state, store, ids)
-        done = [i for i in ids if found[i].status == RunStatus.DONE]
-        if done:
-            raise UsageError(f"run {', '.join(map(str, done))} is done; `trl run … --force` redoes a done run")
-        stopped = [i for i in ids if found[i].status == RunStatus.STOPPED]
-        if stopped:
-            raise UsageError(f"run {', '.join(map(str, stopped))} is stopped at its stop point (--stop-at "
-                             f"{found[stopped[0]].stop_at}); the command that queued it with a later --stop-at, "
-                             "or without --stop-at, continues it")
+        refused = requeue_refusal([found[i] for i in ids])
+        if refused:
+            raise UsageError(refused)
     before = {r.id: r for r in store.list_runs(ids)}
     _show(state, requeue_lines(before, ids, store.requeue(ids)))
 
@@ -681,17 +673,16 @@ def hold_cmd(
 
     Example: trl hold 9 12  (later: trl requeue 9 12)
     """
+    from tactile_rl.runner.by_hand import hold_refusal
     from tactile_rl.runner.views import hold_lines
-    from tactile_rl.store import RunStatus
 
     state: AppState = ctx.obj
     store = _store_with_runs(state, runs, False, "give the ids of queued runs (e.g. trl hold 9 12)", "hold")
     ids = list(dict.fromkeys(runs or []))
     before = _stored_runs(state, store, ids)
-    finished = [i for i in ids if before[i].status in (RunStatus.DONE, RunStatus.STOPPED)]
-    if finished:  # as `trl requeue` refuses them: nothing is held, exit 2
-        raise UsageError(f"run {', '.join(map(str, finished))} is {before[finished[0]].status}: only queued runs "
-                         "can be held; `trl status` lists them")
+    refused = hold_refusal([before[i] for i in ids])
+    if refused:  # as `trl requeue` refuses them: nothing is held, exit 2
+        raise UsageError(refused)
     _show(state, hold_lines(before, ids, store.hold(ids)))
 
 

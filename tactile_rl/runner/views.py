@@ -9,7 +9,7 @@ it is.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -163,6 +163,27 @@ def status_table(rows: Sequence[dict[str, Any]], title: str) -> Table:
             needs_text += f" ({row['waiting']} waiting)"
         table.add_row(*(str(row[c]) for c in ("family", "experiment", "budget", "status", "runs")), needs_text)
     return table
+
+
+# ------------------------------------------------------------------- trl run / trl queue
+CHANGED_SHOWN = 6
+"""How many changed settings the note about them names; the rest are counted."""
+
+
+def changed_settings_lines(changed: Mapping[str, Sequence[str]]) -> list[Line]:
+    """A note per experiment whose new runs have other settings than the store's earlier runs
+    of the same seeds (``EnqueueResult.changed_settings``: experiment → the settings that
+    differ): the new settings run anew, and reports draw only the newest."""
+    lines = []
+    for experiment, fields in changed.items():
+        shown = ", ".join(fields[:CHANGED_SHOWN])
+        if len(fields) > CHANGED_SHOWN:
+            shown += f" and {len(fields) - CHANGED_SHOWN} more"
+        lines.append(Line(
+            f"[yellow]note:[/] {experiment}: the store holds earlier runs of these seeds with other settings "
+            f"({shown}); the new settings run anew, and reports draw only the newest settings "
+            "(`trl status` lists both).", highlight=False))
+    return lines
 
 
 # ------------------------------------------------------------------------ trl requeue

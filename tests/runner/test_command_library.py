@@ -21,7 +21,7 @@ from tactile_rl.runner.plan import ClassCost, Plan, PlanRow
 from tactile_rl.runner.storage import runs_root
 from tactile_rl.runner.views import Line
 from tactile_rl.specs import load_registry
-from tactile_rl.store import HeldRun, Store, StoreError
+from tactile_rl.store import HeldRun, RunInfo, RunStatus, Store, StoreError
 
 
 @pytest.fixture
@@ -186,6 +186,35 @@ def test_held_lines_ask_the_executor_that_named_a_worker_whose_it_is() -> None:
     (line,) = views.held_lines([HeldRun(7, "S1/work/seed0/tiny", task, now - timedelta(seconds=40),
                                         now + timedelta(seconds=80))])
     assert f"is held by worker {task} (a Ray task of the trl driver elsewhere:99), silent for " in line.text
+
+
+def _run(run_id: int, status: RunStatus, stop_at: int | None = None) -> RunInfo:
+    now = datetime.now()
+    return RunInfo(run_id, "S1", "synthetic", "work", 0, "tiny", {}, status, 1, None, now, now, now, now, None,
+                   "0", None, "h", stop_at=stop_at)
+
+
+def test_requeue_and_hold_refuse_finished_runs_in_one_line_and_take_the_others() -> None:
+    from tactile_rl.runner.by_hand import hold_refusal, requeue_refusal
+
+    failed, done, stopped = _run(1, RunStatus.FAILED), _run(2, RunStatus.DONE), _run(3, RunStatus.STOPPED, stop_at=70)
+    assert requeue_refusal([failed, _run(4, RunStatus.RUNNING), _run(5, RunStatus.INTERRUPTED)]) is None
+    assert requeue_refusal([failed, done, stopped]) == "run 2 is done; `trl run … --force` redoes a done run"
+    assert requeue_refusal([stopped, failed]) == (
+        "run 3 is stopped at its stop point (--stop-at 70); the command that queued it with a later --stop-at, "
+        "or without --stop-at, continues it")
+    assert hold_refusal([_run(4, RunStatus.QUEUED), failed]) is None
+    assert hold_refusal([failed, stopped, done]) == "run 3, 2 is stopped: only queued runs can be held; `trl status` lists them"
+
+
+def test_the_note_about_changed_settings_names_six_and_counts_the_rest() -> None:
+    assert views.changed_settings_lines({}) == []
+    fields = [f"s{i}" for i in range(8)]
+    one, two = views.changed_settings_lines({"E1": ["lr"], "E2": fields})
+    assert one == Line("[yellow]note:[/] E1: the store holds earlier runs of these seeds with other settings (lr); the "
+                       "new settings run anew, and reports draw only the newest settings (`trl status` lists both).",
+                       highlight=False)
+    assert "other settings (s0, s1, s2, s3, s4, s5 and 2 more); the new settings" in two.text
 
 
 def test_the_plan_tables_mark_runs_too_large_for_a_node_and_list_measurements() -> None:

@@ -32,6 +32,7 @@ from tactile_rl.runner.executor import InlineExecutor
 from tactile_rl.runner.worker import WorkerConfig
 from tactile_rl.specs import load_registry
 from tactile_rl.store import RunInfo, RunStatus, Store
+from tactile_rl.store.models import utcnow
 from tests.conftest import SYNTHETIC_REGISTRY, silence
 
 GATE_STEP, STEPS = 20, 40
@@ -235,6 +236,7 @@ def test_a_worker_host_cut_off_past_its_lease_has_its_run_finished_elsewhere_and
         study.wait(f"run {run.id} finished elsewhere", lambda s: s.get_run(run.id).status == RunStatus.DONE)
         done_at = time.monotonic()
         cluster.network.mend(victim)  # back: whatever of it still runs is fenced
+        mended = utcnow()
         out, runs, store = study.finish()
         attempts = {r.seed: [a.status for a in store.attempts_of(r.id)] for r in runs}
         assert attempts == {seed: ["lost", "done"], 1 - seed: ["done"]}, out
@@ -247,13 +249,17 @@ def test_a_worker_host_cut_off_past_its_lease_has_its_run_finished_elsewhere_and
             time.sleep(0.2)
         assert _rows(store, run.id) == study.reference[seed]
         assert _resumed_from(store, run.id) == [GATE_STEP]
+        # A fenced worker ends its own attempt when it stops (Store.end_lost_attempt); one that
+        # Ray stopped first leaves it ended at its last heartbeat, before the cut.
+        first = store.attempts_of(run.id)[0]
+        how = "fenced by the store" if first.ended_at is not None and first.ended_at >= mended else "stopped by Ray"
         store.close()
     finally:
         cluster.network.mend(victim)
         cluster.restart_ray(victim)  # the head declared it dead: it joins again for the next test
     print(f"\nfault: worker host cut off — its run requeued {taken:.0f} s after the cut (its 60 s lease) and "
           f"done on the other host {done_at - cut_at:.0f} s after the cut; attempts {attempts[seed]}; "
-          f"nothing written by the cut-off host once back")
+          f"nothing written by the cut-off host once back (its task {how})")
 
 
 def test_s3_unreachable_for_20_s_during_a_checkpoint_upload_the_upload_is_retried(study: Study) -> None:
@@ -360,8 +366,6 @@ def test_the_head_hosts_ray_killed_the_same_command_resumes_every_run(study: Stu
 
 def _silent(store: Store, seconds: float) -> bool:
     """Whether no run has beaten for ``seconds`` (every live task beats every 15 s)."""
-    from tactile_rl.store.models import utcnow
-
     now = utcnow()
     return all(r.heartbeat_at is not None and (now - r.heartbeat_at).total_seconds() > seconds
                for r in store.list_runs())

@@ -485,17 +485,17 @@ class _Dispatch:
 
     def submit_queued(self, candidates: set[int] | None = None) -> None:
         """A task for every queued run (among ``candidates``; all of ``run_ids`` when None)
-        whose needs are done; the others wait for them."""
-        self.store.fail_blocked()
+        that the store says is ready (``Store.ready_runs``: its needs done); the others wait."""
         if candidates is None:
             self.last_scan = time.monotonic()
         busy = {rid for rid, _ in self.inflight.values()}
         ids = self.run_ids if candidates is None else sorted(candidates)
+        ready = {run.id: run for run in self.store.ready_runs(ids)}  # fails the runs that need a failed run
         for run in self.store.list_runs(ids):
             self.waiting.discard(run.id)
             if run.status != RunStatus.QUEUED or run.id in busy or self.tries.get(run.id, 0) > self.config.max_attempts:
                 continue
-            if all(d.status == RunStatus.DONE for d in self.store.needs_of(run.id)):
+            if run.id in ready:
                 self.submit(run)
             else:
                 self.waiting.add(run.id)

@@ -83,22 +83,24 @@ def held_by(lease: Lease) -> ColumnElement[bool]:
                 Run.status == RunStatus.RUNNING)
 
 
-def next_claimable(run_ids: Sequence[int] | None) -> Select[int]:
-    """The oldest queued run (among ``run_ids`` if given) that waits on no run it needs,
-    locked for the claim."""
-    # A run waits while a run it needs is not done (RunNeed); the waiting query
-    # correlates on the outer runs row.
+def ready() -> ColumnElement[bool]:
+    """Whether a runs row is ready to run: queued, and waiting on no run it needs (a run waits
+    while a run it needs, ``RunNeed``, is not done). The store's one test of readiness: a
+    worker's claim (:func:`next_claimable`) and :meth:`QueueMixin.ready_runs` both use it."""
+    # The waiting query correlates on the outer runs row.
     waiting = (
         select(RunNeed.id).join(Needed, Needed.id == RunNeed.needs_id)
         .where(RunNeed.run_id == Run.id, Needed.status != RunStatus.DONE)
         .exists()
     )
+    return and_(Run.status == RunStatus.QUEUED, ~waiting)
+
+
+def next_claimable(run_ids: Sequence[int] | None) -> Select[int]:
+    """The oldest ready run (among ``run_ids`` if given), locked for the claim."""
     # PostgreSQL: skip rows another worker's claim has locked instead of queueing
     # behind it; SQLite has no row locks (BEGIN IMMEDIATE serialises claims).
-    query = (
-        select(Run.id).where(Run.status == RunStatus.QUEUED, ~waiting).order_by(Run.id)
-        .limit(1).with_for_update(skip_locked=True, of=Run)
-    )
+    query = select(Run.id).where(ready()).order_by(Run.id).limit(1).with_for_update(skip_locked=True, of=Run)
     if run_ids is not None:
         query = query.where(Run.id.in_(list(run_ids)))
     return query
@@ -363,6 +365,18 @@ class QueueMixin:
         return True
 
     # ---------------------------------------------------------------- dependencies
+    def ready_runs(self, run_ids: Sequence[int] | None = None) -> list[RunInfo]:
+        """The runs (among ``run_ids`` if given) that a worker may claim now, oldest first:
+        queued, with every run they need done (:func:`ready`, the test ``claim_next`` makes).
+        Runs that need a failed run are failed first (:meth:`fail_blocked`), as a claim does.
+        For an executor that hands runs out itself (one Ray task per run)."""
+        self.fail_blocked()
+        with Session(self.engine) as s:
+            query = select(Run).where(ready()).order_by(Run.id)
+            if run_ids is not None:
+                query = query.where(Run.id.in_(list(run_ids)))
+            return [RunInfo.of(r) for r in s.scalars(query)]
+
     def fail_blocked(self) -> list[int]:
         """Fail every queued run that needs a failed run, naming it (transitively: a run
         that needs such a run fails next). Returns the ids failed."""

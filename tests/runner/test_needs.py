@@ -115,3 +115,24 @@ def test_a_pool_keeps_the_order(chain: Path, tmp_path: Path, db_url: str) -> Non
     for run in runs:
         for dep in store.needs_of(run.id):
             assert dep.finished_at <= run.started_at
+
+
+def test_the_store_alone_says_which_runs_are_ready_and_claims_take_only_those(chain: Path, tmp_path: Path) -> None:
+    store, result, _ = setup(tmp_path, chain, ["C", "LAST"])
+    runs = {r.experiment: r for r in store.list_runs(result.all_ids)}
+    ready = store.ready_runs(result.all_ids)
+    assert sorted(r.experiment for r in ready) == ["S1", "S2"]  # what needs nothing
+    assert [r.id for r in ready] == sorted(r.id for r in ready)  # oldest first, as claims go
+    assert store.ready_runs([runs["B"].id]) == []  # B waits for S1
+    first = store.claim_next("w1", result.all_ids)
+    assert first is not None and first.id == ready[0].id  # a claim takes the oldest ready run
+    second = store.claim_next("w2", result.all_ids)
+    assert second is not None and second.id == ready[1].id
+    by_id = {first.id: first, second.id: second}
+    assert store.finish(by_id[runs["S1"].id].lease, RunStatus.DONE)
+    assert [r.experiment for r in store.ready_runs(result.all_ids)] == ["B"]  # C needs B too
+    assert store.finish(by_id[runs["S2"].id].lease, RunStatus.FAILED, "boom")
+    assert [r.experiment for r in store.ready_runs()] == ["B"]  # every run: AFTER-FAIL and LAST failed
+    failed = {r.experiment: r.error for r in store.list_runs(result.all_ids) if r.status == RunStatus.FAILED}
+    assert sorted(failed) == ["AFTER-FAIL", "LAST", "S2"]
+    assert failed["AFTER-FAIL"].startswith(f"needs run {runs['S2'].id} (S2/work/seed0/tiny), which failed: boom")

@@ -19,7 +19,7 @@ USER_ERRORS = {
     "tactile_rl.runner.legacy": ["ConversionRefused"],
     "tactile_rl.runner.pidfile": ["PidfileError"],
     "tactile_rl.runner.plan": ["PlanError"],
-    "tactile_rl.runner.ray_executor": ["RayUnavailable"],
+    "tactile_rl.runner.ray_cluster": ["RayUnavailable"],
     "tactile_rl.runner.storage": ["StorageError", "ArtifactMismatch"],
     "tactile_rl.runner.worker": ["StoreUnwritable"],
     "tactile_rl.store.records": ["StoreError", "RunLost"],

@@ -11,8 +11,9 @@ from urllib.parse import quote, quote_plus
 
 import pytest
 
-from tactile_rl.runner import ray_executor
-from tactile_rl.runner.ray_executor import ClusterInfo, _Dispatch, _entrypoint_without_secrets
+from tactile_rl.runner import ray_cluster
+from tactile_rl.runner.ray_cluster import ClusterInfo, _entrypoint_without_secrets
+from tactile_rl.runner.ray_executor import _Dispatch
 from tactile_rl.runner.worker import WorkerConfig
 from tactile_rl.specs import load_registry
 from tactile_rl.store import Store
@@ -124,8 +125,8 @@ def test_a_node_that_cannot_open_the_store_is_one_line_naming_it(monkeypatch: py
         def get(self, _: Ref) -> str:
             return "--db postgresql+psycopg://trl@db/trl: cannot open the store (connection failed: fe_sendauth: no password supplied)"
 
-    with pytest.raises(ray_executor.RayUnavailable) as caught:
-        ray_executor.check_nodes_reach_store(Ray(), f"postgresql+psycopg://trl:{SENTINEL}@db/trl")
+    with pytest.raises(ray_cluster.RayUnavailable) as caught:
+        ray_cluster.check_nodes_reach_store(Ray(), f"postgresql+psycopg://trl:{SENTINEL}@db/trl")
     said = str(caught.value)
     assert said.startswith("the Ray node 198.18.0.3 cannot open the store: --db postgresql+psycopg://trl@db/trl: cannot "
                            "open the store (connection failed: fe_sendauth: no password supplied); give every node")

@@ -220,13 +220,13 @@ class CostMeasurement(Base):
     in one cost class (``families/costs.py``), on one machine, with one code version. Plans
     reuse it on the same machine and package version (``store/cost_measurements.py``)."""
 
+    # The table keeps the name it was created with (schema 3): renaming it needs a migration
+    # on SQLite and PostgreSQL, for a name no user types. "Calibration" otherwise means only
+    # the contour testbed's tuning (families/contour/calibration.py).
     __tablename__ = "calibrations"
     __table_args__ = (Index("ix_calibrations_class", "family", "part", "class_hash"),)
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
-    # The table keeps the name it was created with (schema 3): renaming it needs a migration
-    # on SQLite and PostgreSQL, for a name no user types. "Calibration" otherwise means only
-    # the contour testbed's tuning (families/contour/calibration.py).
     family: Mapped[str] = mapped_column(String(32))
     part: Mapped[str] = mapped_column(String(64))
     """What an item is (``env step``, ``learner cycle``)."""

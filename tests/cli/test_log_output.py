@@ -21,7 +21,8 @@ from tactile_rl.families.checkpoint import legacy_message
 from tactile_rl.store import Store
 from tactile_rl.store.models import Run
 
-LONG_ID = "an-experiment-whose-id-is-long-enough-that-every-table-naming-it-is-wider-than-any-console-was-ever-given-" + "x" * 40
+LONG_ID = ("an-experiment-whose-id-is-as-long-as-the-store-holds-" + "x" * 64)[:64]
+"""As long as an id may be (``specs.NAME_LIMITS``: the store's ``runs.experiment`` column)."""
 TITLE = "a title that is long enough too, so that this one row of trl list is wider than two hundred columns on its own"
 REGISTRY = f"""
 schema = 1
@@ -83,6 +84,8 @@ def test_a_long_error_line_and_a_wide_table_print_whole_into_a_pipe(
     listed = (main(["list"]), capsys.readouterr().out)
     assert listed[0] == 0
     assert [LONG_ID, "synthetic", "work", TITLE] in rows_of(listed[1])
+    wide = next(line for line in listed[1].splitlines() if LONG_ID in line)
+    assert len(wide) > 200, listed[1]  # wider than the 160 columns logs once had, in one piece
 
     # A run's stored error: one long line, as a refused checkpoint's is (the path in it is long).
     store = Store.open(env["TRL_DB"])
@@ -100,7 +103,6 @@ def test_a_long_error_line_and_a_wide_table_print_whole_into_a_pipe(
     tables = piped(env, "report", "tables")
     header = next(line for line in tables.splitlines() if line.startswith("┃"))
     assert cells(header) == COLUMNS, tables  # no column cut off, no header folded
-    assert len(header) > 160, tables  # wider than the 160 columns logs once had
     (row,) = (r for r in rows_of(tables) if r[0] == LONG_ID)
     assert row[1:4] == ["work", "1", "10"], tables
     provenance = f"experiments {LONG_ID} · budget tiny · seeds 0 · store {env['TRL_DB']}"

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import pytest
 
+from tactile_rl.cluster.rehearsal import stop_group
 from tactile_rl.runner.executor import InlineExecutor
 from tactile_rl.runner.worker import WorkerConfig
 from tactile_rl.specs import PACKAGED_REGISTRY, load_registry
@@ -60,18 +61,6 @@ def _group(pgid: int) -> list[tuple[int, str]]:
         if int(fields[2]) == pgid:
             found.append((int(entry.name), name))
     return found
-
-
-def _stop_group(pgid: int) -> None:
-    """SIGTERM to the group, then SIGKILL to what is left after a second (the GCS ignores TERM)."""
-    for sig, wait_s in ((signal.SIGTERM, 1.0), (signal.SIGKILL, 5.0)):
-        try:
-            os.killpg(pgid, sig)
-        except ProcessLookupError:
-            return
-        deadline = time.monotonic() + wait_s
-        while _group(pgid) and time.monotonic() < deadline:
-            time.sleep(0.1)
 
 
 @dataclass
@@ -114,7 +103,7 @@ def _ray_start(args: list[str], env: dict[str, str], tries: int = 3) -> int:
         out, _ = proc.communicate(timeout=180)
         if proc.returncode == 0:
             return proc.pid
-        _stop_group(proc.pid)
+        stop_group(proc.pid)
         if STARTUP_TIMEOUT not in out or attempt == tries:
             raise RuntimeError(f"{' '.join(cmd)} failed (try {attempt} of {tries}):\n{out}")
     raise AssertionError("unreachable")
@@ -141,7 +130,7 @@ def ray_cluster() -> Iterator[RayCluster]:
     finally:
         for pgid in (cluster.worker, cluster.head):
             if pgid:
-                _stop_group(pgid)
+                stop_group(pgid)
         shutil.rmtree(root, ignore_errors=True)
 
 
